@@ -1,0 +1,39 @@
+# engraver_ros: one set-up path for everyone. Needs only python3 (with venv) and make.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.yaml) \
+           $(shell find engraver_ros -name '*.py' 2>/dev/null)
+
+.PHONY: install test run bench lint clean
+
+## install: create .venv and install the pinned dependencies and this package
+install: $(STAMP)
+
+$(STAMP): $(SOURCES)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation .
+	touch $(STAMP)
+
+## test: the whole test suite (what CI runs)
+test: install
+	$(BIN)/python -m pytest -q test
+
+## run: the main job, the paper's circle with computed torque for 7 s (default scenario)
+run: install
+	$(BIN)/engraver simulate --scenario paper_simulation.yaml --params-file computed_torque.yaml
+
+## bench: benchmark figures of the numerical core (not a test)
+bench: install
+	$(BIN)/engraver bench
+
+## lint: ruff and mypy
+lint: install
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(BIN)/ruff check engraver_ros test
+	$(BIN)/mypy engraver_ros
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,39 @@
+# Machine description of the 3-DOF parallel working head (SI units).
+# Every node that needs the model reads these machine.* parameters; the controller's own
+# model may differ from the plant's through controller.model.* (see the law files).
+# Source on every line: "paper" = the study's value, "choice" = a project choice that the
+# paper does not give (docs/model.md explains each one).
+/**:
+  ros__parameters:
+    machine:
+      # --- geometry ---------------------------------------------------------------------
+      r1_m: 0.378                  # [m] Hooke joints B1..B3 circle radius; paper
+      r2_m: 0.25                   # [m] ball joints b1..b3 circle radius; paper
+      tool_length_m: 0.15          # [m] Ld, platform centre to tool tip on the axis; choice
+      # --- moving platform (with spindle, tool and the chain's slider) --------------------
+      platform_mass_kg: 35.0       # [kg] paper
+      platform_com_offset_m: 0.05  # [m] centre of mass below the ball-joint plane; choice
+      platform_inertia_kg_m2: [0.6, 0.6, 1.1]  # [kg m^2] about the COM, platform x y z; choice (disc 0.25 m)
+      # --- each telescopic rod: 25 kg in total (paper), split as below -------------------
+      cylinder_mass_kg: 15.0       # [kg] part on the Hooke joint Bi; choice
+      cylinder_com_m: 0.12         # [m] COM distance from Bi along the rod; choice
+      cylinder_inertia_kg_m2: 0.12 # [kg m^2] transverse, about its COM; choice (tube 0.3 m x 0.04 m)
+      piston_mass_kg: 10.0         # [kg] part on the ball joint bi; choice
+      piston_com_m: 0.12           # [m] COM distance from bi back along the rod; choice
+      piston_inertia_kg_m2: 0.08   # [kg m^2] transverse, about its COM; choice (bar 0.3 m x 0.02 m)
+      # --- central constraint chain: the guide turning on the Hooke joint A1 --------------
+      chain_mass_kg: 0.0           # [kg] choice: the paper gives no mass, so none by default
+      chain_com_m: 0.15            # [m] guide COM below A1 on the axis; choice
+      chain_inertia_kg_m2: [0.05, 0.05, 0.005]  # [kg m^2] about its COM, x y z; choice
+      payload_mass_kg: 0.0         # [kg] point mass at the tool tip; choice
+      gravity_m_s2: 9.80665        # [m/s^2] along -Z of base_link; standard gravity
+      # --- limits -------------------------------------------------------------------------
+      rod_length_min_m: 0.25       # [m] shortest rod, Bi to bi; choice
+      rod_length_max_m: 0.60       # [m] longest rod; choice
+      zp_min_m: 0.20               # [m] shortest chain extension Zp; choice
+      zp_max_m: 0.55               # [m] longest chain extension Zp; choice
+      tilt_max_rad: 0.5236         # [rad] |alpha|, |beta| limit of the Hooke joint A1 (30 deg); choice
+      rod_force_max_n: 10000.0     # [N] actuator force limit, either sign; choice
+      end_stop_stiffness_n_m: 2000000.0 # [N/m] rod end stop beyond the stroke; choice
+      end_stop_damping_n_s_m: 20000.0 # [N s/m] rod end stop damping; choice
+      home_zp_m: 0.35              # [m] home pose (alpha = beta = 0, tip at z = -0.5 m); choice

@@ -1,0 +1,78 @@
+"""Benchmark of the numerical core: forward dynamics, plant steps, laws, IK (one core)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .core import (LAW_NAMES, Circle, ControllerConfig, Kinematics, MachineParams, Plant,
+                   RodReference, RodState)
+
+__all__ = ['run_benchmark']
+
+
+def _best_us(fn: Callable[[], object], calls: int, repeats: int = 5) -> float:
+    """Best of ``repeats`` timings of ``calls`` calls, in microseconds per call."""
+    best = float('inf')
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best * 1e6
+
+
+def run_benchmark(quick: bool = False) -> dict[str, float]:
+    """Time the core's hot paths and return the figures (microseconds, steps/s)."""
+    params = MachineParams()
+    n = 500 if quick else 5000
+    kin = Kinematics(params)
+    pose = (0.05, -0.08, 0.37)
+    rate = (0.2, -0.1, 0.05)
+    kernel = kin.kernel
+    lengths = kin.rod_lengths(pose)
+    g_rod = np.linalg.solve(kin.rod_jacobian(pose).T, np.array(kernel.terms(*pose, 0, 0, 0)[2]))
+    forces = tuple(float(f) for f in g_rod)
+    zero = (0.0, 0.0, 0.0)
+    figures: dict[str, float] = {}
+    figures['forward_dynamics_us'] = _best_us(lambda: kernel.accel(pose, rate, forces, zero),
+                                              n * 4)
+    plant = Plant(params, 1.0e-3, pose=pose, pose_rate=rate)
+
+    def plant_step() -> None:
+        plant.step(forces)
+        if plant.steps % 500 == 0:
+            plant.reset(pose, rate)
+
+    figures['plant_step_us'] = _best_us(plant_step, n * 2)
+    figures['plant_steps_per_s'] = 1.0e6 / figures['plant_step_us']
+    circle = Circle()
+    sample = circle.sample(1.0)
+    figures['inverse_kinematics_us'] = _best_us(
+        lambda: kin.rod_motion_from_tip(sample.position, sample.velocity, sample.acceleration),
+        n)
+    ref = RodReference.of(lengths + 0.001, np.full(3, 0.01), np.zeros(3))
+    state = RodState.of(lengths, np.array([0.01, -0.02, 0.0]))
+    config = ControllerConfig()
+    for name in LAW_NAMES:
+        law = config.make_law(params, name)
+        figures[f'law_{name}_us'] = _best_us(lambda: law.command(ref, state), n)
+    return figures
+
+
+def print_benchmark(figures: dict[str, float]) -> None:
+    """Print the figures as a table."""
+    labels = {
+        'forward_dynamics_us': 'forward dynamics (M, c, G, solve) [us/eval]',
+        'plant_step_us': 'plant step, RK4, dt = 1 ms [us/step]',
+        'plant_steps_per_s': 'plant steps per second, one core [1/s]',
+        'inverse_kinematics_us': 'tip reference -> rod reference (IK) [us]',
+    }
+    for key, value in figures.items():
+        label = labels.get(key, f'law {key[4:-3]} command [us]' if key.startswith('law_') else key)
+        print(f'{label:<48} {value:12.1f}')
+    target = 10000.0
+    verdict = 'meets' if figures['plant_steps_per_s'] >= target else 'MISSES'
+    print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')

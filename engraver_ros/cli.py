@@ -1,0 +1,100 @@
+"""The `engraver` command: run the emulator's core loop, and benchmark it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+
+from . import __version__
+from .core import (LAW_NAMES, ConfigError, PlantDivergedError, WorkspaceError,
+                   load_controller_config, load_machine_params, load_scenario, simulate)
+from .paths import config_file
+
+__all__ = ['main']
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    machine_file = config_file(args.machine)
+    machine = load_machine_params(machine_file)
+    law_files = [config_file(f) for f in args.params_file] or [config_file(
+        f'{args.law or "computed_torque"}.yaml')]
+    config = load_controller_config(*law_files)
+    scenario = load_scenario(config_file(args.scenario))
+    law = config.make_law(machine, args.law)
+    kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
+    trajectory = scenario.make_trajectory(start_m=kin_tip)
+    disturbance = scenario.make_disturbance(seed=args.seed)
+    print(f'engraver {__version__}: core loop (no ROS graph), lockstep at {args.rate_hz:g} Hz')
+    print(f'  machine   {machine_file}')
+    print(f'  law       {law.describe()}  ({", ".join(str(f) for f in law_files)})')
+    print(f'  scenario  {scenario.name}: {scenario.duration_s:g} s, '
+          f'{trajectory.kind}, disturbance {disturbance.kind}')
+    t0 = time.perf_counter()
+    result = simulate(machine, law, trajectory, scenario.duration_s, rate_hz=args.rate_hz,
+                      disturbance=disturbance, substeps=args.substeps)
+    wall = time.perf_counter() - t0
+    summary = result.summary(settle_s=args.settle_s)
+    summary_all = result.summary()
+    print(f'  ran {len(result.time_s)} steps in {wall:.2f} s wall '
+          f'({scenario.duration_s / wall:.2f}x real time)')
+    print(f'  tip error, whole run:      RMS {summary_all["tip_error_rms_m"] * 1e3:9.3f} mm, '
+          f'max {summary_all["tip_error_max_m"] * 1e3:9.3f} mm')
+    print(f'  tip error after {args.settle_s:g} s:     RMS {summary["tip_error_rms_m"] * 1e3:9.3f}'
+          f' mm, max {summary["tip_error_max_m"] * 1e3:9.3f} mm')
+    print(f'  rod force range:           {summary_all["rod_force_min_n"]:9.1f} N .. '
+          f'{summary_all["rod_force_max_n"]:9.1f} N')
+    if args.json:
+        print(json.dumps({'law': law.name, 'scenario': scenario.name, 'whole_run': summary_all,
+                          'after_settle': summary, 'settle_s': args.settle_s}, indent=2))
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import print_benchmark, run_benchmark
+
+    print(f'engraver {__version__} core benchmark (one process, one core)')
+    print_benchmark(run_benchmark(quick=args.quick))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
+    parser.add_argument('--version', action='version', version=f'engraver {__version__}')
+    sub = parser.add_subparsers(dest='command', required=True)
+    sim = sub.add_parser('simulate', help='run the core loop of a scenario (no ROS graph)')
+    sim.add_argument('--machine', default='machine.yaml', help='machine parameter file')
+    sim.add_argument('--params-file', action='append', default=[],
+                     help='controller parameter file(s), e.g. pd.yaml (repeatable)')
+    sim.add_argument('--law', choices=LAW_NAMES, help='override the law of the files')
+    sim.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
+    sim.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    sim.add_argument('--substeps', type=int, default=1, help='RK4 substeps per period')
+    sim.add_argument('--seed', type=int, help="override the random disturbance's seed")
+    sim.add_argument('--settle-s', type=float, default=3.0,
+                     help='time after which the settled error is measured [s]')
+    sim.add_argument('--json', action='store_true', help='also print the summary as JSON')
+    sim.set_defaults(func=_simulate)
+    bench = sub.add_parser('bench', help='benchmark the numerical core')
+    bench.add_argument('--quick', action='store_true', help='fewer repetitions')
+    bench.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `engraver` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ConfigError, FileNotFoundError, WorkspaceError, PlantDivergedError,
+            ValueError) as err:
+        print(f'engraver: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""The paper's three control laws (eqs. 10-12) in rod space, behind one interface."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .dynamics import Dynamics
+from .validate import FloatArray, finite_array, positive, vec3
+
+__all__ = [
+    'LAW_NAMES',
+    'ComputedTorque',
+    'ControlLaw',
+    'PD',
+    'PDGravity',
+    'RodReference',
+    'RodState',
+    'discrete_loop_radius',
+    'make_law',
+    'saturate',
+]
+
+#: Names accepted by :func:`make_law` (and by the controller's ``law`` parameter).
+LAW_NAMES = ('pd', 'pd_gravity', 'computed_torque')
+
+
+@dataclass(frozen=True)
+class RodReference:
+    """Desired rod motion: lengths [m], rates [m/s], accelerations [m/s^2]."""
+
+    positions: FloatArray
+    velocities: FloatArray
+    accelerations: FloatArray
+
+    @classmethod
+    def of(cls, positions: Any, velocities: Any = None, accelerations: Any = None
+           ) -> RodReference:
+        """Build a validated reference; missing rates and accelerations are zero."""
+        zero = np.zeros(3)
+        return cls(vec3(positions, 'reference.positions'),
+                   zero if velocities is None else vec3(velocities, 'reference.velocities'),
+                   zero if accelerations is None
+                   else vec3(accelerations, 'reference.accelerations'))
+
+
+@dataclass(frozen=True)
+class RodState:
+    """Measured rod motion: lengths [m] and rates [m/s]."""
+
+    positions: FloatArray
+    velocities: FloatArray
+
+    @classmethod
+    def of(cls, positions: Any, velocities: Any) -> RodState:
+        """Build a validated state."""
+        return cls(vec3(positions, 'state.positions'), vec3(velocities, 'state.velocities'))
+
+
+def _gains(value: Any, name: str) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(3, float(arr))
+    arr = finite_array(arr, name, (3,))
+    if np.any(arr < 0.0):
+        raise ValueError(f'{name} must be >= 0, got {arr.tolist()}')
+    return arr
+
+
+def saturate(forces: FloatArray, limit_n: float | None) -> FloatArray:
+    """Clip each rod force to [-limit_n, limit_n] [N]; None leaves them as they are."""
+    return forces if limit_n is None else np.clip(forces, -limit_n, limit_n)
+
+
+class ControlLaw(abc.ABC):
+    """A rod-space control law: rod forces [N] from a reference and a measured state."""
+
+    name: ClassVar[str]
+    kp_unit: ClassVar[str]
+    kd_unit: ClassVar[str]
+    needs_model: ClassVar[bool] = False
+
+    def __init__(self, kp: Any, kd: Any, model: Dynamics | None = None,
+                 force_limit_n: float | None = None) -> None:
+        """Set the gains (a scalar or one per rod) and, for model-based laws, the model.
+
+        Raises:
+            ValueError: a gain is negative or not finite, the force limit is not positive,
+                or a model-based law has no model.
+        """
+        self.kp = _gains(kp, 'kp')
+        self.kd = _gains(kd, 'kd')
+        if self.needs_model and model is None:
+            raise ValueError(f'model is required by law {self.name!r}')
+        self.model = model
+        self.force_limit_n = None if force_limit_n is None else positive(force_limit_n,
+                                                                        'force_limit_n')
+        self.unsaturated = np.zeros(3)
+        """Rod forces before saturation at the last :meth:`command` [N]."""
+
+    def command(self, reference: RodReference, state: RodState) -> FloatArray:
+        """Rod forces [N] for this reference and state, saturated at the force limit."""
+        self.unsaturated = self._law(reference, state)
+        return saturate(self.unsaturated, self.force_limit_n)
+
+    @abc.abstractmethod
+    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+        """Unsaturated rod forces [N]."""
+
+    def describe(self) -> str:
+        """One line naming the law and its gains with units."""
+        return (f'{self.name}: kp = {self.kp.tolist()} {self.kp_unit}, '
+                f'kd = {self.kd.tolist()} {self.kd_unit}')
+
+
+class PD(ControlLaw):
+    """Eq. 10: tau = Kp e + Kd e', e = q_d - q. Kp [N/m], Kd [N s/m]."""
+
+    name = 'pd'
+    kp_unit = 'N/m'
+    kd_unit = 'N s/m'
+
+    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+        return (self.kp * (reference.positions - state.positions)
+                + self.kd * (reference.velocities - state.velocities))
+
+
+class PDGravity(PD):
+    """Eq. 11: tau = Kp e + Kd e' + G^(q), G^ from the law's own model. Kp [N/m], Kd [N s/m]."""
+
+    name = 'pd_gravity'
+    needs_model = True
+
+    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+        assert self.model is not None
+        terms = self.model.rod_space(state.positions, np.zeros(3))
+        return super()._law(reference, state) + terms.gravity
+
+
+class ComputedTorque(ControlLaw):
+    """Eq. 12: tau = M^(q) u + V^(q, q') q' + G^(q), u = q''_d + Kd e' + Kp e.
+
+    Kp [1/s^2], Kd [1/s]: with an exact model the error obeys e'' + Kd e' + Kp e = 0.
+    """
+
+    name = 'computed_torque'
+    kp_unit = '1/s^2'
+    kd_unit = '1/s'
+    needs_model = True
+
+    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+        assert self.model is not None
+        terms = self.model.rod_space(state.positions, state.velocities)
+        u = (reference.accelerations + self.kd * (reference.velocities - state.velocities)
+             + self.kp * (reference.positions - state.positions))
+        return terms.mass @ u + terms.coriolis + terms.gravity
+
+
+_LAWS: dict[str, type[ControlLaw]] = {cls.name: cls for cls in (PD, PDGravity, ComputedTorque)}
+
+
+def make_law(name: str, kp: Any, kd: Any, model: Dynamics | None = None,
+             force_limit_n: float | None = None) -> ControlLaw:
+    """Build the law called ``name`` (one of :data:`LAW_NAMES`).
+
+    Raises:
+        ValueError: the name is unknown, or the gains, model or limit are invalid.
+    """
+    try:
+        cls = _LAWS[name]
+    except (KeyError, TypeError) as err:
+        raise ValueError(f'law must be one of {", ".join(LAW_NAMES)}, got {name!r}') from err
+    return cls(kp, kd, model=model, force_limit_n=force_limit_n)
+
+
+def discrete_loop_radius(law: str, kp: Any, kd: Any, dt_s: float, mass: Any) -> float:
+    """Spectral radius of the sampled error loop at rest (stable while below 1).
+
+    The plant is linearized at rest in rod space, q'' = M^-1 tau (gravity stiffness and
+    velocity terms vanish there or are negligible against the gains), the force is held
+    over each period (zero-order hold, no extra delay, as in lockstep), and the law feeds
+    back e and e' sampled at the period's start. A continuous design is only realized
+    while this radius is well below 1.
+
+    Args:
+        law: one of :data:`LAW_NAMES` (pd and pd_gravity have the same loop).
+        kp, kd: the law's gains (scalar or per rod) in the law's units.
+        dt_s: the control period [s].
+        mass: rod-space inertia M(q) at the operating point [kg], shape (3, 3).
+
+    Raises:
+        ValueError: unknown law, bad gains, period or mass matrix.
+    """
+    if law not in LAW_NAMES:
+        raise ValueError(f'law must be one of {", ".join(LAW_NAMES)}, got {law!r}')
+    dt = positive(dt_s, 'dt_s')
+    m = finite_array(mass, 'mass', (3, 3))
+    minv = np.linalg.inv(m)
+    kp_m, kd_m = np.diag(_gains(kp, 'kp')), np.diag(_gains(kd, 'kd'))
+    if law == 'computed_torque':
+        kp_m, kd_m = m @ kp_m, m @ kd_m
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    ad = np.block([[eye, dt * eye], [zero, eye]])
+    bd = np.vstack([0.5 * dt * dt * minv, dt * minv])
+    closed = ad - bd @ np.hstack([kp_m, kd_m])
+    return float(np.max(np.abs(np.linalg.eigvals(closed))))

@@ -1,0 +1,321 @@
+"""Machine description of the parallel working head: a typed, validated, immutable record."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = [
+    'ConfigError',
+    'MachineParams',
+    'load_machine_params',
+    'read_ros_parameters',
+]
+
+#: Namespace of the machine parameters inside a ROS 2 parameter file.
+MACHINE_NAMESPACE = 'machine'
+
+
+class ConfigError(ValueError):
+    """A configuration file or mapping is missing, malformed or out of range."""
+
+
+def _vec3(value: Any, name: str) -> tuple[float, float, float]:
+    try:
+        items = tuple(float(v) for v in value)
+    except TypeError as err:
+        raise ValueError(f'{name} must be a list of 3 numbers, got {value!r}') from err
+    if len(items) != 3:
+        raise ValueError(f'{name} must have 3 entries, got {len(items)}')
+    return items  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class MachineParams:
+    """Geometry, masses and limits of the 3-DOF parallel working head (SI units).
+
+    Every field name ends with its unit. Values marked *paper* come from the study;
+    the others are project choices documented in ``docs/model.md`` and
+    ``config/machine.yaml``.
+    """
+
+    # Geometry.
+    r1_m: float = 0.378
+    """Radius of the circle of Hooke joints B1..B3 on the static platform [m] (paper)."""
+    r2_m: float = 0.25
+    """Radius of the circle of ball joints b1..b3 on the moving platform [m] (paper)."""
+    tool_length_m: float = 0.15
+    """Ld: moving-platform centre to tool tip along the chain axis [m] (choice)."""
+
+    # Moving platform (with spindle, tool and the chain's slider).
+    platform_mass_kg: float = 35.0
+    """Moving platform mass [kg] (paper)."""
+    platform_com_offset_m: float = 0.05
+    """Platform centre of mass below the ball-joint plane, on the axis [m] (choice)."""
+    platform_inertia_kg_m2: tuple[float, float, float] = (0.6, 0.6, 1.1)
+    """Principal inertia about the platform's centre of mass, platform x, y, z [kg m^2] (choice)."""
+
+    # Telescopic rods (three identical), 25 kg in total each (paper).
+    cylinder_mass_kg: float = 15.0
+    """Cylinder (on the Hooke joint Bi) mass [kg] (choice, 15 + 10 = paper's 25 kg)."""
+    cylinder_com_m: float = 0.12
+    """Cylinder centre of mass: distance from Bi along the rod [m] (choice)."""
+    cylinder_inertia_kg_m2: float = 0.12
+    """Cylinder transverse inertia about its centre of mass [kg m^2] (choice)."""
+    piston_mass_kg: float = 10.0
+    """Piston (on the ball joint bi) mass [kg] (choice)."""
+    piston_com_m: float = 0.12
+    """Piston centre of mass: distance from bi back along the rod [m] (choice)."""
+    piston_inertia_kg_m2: float = 0.08
+    """Piston transverse inertia about its centre of mass [kg m^2] (choice)."""
+
+    # Central constraint chain: the prismatic guide that turns on the Hooke joint A1.
+    chain_mass_kg: float = 0.0
+    """Guide mass [kg] (choice; 0 leaves it out, the paper gives none)."""
+    chain_com_m: float = 0.15
+    """Guide centre of mass below A1 on the axis [m] (choice)."""
+    chain_inertia_kg_m2: tuple[float, float, float] = (0.05, 0.05, 0.005)
+    """Guide principal inertia about its centre of mass, x, y, z [kg m^2] (choice)."""
+
+    payload_mass_kg: float = 0.0
+    """Point mass at the tool tip [kg] (choice; for model-error studies)."""
+    gravity_m_s2: float = 9.80665
+    """Gravitational acceleration, along -Z of base_link [m/s^2] (standard)."""
+
+    # Limits.
+    rod_length_min_m: float = 0.25
+    """Shortest rod length, Bi to bi [m] (choice)."""
+    rod_length_max_m: float = 0.60
+    """Longest rod length, Bi to bi [m] (choice)."""
+    zp_min_m: float = 0.20
+    """Shortest extension Zp of the constraint chain [m] (choice)."""
+    zp_max_m: float = 0.55
+    """Longest extension Zp of the constraint chain [m] (choice)."""
+    tilt_max_rad: float = 0.5236
+    """Largest |alpha| and |beta| the Hooke joint A1 allows [rad] (choice, 30 deg)."""
+    rod_force_max_n: float = 10000.0
+    """Largest axial force an actuator delivers, either sign [N] (choice)."""
+    end_stop_stiffness_n_m: float = 2.0e6
+    """Stiffness of each rod's end stop beyond its stroke [N/m] (choice)."""
+    end_stop_damping_n_s_m: float = 2.0e4
+    """Damping of each rod's end stop beyond its stroke [N s/m] (choice)."""
+    home_zp_m: float = 0.35
+    """Extension of the home pose (alpha = beta = 0) [m] (choice)."""
+
+    # Not a field (no annotation): the names whose values are 3-vectors.
+    _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in self._vectors:
+                vec = _vec3(value, f.name)
+                object.__setattr__(self, f.name, vec)
+                values: tuple[Any, ...] = vec
+            else:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ValueError(f'{f.name} must be a number, got {value!r}')
+                object.__setattr__(self, f.name, float(value))
+                values = (float(value),)
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f'{f.name} must be finite, got {value!r}')
+        self._validate()
+
+    def _validate(self) -> None:
+        positive = ('r1_m', 'r2_m', 'platform_mass_kg', 'rod_length_min_m', 'zp_min_m',
+                    'tilt_max_rad', 'rod_force_max_n')
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
+        non_negative = ('tool_length_m', 'platform_com_offset_m', 'cylinder_mass_kg',
+                        'cylinder_com_m', 'cylinder_inertia_kg_m2', 'piston_mass_kg',
+                        'piston_com_m', 'piston_inertia_kg_m2', 'chain_mass_kg', 'chain_com_m',
+                        'payload_mass_kg', 'gravity_m_s2', 'end_stop_stiffness_n_m',
+                        'end_stop_damping_n_s_m')
+        for name in non_negative:
+            if getattr(self, name) < 0.0:
+                raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
+        for name in self._vectors:
+            ix, iy, iz = getattr(self, name)
+            if min(ix, iy, iz) < 0.0:
+                raise ValueError(f'{name} must be >= 0, got {(ix, iy, iz)}')
+            if ix + iy < iz or iy + iz < ix or iz + ix < iy:
+                raise ValueError(f'{name} violates the triangle inequality of principal '
+                                 f'inertia, got {(ix, iy, iz)}')
+        if self.r2_m >= self.r1_m:
+            raise ValueError(f'r2_m ({self.r2_m}) must be smaller than r1_m ({self.r1_m})')
+        if self.rod_length_min_m >= self.rod_length_max_m:
+            raise ValueError(f'rod_length_min_m ({self.rod_length_min_m}) must be smaller than '
+                             f'rod_length_max_m ({self.rod_length_max_m})')
+        if self.zp_min_m >= self.zp_max_m:
+            raise ValueError(f'zp_min_m ({self.zp_min_m}) must be smaller than zp_max_m '
+                             f'({self.zp_max_m})')
+        if self.tilt_max_rad >= math.pi / 2:
+            raise ValueError(f'tilt_max_rad must be < pi/2, got {self.tilt_max_rad}')
+        if not self.zp_min_m <= self.home_zp_m <= self.zp_max_m:
+            raise ValueError(f'home_zp_m ({self.home_zp_m}) must lie in [zp_min_m, zp_max_m] '
+                             f'= [{self.zp_min_m}, {self.zp_max_m}]')
+        home_rod = math.hypot(self.r1_m - self.r2_m, self.home_zp_m)
+        if not self.rod_length_min_m <= home_rod <= self.rod_length_max_m:
+            raise ValueError(f'home_zp_m ({self.home_zp_m}) gives rod length {home_rod:.4f} m '
+                             f'outside [rod_length_min_m, rod_length_max_m]')
+
+    @property
+    def rod_mass_kg(self) -> float:
+        """Total mass of one telescopic rod [kg]."""
+        return self.cylinder_mass_kg + self.piston_mass_kg
+
+    def scaled(self, mass_scale: float = 1.0, payload_kg: float | None = None) -> MachineParams:
+        """Return a copy with every mass and inertia scaled (a model-error study's model).
+
+        Args:
+            mass_scale: factor on every mass and inertia (1.2 is a 20 % overestimate).
+            payload_kg: tool-tip point mass of the copy [kg], not scaled; None scales
+                this one's.
+
+        Raises:
+            ValueError: mass_scale is not a positive finite number.
+        """
+        if not (math.isfinite(mass_scale) and mass_scale > 0.0):
+            raise ValueError(f'mass_scale must be a positive finite number, got {mass_scale}')
+        s = mass_scale
+        return dataclasses.replace(
+            self,
+            platform_mass_kg=self.platform_mass_kg * s,
+            platform_inertia_kg_m2=tuple(v * s for v in self.platform_inertia_kg_m2),
+            cylinder_mass_kg=self.cylinder_mass_kg * s,
+            cylinder_inertia_kg_m2=self.cylinder_inertia_kg_m2 * s,
+            piston_mass_kg=self.piston_mass_kg * s,
+            piston_inertia_kg_m2=self.piston_inertia_kg_m2 * s,
+            chain_mass_kg=self.chain_mass_kg * s,
+            chain_inertia_kg_m2=tuple(v * s for v in self.chain_inertia_kg_m2),
+            payload_mass_kg=self.payload_mass_kg * s if payload_kg is None else payload_kg,
+        )
+
+    def as_parameters(self) -> dict[str, Any]:
+        """Return the fields as ROS 2 parameter values (tuples become lists)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of every parameter, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def field_doc(cls, name: str) -> str:
+        """One-line description (with unit and source) of field ``name``."""
+        return _FIELD_DOCS.get(name, name)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], source: str = '<mapping>') -> MachineParams:
+        """Build from a flat mapping of field names; unknown names are an error.
+
+        Raises:
+            ConfigError: a name is unknown or a value is invalid; the message names
+                the parameter and ``source``.
+        """
+        known = set(cls.field_names())
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f'{source}: unknown machine parameter {MACHINE_NAMESPACE}.'
+                              f'{unknown[0]} (known: {", ".join(sorted(known))})')
+        try:
+            return cls(**dict(values))
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f'{source}: {MACHINE_NAMESPACE}.{err}') from err
+
+
+def _field_docs() -> dict[str, str]:
+    """Field docstrings, read from this module's source (they are attribute docstrings)."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(MachineParams))
+    docs: dict[str, str] = {}
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    for node, nxt in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
+            docs[node.target.id] = str(nxt.value.value)
+    return docs
+
+
+_FIELD_DOCS = _field_docs()
+
+
+def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f'{name}.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_ros_parameters(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
+    """Read a ROS 2 parameter file into one flat ``{dotted.name: value}`` mapping.
+
+    Sections are merged in file order: ``/**`` first applies to every node; a section
+    keyed by ``node_name`` (with or without a leading slash) applies to that node.
+
+    Args:
+        path: the YAML file.
+        node_name: the node whose sections to merge besides ``/**``; None merges all.
+
+    Raises:
+        ConfigError: the file is missing, is not YAML, or has no ``ros__parameters``.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as err:
+        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f'{path}: not valid YAML ({err})') from err
+    if not isinstance(doc, Mapping):
+        raise ConfigError(f'{path}: expected a mapping of node names to ros__parameters')
+    merged: dict[str, Any] = {}
+    found = False
+    for key, section in doc.items():
+        name = str(key).lstrip('/')
+        applies = key == '/**' or node_name is None or name == node_name.lstrip('/')
+        if not applies:
+            continue
+        if not isinstance(section, Mapping) or 'ros__parameters' not in section:
+            raise ConfigError(f'{path}: section {key!r} has no ros__parameters mapping')
+        params = section['ros__parameters']
+        if not isinstance(params, Mapping):
+            raise ConfigError(f'{path}: {key!r}.ros__parameters must be a mapping')
+        merged.update(_flatten(params))
+        found = True
+    if not found:
+        raise ConfigError(f'{path}: no ros__parameters section for /** or {node_name!r}')
+    return merged
+
+
+def load_machine_params(path: str | Path, node_name: str | None = None) -> MachineParams:
+    """Load the ``machine.*`` parameters of a ROS 2 parameter file.
+
+    Missing names keep their defaults (see :class:`MachineParams`).
+
+    Raises:
+        ConfigError: the file cannot be read, or a machine parameter is unknown or invalid.
+    """
+    flat = read_ros_parameters(path, node_name)
+    prefix = f'{MACHINE_NAMESPACE}.'
+    values = {k[len(prefix):]: v for k, v in flat.items() if k.startswith(prefix)}
+    return MachineParams.from_mapping(values, source=str(path))

@@ -1,0 +1,162 @@
+"""Scenario and controller configuration read from ROS 2 parameter files."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .control import LAW_NAMES, ControlLaw, make_law
+from .disturbance import Disturbance, make_disturbance
+from .dynamics import Dynamics
+from .params import ConfigError, MachineParams, read_ros_parameters
+from .trajectory import Trajectory, make_trajectory
+
+__all__ = [
+    'DEFAULT_GAINS',
+    'ControllerConfig',
+    'Scenario',
+    'load_controller_config',
+    'load_scenario',
+    'subtree',
+]
+
+#: Gains used when a file gives none: (kp, kd) per law, in that law's units.
+#: pd, pd_gravity: the paper's Kp = 2000 N/m, Kd = 6000 N s/m. computed_torque: the
+#: paper's Kp = 2000 read as 1/s^2, Kd = 2 sqrt(Kp) = 89.44 1/s (critically damped):
+#: the paper's Kd = 6000 1/s is unstable at a 1 kHz loop (docs/model.md, "Gains").
+DEFAULT_GAINS: dict[str, tuple[float, float]] = {
+    'pd': (2000.0, 6000.0),
+    'pd_gravity': (2000.0, 6000.0),
+    'computed_torque': (2000.0, 2.0 * math.sqrt(2000.0)),
+}
+
+
+def subtree(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+    """Nested mapping of the dotted names under ``prefix`` (``a.b.c`` -> {'b': {'c': ..}})."""
+    out: dict[str, Any] = {}
+    head = f'{prefix}.'
+    for key, value in flat.items():
+        if not key.startswith(head):
+            continue
+        node = out
+        parts = key[len(head):].split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What a run does: the tip trajectory, the disturbance, and how long [s]."""
+
+    name: str
+    duration_s: float
+    trajectory: dict[str, Any] = field(default_factory=dict)
+    disturbance: dict[str, Any] = field(default_factory=lambda: {'type': 'none'})
+
+    def make_trajectory(self, start_m: Any = None) -> Trajectory:
+        """The scenario's trajectory (``start_m``: tip at t = 0, for a ramp-in) [m]."""
+        return make_trajectory(self.trajectory, start_m=start_m)
+
+    def make_disturbance(self, seed: int | None = None) -> Disturbance:
+        """The scenario's disturbance; ``seed`` overrides the file's seed of a random one."""
+        spec = dict(self.disturbance)
+        if seed is not None and spec.get('type') == 'uniform_random':
+            spec['seed'] = seed
+        return make_disturbance(spec)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read the ``scenario.*`` parameters of a ROS 2 parameter file.
+
+    Raises:
+        ConfigError: the file cannot be read, or the scenario is incomplete or invalid
+            (the message names the parameter and the file).
+    """
+    tree = subtree(read_ros_parameters(path), 'scenario')
+    if not tree:
+        raise ConfigError(f'{path}: no scenario.* parameters')
+    try:
+        duration = float(tree.get('duration_s', math.nan))
+    except (TypeError, ValueError):
+        duration = math.nan
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ConfigError(f'{path}: scenario.duration_s must be a positive number of seconds')
+    unknown = sorted(set(tree) - {'name', 'duration_s', 'trajectory', 'disturbance'})
+    if unknown:
+        raise ConfigError(f'{path}: unknown parameter scenario.{unknown[0]}')
+    scenario = Scenario(name=str(tree.get('name', Path(path).stem)), duration_s=duration,
+                        trajectory=dict(tree.get('trajectory', {})),
+                        disturbance=dict(tree.get('disturbance', {'type': 'none'})))
+    try:  # validate now, so a bad file fails before anything runs
+        scenario.make_trajectory(start_m=(0.0, 0.0, -1.0))
+        scenario.make_disturbance()
+    except ValueError as err:
+        raise ConfigError(f'{path}: scenario.{err}') from err
+    return scenario
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller's law, per-law gains, model error and force limit."""
+
+    law: str = 'computed_torque'
+    gains: dict[str, tuple[Any, Any]] = field(default_factory=lambda: dict(DEFAULT_GAINS))
+    mass_scale: float = 1.0
+    """Controller model masses over the plant's (1.2: the model is 20 % heavy)."""
+    payload_kg: float | None = None
+    """Controller model's tool-tip payload [kg]; None: the machine's."""
+    force_limit_n: float | None = None
+    """Saturation of the commanded rod forces [N]; None: the machine's rod_force_max_n."""
+
+    def make_law(self, machine: MachineParams, law: str | None = None) -> ControlLaw:
+        """Build ``law`` (default: this config's) with its gains and its own model."""
+        name = self.law if law is None else law
+        if name not in LAW_NAMES:
+            raise ValueError(f'law must be one of {", ".join(LAW_NAMES)}, got {name!r}')
+        kp, kd = self.gains[name]
+        model = Dynamics(machine.scaled(self.mass_scale, self.payload_kg))
+        limit = machine.rod_force_max_n if self.force_limit_n is None else self.force_limit_n
+        return make_law(name, kp, kd, model=model, force_limit_n=limit)
+
+
+def load_controller_config(*paths: str | Path) -> ControllerConfig:
+    """Merge the ``controller.*`` parameters of parameter files (later files win).
+
+    Raises:
+        ConfigError: a file cannot be read or holds an unknown or invalid value.
+    """
+    flat: dict[str, Any] = {}
+    for path in paths:
+        flat.update(read_ros_parameters(path))
+    tree = subtree(flat, 'controller')
+    source = ', '.join(str(p) for p in paths) or '<defaults>'
+    gains = dict(DEFAULT_GAINS)
+    law = tree.pop('law', 'computed_torque')
+    model = tree.pop('model', {})
+    limit = tree.pop('force_limit_n', None)
+    for name in LAW_NAMES:
+        section = tree.pop(name, {})
+        extra = sorted(set(section) - {'kp', 'kd'})
+        if extra:
+            raise ConfigError(f'{source}: unknown parameter controller.{name}.{extra[0]}')
+        gains[name] = (section.get('kp', gains[name][0]), section.get('kd', gains[name][1]))
+    if tree:
+        raise ConfigError(f'{source}: unknown parameter controller.{sorted(tree)[0]}')
+    extra = sorted(set(model) - {'mass_scale', 'payload_kg'})
+    if extra:
+        raise ConfigError(f'{source}: unknown parameter controller.model.{extra[0]}')
+    config = ControllerConfig(law=law, gains=gains,
+                              mass_scale=model.get('mass_scale', 1.0),
+                              payload_kg=model.get('payload_kg'), force_limit_n=limit)
+    try:
+        for name in LAW_NAMES:
+            config.make_law(MachineParams(), name)
+        config.make_law(MachineParams())
+    except ValueError as err:
+        raise ConfigError(f'{source}: controller.{err}') from err
+    return config
