@@ -13,6 +13,10 @@ from .validate import FloatArray, vec3
 
 __all__ = ['Kinematics', 'WorkspaceError']
 
+#: Round-off allowance at the workspace's boundary [m, rad].
+BOUNDARY_TOLERANCE = 1.0e-9
+
+
 class WorkspaceError(ValueError):
     """A pose, tip position or set of rod lengths is outside the workspace or singular."""
 
@@ -39,15 +43,16 @@ class Kinematics:
         """Describe the first workspace limit ``pose`` violates, or None when inside."""
         a, b, z = vec3(pose, 'pose').tolist()
         p = self.params
-        if abs(a) > p.tilt_max_rad:
+        eps = BOUNDARY_TOLERANCE
+        if abs(a) > p.tilt_max_rad + eps:
             return f'alpha = {a:.6g} rad exceeds tilt_max_rad = {p.tilt_max_rad}'
-        if abs(b) > p.tilt_max_rad:
+        if abs(b) > p.tilt_max_rad + eps:
             return f'beta = {b:.6g} rad exceeds tilt_max_rad = {p.tilt_max_rad}'
-        if not p.zp_min_m <= z <= p.zp_max_m:
+        if not p.zp_min_m - eps <= z <= p.zp_max_m + eps:
             return f'zp = {z:.6g} m outside [{p.zp_min_m}, {p.zp_max_m}] m'
         lengths, _, _ = self.kernel.rod_lengths(a, b, z)
         for i, ln in enumerate(lengths, start=1):
-            if not p.rod_length_min_m <= ln <= p.rod_length_max_m:
+            if not p.rod_length_min_m - eps <= ln <= p.rod_length_max_m + eps:
                 return (f'rod {i} length {ln:.6g} m outside stroke '
                         f'[{p.rod_length_min_m}, {p.rod_length_max_m}] m')
         return None
@@ -161,7 +166,8 @@ class Kinematics:
         p = self.params
         if check:
             for i, ln in enumerate(target, start=1):
-                if not p.rod_length_min_m <= ln <= p.rod_length_max_m:
+                if not p.rod_length_min_m - BOUNDARY_TOLERANCE <= ln \
+                        <= p.rod_length_max_m + BOUNDARY_TOLERANCE:
                     raise WorkspaceError(f'rod {i} length {ln:.6g} m outside stroke '
                                          f'[{p.rod_length_min_m}, {p.rod_length_max_m}] m')
         start = self._last_pose if seed is None else vec3(seed, 'seed')

@@ -1,0 +1,45 @@
+"""Shared fixtures: machine descriptions and a pose grid covering the workspace."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from engraver_ros.core import Kinematics, MachineParams
+
+
+@pytest.fixture(scope='session')
+def params() -> MachineParams:
+    """The default machine (config/machine.yaml's values)."""
+    return MachineParams()
+
+
+@pytest.fixture(scope='session')
+def rich_params() -> MachineParams:
+    """A machine with every optional body present and unequal inertias, so no term is zero."""
+    return MachineParams(chain_mass_kg=6.0, payload_mass_kg=2.5,
+                         platform_inertia_kg_m2=(0.7, 0.5, 1.1),
+                         chain_inertia_kg_m2=(0.06, 0.04, 0.02))
+
+
+def workspace_grid(params: MachineParams) -> list[np.ndarray]:
+    """Poses on a 7 x 7 x 6 grid over the tilt and extension ranges, kept if inside."""
+    kin = Kinematics(params)
+    tilt = 0.9 * params.tilt_max_rad
+    poses = []
+    for a, b, z in itertools.product(np.linspace(-tilt, tilt, 7), np.linspace(-tilt, tilt, 7),
+                                     np.linspace(params.zp_min_m, params.zp_max_m, 6)):
+        pose = np.array([a, b, z])
+        if kin.workspace_violation(pose) is None:
+            poses.append(pose)
+    return poses
+
+
+@pytest.fixture(scope='session')
+def grid(params: MachineParams) -> list[np.ndarray]:
+    """Workspace poses of the default machine (at least 40 of them)."""
+    poses = workspace_grid(params)
+    assert len(poses) >= 40
+    return poses

@@ -1,0 +1,100 @@
+"""Machine description: defaults, YAML loading and validation."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from engraver_ros.core import ConfigError, MachineParams, load_machine_params
+from engraver_ros.core.params import read_ros_parameters
+
+CONFIG = Path(__file__).resolve().parent.parent / 'config'
+
+
+def test_machine_yaml_matches_defaults() -> None:
+    assert load_machine_params(CONFIG / 'machine.yaml') == MachineParams()
+
+
+def test_machine_yaml_documents_every_field_with_a_unit_and_source() -> None:
+    text = (CONFIG / 'machine.yaml').read_text()
+    for name in MachineParams.field_names():
+        line = next(ln for ln in text.splitlines() if ln.strip().startswith(f'{name}:'))
+        assert '[' in line.split('#', 1)[1], f'{name} has no unit'
+        assert ('paper' in line) or ('choice' in line) or ('standard' in line), name
+
+
+def test_paper_values() -> None:
+    p = MachineParams()
+    assert (p.r1_m, p.r2_m, p.platform_mass_kg) == (0.378, 0.25, 35.0)
+    assert p.rod_mass_kg == 25.0
+
+
+@pytest.mark.parametrize(('field', 'value', 'match'), [
+    ('platform_mass_kg', -1.0, 'platform_mass_kg must be > 0'),
+    ('cylinder_mass_kg', -0.1, 'cylinder_mass_kg must be >= 0'),
+    ('r2_m', 0.5, 'r2_m .* must be smaller than r1_m'),
+    ('rod_length_min_m', 0.7, 'rod_length_min_m .* must be smaller than rod_length_max_m'),
+    ('zp_min_m', 0.6, 'zp_min_m .* must be smaller than zp_max_m'),
+    ('tilt_max_rad', 1.6, 'tilt_max_rad must be < pi/2'),
+    ('home_zp_m', 0.9, 'home_zp_m'),
+    ('gravity_m_s2', math.nan, 'gravity_m_s2 must be finite'),
+    ('r1_m', 'big', 'r1_m must be a number'),
+    ('platform_inertia_kg_m2', (0.1, 0.1, 5.0), 'triangle inequality'),
+    ('chain_inertia_kg_m2', (0.1, 0.1), 'chain_inertia_kg_m2 must have 3 entries'),
+])
+def test_validation_names_the_field(field: str, value: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        MachineParams(**{field: value})  # type: ignore[arg-type]
+
+
+def test_scaled_copy() -> None:
+    p = MachineParams(payload_mass_kg=1.0)
+    s = p.scaled(1.2)
+    assert s.platform_mass_kg == pytest.approx(42.0)
+    assert s.rod_mass_kg == pytest.approx(30.0)
+    assert s.payload_mass_kg == pytest.approx(1.2)
+    assert s.platform_inertia_kg_m2 == pytest.approx((0.72, 0.72, 1.32))
+    assert s.r1_m == p.r1_m and s.tool_length_m == p.tool_length_m
+    assert p.scaled(1.0, payload_kg=3.0).payload_mass_kg == 3.0
+    with pytest.raises(ValueError, match='mass_scale'):
+        p.scaled(0.0)
+
+
+def test_unknown_parameter_in_file(tmp_path: Path) -> None:
+    f = tmp_path / 'm.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    machine:\n      r1: 0.4\n')
+    with pytest.raises(ConfigError, match=r'm.yaml: unknown machine parameter machine.r1'):
+        load_machine_params(f)
+
+
+def test_bad_value_in_file_names_parameter_and_file(tmp_path: Path) -> None:
+    f = tmp_path / 'm.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    machine:\n      platform_mass_kg: -3.0\n')
+    with pytest.raises(ConfigError, match=r'm.yaml: machine.platform_mass_kg must be > 0'):
+        load_machine_params(f)
+
+
+def test_missing_and_malformed_files(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match='cannot read parameter file'):
+        load_machine_params(tmp_path / 'absent.yaml')
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**: [unclosed\n')
+    with pytest.raises(ConfigError, match='not valid YAML'):
+        load_machine_params(bad)
+    plain = tmp_path / 'plain.yaml'
+    plain.write_text('machine:\n  r1_m: 0.4\n')
+    with pytest.raises(ConfigError, match='no ros__parameters'):
+        load_machine_params(plain)
+
+
+def test_node_sections_merge_over_wildcard(tmp_path: Path) -> None:
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    machine:\n      r1_m: 0.40\n'
+                 '/plant_simulator:\n  ros__parameters:\n    machine:\n      r1_m: 0.41\n'
+                 'controller:\n  ros__parameters:\n    machine:\n      r1_m: 0.42\n')
+    assert read_ros_parameters(f, 'plant_simulator')['machine.r1_m'] == 0.41
+    assert read_ros_parameters(f, 'controller')['machine.r1_m'] == 0.42
+    assert read_ros_parameters(f, 'other')['machine.r1_m'] == 0.40
+    assert load_machine_params(f, 'plant_simulator').r1_m == 0.41
