@@ -4,11 +4,20 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
-from .core import (LAW_NAMES, Circle, ControllerConfig, Kinematics, MachineParams, Plant,
-                   RodReference, RodState)
+from .core import (
+    LAW_NAMES,
+    Circle,
+    ControllerConfig,
+    Kinematics,
+    MachineParams,
+    Plant,
+    RodReference,
+    RodState,
+)
 
 __all__ = ['run_benchmark']
 
@@ -34,7 +43,7 @@ def run_benchmark(quick: bool = False) -> dict[str, float]:
     kernel = kin.kernel
     lengths = kin.rod_lengths(pose)
     g_rod = np.linalg.solve(kin.rod_jacobian(pose).T, np.array(kernel.terms(*pose, 0, 0, 0)[2]))
-    forces = tuple(float(f) for f in g_rod)
+    forces = (float(g_rod[0]), float(g_rod[1]), float(g_rod[2]))
     zero = (0.0, 0.0, 0.0)
     figures: dict[str, float] = {}
     figures['forward_dynamics_us'] = _best_us(lambda: kernel.accel(pose, rate, forces, zero),
@@ -57,8 +66,8 @@ def run_benchmark(quick: bool = False) -> dict[str, float]:
     state = RodState.of(lengths, np.array([0.01, -0.02, 0.0]))
     config = ControllerConfig()
     for name in LAW_NAMES:
-        law = config.make_law(params, name)
-        figures[f'law_{name}_us'] = _best_us(lambda: law.command(ref, state), n)
+        figures[f'law_{name}_us'] = _best_us(partial(config.make_law(params, name).command,
+                                                     ref, state), n)
     return figures
 
 

@@ -9,8 +9,16 @@ import time
 from collections.abc import Sequence
 
 from . import __version__
-from .core import (LAW_NAMES, ConfigError, PlantDivergedError, WorkspaceError,
-                   load_controller_config, load_machine_params, load_scenario, simulate)
+from .core import (
+    LAW_NAMES,
+    ConfigError,
+    PlantDivergedError,
+    WorkspaceError,
+    load_controller_config,
+    load_machine_params,
+    load_scenario,
+    simulate,
+)
 from .paths import config_file
 
 __all__ = ['main']

@@ -11,8 +11,13 @@ import pytest
 
 from engraver_ros import __version__
 from engraver_ros.cli import main
-from engraver_ros.core import (ConfigError, ControllerConfig, MachineParams,
-                               load_controller_config, load_scenario)
+from engraver_ros.core import (
+    ConfigError,
+    ControllerConfig,
+    MachineParams,
+    load_controller_config,
+    load_scenario,
+)
 from engraver_ros.paths import config_dir
 
 REPO_CONFIG = Path(__file__).resolve().parent.parent / 'config'

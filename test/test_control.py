@@ -7,9 +7,24 @@ import math
 import numpy as np
 import pytest
 
-from engraver_ros.core import (LAW_NAMES, Circle, ComputedTorque, ControllerConfig, Dynamics,
-                               Hold, Kinematics, MachineParams, PD, PDGravity, Plant,
-                               RodReference, RodState, discrete_loop_radius, make_law, simulate)
+from engraver_ros.core import (
+    LAW_NAMES,
+    PD,
+    Circle,
+    ComputedTorque,
+    ControllerConfig,
+    Dynamics,
+    Hold,
+    Kinematics,
+    MachineParams,
+    PDGravity,
+    Plant,
+    RodReference,
+    RodState,
+    discrete_loop_radius,
+    make_law,
+    simulate,
+)
 
 
 def run_hold(params: MachineParams, law, q_ref: np.ndarray, start_pose: np.ndarray,
@@ -18,7 +33,7 @@ def run_hold(params: MachineParams, law, q_ref: np.ndarray, start_pose: np.ndarr
     plant = Plant(params, dt, pose=start_pose)
     ref = RodReference.of(q_ref)
     times, errors = [], []
-    for k in range(int(round(duration / dt))):
+    for k in range(round(duration / dt)):
         lengths, rates = plant.rod_state()
         times.append(k * dt)
         errors.append(q_ref - lengths)
@@ -52,7 +67,7 @@ def test_pd_at_rest_sags_by_gravity_over_kp(params: MachineParams) -> None:
     kp, kd = 2.0e5, 4.0e3  # stiff enough to settle within the run
     kin, dyn = Kinematics(params), Dynamics(params)
     q_ref = kin.rod_lengths(kin.home_pose())
-    _, e, plant = run_hold(params, PD(kp, kd), q_ref, kin.home_pose(), 1e-3, 1.5)
+    _, _, plant = run_hold(params, PD(kp, kd), q_ref, kin.home_pose(), 1e-3, 1.5)
     lengths, rates = plant.rod_state()
     gravity = dyn.rod_space(lengths, np.zeros(3)).gravity
     np.testing.assert_allclose(q_ref - lengths, gravity / kp, rtol=1e-6)
@@ -103,7 +118,8 @@ def test_law_outputs_equal_their_equations(params: MachineParams) -> None:
     kin = Kinematics(params)
     q = kin.rod_lengths([0.05, 0.02, 0.37])
     qd = np.array([0.01, -0.02, 0.005])
-    ref = RodReference.of(q + [0.002, -0.001, 0.003], [0.02, 0.0, -0.01], [0.1, -0.2, 0.3])
+    ref = RodReference.of(q + np.array([0.002, -0.001, 0.003]), [0.02, 0.0, -0.01],
+                          [0.1, -0.2, 0.3])
     state = RodState.of(q, qd)
     kp, kd = np.array([1000.0, 1100.0, 1200.0]), np.array([50.0, 60.0, 70.0])
     e, ed = ref.positions - q, ref.velocities - qd
@@ -138,6 +154,8 @@ def test_make_law_and_errors(params: MachineParams) -> None:
         PD(1.0, [1.0, 2.0])
     with pytest.raises(ValueError, match='kp must be finite'):
         PD([1.0, math.nan, 1.0], 1.0)
+    with pytest.raises(ValueError, match='kd must be a number or 3 numbers'):
+        PD(1.0, 'stiff')
     with pytest.raises(ValueError, match='force_limit_n'):
         PD(1.0, 1.0, force_limit_n=0.0)
     with pytest.raises(ValueError, match='reference.positions'):

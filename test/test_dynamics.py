@@ -6,10 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import workspace_grid
 
 from engraver_ros.core import Dynamics, Kinematics, MachineParams, Plant
-
-from conftest import workspace_grid
 
 RNG = np.random.default_rng(20261213)
 
@@ -44,7 +43,7 @@ def kinetic_energy_fd(p: MachineParams, x: np.ndarray, v: np.ndarray, h: float =
     """Kinetic energy from finite-differenced body motion: independent of the model's M."""
     before, now, after = bodies(p, x - h * v), bodies(p, x), bodies(p, x + h * v)
     energy = 0.0
-    for (m, c0, kind, o0), (_, _, _, on), (_, c1, _, o1) in zip(before, now, after):
+    for (m, c0, kind, o0), (_, _, _, on), (_, c1, _, o1) in zip(before, now, after, strict=True):
         vel = (c1 - c0) / (2 * h)
         energy += 0.5 * m * vel @ vel
         if kind in ('cylinder', 'piston'):
@@ -166,7 +165,8 @@ def test_static_gravity_load_matches_statics(params: MachineParams) -> None:
     # Vertical equilibrium: 3 F u_z = -(weight carried); work out the carried weight from the
     # potential energy's derivative along zp (virtual work of all three rods together).
     jz = dyn.kinematics.rod_jacobian(dyn.kinematics.home_pose())[:, 2]
-    assert terms.gravity @ jz == pytest.approx(dyn.gravity(dyn.kinematics.home_pose())[2], rel=1e-12)
+    home_gravity = dyn.gravity(dyn.kinematics.home_pose())
+    assert terms.gravity @ jz == pytest.approx(home_gravity[2], rel=1e-12)
     assert terms.gravity[0] < 0.0  # the rods hold the head up in tension
 
 
@@ -206,7 +206,7 @@ def energy_drift(params: MachineParams, dt: float, duration: float = 0.25) -> fl
                   end_stops=False)
     e0 = plant.energy()
     worst = 0.0
-    for _ in range(int(round(duration / dt))):
+    for _ in range(round(duration / dt)):
         plant.step((0.0, 0.0, 0.0))
         worst = max(worst, abs(plant.energy() - e0))
     return worst

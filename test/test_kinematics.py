@@ -64,9 +64,9 @@ def test_rod_lengths_match_independent_geometry(kin: Kinematics, params: Machine
         ry = np.array([[math.cos(b), 0, math.sin(b)], [0, 1, 0], [-math.sin(b), 0, math.cos(b)]])
         rot = rx @ ry
         centre = -zp * rot[:, 2]
-        expected = [np.linalg.norm(centre + rot @ (params.r2_m * np.array([math.cos(t), math.sin(t), 0]))
-                                   - params.r1_m * np.array([math.cos(t), math.sin(t), 0]))
-                    for t in th]
+        circle = [np.array([math.cos(t), math.sin(t), 0.0]) for t in th]
+        expected = [np.linalg.norm(centre + rot @ (params.r2_m * c) - params.r1_m * c)
+                    for c in circle]
         np.testing.assert_allclose(kin.rod_lengths([a, b, zp]), expected, rtol=0, atol=1e-14)
 
 
@@ -103,7 +103,8 @@ def test_jacobians_against_finite_differences(kin: Kinematics, grid: list[np.nda
 
 def test_rod_and_pose_motion_against_finite_differences(kin: Kinematics) -> None:
     """Rates and accelerations from tip motion, against differences along a known path."""
-    x0, v, acc = np.array([0.1, -0.12, 0.38]), np.array([0.4, -0.3, 0.2]), np.array([1.0, 0.5, -2.0])
+    x0 = np.array([0.1, -0.12, 0.38])
+    v, acc = np.array([0.4, -0.3, 0.2]), np.array([1.0, 0.5, -2.0])
     h = 1e-4
 
     def pose_at(t: float) -> np.ndarray:
@@ -123,7 +124,7 @@ def test_rod_and_pose_motion_against_finite_differences(kin: Kinematics) -> None
     np.testing.assert_allclose(lengths, kin.rod_lengths(x0), atol=1e-15)
     np.testing.assert_allclose(rates, rod_v, atol=1e-7)
     np.testing.assert_allclose(raccs, rod_a, atol=1e-5)
-    l2, r2, a2 = kin.rod_motion_from_tip(kin.pose_to_tip(x0), tip_v, tip_a)
+    _, r2, a2 = kin.rod_motion_from_tip(kin.pose_to_tip(x0), tip_v, tip_a)
     np.testing.assert_allclose(r2, rod_v, atol=1e-7)
     np.testing.assert_allclose(a2, rod_a, atol=1e-5)
 

@@ -7,8 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from engraver_ros.core import (ComputedTorque, Dynamics, Kinematics, MachineParams, Plant,
-                               PlantDivergedError, RodReference, RodState)
+from engraver_ros.core import (
+    ComputedTorque,
+    Dynamics,
+    Kinematics,
+    MachineParams,
+    Plant,
+    PlantDivergedError,
+    RodReference,
+    RodState,
+)
 
 
 def weightless(**kw: float) -> MachineParams:
@@ -82,7 +90,7 @@ def test_tip_state_matches_kinematics(params: MachineParams) -> None:
     tip, vel = plant.tip_state()
     np.testing.assert_allclose(tip, kin.pose_to_tip(pose), atol=1e-15)
     np.testing.assert_allclose(vel, kin.tip_jacobian(pose) @ rate, atol=1e-15)
-    lengths, rates = plant.rod_state()
+    _, rates = plant.rod_state()
     np.testing.assert_allclose(rates, kin.rod_jacobian(pose) @ rate, atol=1e-15)
 
 

@@ -7,8 +7,19 @@ import math
 import numpy as np
 import pytest
 
-from engraver_ros.core import (Circle, Hold, Line, NoDisturbance, Pulse, Sinusoid, SmoothStart,
-                               Step, UniformRandom, make_disturbance, make_trajectory)
+from engraver_ros.core import (
+    Circle,
+    Hold,
+    Line,
+    NoDisturbance,
+    Pulse,
+    Sinusoid,
+    SmoothStart,
+    Step,
+    UniformRandom,
+    make_disturbance,
+    make_trajectory,
+)
 
 
 def check_derivatives(traj, times, h: float = 1e-5, atol: float = 1e-6) -> None:

@@ -1,25 +1,80 @@
 """Numerical core of engraver_ros: the working head's model, laws and signals (no rclpy)."""
 
-from .control import (LAW_NAMES, ComputedTorque, ControlLaw, PD, PDGravity, RodReference,
-                      RodState, discrete_loop_radius, make_law, saturate)
-from .disturbance import (Disturbance, NoDisturbance, Pulse, Sinusoid, Step, UniformRandom,
-                          make_disturbance)
+from .control import (
+                      LAW_NAMES,
+                      PD,
+                      ComputedTorque,
+                      ControlLaw,
+                      PDGravity,
+                      RodReference,
+                      RodState,
+                      discrete_loop_radius,
+                      make_law,
+                      saturate,
+)
+from .disturbance import (
+                      Disturbance,
+                      NoDisturbance,
+                      Pulse,
+                      Sinusoid,
+                      Step,
+                      UniformRandom,
+                      make_disturbance,
+)
 from .dynamics import Dynamics, RodSpaceTerms
 from .integrator import Plant, PlantDivergedError
 from .kinematics import Kinematics, WorkspaceError
 from .params import ConfigError, MachineParams, load_machine_params, read_ros_parameters
-from .scenario import (DEFAULT_GAINS, ControllerConfig, Scenario, load_controller_config,
-                       load_scenario)
+from .scenario import (
+                      DEFAULT_GAINS,
+                      ControllerConfig,
+                      Scenario,
+                      load_controller_config,
+                      load_scenario,
+)
 from .simulate import SimulationResult, simulate
 from .trajectory import Circle, Hold, Line, SmoothStart, TipSample, Trajectory, make_trajectory
 
 __all__ = [
-    'DEFAULT_GAINS', 'LAW_NAMES', 'Circle', 'ComputedTorque', 'ConfigError', 'ControlLaw',
-    'ControllerConfig', 'Disturbance', 'Dynamics', 'Hold', 'Kinematics', 'Line',
-    'MachineParams', 'NoDisturbance', 'PD', 'PDGravity', 'Plant', 'PlantDivergedError',
-    'Pulse', 'RodReference', 'RodSpaceTerms', 'RodState', 'Scenario', 'SimulationResult',
-    'Sinusoid', 'SmoothStart', 'Step', 'TipSample', 'Trajectory', 'UniformRandom',
-    'WorkspaceError', 'discrete_loop_radius', 'load_controller_config', 'load_machine_params',
-    'load_scenario', 'make_disturbance', 'make_law', 'make_trajectory', 'read_ros_parameters',
-    'saturate', 'simulate',
+                      'DEFAULT_GAINS',
+                      'LAW_NAMES',
+                      'PD',
+                      'Circle',
+                      'ComputedTorque',
+                      'ConfigError',
+                      'ControlLaw',
+                      'ControllerConfig',
+                      'Disturbance',
+                      'Dynamics',
+                      'Hold',
+                      'Kinematics',
+                      'Line',
+                      'MachineParams',
+                      'NoDisturbance',
+                      'PDGravity',
+                      'Plant',
+                      'PlantDivergedError',
+                      'Pulse',
+                      'RodReference',
+                      'RodSpaceTerms',
+                      'RodState',
+                      'Scenario',
+                      'SimulationResult',
+                      'Sinusoid',
+                      'SmoothStart',
+                      'Step',
+                      'TipSample',
+                      'Trajectory',
+                      'UniformRandom',
+                      'WorkspaceError',
+                      'discrete_loop_radius',
+                      'load_controller_config',
+                      'load_machine_params',
+                      'load_scenario',
+                      'make_disturbance',
+                      'make_law',
+                      'make_trajectory',
+                      'read_ros_parameters',
+                      'saturate',
+                      'simulate',
 ]

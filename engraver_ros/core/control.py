@@ -13,9 +13,9 @@ from .validate import FloatArray, finite_array, positive, vec3
 
 __all__ = [
     'LAW_NAMES',
+    'PD',
     'ComputedTorque',
     'ControlLaw',
-    'PD',
     'PDGravity',
     'RodReference',
     'RodState',
@@ -61,10 +61,11 @@ class RodState:
 
 
 def _gains(value: Any, name: str) -> FloatArray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(3, float(arr))
-    arr = finite_array(arr, name, (3,))
+    try:
+        raw = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'{name} must be a number or 3 numbers, got {value!r}') from err
+    arr = finite_array(np.full(3, float(raw)) if raw.ndim == 0 else raw, name, (3,))
     if np.any(arr < 0.0):
         raise ValueError(f'{name} must be >= 0, got {arr.tolist()}')
     return arr
@@ -98,7 +99,7 @@ class ControlLaw(abc.ABC):
         self.model = model
         self.force_limit_n = None if force_limit_n is None else positive(force_limit_n,
                                                                         'force_limit_n')
-        self.unsaturated = np.zeros(3)
+        self.unsaturated: FloatArray = np.zeros(3)
         """Rod forces before saturation at the last :meth:`command` [N]."""
 
     def command(self, reference: RodReference, state: RodState) -> FloatArray:

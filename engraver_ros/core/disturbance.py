@@ -90,7 +90,7 @@ class UniformRandom(Disturbance):
         return self._cache[1]
 
     def _force(self, t: float) -> FloatArray:
-        return self.magnitude(int(math.floor(t / self.hold_s))) * self.direction
+        return self.magnitude(math.floor(t / self.hold_s)) * self.direction
 
 
 class Step(Disturbance):
@@ -109,7 +109,7 @@ class Step(Disturbance):
 
 
 class Pulse(Step):
-    """A rectangular pulse: ``magnitude_n`` along ``direction`` for t in [start_s, start_s + duration_s)."""
+    """A rectangular pulse: ``magnitude_n`` along ``direction`` from start_s for duration_s."""
 
     kind = 'pulse'
 
@@ -130,7 +130,7 @@ class Pulse(Step):
 
 
 class Sinusoid(Disturbance):
-    """offset_n + amplitude_n sin(2 pi f (t - start_s) + phase_rad) along ``direction``, from start_s."""
+    """offset_n + amplitude_n sin(2 pi f (t - start_s) + phase_rad) along ``direction``."""
 
     kind = 'sinusoid'
 

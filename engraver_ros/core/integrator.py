@@ -138,7 +138,7 @@ class Plant:
         stops = self.end_stops
         x, v = self._x, self._v
         for _ in range(self.substeps):
-            x, v = _rk4(accel, x, v, forces, ext, stops, h)  # type: ignore[arg-type]
+            x, v = _rk4(accel, x, v, forces, ext, stops, h)
         if not all(isfinite(c) for c in (*x, *v)) or abs(x[0]) > _TILT_GUARD \
                 or abs(x[1]) > _TILT_GUARD:
             raise PlantDivergedError(

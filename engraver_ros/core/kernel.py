@@ -25,16 +25,40 @@ class HeadKernel:
     """Closed-form kinematics and Lagrangian dynamics terms of one machine description."""
 
     __slots__ = (
-        'base', 'plat', 'joints', 'ld', 'g', 'm1c1', 'm2', 'c2', 'kc',
-        'a0', 'a1', 'a2', 'bk0', 'bk1', 'ck', 'd0', 'd1', 'dk', 'ix', 'iy', 'iz',
-        'lmin', 'lmax', 'kstop', 'cstop', 'fmax',
+        'a0',
+        'a1',
+        'a2',
+        'base',
+        'bk0',
+        'bk1',
+        'c2',
+        'ck',
+        'cstop',
+        'd0',
+        'd1',
+        'dk',
+        'fmax',
+        'g',
+        'ix',
+        'iy',
+        'iz',
+        'joints',
+        'kc',
+        'kstop',
+        'ld',
+        'lmax',
+        'lmin',
+        'm1c1',
+        'm2',
+        'plat',
     )
 
     def __init__(self, p: MachineParams) -> None:
         th = [radians(a) for a in JOINT_ANGLES_DEG]
         self.base = tuple((p.r1_m * cos(t), p.r1_m * sin(t)) for t in th)
         self.plat = tuple((p.r2_m * cos(t), p.r2_m * sin(t)) for t in th)
-        self.joints = tuple((bx, by, px, py) for (bx, by), (px, py) in zip(self.base, self.plat))
+        self.joints = tuple((bx, by, px, py)
+                            for (bx, by), (px, py) in zip(self.base, self.plat, strict=True))
         self.ld = p.tool_length_m
         self.g = p.gravity_m_s2
         m1, c1 = p.cylinder_mass_kg, p.cylinder_com_m
@@ -75,7 +99,8 @@ class HeadKernel:
         """
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
         sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
-        zsb, zcb, zsacb, zcacb, zsasb, zcasb = z * sb, z * cb, z * sacb, z * cacb, z * sasb, z * casb
+        zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
+        zsasb, zcasb = z * sasb, z * casb
         lengths, rows, uzs = [], [], []
         for bx, by, px, py in self.joints:
             wy = px * sasb + py * ca + zsacb
@@ -85,7 +110,8 @@ class HeadKernel:
             ux, uy, uz = dx / ln, dy / ln, wz / ln
             lengths.append(ln)
             rows.append((uz * wy - uy * wz,
-                         ux * (-px * sb - zcb) + uy * (px * sacb - zsasb) + uz * (zcasb - px * cacb),
+                         ux * (-px * sb - zcb) + uy * (px * sacb - zsasb)
+                         + uz * (zcasb - px * cacb),
                          -ux * sb + uy * sacb - uz * cacb))
             uzs.append(uz)
         return lengths, rows, uzs
@@ -192,8 +218,12 @@ class HeadKernel:
         nb_z = z * (cacb * (da2 + db2) - 2.0 * sasb * dab) + 2.0 * dz * (sacb * da + casb * db)
         e2y, e2z = -ca * da2, -sa * da2
         m2c2 = m2 * c2
-        lengths, rows, rates, bias = [], [], [], []  # type: ignore[var-annotated]
-        zsb, zcb, zsacb, zcacb, zsasb, zcasb = z * sb, z * cb, z * sacb, z * cacb, z * sasb, z * casb
+        lengths: list[float] = []
+        rows: list[Vec] = []
+        rates: list[float] = []
+        bias: list[float] = []
+        zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
+        zsasb, zcasb = z * sasb, z * casb
         for bx, by, px, py in self.joints:
             wy = px * sasb + py * ca + zsacb
             wz = py * sa - px * casb - zcacb
@@ -257,14 +287,14 @@ class HeadKernel:
         g = self.g
         energy = -g * (self.d0 + self.d1 * z) * cos(a) * cos(b)
         lengths, _, uzs = self.rod_lengths(a, b, z)
-        for ln, uz in zip(lengths, uzs):
+        for ln, uz in zip(lengths, uzs, strict=True):
             energy += g * uz * (self.m1c1 + self.m2 * (ln - self.c2))
         return energy
 
     def stop_forces(self, lengths: list[float], rates: list[float]) -> list[float]:
         """End-stop forces along each rod: a one-sided spring-damper beyond the stroke [N]."""
         out = []
-        for ln, rate in zip(lengths, rates):
+        for ln, rate in zip(lengths, rates, strict=True):
             if ln < self.lmin:
                 f = self.kstop * (self.lmin - ln) - self.cstop * rate
                 out.append(f if f > 0.0 else 0.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ def _vec3(value: Any, name: str) -> tuple[float, float, float]:
         raise ValueError(f'{name} must be a list of 3 numbers, got {value!r}') from err
     if len(items) != 3:
         raise ValueError(f'{name} must have 3 entries, got {len(items)}')
-    return items  # type: ignore[return-value]
+    return items[0], items[1], items[2]
 
 
 @dataclass(frozen=True)
@@ -188,13 +189,13 @@ class MachineParams:
         return dataclasses.replace(
             self,
             platform_mass_kg=self.platform_mass_kg * s,
-            platform_inertia_kg_m2=tuple(v * s for v in self.platform_inertia_kg_m2),
+            platform_inertia_kg_m2=_vec3([v * s for v in self.platform_inertia_kg_m2], 'x'),
             cylinder_mass_kg=self.cylinder_mass_kg * s,
             cylinder_inertia_kg_m2=self.cylinder_inertia_kg_m2 * s,
             piston_mass_kg=self.piston_mass_kg * s,
             piston_inertia_kg_m2=self.piston_inertia_kg_m2 * s,
             chain_mass_kg=self.chain_mass_kg * s,
-            chain_inertia_kg_m2=tuple(v * s for v in self.chain_inertia_kg_m2),
+            chain_inertia_kg_m2=_vec3([v * s for v in self.chain_inertia_kg_m2], 'x'),
             payload_mass_kg=self.payload_mass_kg * s if payload_kg is None else payload_kg,
         )
 
@@ -243,7 +244,7 @@ def _field_docs() -> dict[str, str]:
     tree = ast.parse(inspect.getsource(MachineParams))
     docs: dict[str, str] = {}
     body = tree.body[0].body  # type: ignore[attr-defined]
-    for node, nxt in zip(body, body[1:]):
+    for node, nxt in itertools.pairwise(body):
         if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
                 and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
             docs[node.target.id] = str(nxt.value.value)

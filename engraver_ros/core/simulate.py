@@ -85,7 +85,7 @@ def simulate(params: MachineParams, law: ControlLaw, trajectory: Trajectory,
         PlantDivergedError: the loop went unstable.
     """
     rate = positive(rate_hz, 'rate_hz')
-    steps = int(round(positive(duration_s, 'duration_s') * rate))
+    steps = round(positive(duration_s, 'duration_s') * rate)
     dist = disturbance if disturbance is not None else NoDisturbance()
     plant = Plant(params, 1.0 / rate, substeps=substeps, pose=start_pose)
     kin = Kinematics(params)

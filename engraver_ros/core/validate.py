@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 __all__ = ['finite_array', 'finite_float', 'positive', 'vec3']
 
-FloatArray = NDArray[np.float64]
+FloatArray = NDArray[np.floating[Any]]
 
 
 def finite_array(value: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
