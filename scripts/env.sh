@@ -1,0 +1,13 @@
+# Source this file (". scripts/env.sh") to use engraver_ros from a shell after `make install`:
+# it activates the venv and makes the venv an ament prefix, so that ament_index_python
+# (and `ros2 run`, where the CLI exists) find the package and its share/ files.
+_engraver_root=$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)
+if [ ! -x "$_engraver_root/.venv/bin/python" ]; then
+    echo "engraver_ros: run 'make install' first (no .venv in $_engraver_root)" >&2
+    return 1 2>/dev/null || exit 1
+fi
+. "$_engraver_root/.venv/bin/activate"
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# Keep DDS traffic on this machine unless told otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+unset _engraver_root
