@@ -6,7 +6,7 @@
   ros__parameters:
     scenario:
       name: experiment_1kN
-      duration_s: 5.0              # [s] choice: the 0.1 m line at 20 mm/s
+      duration_s: 5.5              # [s] choice: the 0.1 m line (5.2 s with its ramps), then rest
       trajectory:
         type: line
         start_m: [0.0, 0.0, -0.5]  # [m] the home tip position

@@ -117,7 +117,7 @@ def test_uniform_random_is_seeded_and_bounded() -> None:
     a = UniformRandom(0.0, 1000.0, direction=(0.0, 2.0, 0.0), hold_s=0.1, seed=7)
     b = UniformRandom(0.0, 1000.0, direction=(0.0, 1.0, 0.0), hold_s=0.1, seed=7)
     c = UniformRandom(0.0, 1000.0, direction=(0.0, 1.0, 0.0), hold_s=0.1, seed=8)
-    times = np.arange(0.0, 7.0, 0.01)
+    times = np.arange(700) / 100.0
     fa = np.array([a.force(t) for t in times])
     # order of calls does not matter: random access by draw index
     fb = np.array([b.force(t) for t in times[::-1]])[::-1]
@@ -126,9 +126,10 @@ def test_uniform_random_is_seeded_and_bounded() -> None:
     np.testing.assert_array_equal(fa[:, [0, 2]], 0.0)
     mags = fa[:, 1]
     assert mags.min() >= 0.0 and mags.max() <= 1000.0
-    # held for 0.1 s: 70 distinct draws, each 10 samples long
+    # held for 0.1 s: 70 distinct draws, each exactly 10 samples long (t = k / 100 s)
     assert len(np.unique(mags)) == 70
-    assert np.all(mags[:10] == mags[0])
+    changes = np.flatnonzero(np.diff(mags)) + 1
+    np.testing.assert_array_equal(changes, np.arange(10, 700, 10))
     draws = np.array([a.magnitude(k) for k in range(4000)])
     assert draws.mean() == pytest.approx(500.0, abs=15.0)  # 4 sigma of a uniform mean
     assert draws.std() == pytest.approx(1000.0 / math.sqrt(12.0), rel=0.05)

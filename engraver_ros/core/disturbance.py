@@ -90,7 +90,8 @@ class UniformRandom(Disturbance):
         return self._cache[1]
 
     def _force(self, t: float) -> FloatArray:
-        return self.magnitude(math.floor(t / self.hold_s)) * self.direction
+        # The allowance keeps t = k hold_s (computed as k / rate) in draw k despite round-off.
+        return self.magnitude(math.floor(t / self.hold_s + 1.0e-9)) * self.direction
 
 
 class Step(Disturbance):
