@@ -101,7 +101,7 @@ def test_make_trajectory() -> None:
     assert isinstance(s, SmoothStart)
     with pytest.raises(ValueError, match='trajectory.type must be one of circle, line, hold'):
         make_trajectory({'type': 'spiral'})
-    with pytest.raises(ValueError, match='trajectory.speed is not an argument of a circle'):
+    with pytest.raises(ValueError, match='trajectory.speed is not an argument of circle'):
         make_trajectory({'type': 'circle', 'speed': 1.0})
     with pytest.raises(ValueError, match='needs the start position'):
         make_trajectory({'type': 'circle', 'ramp_s': 1.0})

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .validate import FloatArray, finite_float, positive, vec3
+from .validate import FloatArray, finite_float, positive, typed_spec, vec3
 
 __all__ = [
     'Disturbance',
@@ -172,13 +172,5 @@ def make_disturbance(spec: Mapping[str, Any]) -> Disturbance:
     Raises:
         ValueError: unknown type or argument name, or a bad value (named).
     """
-    args = dict(spec)
-    kind = args.pop('type', None)
-    if kind not in _KINDS:
-        raise ValueError(f'disturbance.type must be one of {", ".join(_KINDS)}, got {kind!r}')
-    cls, names = _KINDS[kind]
-    unknown = sorted(set(args) - set(names))
-    if unknown:
-        raise ValueError(f'disturbance.{unknown[0]} is not an argument of {kind} '
-                         f'(expected: {", ".join(names) or "none"})')
+    cls, args, _ = typed_spec(spec, 'disturbance', _KINDS)
     return cls(**args)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from .validate import FloatArray, finite_float, positive, vec3
+from .validate import FloatArray, finite_float, positive, typed_spec, vec3
 
 __all__ = [
     'Circle',
@@ -195,16 +195,8 @@ def make_trajectory(spec: Mapping[str, Any], start_m: Any = None) -> Trajectory:
     Raises:
         ValueError: unknown type or argument name, or a bad value (named).
     """
-    args = dict(spec)
-    kind = args.pop('type', None)
-    if kind not in _KINDS:
-        raise ValueError(f'trajectory.type must be one of {", ".join(_KINDS)}, got {kind!r}')
-    ramp = positive(args.pop('ramp_s', 0.0), 'trajectory.ramp_s', allow_zero=True)
-    cls, names = _KINDS[kind]
-    unknown = sorted(set(args) - set(names))
-    if unknown:
-        raise ValueError(f'trajectory.{unknown[0]} is not an argument of a {kind} '
-                         f'(expected: {", ".join(names)}, ramp_s)')
+    cls, args, extras = typed_spec(spec, 'trajectory', _KINDS, extra=('ramp_s',))
+    ramp = positive(extras.get('ramp_s', 0.0), 'trajectory.ramp_s', allow_zero=True)
     traj = cls(**args)
     if ramp > 0.0:
         if start_m is None:

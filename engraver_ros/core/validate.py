@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['finite_array', 'finite_float', 'positive', 'vec3']
+__all__ = ['finite_array', 'finite_float', 'positive', 'typed_spec', 'vec3']
 
 FloatArray = NDArray[np.floating[Any]]
+T = TypeVar('T')
 
 
 def finite_array(value: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
@@ -62,3 +64,31 @@ def positive(value: Any, name: str, allow_zero: bool = False) -> float:
         bound = '>= 0' if allow_zero else '> 0'
         raise ValueError(f'{name} must be finite and {bound}, got {value!r}')
     return out
+
+
+def typed_spec(spec: Mapping[str, Any], section: str,
+               kinds: Mapping[str, tuple[type[T], tuple[str, ...]]],
+               extra: tuple[str, ...] = ()) -> tuple[type[T], dict[str, Any], dict[str, Any]]:
+    """Split a ``{type: ..., arg: ...}`` mapping into its class, its arguments and extras.
+
+    Args:
+        spec: the mapping, e.g. a scenario file's ``trajectory`` section.
+        section: its name, for messages.
+        kinds: type name -> (class, names of its arguments).
+        extra: names accepted besides the type's arguments (returned apart).
+
+    Raises:
+        ValueError: unknown type, or a name that is neither an argument nor an extra.
+    """
+    args = dict(spec)
+    kind = args.pop('type', None)
+    if kind not in kinds:
+        raise ValueError(f'{section}.type must be one of {", ".join(kinds)}, got {kind!r}')
+    cls, names = kinds[kind]
+    extras = {name: args.pop(name) for name in extra if name in args}
+    unknown = sorted(set(args) - set(names))
+    if unknown:
+        expected = ', '.join((*names, *extra)) or 'none'
+        raise ValueError(f'{section}.{unknown[0]} is not an argument of {kind} '
+                         f'(expected: {expected})')
+    return cls, args, extras
