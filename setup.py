@@ -13,6 +13,12 @@ PACKAGE = 'engraver_ros'
 #: launcher for each is installed there too (colcon's setup.cfg puts the scripts there
 #: itself; the launcher then finds no bin/ script and runs the module).
 EXECUTABLES = {
+    'trajectory_generator': 'engraver_ros.nodes.trajectory_generator',
+    'inverse_kinematics': 'engraver_ros.nodes.inverse_kinematics',
+    'controller': 'engraver_ros.nodes.controller',
+    'plant_simulator': 'engraver_ros.nodes.plant_simulator',
+    'sensor_node': 'engraver_ros.nodes.sensor_node',
+    'bag_recorder': 'engraver_ros.nodes.bag_recorder',
     'engraver': 'engraver_ros.cli',
 }
 

@@ -1,0 +1,321 @@
+"""Shared pieces of the nodes: topics, QoS, stamps, parameters, message checks, main()."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException, ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from ..core import ConfigError, MachineParams
+from ..core.params import MACHINE_NAMESPACE
+
+__all__ = [
+    'DATA_QOS',
+    'JOINT_NAMES',
+    'MODES',
+    'REFERENCE_QOS',
+    'TOPIC_TYPES',
+    'BadMessage',
+    'Diagnostics',
+    'declare',
+    'declare_machine',
+    'declare_rate_and_mode',
+    'joint_state',
+    'read_joint_values',
+    'run_node',
+    'stamp_ns',
+    'step_of',
+    'step_stamp',
+    'to_time',
+]
+
+#: Names of the actuated joints, in order, in every JointState and JointTrajectory.
+JOINT_NAMES = ('rod_1', 'rod_2', 'rod_3')
+
+#: Run modes: the plant owns sim time and waits for each command, or steps on a wall timer.
+MODES = ('lockstep', 'realtime')
+
+#: Every topic of the graph (relative names resolve in the nodes' namespace) and its type.
+TOPIC_TYPES: dict[str, str] = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    'tip/reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+    'joint_reference': 'trajectory_msgs/msg/JointTrajectory',
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'rod_forces/command': 'sensor_msgs/msg/JointState',
+    'tip/state': 'geometry_msgs/msg/PointStamped',
+    'disturbance/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'disturbance/applied': 'geometry_msgs/msg/WrenchStamped',
+    'sensors/rod_1/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'sensors/rod_2/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'sensors/rod_3/wrench': 'geometry_msgs/msg/WrenchStamped',
+    'sensors/tip_displacement': 'geometry_msgs/msg/Vector3Stamped',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+    '/rosout': 'rcl_interfaces/msg/Log',
+}
+
+#: Data streams: reliable, deep enough that a reader may lag seconds at 1 kHz and lose nothing.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+#: References are produced ahead of the plant: keep them for late joiners too.
+REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+NS_PER_S = 1_000_000_000
+
+
+# -- time ------------------------------------------------------------------------------------
+
+def step_stamp(step: int, rate_hz: float) -> int:
+    """Sim time of step ``step`` at ``rate_hz`` [ns], exact for rates that divide 1e9."""
+    return round(step * NS_PER_S / rate_hz)
+
+
+def step_of(stamp: int, rate_hz: float) -> int:
+    """The step index whose sim time is ``stamp`` [ns] (nearest)."""
+    return round(stamp * rate_hz / NS_PER_S)
+
+
+def to_time(stamp: int) -> Time:
+    """builtin_interfaces/Time of ``stamp`` [ns]."""
+    return Time(sec=stamp // NS_PER_S, nanosec=stamp % NS_PER_S)
+
+
+def stamp_ns(time: Time) -> int:
+    """``time`` in nanoseconds."""
+    return int(time.sec) * NS_PER_S + int(time.nanosec)
+
+
+# -- messages --------------------------------------------------------------------------------
+
+class BadMessage(ValueError):
+    """An incoming message that must be dropped (the reason goes to /diagnostics)."""
+
+
+def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterable[float] = (),
+                efforts: Iterable[float] = ()) -> JointState:
+    """A JointState of the three rods stamped ``stamp`` [ns] (m, m/s, N)."""
+    msg = JointState()
+    msg.header.stamp = to_time(stamp)
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(v) for v in positions]
+    msg.velocity = [float(v) for v in velocities]
+    msg.effort = [float(v) for v in efforts]
+    return msg
+
+
+def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) -> np.ndarray:
+    """The three rods' values of one field of a joint message, in rod order.
+
+    Raises:
+        BadMessage: wrong joint count or names, or a value that is NaN or infinite.
+    """
+    if len(values) != len(JOINT_NAMES) or len(names) != len(JOINT_NAMES):
+        raise BadMessage(f'{what}: expected {len(JOINT_NAMES)} joints {list(JOINT_NAMES)}, '
+                         f'got names {list(names)} with {len(values)} values')
+    if tuple(names) == JOINT_NAMES:
+        out = np.array(values, dtype=float)
+    else:
+        try:
+            index = [list(names).index(n) for n in JOINT_NAMES]
+        except ValueError as err:
+            raise BadMessage(f'{what}: joint names {list(names)} are not '
+                             f'{list(JOINT_NAMES)}') from err
+        out = np.array([values[i] for i in index], dtype=float)
+    if not np.all(np.isfinite(out)):
+        raise BadMessage(f'{what}: non-finite value in {out.tolist()}')
+    return out
+
+
+class Diagnostics:
+    """Counters and values of one node, published on /diagnostics as one DiagnosticStatus."""
+
+    LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+              'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
+
+    def __init__(self, node: Node, period_s: float = 0.5) -> None:
+        self.node = node
+        self.name = f'engraver_ros: {node.get_fully_qualified_name()}'
+        self.level = 'OK'
+        self.message = 'starting'
+        self.counters: dict[str, int] = {}
+        self.values: dict[str, str] = {}
+        self.publisher = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.timer = node.create_timer(period_s, self.publish)
+        self.stamp = 0
+
+    def count(self, key: str, n: int = 1) -> None:
+        """Add ``n`` to counter ``key``."""
+        self.counters[key] = self.counters.get(key, 0) + n
+
+    def set(self, level: str, message: str) -> None:
+        """Set the status level (OK, WARN, ERROR, STALE) and message."""
+        if level != self.level or message != self.message:
+            log = self.node.get_logger()
+            (log.error if level == 'ERROR' else log.warning if level == 'WARN' else log.info)(
+                message)
+        self.level, self.message = level, message
+
+    def drop(self, reason: str, err: Exception) -> None:
+        """Count a dropped message under ``reason`` and log why (throttled)."""
+        self.count(f'dropped_{reason}')
+        self.node.get_logger().warning(f'dropped a message: {err}', throttle_duration_sec=1.0)
+
+    def publish(self) -> None:
+        """Publish the status now (also called by the node's timer)."""
+        status = DiagnosticStatus(level=self.LEVELS[self.level], name=self.name,
+                                  message=self.message,
+                                  hardware_id=self.node.get_name())
+        items = {**{k: str(v) for k, v in sorted(self.counters.items())}, **self.values}
+        status.values = [KeyValue(key=k, value=v) for k, v in items.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = to_time(self.stamp)
+        self.publisher.publish(msg)
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+def declare(node: Node, name: str, default: Any, description: str, *,
+            read_only: bool = False, low: float | None = None, high: float | None = None,
+            choices: Sequence[str] | None = None) -> Any:
+    """Declare a parameter with a descriptor (description, range, read-only) and return it.
+
+    Ranges are enforced by rclpy for scalars; for arrays and ``choices`` the check is
+    made here, with the same exception rclpy raises.
+
+    Raises:
+        rclpy.exceptions.ParameterException: the override's type or value is invalid.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if choices:
+        descriptor.additional_constraints = f'one of: {", ".join(choices)}'
+    scalar = isinstance(default, (int, float)) and not isinstance(default, bool)
+    if scalar and (low is not None or high is not None):
+        lo = -math.inf if low is None else low
+        hi = math.inf if high is None else high
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(lo) if math.isfinite(lo)
+                                                     else -(2 ** 62),
+                                                     to_value=int(hi) if math.isfinite(hi)
+                                                     else 2 ** 62, step=1)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=lo if math.isfinite(lo) else -sys.float_info.max,
+                to_value=hi if math.isfinite(hi) else sys.float_info.max, step=0.0)]
+    value = node.declare_parameter(name, default, descriptor).value
+    reason = check_value(value, low, high, choices)
+    if reason is not None:
+        raise InvalidParameterValueException(name, value, reason)
+    return value
+
+
+def check_value(value: Any, low: float | None, high: float | None,
+                choices: Sequence[str] | None) -> str | None:
+    """Why ``value`` is outside the range or choices, or None when it is valid."""
+    if choices is not None and value not in choices:
+        return f'must be one of {", ".join(choices)}, got {value!r}'
+    values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    for v in values:
+        if isinstance(v, float) and not math.isfinite(v):
+            return f'must be finite, got {value!r}'
+        if low is not None and isinstance(v, (int, float)) and v < low:
+            return f'must be >= {low}, got {value!r}'
+        if high is not None and isinstance(v, (int, float)) and v > high:
+            return f'must be <= {high}, got {value!r}'
+    return None
+
+
+def declare_machine(node: Node) -> MachineParams:
+    """Declare every ``machine.*`` parameter (read-only) and build the machine from them.
+
+    Raises:
+        ConfigError: the values do not make a valid machine (the message names the field).
+    """
+    defaults = MachineParams().as_parameters()
+    values = {name: declare(node, f'{MACHINE_NAMESPACE}.{name}', default,
+                            MachineParams.field_doc(name), read_only=True)
+              for name, default in defaults.items()}
+    return MachineParams.from_mapping(values, source='parameters')
+
+
+def declare_rate_and_mode(node: Node) -> tuple[float, str]:
+    """Declare the loop rate [Hz] and the run mode, shared by every node of a graph."""
+    rate = declare(node, 'rate_hz', 1000.0, 'loop rate of the plant and controller [Hz]',
+                   read_only=True, low=1.0, high=20000.0)
+    mode = declare(node, 'mode', 'lockstep', 'lockstep: the plant waits for each command; '
+                   'realtime: the plant steps on a wall timer', read_only=True, choices=MODES)
+    return float(rate), str(mode)
+
+
+# -- main ------------------------------------------------------------------------------------
+
+def _params_files(args: Sequence[str]) -> list[str]:
+    files = []
+    for i, arg in enumerate(args):
+        if arg == '--params-file' and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
+
+
+def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
+             events_executor: bool = True) -> int:
+    """Initialize rclpy, build the node, spin until shutdown; the body of every main().
+
+    A parameter that is invalid (wrong type, out of range, unknown choice) or a machine
+    description that is invalid ends the process with a one-line error naming the
+    parameter and the parameter files, and exit code 2.
+    """
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv)
+    node: Node | None = None
+    code = 0
+    try:
+        try:
+            node = make_node()
+        except (ParameterException, ConfigError, ValueError) as err:
+            files = _params_files(argv)
+            where = f' (parameter files: {", ".join(files)})' if files else ''
+            print(f'{argv[0].rsplit("/", 1)[-1]}: error: {_describe(err)}{where}',
+                  file=sys.stderr)
+            return 2
+        if events_executor:
+            from rclpy.experimental.events_executor import EventsExecutor
+            executor: Any = EventsExecutor()
+        else:
+            executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _describe(err: Exception) -> str:
+    """One line for a start-up error; rclpy's parameter errors end with ': <name>'."""
+    text = ' '.join(str(err).split())
+    if isinstance(err, ParameterException):
+        message, _, name = text.rpartition(': ')
+        return f'parameter {name}: {message}'
+    return text

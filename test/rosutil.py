@@ -1,0 +1,54 @@
+"""Test helpers for rclpy: a private Context per test, a bounded spin, unique domain ids."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+_DOMAINS = itertools.count(int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40')) + os.getpid() % 50)
+
+
+def unique_domain() -> int:
+    """A ROS_DOMAIN_ID for one test (0..232; distinct within this test process)."""
+    return 1 + next(_DOMAINS) % 200
+
+
+def isolated_env(domain: int) -> dict[str, str]:
+    """Environment for a subprocess node on its own domain, discovery on this host only."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
+@contextmanager
+def ros_context(domain: int | None = None) -> Iterator[tuple[Context, SingleThreadedExecutor]]:
+    """A private, initialized rclpy Context and an executor on it; shut down on exit."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = Context()
+    rclpy.init(context=context, domain_id=unique_domain() if domain is None else domain)
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        yield context, executor
+    finally:
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool],
+               timeout_s: float = 10.0) -> bool:
+    """Spin until ``condition()`` holds or ``timeout_s`` passes; return whether it held."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.01)
+    return condition()
