@@ -60,6 +60,35 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bringup(args: argparse.Namespace) -> int:
+    from .bringup import BringupError, bringup
+
+    print(f'engraver {__version__}: node graph, {args.mode} at {args.rate_hz:g} Hz')
+    try:
+        result = bringup(params_files=args.params_file, scenario=args.scenario, law=args.law,
+                         machine=args.machine, rate_hz=args.rate_hz, mode=args.mode,
+                         seed=args.seed, output_dir=args.output_dir, storage=args.storage,
+                         name=args.name, timeout_s=args.timeout_s,
+                         progress=None if args.quiet else sys.stderr)
+    except BringupError as err:
+        print(f'engraver: error: {err}', file=sys.stderr)
+        return 1
+    m = result.summary
+    print(f'  bag       {result.bag_path}')
+    print(f'  ran {result.steps} steps in {result.wall_s:.2f} s wall '
+          f'({result.steps / (args.rate_hz * result.wall_s):.2f}x real time)')
+    print(f'  law       {m["law"]}, scenario {m["scenario"]}')
+    print(f'  tip error, whole run:  RMS {m["tip_error_rms_m"] * 1e3:9.3f} mm, '
+          f'max {m["tip_error_max_m"] * 1e3:9.3f} mm')
+    print(f'  tip error after {m["settle_s"]:g} s: RMS {m["settled_tip_error_rms_m"] * 1e3:9.3f} mm,'
+          f' max {m["settled_tip_error_max_m"] * 1e3:9.3f} mm')
+    print(f'  rod force range:       {m["rod_force_min_n"]:9.1f} N .. '
+          f'{m["rod_force_max_n"]:9.1f} N')
+    if args.json:
+        print(json.dumps({'bag': str(result.bag_path), **m}, indent=2, default=str))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from .bench import print_benchmark, run_benchmark
 
@@ -85,6 +114,22 @@ def _parser() -> argparse.ArgumentParser:
                      help='time after which the settled error is measured [s]')
     sim.add_argument('--json', action='store_true', help='also print the summary as JSON')
     sim.set_defaults(func=_simulate)
+    up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
+    up.add_argument('--machine', default='machine.yaml', help='machine parameter file')
+    up.add_argument('--params-file', action='append', default=[],
+                    help='controller parameter file(s), e.g. pd.yaml (repeatable)')
+    up.add_argument('--law', choices=LAW_NAMES, help='override the files\' controller.law')
+    up.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
+    up.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    up.add_argument('--seed', type=int, help="override the random disturbance's seed")
+    up.add_argument('--output-dir', default='bags', help='folder of the bags')
+    up.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    up.add_argument('--name', help='bag folder name (default <UTC time>_<law>_<scenario>)')
+    up.add_argument('--timeout-s', type=float, help='wall-time bound of the run [s]')
+    up.add_argument('--quiet', action='store_true', help='no progress bar')
+    up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
+    up.set_defaults(func=_bringup)
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
     bench.set_defaults(func=_bench)

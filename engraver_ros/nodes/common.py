@@ -166,9 +166,14 @@ class Diagnostics:
     def set(self, level: str, message: str) -> None:
         """Set the status level (OK, WARN, ERROR, STALE) and message."""
         if level != self.level or message != self.message:
+            # rclpy's logger wants one severity per call site: one call per level.
             log = self.node.get_logger()
-            (log.error if level == 'ERROR' else log.warning if level == 'WARN' else log.info)(
-                message)
+            if level == 'ERROR':
+                log.error(message)
+            elif level in ('WARN', 'STALE'):
+                log.warning(message)
+            else:
+                log.info(message)
         self.level, self.message = level, message
 
     def drop(self, reason: str, err: Exception) -> None:
@@ -273,7 +278,7 @@ def _params_files(args: Sequence[str]) -> list[str]:
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
-             events_executor: bool = True) -> int:
+             events_executor: bool = False) -> int:
     """Initialize rclpy, build the node, spin until shutdown; the body of every main().
 
     A parameter that is invalid (wrong type, out of range, unknown choice) or a machine

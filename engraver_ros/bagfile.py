@@ -1,0 +1,299 @@
+"""rosbag2 bags of a run, without rclpy: naming, writing raw CDR bytes, summaries, decoding."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection, Qos
+from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
+__all__ = [
+    'STORAGES',
+    'BagError',
+    'BagSummary',
+    'BagWriter',
+    'bag_name',
+    'read_messages',
+    'read_summary',
+]
+
+#: Storage plugins a bag may use, by rosbag2's storage identifier.
+STORAGES: dict[str, StoragePlugin] = {'mcap': StoragePlugin.MCAP,
+                                      'sqlite3': StoragePlugin.SQLITE3}
+
+#: rosbag2 metadata version written (Jazzy's).
+BAG_VERSION: Literal[9] = 9
+
+_UNSAFE = re.compile(r'[^A-Za-z0-9_.-]')
+
+
+class BagError(ValueError):
+    """A bag that cannot be written or read (the message names its path)."""
+
+
+@cache
+def _typestore() -> Typestore:
+    """The ROS 2 Jazzy message definitions embedded in every bag written here."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _safe(text: str) -> str:
+    """``text`` with every character outside [A-Za-z0-9_.-] replaced by '_'."""
+    return _UNSAFE.sub('_', text)
+
+
+def bag_name(law: str, scenario: str, when: datetime) -> str:
+    """The folder name of a run's bag: ``<UTC time>_<law>_<scenario>``.
+
+    The time is written ``YYYYmmddTHHMMSSZ``; a naive ``when`` is taken as UTC. Characters
+    of ``law`` and ``scenario`` outside [A-Za-z0-9_.-] become '_'; an empty part is left
+    out with its separator.
+
+    Args:
+        law: Control law of the run (for example ``computed_torque``).
+        scenario: Scenario of the run (for example ``paper_simulation``).
+        when: Start time of the run.
+
+    Returns:
+        A name that is safe as one path component.
+    """
+    utc = when.replace(tzinfo=UTC) if when.tzinfo is None else when.astimezone(UTC)
+    parts = [utc.strftime('%Y%m%dT%H%M%SZ'), _safe(law), _safe(scenario)]
+    return '_'.join(part for part in parts if part)
+
+
+class BagWriter:
+    """A rosbag2 bag (metadata version 9) being written from raw CDR bytes.
+
+    Connections are added on the first message of each topic, with the message definition
+    of ROS 2 Jazzy's type store, so tools read the bag without the message packages.
+    """
+
+    def __init__(self, path: str | Path, storage: str = 'mcap',
+                 custom_data: Mapping[str, str] | None = None) -> None:
+        """Create the bag folder and open it for writing.
+
+        Args:
+            path: Folder of the new bag; it must not exist (its parents are created).
+            storage: Storage plugin, ``mcap`` or ``sqlite3``.
+            custom_data: Key-value pairs stored in the bag's metadata.
+
+        Raises:
+            ValueError: ``storage`` is not a known storage plugin.
+            BagError: ``path`` exists already or cannot be created.
+        """
+        if storage not in STORAGES:
+            raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+        self.path = Path(path)
+        self.storage = storage
+        self._connections: dict[str, Connection] = {}
+        self._counts: dict[str, int] = {}
+        self._closed = False
+        try:
+            self._writer = Writer(self.path, version=BAG_VERSION,
+                                  storage_plugin=STORAGES[storage])
+            for key, value in (custom_data or {}).items():
+                self._writer.set_custom_data(key, value)
+            self._writer.open()
+        except (WriterError, OSError) as err:
+            raise BagError(f'cannot create bag {self.path}: {err}') from err
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set one key-value pair of the metadata's custom_data (written by close()).
+
+        Raises:
+            BagError: ``value`` is not a string, or the bag is closed.
+        """
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed')
+        try:
+            self._writer.set_custom_data(key, value)
+        except WriterError as err:
+            raise BagError(f'bag {self.path}: custom_data {key!r}: {err}') from err
+
+    def write(self, topic: str, msgtype: str, timestamp_ns: int, raw: bytes,
+              offered_qos: Sequence[Qos] = ()) -> None:
+        """Write one message as it was received.
+
+        Args:
+            topic: Topic name as it is stored (rosbag2 stores absolute names).
+            msgtype: Message type, for example ``sensor_msgs/msg/JointState``.
+            timestamp_ns: Receive time of the message [ns].
+            raw: The message's serialized CDR bytes.
+            offered_qos: QoS of the topic's publishers, recorded with the topic on its
+                first message (optional).
+
+        Raises:
+            BagError: The bag is closed, the topic was written with another type, the type
+                is unknown, or the storage fails.
+        """
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed')
+        connection = self._connections.get(topic)
+        try:
+            if connection is None:
+                connection = self._writer.add_connection(
+                    topic, msgtype, typestore=_typestore(),
+                    offered_qos_profiles=list(offered_qos))
+                self._connections[topic] = connection
+                self._counts[topic] = 0
+            elif connection.msgtype != msgtype:
+                raise BagError(f'bag {self.path}: topic {topic} has type '
+                               f'{connection.msgtype}, not {msgtype}')
+            self._writer.write(connection, timestamp_ns, raw)
+        except BagError:
+            raise
+        except Exception as err:
+            # rosbags raises WriterError, KeyError/TypesysError (unknown type), OSError, ...
+            raise BagError(f'bag {self.path}: cannot write {topic} ({msgtype}): '
+                           f'{err}') from err
+        self._counts[topic] += 1
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        return dict(self._counts)
+
+    @property
+    def closed(self) -> bool:
+        """Whether close() has run."""
+        return self._closed
+
+    def close(self) -> None:
+        """Finish the storage file and write metadata.yaml; later calls do nothing.
+
+        Raises:
+            BagError: The storage or the metadata cannot be written.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.close()
+        except Exception as err:
+            raise BagError(f'cannot finalize bag {self.path}: {err}') from err
+
+
+@dataclass(frozen=True)
+class BagSummary:
+    """What a bag holds, from its metadata and index.
+
+    Attributes:
+        path: Folder of the bag.
+        storage: Storage plugin (``mcap`` or ``sqlite3``).
+        counts: Messages per topic.
+        types: Message type per topic.
+        custom_data: The metadata's custom_data.
+        start_ns: Timestamp of the first message [ns].
+        end_ns: Timestamp of the last message [ns].
+        duration_ns: ``end_ns - start_ns`` [ns].
+    """
+
+    path: Path
+    storage: str
+    counts: dict[str, int] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
+    custom_data: dict[str, str] = field(default_factory=dict)
+    start_ns: int = 0
+    end_ns: int = 0
+    duration_ns: int = 0
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the bag, all topics."""
+        return sum(self.counts.values())
+
+
+def _check_bag_dir(path: Path) -> None:
+    """Raise BagError unless ``path`` is a folder with a metadata.yaml."""
+    if not path.exists():
+        raise BagError(f'no bag at {path}: the path does not exist')
+    if not path.is_dir():
+        raise BagError(f'{path} is not a bag: a rosbag2 bag is a folder')
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'{path} is not a bag: it has no metadata.yaml')
+
+
+def _metadata(path: Path) -> dict[str, Any]:
+    """The rosbag2_bagfile_information mapping of the bag at ``path``."""
+    try:
+        data = YAML(typ='safe').load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        info = data['rosbag2_bagfile_information']
+    except (OSError, YAMLError, KeyError, TypeError) as err:
+        raise BagError(f'{path} is not a bag: unreadable metadata.yaml ({err})') from err
+    if not isinstance(info, dict):
+        raise BagError(f'{path} is not a bag: unreadable metadata.yaml')
+    return info
+
+
+def read_summary(path: str | Path) -> BagSummary:
+    """Summarize the bag at ``path``: topics, types, counts, time span and custom_data.
+
+    Raises:
+        BagError: The path is missing, is not a rosbag2 bag, cannot be read, or the bag
+            holds no messages.
+    """
+    path = Path(path)
+    _check_bag_dir(path)
+    try:
+        with AnyReader([path]) as reader:
+            topics = reader.topics
+            counts = {name: info.msgcount for name, info in topics.items()}
+            types = {name: info.msgtype or '' for name, info in topics.items()}
+            total = reader.message_count
+            start = reader.start_time if total else 0
+            end = reader.end_time - 1 if total else 0  # rosbags' end is one past the last
+    except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
+        raise BagError(f'{path} is not a readable bag: {err}') from err
+    if total == 0:
+        raise BagError(f'bag {path} is empty: it holds no messages')
+    info = _metadata(path)
+    custom = info.get('custom_data') or {}
+    return BagSummary(path=path, storage=str(info.get('storage_identifier', '')),
+                      counts=counts, types=types,
+                      custom_data={str(k): str(v) for k, v in dict(custom).items()},
+                      start_ns=start, end_ns=end, duration_ns=end - start)
+
+
+def read_messages(path: str | Path, topic: str) -> list[tuple[int, Any]]:
+    """The messages of one topic of a bag, in time order, decoded.
+
+    Args:
+        path: Folder of the bag.
+        topic: Topic name as stored (absolute); a relative name also matches '/' + name.
+
+    Returns:
+        (timestamp [ns], message) pairs; messages are rosbags' dataclasses with the same
+        fields as the ROS messages.
+
+    Raises:
+        BagError: The path is not a readable bag, the topic is not in it, or a message
+            cannot be decoded.
+    """
+    path = Path(path)
+    _check_bag_dir(path)
+    try:
+        with AnyReader([path]) as reader:
+            names = {c.topic for c in reader.connections}
+            name = topic if topic in names or topic.startswith('/') else f'/{topic}'
+            connections = [c for c in reader.connections if c.topic == name]
+            if not connections:
+                raise BagError(f'bag {path} has no topic {topic} '
+                               f'(topics: {", ".join(sorted(names))})')
+            return [(timestamp, reader.deserialize(raw, connection.msgtype))
+                    for connection, timestamp, raw in reader.messages(connections=connections)]
+    except BagError:
+        raise
+    except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
+        raise BagError(f'{path}: cannot read {topic}: {err}') from err

@@ -1,0 +1,272 @@
+"""Start the six nodes as separate processes, run a scenario, stop them, check the bag."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import yaml
+
+from .bagfile import bag_name, read_summary
+from .core import load_controller_config, load_machine_params, load_scenario
+from .paths import config_file
+
+__all__ = ['NODES', 'BringupError', 'BringupResult', 'bringup', 'node_commands']
+
+#: The executables in start order (the plant last: it owns sim time).
+NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
+         'trajectory_generator', 'plant_simulator')
+
+
+class BringupError(RuntimeError):
+    """A node failed to start or died, or the run did not complete."""
+
+
+@dataclass
+class BringupResult:
+    """What a run produced."""
+
+    bag_path: Path
+    steps: int
+    wall_s: float
+    summary: dict[str, Any] = field(default_factory=dict)
+    log_dir: Path | None = None
+
+
+def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: float,
+                  mode: str, seed: int | None, python: str = sys.executable,
+                  extra: dict[str, list[str]] | None = None) -> dict[str, list[str]]:
+    """The command line of each node, as a user would type it in its own terminal."""
+    commands = {}
+    for name in NODES:
+        cmd = [python, '-m', f'engraver_ros.nodes.{name}', '--ros-args']
+        for f in files:
+            cmd += ['--params-file', str(f)]
+        cmd += ['-p', f'rate_hz:={rate_hz!r}', '-p', f'mode:={mode}']
+        if name == 'controller' and law is not None:
+            cmd += ['-p', f'controller.law:={law}']
+        if name == 'plant_simulator':
+            # controller, sensor_node and bag_recorder; the plant and the recorder
+            cmd += ['-p', 'wait_for_subscribers:=3', '-p', 'wait_for_command_subscribers:=2']
+            if seed is not None:
+                cmd += ['-p', f'scenario.disturbance.seed:={seed}']
+        if name == 'bag_recorder':
+            cmd += ['--params-file', str(run_file), '-p', 'use_sim_time:=true']
+        cmd += (extra or {}).get(name, [])
+        commands[name] = cmd
+    return commands
+
+
+def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s: float) -> None:
+    for name in names:
+        proc = procs.get(name)
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for name in names:
+        proc = procs.get(name)
+        if proc is None:
+            continue
+        try:
+            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _tail(path: Path, lines: int = 8) -> str:
+    try:
+        return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
+    except OSError:
+        return ''
+
+
+def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simulation.yaml',
+            law: str | None = None, machine: str = 'machine.yaml', rate_hz: float = 1000.0,
+            mode: str = 'lockstep', seed: int | None = None, output_dir: str | Path = 'bags',
+            storage: str = 'mcap', name: str | None = None, timeout_s: float | None = None,
+            progress: TextIO | None = sys.stderr,
+            extra: dict[str, list[str]] | None = None) -> BringupResult:
+    """Run a scenario through the node graph and return the checked bag.
+
+    Args:
+        params_files: controller parameter files (default: ``<law>.yaml``, else
+            computed_torque.yaml); machine and scenario files are added.
+        scenario: scenario parameter file (name in the config folder, or a path).
+        law: override the files' ``controller.law``.
+        machine: machine parameter file.
+        rate_hz: loop rate [Hz]; mode: lockstep or realtime.
+        seed: override the random disturbance's seed.
+        output_dir: where the bag goes; name: the bag's folder name (default
+            ``<UTC time>_<law>_<scenario>``).
+        storage: mcap or sqlite3.
+        timeout_s: wall-time bound of the run (default 60 s + 20x the scenario).
+        progress: stream for the progress bar (None: quiet).
+        extra: more command-line arguments per node name.
+
+    Raises:
+        ConfigError, FileNotFoundError: a parameter file is missing or invalid.
+        BringupError: a node died or the run did not finish in time.
+    """
+    machine_file = config_file(machine)
+    load_machine_params(machine_file)
+    law_files = [config_file(f) for f in (params_files or [])] or [
+        config_file(f'{law or "computed_torque"}.yaml')]
+    config = load_controller_config(*law_files)
+    active_law = law or config.law
+    scenario_file = config_file(scenario)
+    scen = load_scenario(scenario_file)
+    steps = round(scen.duration_s * rate_hz)
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bag = name or bag_name(active_law, scen.name, datetime.now(UTC))
+    bag_path = out / bag
+    log_dir = out / '.logs' / bag
+    log_dir.mkdir(parents=True, exist_ok=True)
+    gains = {k: {'kp': list(map(float, _as_list(v[0]))), 'kd': list(map(float, _as_list(v[1])))}
+             for k, v in config.gains.items()}
+    seed_used = seed if seed is not None else scen.disturbance.get('seed', 0)
+    run = {'/**': {'ros__parameters': {
+        'output_dir': str(out), 'bag_name': bag, 'storage': storage,
+        'run': {'law': active_law, 'scenario': scen.name, 'seed': int(seed_used),
+                'gains_json': json.dumps(gains)}}}}
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_run_',
+                                     delete=False) as tmp:
+        yaml.safe_dump(run, tmp)
+        run_file = Path(tmp.name)
+    files = [machine_file, *law_files, scenario_file]
+    env = os.environ.copy()
+    # Fast DDS's asynchronous publication adds a thread hop per message: in lockstep the
+    # loop is latency-bound, so publish synchronously unless the user chose otherwise.
+    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+    commands = node_commands(files, run_file, law, rate_hz, mode, seed, extra=extra)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    logs: dict[str, Any] = {}
+    monitor = _Monitor()
+    t0 = time.monotonic()
+    limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * scen.duration_s
+    try:
+        for node in NODES:
+            logs[node] = open(log_dir / f'{node}.log', 'wb')  # noqa: SIM115
+            procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
+                                           stderr=subprocess.STDOUT, env=env)
+        while True:
+            monitor.spin(0.05)
+            for node, proc in procs.items():
+                if proc.poll() is not None:
+                    raise BringupError(f'{node} exited with code {proc.returncode}:\n'
+                                       f'{_tail(log_dir / f"{node}.log")}')
+            if progress is not None:
+                _progress(progress, monitor.sim_time_s, scen.duration_s)
+            if monitor.finished:
+                break
+            if time.monotonic() - t0 > limit:
+                raise BringupError(f'the run did not finish within {limit:.0f} s (sim time '
+                                   f'{monitor.sim_time_s:.3f} s of {scen.duration_s} s); '
+                                   f'logs in {log_dir}')
+        if monitor.failure:
+            raise BringupError(f'plant_simulator: {monitor.failure}')
+        wall = time.monotonic() - t0
+        if progress is not None:
+            _progress(progress, scen.duration_s, scen.duration_s)
+            progress.write('\n')
+        time.sleep(0.2)  # let the last messages reach the recorder
+    finally:
+        _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
+        _stop(procs, ['bag_recorder'], 20.0)
+        for f in logs.values():
+            f.close()
+        monitor.close()
+        run_file.unlink(missing_ok=True)
+    summary = read_summary(bag_path)
+    for topic in ('/joint_states', '/rod_forces/command'):
+        count = summary.counts.get(topic, 0)
+        if count != steps:
+            raise BringupError(f'{bag_path}: {count} {topic} messages for {steps} plant steps')
+    from .analysis import run_metrics
+
+    return BringupResult(bag_path=bag_path, steps=steps, wall_s=wall,
+                         summary=run_metrics(bag_path), log_dir=log_dir)
+
+
+def _as_list(value: Any) -> list[Any]:
+    return list(value) if isinstance(value, (list, tuple)) else [value] * 3
+
+
+def _progress(stream: TextIO, t: float, total: float) -> None:
+    """A progress bar in sim time: redrawn in place on a terminal, else every 10 %."""
+    tty = stream.isatty()
+    tenth = int(10 * t / total) if total > 0 else 0
+    if not tty:
+        if tenth <= getattr(_progress, 'last', -1) and t < total:
+            return
+        _progress.last = tenth  # type: ignore[attr-defined]
+    width = 30
+    frac = min(max(t / total, 0.0), 1.0) if total > 0 else 0.0
+    bar = '#' * int(frac * width)
+    line = f'  sim time {t:7.3f} / {total:.3f} s [{bar:<{width}}] {frac * 100:5.1f} %'
+    stream.write(f'\r{line}' if tty else f'{line}\n')
+    stream.flush()
+
+
+class _Monitor:
+    """A small rclpy node in this process: follows /clock and the plant's status."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rosgraph_msgs.msg import Clock
+
+        from .nodes.common import DATA_QOS, stamp_ns
+
+        self._stamp_ns = stamp_ns
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('engraver_bringup', context=self.context,
+                                      start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time_s = 0.0
+        self.finished = False
+        self.failure = ''
+        self.node.create_subscription(Clock, '/clock', self._on_clock, DATA_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
+
+    def _on_clock(self, msg: Any) -> None:
+        self.sim_time_s = self._stamp_ns(msg.clock) * 1e-9
+
+    def _on_diag(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.hardware_id != 'plant_simulator':
+                continue
+            if status.message.startswith('finished'):
+                self.finished = True
+            elif status.level == 2 and 'diverged' in status.message:
+                self.finished, self.failure = True, status.message
+
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

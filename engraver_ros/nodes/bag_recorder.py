@@ -1,0 +1,246 @@
+"""bag_recorder: records the graph's topics, as received, into a rosbag2 bag under bags/."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+
+import engraver_ros
+
+from .. import bagfile
+from . import common
+
+__all__ = ['REFERENCE_TOPICS', 'SYSTEM_TOPICS', 'BagRecorder', 'main', 'message_class']
+
+#: Topics produced ahead of the plant and kept for late joiners (transient local).
+REFERENCE_TOPICS = frozenset({'tip/reference', 'joint_reference'})
+
+#: ROS system topics, read with the default QoS at depth 1000 (as rosbag2 does).
+SYSTEM_TOPICS = frozenset({'/diagnostics', '/parameter_events', '/rosout'})
+
+#: History depth of the system topics (an int is rclpy's default QoS at that depth).
+SYSTEM_QOS_DEPTH = 1000
+
+NS_PER_S = 1_000_000_000
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of a ROS message type written ``pkg/msg/Type``.
+
+    Raises:
+        ValueError: The type is malformed or its package is not installed.
+    """
+    package, kind, name = [*msgtype.split('/'), '', '', ''][:3]
+    if kind != 'msg' or not package or not name:
+        raise ValueError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f'message type {msgtype} is not installed') from err
+
+
+def topic_qos(topic: str) -> QoSProfile | int:
+    """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth)."""
+    if topic in REFERENCE_TOPICS:
+        return common.REFERENCE_QOS
+    if topic in SYSTEM_TOPICS:
+        return SYSTEM_QOS_DEPTH
+    return common.DATA_QOS
+
+
+def _qos_time(ns: int) -> QosTime:
+    sec, nsec = divmod(int(ns), NS_PER_S)
+    return QosTime(sec, nsec)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """rosbags' record of an rclpy QoS profile (the policies' values are rmw's in both)."""
+    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
+               reliability=QosReliability(int(profile.reliability)),
+               durability=QosDurability(int(profile.durability)),
+               deadline=_qos_time(profile.deadline.nanoseconds),
+               lifespan=_qos_time(profile.lifespan.nanoseconds),
+               liveliness=QosLiveliness(int(profile.liveliness)),
+               liveliness_lease_duration=_qos_time(
+                   profile.liveliness_lease_duration.nanoseconds),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The files named after each ``--params-file`` in ``args``."""
+    return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == '--params-file']
+
+
+class BagRecorder(Node):
+    """Subscribes raw to every topic of ``topics`` and writes the bytes into one bag.
+
+    Each message is stamped with the node clock's now(): sim time from /clock when
+    use_sim_time is true (as ``ros2 bag record --use-sim-time``), wall time otherwise.
+    """
+
+    def __init__(self, *, process_args: Sequence[str] | None = None, **kwargs: Any) -> None:
+        """Declare the parameters, open the bag and subscribe.
+
+        Args:
+            process_args: Command line the parameter files are read from for the bag's
+                metadata (default ``sys.argv``; the node's ``cli_args`` are added).
+            **kwargs: Passed to rclpy's Node (context, parameter_overrides, ...).
+
+        Raises:
+            ValueError: A topic is unknown, ``run.gains_json`` is not JSON, ``bag_name``
+                is not one path component, or the bag exists already (BagError).
+            rclpy.exceptions.ParameterException: A parameter's type or value is invalid.
+        """
+        super().__init__('bag_recorder', **kwargs)
+        output_dir = str(common.declare(
+            self, 'output_dir', 'bags', 'folder that receives the bag folder', read_only=True))
+        storage = str(common.declare(
+            self, 'storage', 'mcap', 'rosbag2 storage plugin', read_only=True,
+            choices=tuple(bagfile.STORAGES)))
+        name = str(common.declare(
+            self, 'bag_name', '', "bag folder name; '' = <UTC time>_<law>_<scenario>",
+            read_only=True))
+        topics = [str(t) for t in common.declare(
+            self, 'topics', list(common.TOPIC_TYPES),
+            'topics to record (names as in the node graph)', read_only=True)]
+        law = str(common.declare(self, 'run.law', '', 'control law of the run',
+                                 read_only=True))
+        scenario = str(common.declare(self, 'run.scenario', '', 'scenario of the run',
+                                      read_only=True))
+        seed = int(common.declare(self, 'run.seed', 0, 'random seed of the run',
+                                  read_only=True, low=0))
+        gains = str(common.declare(self, 'run.gains_json', '',
+                                   'controller gains of the run, as JSON text',
+                                   read_only=True))
+        rate_hz, mode = common.declare_rate_and_mode(self)
+
+        topics = list(dict.fromkeys(topics))
+        if not topics:
+            raise ValueError('parameter topics: must name at least one topic')
+        unknown = [t for t in topics if t not in common.TOPIC_TYPES]
+        if unknown:
+            raise ValueError(f'parameter topics: unknown topic {", ".join(unknown)} '
+                             f'(known: {", ".join(common.TOPIC_TYPES)})')
+        if gains:
+            try:
+                json.loads(gains)
+            except json.JSONDecodeError as err:
+                raise ValueError(f'parameter run.gains_json: not JSON ({err})') from err
+        started = datetime.now(UTC)
+        if not name:
+            name = bagfile.bag_name(law, scenario, started)
+        elif name in ('.', '..') or '/' in name or '\\' in name:
+            raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
+        classes = {t: message_class(common.TOPIC_TYPES[t]) for t in topics}
+
+        self.bag_path = Path(output_dir) / name
+        self._types: dict[str, str] = {}
+        self._offered: dict[str, list[Qos]] = {}
+        self._closed = True  # nothing to finalize until the bag is open
+        self._subscriptions_by_topic: dict[str, Subscription] = {}
+        for topic in topics:
+            sub = self.create_subscription(classes[topic], topic,
+                                           partial(self._on_message, topic), topic_qos(topic),
+                                           raw=True)
+            self._subscriptions_by_topic[topic] = sub
+            self._types[topic] = common.TOPIC_TYPES[topic]
+        self._resolved = {t: s.topic_name for t, s in self._subscriptions_by_topic.items()}
+
+        argv = list(sys.argv if process_args is None else process_args)
+        argv += list(kwargs.get('cli_args') or [])
+        custom = {
+            'engraver_ros.version': engraver_ros.__version__,
+            'law': law,
+            'scenario': scenario,
+            'seed': str(seed),
+            'rate_hz': repr(rate_hz),
+            'mode': mode,
+            'gains': gains,
+            'params_files': ','.join(params_files(argv)),
+            'started_utc': started.strftime('%Y-%m-%dT%H:%M:%S.%fZ'),
+        }
+        self.writer = bagfile.BagWriter(self.bag_path, storage, custom)
+        self._closed = False
+
+        self.diagnostics = common.Diagnostics(self)
+        self.diagnostics.values['bag'] = str(self.bag_path)
+        self.diagnostics.values['storage'] = storage
+        for topic in self._resolved.values():
+            self.diagnostics.counters[f'messages {topic}'] = 0
+        self.diagnostics.set('OK', f'recording {len(topics)} topics to {self.bag_path}')
+        self.get_logger().info(  # type: ignore[no-untyped-call]
+            f'bag {self.bag_path} ({storage}): recording '
+            f'{", ".join(self._resolved.values())}')
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic as stored (absolute names)."""
+        return self.writer.counts
+
+    def _on_message(self, topic: str, raw: bytes) -> None:
+        """Write one message's bytes, stamped with the node clock."""
+        if self._closed:
+            return
+        stamp = self.get_clock().now().nanoseconds
+        name = self._resolved[topic]
+        if name not in self._offered:
+            self._offered[name] = self._publisher_qos(name)
+        try:
+            self.writer.write(name, self._types[topic], stamp, raw, self._offered[name])
+        except bagfile.BagError as err:
+            self.diagnostics.set('ERROR', str(err))
+            self.diagnostics.count('write_errors')
+            return
+        self.diagnostics.count(f'messages {name}')
+        self.diagnostics.stamp = stamp
+
+    def _publisher_qos(self, topic: str) -> list[Qos]:
+        """The QoS offered by the publishers of ``topic`` now (recorded as rosbag2 does)."""
+        try:
+            infos: list[TopicEndpointInfo] = self.get_publishers_info_by_topic(topic)
+            return [to_bag_qos(info.qos_profile) for info in infos]
+        except Exception:  # graph queries fail once the context is shut down
+            return []
+
+    def close(self) -> None:
+        """Stop recording and finalize the bag (metadata.yaml); later calls do nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        self.writer.close()
+        total = sum(self.writer.counts.values())
+        self.get_logger().info(  # type: ignore[no-untyped-call]
+            f'bag {self.bag_path}: closed, {total} messages')
+
+    def destroy_node(self) -> None:
+        """Finalize the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the recorder until SIGINT/SIGTERM or shutdown; the bag is finalized on exit."""
+    return common.run_node(partial(BagRecorder, process_args=args), args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""controller: joint_reference + joint_states -> rod_forces/command, with a selectable law."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core import (DEFAULT_GAINS, LAW_NAMES, ControlLaw, ControllerConfig, MachineParams,
+                    RodReference, RodState, WorkspaceError)
+from .common import (DATA_QOS, REFERENCE_QOS, BadMessage, Diagnostics, check_value, declare,
+                     declare_machine, declare_rate_and_mode, joint_state, read_joint_values,
+                     run_node, stamp_ns, step_of)
+from .messages import read_joint_reference
+
+__all__ = ['Controller', 'main']
+
+_UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
+          'computed_torque': ('1/s^2', '1/s')}
+
+
+class Controller(Node):
+    """Computes the rod forces for each measured state, with the reference of its stamp.
+
+    lockstep: the command for the state stamped t uses the reference stamped t (it is
+    produced ahead); a state whose reference has not come within ``reference_timeout_s``
+    (wall) gets zero force and an ERROR. realtime: the latest reference not newer than the
+    state is used; one older than ``reference_timeout_s`` (sim) gives zero force and ERROR.
+    The law and gains can be changed at run time; the change applies from the next command.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller', **kwargs)
+        self.rate_hz, self.mode = declare_rate_and_mode(self)
+        self.machine: MachineParams = declare_machine(self)
+        self.law_name = declare(self, 'controller.law', 'computed_torque',
+                                'control law: pd (eq. 10), pd_gravity (eq. 11) or '
+                                'computed_torque (eq. 12)', choices=LAW_NAMES)
+        self.gains: dict[str, tuple[list[float], list[float]]] = {}
+        for law in LAW_NAMES:
+            kp_unit, kd_unit = _UNITS[law]
+            kp0, kd0 = DEFAULT_GAINS[law]
+            kp = declare(self, f'controller.{law}.kp', [float(kp0)] * 3,
+                         f'{law} proportional gain per rod [{kp_unit}]', low=0.0)
+            kd = declare(self, f'controller.{law}.kd', [float(kd0)] * 3,
+                         f'{law} derivative gain per rod [{kd_unit}]', low=0.0)
+            self.gains[law] = (list(kp), list(kd))
+        self.mass_scale = declare(self, 'controller.model.mass_scale', 1.0,
+                                  "controller model's masses over the machine's [-]",
+                                  low=1e-3, high=1e3)
+        self.payload_kg = declare(self, 'controller.model.payload_kg', 0.0,
+                                  "controller model's tool-tip payload [kg]", low=0.0)
+        self.force_limit_n = declare(self, 'controller.force_limit_n',
+                                     self.machine.rod_force_max_n,
+                                     'saturation of the commanded rod forces [N]', low=1e-6)
+        self.reference_timeout_s = declare(
+            self, 'reference_timeout_s', 1.0, 'lockstep: wall time a state may wait for its '
+            'reference; realtime: largest age of the reference in sim time [s]', low=1e-6)
+        self.state_timeout_s = declare(self, 'state_timeout_s', 1.0,
+                                       'wall time without joint_states before ERROR [s]',
+                                       low=1e-6)
+        self.laws = self.build_laws()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+        self.publisher = self.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_state, DATA_QOS)
+        self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
+                                 REFERENCE_QOS)
+        self.diagnostics = Diagnostics(self)
+        self.create_timer(0.02, self.watchdog)
+        self.references: dict[int, RodReference] = {}
+        self.latest_reference = -1
+        self.pending: tuple[int, RodState, float] | None = None
+        self.last_state_stamp = -1
+        self.last_state_wall = time.monotonic()
+        self.started = False
+        self.switched = True
+        self.diagnostics.values['law'] = self.law_name
+        self.diagnostics.set('OK', 'waiting for joint_states '
+                             f'({self.laws[self.law_name].describe()})')
+
+    # -- parameters -------------------------------------------------------------------------
+
+    def config(self) -> ControllerConfig:
+        """The current law, gains and model as a core configuration."""
+        return ControllerConfig(law=self.law_name, gains=dict(self.gains),
+                                mass_scale=self.mass_scale, payload_kg=self.payload_kg,
+                                force_limit_n=self.force_limit_n)
+
+    def build_laws(self) -> dict[str, ControlLaw]:
+        """One law object per name, each with its gains and its own model."""
+        config = self.config()
+        return {name: config.make_law(self.machine, name) for name in LAW_NAMES}
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse an unknown law or a bad gain, with the reason."""
+        for p in params:
+            reason = None
+            if p.name == 'controller.law':
+                reason = check_value(p.value, None, None, LAW_NAMES)
+            elif p.name.endswith(('.kp', '.kd')) and p.name.startswith('controller.'):
+                values = list(p.value) if p.value is not None else []
+                reason = check_value(values, 0.0, None, None)
+                if reason is None and len(values) != 3:
+                    reason = f'needs 3 values (one per rod), got {len(values)}'
+            elif p.name == 'controller.model.mass_scale':
+                reason = check_value(p.value, 1e-3, 1e3, None)
+            elif p.name in ('controller.model.payload_kg',):
+                reason = check_value(p.value, 0.0, None, None)
+            elif p.name == 'controller.force_limit_n':
+                reason = check_value(p.value, 1e-6, None, None)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=f'{p.name} {reason}')
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply accepted changes: the next command uses the new law or gains."""
+        rebuild = False
+        for p in params:
+            if p.name == 'controller.law':
+                self.law_name = str(p.value)
+                self.switched = True
+            elif p.name.startswith('controller.') and p.name.endswith(('.kp', '.kd')):
+                law = p.name.split('.')[1]
+                kp, kd = self.gains[law]
+                self.gains[law] = (list(p.value), kd) if p.name.endswith('.kp') \
+                    else (kp, list(p.value))
+                rebuild = True
+            elif p.name == 'controller.model.mass_scale':
+                self.mass_scale, rebuild = float(p.value), True
+            elif p.name == 'controller.model.payload_kg':
+                self.payload_kg, rebuild = float(p.value), True
+            elif p.name == 'controller.force_limit_n':
+                self.force_limit_n, rebuild = float(p.value), True
+        if rebuild:
+            self.laws = self.build_laws()
+            self.switched = True
+        self.diagnostics.values['law'] = self.law_name
+
+    # -- data -------------------------------------------------------------------------------
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        """Buffer a reference by stamp; answer a state that waited for it."""
+        try:
+            stamp, ref = read_joint_reference(msg)
+        except BadMessage as err:
+            self.diagnostics.drop('bad_reference', err)
+            return
+        self.references[stamp] = ref
+        self.latest_reference = max(self.latest_reference, stamp)
+        if self.pending is not None and self.pending[0] == stamp:
+            _, state, _ = self.pending
+            self.pending = None
+            self.command(stamp, ref, state)
+
+    def on_state(self, msg: JointState) -> None:
+        """Answer each state with a command stamped like it."""
+        stamp = stamp_ns(msg.header.stamp)
+        try:
+            if stamp <= self.last_state_stamp:
+                raise BadMessage(f'joint_states stamp {stamp} ns is not after '
+                                 f'{self.last_state_stamp} ns')
+            names = list(msg.name)
+            state = RodState(read_joint_values(names, msg.position, 'joint_states.position'),
+                             read_joint_values(names, msg.velocity, 'joint_states.velocity'))
+        except BadMessage as err:
+            self.diagnostics.drop('bad_state', err)
+            return
+        self.last_state_stamp = stamp
+        self.last_state_wall = time.monotonic()
+        self.started = True
+        self.diagnostics.stamp = stamp
+        for old in [s for s in self.references if s < stamp]:
+            del self.references[old]
+        ref = self.references.get(stamp)
+        if ref is not None:
+            self.command(stamp, ref, state)
+        elif self.mode == 'lockstep':
+            self.pending = (stamp, state, time.monotonic())
+        else:
+            self.command_realtime(stamp, state)
+
+    def command_realtime(self, stamp: int, state: RodState) -> None:
+        """Realtime: the latest reference, unless it is older than the timeout."""
+        older = [s for s in self.references if s <= stamp]
+        best = max(older) if older else self.latest_reference
+        age_s = (stamp - best) * 1e-9
+        if best < 0 or age_s > self.reference_timeout_s or best not in self.references:
+            self.zero_command(stamp, f'reference stale by {age_s:.3f} s')
+            return
+        self.command(stamp, self.references[best], state)
+
+    def command(self, stamp: int, ref: RodReference, state: RodState) -> None:
+        """Publish the active law's forces for ``state``."""
+        law = self.laws[self.law_name]
+        try:
+            forces = law.command(ref, state)
+        except (WorkspaceError, ValueError) as err:
+            self.zero_command(stamp, f'law failed: {err}')
+            return
+        self.publisher.publish(joint_state(stamp, efforts=forces))
+        self.diagnostics.count('commands')
+        if self.switched:
+            self.switched = False
+            self.diagnostics.values['law_since_step'] = str(step_of(stamp, self.rate_hz))
+            self.diagnostics.values['law'] = self.law_name
+            self.diagnostics.values['gains'] = law.describe()
+            self.diagnostics.set('OK', f'commanding with {law.describe()}')
+            self.diagnostics.publish()  # stamped with this step: the bag shows when
+        elif self.diagnostics.level != 'OK':
+            self.diagnostics.set('OK', f'commanding with {law.describe()}')
+
+    def zero_command(self, stamp: int, why: str) -> None:
+        """Command zero force for ``stamp`` and report ERROR."""
+        self.publisher.publish(joint_state(stamp, efforts=np.zeros(3)))
+        self.diagnostics.count('zero_commands')
+        self.diagnostics.set('ERROR', f'zero force at t = {stamp * 1e-9:.4f} s: {why}')
+
+    def watchdog(self) -> None:
+        """Wall-clock checks: a state waiting too long for its reference; no states."""
+        now = time.monotonic()
+        if self.pending is not None and now - self.pending[2] > self.reference_timeout_s:
+            stamp = self.pending[0]
+            self.pending = None
+            self.zero_command(stamp, f'no joint_reference within {self.reference_timeout_s} s')
+        if self.started and now - self.last_state_wall > self.state_timeout_s \
+                and self.diagnostics.level != 'ERROR':
+            self.diagnostics.set('ERROR', f'no joint_states for {self.state_timeout_s} s')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (``ros2 run engraver_ros controller``)."""
+    return run_node(Controller, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

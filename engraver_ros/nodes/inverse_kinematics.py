@@ -1,0 +1,107 @@
+"""inverse_kinematics: tip/reference -> joint_reference; unreachable references never pass."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from ..core import Kinematics, RodReference, WorkspaceError
+from .common import (REFERENCE_QOS, BadMessage, Diagnostics, declare, declare_machine,
+                     declare_rate_and_mode, run_node, stamp_ns)
+from .messages import joint_reference_msg, read_tip_reference
+
+__all__ = ['InverseKinematics', 'main']
+
+#: What to do with an unreachable tip reference.
+UNREACHABLE_POLICIES = ('reject', 'clamp')
+
+
+class InverseKinematics(Node):
+    """Maps each tip reference to rod lengths, rates and accelerations (closed form).
+
+    An unreachable reference (outside the workspace), or one that is malformed, is not
+    passed on. ``unreachable: reject`` holds the last reachable rod reference at rest for
+    that stamp; ``clamp`` holds the reachable point nearest to the request on the segment
+    from the last reachable tip. Either way the stamp is answered, so the lockstep loop
+    goes on, and the event is counted on /diagnostics.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('inverse_kinematics', **kwargs)
+        self.rate_hz, self.mode = declare_rate_and_mode(self)
+        self.kinematics = Kinematics(declare_machine(self))
+        self.policy = declare(self, 'unreachable', 'reject',
+                              'unreachable tip reference: reject (hold the last reachable) '
+                              'or clamp (nearest reachable point toward it)',
+                              read_only=True, choices=UNREACHABLE_POLICIES)
+        self.publisher = self.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'tip/reference', self.on_reference,
+                                 REFERENCE_QOS)
+        self.diagnostics = Diagnostics(self)
+        kin = self.kinematics
+        self.last_tip = kin.pose_to_tip(kin.home_pose())
+        self.last_lengths = kin.rod_lengths(kin.home_pose())
+        self.last_stamp = -1
+        self.diagnostics.set('OK', f'waiting for tip/reference (unreachable: {self.policy})')
+
+    def on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        """Convert one reference; malformed and unreachable ones are replaced by a hold."""
+        stamp = stamp_ns(msg.header.stamp)
+        if stamp <= self.last_stamp:
+            self.diagnostics.drop('old_stamp', BadMessage(
+                f'tip/reference stamp {stamp} ns is not after {self.last_stamp} ns'))
+            return
+        self.last_stamp = stamp
+        self.diagnostics.stamp = stamp
+        try:
+            _, pos, vel, acc = read_tip_reference(msg)
+        except BadMessage as err:
+            self.diagnostics.drop('bad_reference', err)
+            self.publish_hold(stamp, self.last_tip)
+            return
+        try:
+            lengths, rates, accels = self.kinematics.rod_motion_from_tip(pos, vel, acc)
+        except WorkspaceError as err:
+            self.diagnostics.count(f'{self.policy}ed_unreachable')
+            self.diagnostics.set('WARN', f'unreachable tip reference at t = {stamp * 1e-9:.4f} '
+                                 f's ({err}): {self.policy}')
+            target = self.clamp(pos) if self.policy == 'clamp' else self.last_tip
+            self.publish_hold(stamp, target)
+            return
+        self.last_tip, self.last_lengths = pos, lengths
+        self.publisher.publish(joint_reference_msg(stamp, RodReference(lengths, rates, accels)))
+        self.diagnostics.count('converted')
+        if self.diagnostics.level != 'OK':
+            self.diagnostics.set('OK', 'reference reachable again')
+
+    def clamp(self, tip: np.ndarray) -> np.ndarray:
+        """The reachable point nearest ``tip`` on the segment from the last reachable tip."""
+        inside, outside = self.last_tip, tip
+        for _ in range(30):
+            mid = 0.5 * (inside + outside)
+            try:
+                self.kinematics.tip_to_pose(mid)
+            except WorkspaceError:
+                outside = mid
+            else:
+                inside = mid
+        return inside
+
+    def publish_hold(self, stamp: int, tip: np.ndarray) -> None:
+        """Publish the rod lengths of a reachable ``tip`` at rest, stamped ``stamp``."""
+        lengths = self.kinematics.rod_lengths(self.kinematics.tip_to_pose(tip))
+        self.last_tip, self.last_lengths = tip, lengths
+        self.publisher.publish(joint_reference_msg(stamp, RodReference.of(lengths)))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (``ros2 run engraver_ros inverse_kinematics``)."""
+    return run_node(InverseKinematics, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,299 @@
+"""plant_simulator: the head's dynamics, its disturbance injector, and the owner of sim time."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from ..core import Disturbance, Kinematics, Plant, PlantDivergedError, make_disturbance
+from ..core.stats import LoopStats
+from .common import (DATA_QOS, BadMessage, Diagnostics, declare, declare_machine,
+                     declare_rate_and_mode, joint_state, read_joint_values, run_node,
+                     stamp_ns, step_stamp, to_time)
+from .messages import point_msg, read_wrench, wrench_msg
+
+__all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance', 'main']
+
+#: scenario.disturbance.* parameters: name -> (default, description).
+DISTURBANCE_PARAMETERS: dict[str, tuple[Any, str]] = {
+    'type': ('none', 'disturbance: none, uniform_random, step, pulse or sinusoid'),
+    'min_n': (0.0, 'uniform_random: smallest magnitude [N]'),
+    'max_n': (1000.0, 'uniform_random: largest magnitude [N]'),
+    'hold_s': (0.1, 'uniform_random: time each draw is held [s]'),
+    'seed': (0, 'uniform_random: generator seed'),
+    'direction': ([1.0, 0.0, 0.0], 'force direction, base_link axes (normalized)'),
+    'magnitude_n': (1000.0, 'step, pulse: force magnitude [N]'),
+    'start_s': (1.0, 'step, pulse, sinusoid: start time [s]'),
+    'duration_s': (0.1, 'pulse: duration [s]'),
+    'amplitude_n': (100.0, 'sinusoid: amplitude [N]'),
+    'frequency_hz': (1.0, 'sinusoid: frequency [Hz]'),
+    'phase_rad': (0.0, 'sinusoid: phase [rad]'),
+    'offset_n': (0.0, 'sinusoid: offset [N]'),
+}
+
+_ARGS = {'none': (), 'uniform_random': ('min_n', 'max_n', 'direction', 'hold_s', 'seed'),
+         'step': ('magnitude_n', 'direction', 'start_s'),
+         'pulse': ('magnitude_n', 'direction', 'start_s', 'duration_s'),
+         'sinusoid': ('amplitude_n', 'frequency_hz', 'direction', 'phase_rad', 'offset_n',
+                      'start_s')}
+
+
+def declare_disturbance(node: Node) -> Disturbance:
+    """Declare ``scenario.disturbance.*`` (read-only) and build the disturbance."""
+    values = {}
+    for name, (default, text) in DISTURBANCE_PARAMETERS.items():
+        choices = tuple(_ARGS) if name == 'type' else None
+        values[name] = declare(node, f'scenario.disturbance.{name}', default, text,
+                               read_only=True, choices=choices)
+    kind = values['type']
+    return make_disturbance({'type': kind, **{n: values[n] for n in _ARGS[kind]}})
+
+
+class PlantSimulator(Node):
+    """Integrates the head (RK4) from the commanded rod forces and the disturbance.
+
+    lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1
+    only with the command stamped t_k. With no command for ``command_timeout_s`` (wall)
+    it brakes: zero force, one step per period, until commands come again.
+    realtime: steps on a wall timer with the latest command, held no longer than
+    ``command_timeout_s``, then zero force; latency, rate and missed periods go to
+    /diagnostics.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant_simulator', **kwargs)
+        self.rate_hz, self.mode = declare_rate_and_mode(self)
+        machine = declare_machine(self)
+        substeps = declare(self, 'substeps', 1, 'RK4 substeps per period', read_only=True,
+                           low=1, high=1000)
+        self.duration_s = declare(self, 'scenario.duration_s', 0.0,
+                                  'run length [s] (0: run until stopped)', read_only=True,
+                                  low=0.0)
+        declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
+        self.disturbance = declare_disturbance(self)
+        home = Kinematics(machine).home_pose().tolist()
+        pose = declare(self, 'initial_pose', home, 'initial pose (alpha [rad], beta [rad], '
+                       'zp [m]); default: home', read_only=True)
+        self.wait_for = declare(self, 'wait_for_subscribers', 1,
+                                'joint_states subscribers to wait for before the first step',
+                                read_only=True, low=0, high=100)
+        self.wait_for_command = declare(self, 'wait_for_command_subscribers', 1,
+                                        'rod_forces/command subscribers (the plant included) '
+                                        'to wait for before the first step', read_only=True,
+                                        low=0, high=100)
+        self.start_delay_s = declare(self, 'start_delay_s', 0.5, 'wall time between the '
+                                     'graph being ready and the first step (lets every '
+                                     'endpoint match) [s]', read_only=True, low=0.0)
+        self.command_timeout_s = declare(self, 'command_timeout_s', 1.0,
+                                         'longest wait for (lockstep) or hold of (realtime) '
+                                         'a command before braking [s, wall]', low=1e-6)
+        self.wrench_hold_s = declare(self, 'external_wrench_hold_s', 0.2,
+                                     'sim time a disturbance/wrench message acts [s]',
+                                     low=0.0)
+        self.plant = Plant(machine, 1.0 / self.rate_hz, substeps=substeps, pose=pose)
+        self.kinematics = Kinematics(machine)
+        self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
+
+        self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
+        self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
+        self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
+        self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
+        self.create_subscription(JointState, 'rod_forces/command', self.on_command, DATA_QOS)
+        self.create_subscription(WrenchStamped, 'disturbance/wrench', self.on_wrench,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.diagnostics = Diagnostics(self)
+        self.stats = LoopStats()
+        self.published_wall: dict[int, float] = {}
+        self.external = np.zeros(3)
+        self.external_until = -1
+        self.running = False
+        self.finished = False
+        self.braking = False
+        self.waiting_since = 0.0
+        self.started_wall = 0.0
+        self.finished_wall = 0.0
+        self.latest: tuple[int, np.ndarray, float] | None = None  # stamp, forces, wall time
+        self.step_force = np.zeros(3)
+        self.brake_timer: Any = None
+        self.ready_since: float | None = None
+        self.start_timer = self.create_timer(0.05, self.try_start)
+        self.create_timer(0.05, self.watchdog)
+        self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
+                             'and a command publisher')
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def try_start(self) -> None:
+        """Start once the controller (and the requested subscribers) are matched."""
+        now = time.monotonic()
+        if self.count_subscribers('joint_states') < self.wait_for \
+                or self.count_subscribers('rod_forces/command') < self.wait_for_command \
+                or self.count_publishers('rod_forces/command') < 1:
+            self.ready_since = None
+            return
+        if self.ready_since is None:
+            self.ready_since = now
+        if now - self.ready_since < self.start_delay_s:
+            return
+        self.start_timer.cancel()
+        self.running = True
+        self.started_wall = time.monotonic()
+        self.diagnostics.set('OK', f'running ({self.mode}, {self.rate_hz:g} Hz)')
+        self.publish_state()
+        if self.mode == 'realtime':
+            self.create_timer(1.0 / self.rate_hz, self.tick_realtime)
+
+    def finish(self, level: str, message: str) -> None:
+        """Stop stepping; publish the final /clock and the status."""
+        self.finished, self.running = True, False
+        self.finished_wall = time.monotonic()
+        if self.brake_timer is not None:
+            self.brake_timer.cancel()
+        stamp = step_stamp(self.plant.steps, self.rate_hz)
+        self.pub_clock.publish(Clock(clock=to_time(stamp)))
+        self.diagnostics.stamp = stamp
+        self.diagnostics.set(level, message)
+        self.update_values()
+        self.diagnostics.publish()
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def publish_state(self) -> None:
+        """Publish /clock, the state, the tip and the disturbance of the current step."""
+        k = self.plant.steps
+        stamp = step_stamp(k, self.rate_hz)
+        lengths, rates = self.plant.rod_state()
+        force = self.disturbance.force(k / self.rate_hz)
+        if k < self.external_until:
+            force = force + self.external
+        self.step_force = force
+        # joint_states first: it is the controller's trigger, the rest is off the critical path
+        self.pub_state.publish(joint_state(stamp, lengths, rates, self.plant.applied_forces))
+        self.pub_clock.publish(Clock(clock=to_time(stamp)))
+        self.pub_tip.publish(point_msg(stamp, self.plant.tip_state()[0]))
+        self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip'))
+        now = time.monotonic()
+        self.published_wall[stamp] = now
+        self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
+        self.waiting_since = now
+        self.diagnostics.stamp = stamp
+
+    def advance(self, forces: np.ndarray) -> None:
+        """Integrate one period with ``forces`` held, then publish the new state."""
+        try:
+            self.plant.step(forces, self.step_force)
+        except PlantDivergedError as err:
+            self.finish('ERROR', str(err))
+            return
+        if self.total_steps is not None and self.plant.steps >= self.total_steps:
+            self.finish('OK', f'finished: {self.plant.steps} steps, '
+                        f'{self.plant.time_s:.3f} s of sim time')
+            return
+        self.publish_state()
+
+    def on_command(self, msg: JointState) -> None:
+        """Lockstep: the command for the current step advances the plant."""
+        now = time.monotonic()
+        stamp = stamp_ns(msg.header.stamp)
+        try:
+            forces = read_joint_values(list(msg.name), msg.effort, 'rod_forces/command.effort')
+        except BadMessage as err:
+            self.diagnostics.drop('bad_command', err)
+            return
+        sent = self.published_wall.get(stamp)
+        if sent is not None:
+            self.stats.latency(now - sent)
+        current = step_stamp(self.plant.steps, self.rate_hz)
+        if stamp != current:
+            if self.latest is not None and stamp <= self.latest[0] or stamp > current:
+                self.diagnostics.drop('stale_command', BadMessage(
+                    f'command stamped {stamp} ns while the plant is at {current} ns'))
+                return
+        self.latest = (stamp, forces, now)
+        if self.mode != 'lockstep' or not self.running or stamp != current:
+            return
+        if self.braking:
+            self.braking = False
+            if self.brake_timer is not None:
+                self.brake_timer.cancel()
+            self.diagnostics.set('OK', 'commands again: lockstep resumed')
+        self.advance(forces)
+
+    def tick_realtime(self) -> None:
+        """Realtime: one step per wall period with the latest command."""
+        if not self.running:
+            return
+        now = time.monotonic()
+        previous = step_stamp(self.plant.steps, self.rate_hz)
+        fresh = self.latest is not None and self.latest[0] == previous
+        self.stats.tick(now, fresh)
+        if self.latest is not None and now - self.latest[2] <= self.command_timeout_s:
+            forces = self.latest[1]
+            if self.braking:
+                self.braking = False
+                self.diagnostics.set('OK', 'commands again')
+        else:
+            forces = np.zeros(3)
+            if not self.braking:
+                self.braking = True
+                self.diagnostics.set('ERROR', f'no command for {self.command_timeout_s} s: '
+                                     'braking (zero force)')
+        self.diagnostics.count('braked_steps', 1 if self.braking else 0)
+        self.advance(forces)
+
+    def brake_step(self) -> None:
+        """Lockstep without commands: one zero-force step per period."""
+        if self.running and self.braking:
+            self.diagnostics.count('braked_steps')
+            self.advance(np.zeros(3))
+
+    def watchdog(self) -> None:
+        """Lockstep: brake when the command for the current step does not come."""
+        self.update_values()
+        if self.mode != 'lockstep' or not self.running or self.braking:
+            return
+        if time.monotonic() - self.waiting_since > self.command_timeout_s:
+            self.braking = True
+            self.diagnostics.set('ERROR', f'no command for t = {self.plant.time_s:.4f} s '
+                                 f'within {self.command_timeout_s} s: braking (zero force)')
+            self.brake_timer = self.create_timer(1.0 / self.rate_hz, self.brake_step)
+
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        """A push from outside: acts for ``external_wrench_hold_s`` from the next step."""
+        try:
+            self.external = read_wrench(msg)
+        except BadMessage as err:
+            self.diagnostics.drop('bad_wrench', err)
+            return
+        self.external_until = self.plant.steps + 1 + round(self.wrench_hold_s * self.rate_hz)
+        self.diagnostics.count('external_wrenches')
+
+    def update_values(self) -> None:
+        """Refresh the diagnostic values."""
+        values = self.diagnostics.values
+        values['steps'] = str(self.plant.steps)
+        values['sim_time_s'] = f'{self.plant.time_s:.6f}'
+        values['saturated_steps'] = str(self.plant.saturated_steps)
+        if self.running or self.finished:
+            end = self.finished_wall if self.finished else time.monotonic()
+            wall = max(end - self.started_wall, 1e-9)
+            values['real_time_factor'] = f'{self.plant.time_s / wall:.3f}'
+        for key, value in self.stats.summary().items():
+            values[key] = f'{value:.4f}'
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (``ros2 run engraver_ros plant_simulator``)."""
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

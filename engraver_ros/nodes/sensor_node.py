@@ -1,0 +1,311 @@
+"""sensor_node: the test system's instruments, read from the plant's truth topics.
+
+Emulates the experiment's sensors (paper, section 6): a tension sensor on each telescopic
+rod and a displacement sensor on the tool tip.
+
+Subscribes:
+    joint_states (sensor_msgs/JointState): rod efforts [N], positive extending the rod.
+    tip/state (geometry_msgs/PointStamped): the true tool tip, base_link [m].
+    tip/reference (trajectory_msgs/MultiDOFJointTrajectory): the reference tip [m],
+        published ahead of the plant (transient local).
+
+Publishes (every ``rate_hz / sensors.rate_hz``-th plant sample, chosen by step index):
+    sensors/rod_N/wrench (geometry_msgs/WrenchStamped), N = 1..3: frame ``rod_N`` (z along
+        the rod from the Hooke joint B_N to the ball joint b_N); force.z is the measured
+        axial force [N], positive pushing the platform away (compression), tension
+        negative. An actuator force that extends the rod pushes the platform away, so an
+        ideal sensor reads the joint_states effort unchanged.
+    sensors/tip_displacement (geometry_msgs/Vector3Stamped): frame base_link, the measured
+        deviation of the tip, true minus reference at the same stamp [m].
+    /diagnostics: counts of published, dropped and unmatched samples.
+
+A tip/state whose reference never arrives (none buffered for its exact stamp, and none
+arriving before the next tip/state) has no displacement output and is counted as
+``missing_reference``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ..core.sensors import SensorChannel, decimation
+from . import common
+
+__all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
+
+#: Noise streams of the rod force channels (rod_1..rod_3); the displacement axes follow.
+FORCE_STREAMS = (0, 1, 2)
+DISPLACEMENT_STREAMS = (3, 4, 5)
+
+#: Cap on references buffered ahead of the plant (the oldest go first beyond it).
+MAX_BUFFERED_REFERENCES = 100_000
+
+TIP_JOINT = 'tool_tip'
+BASE_FRAME = 'base_link'
+
+Point = tuple[float, float, float]
+
+
+class SensorNode(Node):
+    """Tension sensors on the three rods and a tool tip displacement sensor.
+
+    Attributes:
+        rate_hz: plant rate [Hz].
+        sensor_rate_hz: output rate [Hz].
+        decimation: plant samples per output sample.
+        force_channels: the rods' channels, rod_1..rod_3.
+        displacement_channels: the tip deviation's channels, x, y, z.
+        diagnostics: counters (``counters``: published_*, dropped_*, missing_reference...).
+
+    Raises:
+        rclpy.exceptions.ParameterException: a parameter is invalid (the message names it),
+            e.g. ``sensors.rate_hz`` does not divide ``rate_hz`` or a noise is negative.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('sensor_node', **kwargs)
+        try:
+            self._declare()
+        except Exception:
+            self.destroy_node()  # type: ignore[no-untyped-call]
+            raise
+
+        self._wrench_msgs: list[WrenchStamped] = []
+        self._wrench_pubs: list[Publisher] = []
+        for name in common.JOINT_NAMES:
+            msg = WrenchStamped()
+            msg.header.frame_id = name
+            self._wrench_msgs.append(msg)
+            self._wrench_pubs.append(self.create_publisher(
+                WrenchStamped, f'sensors/{name}/wrench', common.DATA_QOS))
+        self._disp_msg = Vector3Stamped()
+        self._disp_msg.header.frame_id = BASE_FRAME
+        self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
+                                               common.DATA_QOS)
+
+        self._last_joint = -1
+        self._last_state = -1
+        self._last_reference = -1
+        self._references: dict[int, Point] = {}
+        self._pending: tuple[int, Point] | None = None
+        self._started = False
+
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states,
+                                 common.DATA_QOS)
+        self.create_subscription(PointStamped, 'tip/state', self._on_tip_state,
+                                 common.DATA_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, 'tip/reference',
+                                 self._on_tip_reference, common.REFERENCE_QOS)
+
+        # The diagnostics' publisher and timer come last: the node's only timer.
+        self.diagnostics = common.Diagnostics(self)
+        self.diagnostics.values.update({
+            'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
+            'decimation': str(self.decimation), 'mode': self.mode})
+        for key in ('published_wrenches', 'published_displacements', 'missing_reference'):
+            self.diagnostics.count(key, 0)
+        self._status('OK', 'waiting for joint_states and tip/state')
+
+    # -- parameters --------------------------------------------------------------------------
+
+    def _declare(self) -> None:
+        self.rate_hz, self.mode = common.declare_rate_and_mode(self)
+        self.sensor_rate_hz = float(common.declare(
+            self, 'sensors.rate_hz', 1000.0,
+            'output rate of the sensors [Hz]; must divide rate_hz (the output is every '
+            '(rate_hz / sensors.rate_hz)-th plant sample)', read_only=True,
+            low=1.0e-3, high=20000.0))
+        try:
+            self.decimation = decimation(self.rate_hz, self.sensor_rate_hz)
+        except ValueError as err:
+            raise InvalidParameterValueException(
+                'sensors.rate_hz', self.sensor_rate_hz,
+                f'{err} (rate_hz is {self.rate_hz:g} Hz)') from err
+        seed = int(common.declare(
+            self, 'sensors.seed', 0, 'seed of the sensor noise (>= 0); the same seed gives '
+            'the same readings', read_only=True, low=0))
+
+        self.force_channels = self._channels('force', 'n', 'rod force', seed, FORCE_STREAMS)
+        self.displacement_channels = self._channels('displacement', 'm', 'tip displacement',
+                                                    seed, DISPLACEMENT_STREAMS)
+
+    def _channels(self, group: str, unit: str, what: str, seed: int,
+                  streams: Sequence[int]) -> tuple[SensorChannel, ...]:
+        """Declare ``sensors.<group>.*`` and build one channel per stream from them."""
+        noise = common.declare(
+            self, f'sensors.{group}.noise_std_{unit}', 0.0,
+            f'standard deviation of the {what} sensors\' Gaussian noise [{unit}] (>= 0)',
+            read_only=True, low=0.0)
+        bias = common.declare(
+            self, f'sensors.{group}.bias_{unit}', 0.0,
+            f'constant offset of the {what} sensors\' readings [{unit}] (finite)',
+            read_only=True)
+        resolution = common.declare(
+            self, f'sensors.{group}.resolution_{unit}', 0.0,
+            f'quantization step of the {what} sensors [{unit}] (>= 0; 0 = ideal)',
+            read_only=True, low=0.0)
+        return tuple(SensorChannel(noise, bias, resolution, seed, s) for s in streams)
+
+    # -- callbacks ---------------------------------------------------------------------------
+
+    def _output_step(self, stamp: int) -> bool:
+        return common.step_of(stamp, self.rate_hz) % self.decimation == 0
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        stamp = common.stamp_ns(msg.header.stamp)
+        try:
+            efforts = common.read_joint_values(msg.name, msg.effort, 'joint_states.effort')
+        except common.BadMessage as err:
+            self.diagnostics.drop('bad_joint_states', err)
+            return
+        if stamp <= self._last_joint:
+            self.diagnostics.drop('stale_joint_states', common.BadMessage(
+                f'joint_states stamp {stamp} ns is not newer than {self._last_joint} ns'))
+            return
+        self._last_joint = stamp
+        self.diagnostics.stamp = stamp
+        if not self._output_step(stamp):
+            return
+        time = common.to_time(stamp)
+        for value, channel, out, pub in zip(efforts.tolist(), self.force_channels,
+                                            self._wrench_msgs, self._wrench_pubs, strict=True):
+            out.header.stamp = time
+            out.wrench.force.z = channel.read(value)
+            pub.publish(out)
+        self.diagnostics.count('published_wrenches', len(self._wrench_pubs))
+        if not self._started:
+            self._started = True
+            self._status('OK', 'measuring')
+
+    def _on_tip_state(self, msg: PointStamped) -> None:
+        stamp = common.stamp_ns(msg.header.stamp)
+        p = msg.point
+        point = (p.x, p.y, p.z)
+        if not all(map(math.isfinite, point)):
+            self.diagnostics.drop('bad_tip_state', common.BadMessage(
+                f'tip/state: non-finite point {list(point)}'))
+            return
+        if stamp <= self._last_state:
+            self.diagnostics.drop('stale_tip_state', common.BadMessage(
+                f'tip/state stamp {stamp} ns is not newer than {self._last_state} ns'))
+            return
+        self._last_state = stamp
+        if self._pending is not None:
+            self._missing()
+        refs = self._references
+        while refs:
+            first = next(iter(refs))
+            if first >= stamp:
+                break
+            del refs[first]
+        reference = refs.pop(stamp, None)
+        if not self._output_step(stamp):
+            return
+        if reference is None:
+            self._pending = (stamp, point)
+            return
+        self._publish_displacement(stamp, point, reference)
+
+    def _on_tip_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        stamp = common.stamp_ns(msg.header.stamp)
+        try:
+            reference = _reference_point(msg.joint_names, msg.points)
+        except common.BadMessage as err:
+            self.diagnostics.drop('bad_tip_reference', err)
+            return
+        if stamp <= self._last_reference:
+            self.diagnostics.drop('stale_tip_reference', common.BadMessage(
+                f'tip/reference stamp {stamp} ns is not newer than {self._last_reference} ns'))
+            return
+        self._last_reference = stamp
+        if stamp <= self._last_state:
+            pending = self._pending
+            if pending is not None and pending[0] == stamp:
+                self._pending = None
+                self._publish_displacement(stamp, pending[1], reference)
+            else:
+                self.diagnostics.count('discarded_late_references')
+            return
+        refs = self._references
+        refs[stamp] = reference
+        if len(refs) > MAX_BUFFERED_REFERENCES:
+            del refs[next(iter(refs))]
+            self.diagnostics.count('discarded_reference_overflow')
+
+    def _status(self, level: str, message: str) -> None:
+        """Set the diagnostics' level and message, and log the change.
+
+        Not ``Diagnostics.set``: it logs every level from one call site, and rclpy's logger
+        refuses a second severity from the same call site (ValueError).
+        """
+        diag = self.diagnostics
+        if (level, message) == (diag.level, diag.message):
+            return
+        diag.level, diag.message = level, message
+        log = self.get_logger()  # type: ignore[no-untyped-call]
+        if level == 'OK':
+            log.info(message)
+        else:
+            log.warning(message)
+
+    # -- output ------------------------------------------------------------------------------
+
+    def _missing(self) -> None:
+        self._pending = None
+        self.diagnostics.count('missing_reference')
+        if self.diagnostics.level == 'OK':
+            self._status('WARN', 'no tip/reference for some tip/state samples (no '
+                         'displacement output for them)')
+
+    def _publish_displacement(self, stamp: int, point: Point, reference: Point) -> None:
+        out = self._disp_msg
+        out.header.stamp = common.to_time(stamp)
+        cx, cy, cz = self.displacement_channels
+        dx, dy, dz = point[0] - reference[0], point[1] - reference[1], point[2] - reference[2]
+        v = out.vector
+        v.x, v.y, v.z = cx.read(dx), cy.read(dy), cz.read(dz)
+        self._disp_pub.publish(out)
+        self.diagnostics.count('published_displacements')
+        if not self._started:
+            self._started = True
+            self._status('OK', 'measuring')
+
+
+def _reference_point(names: Sequence[str], points: Sequence[Any]) -> Point:
+    """The reference tip position [m] of a tip/reference message.
+
+    Raises:
+        common.BadMessage: no ``tool_tip`` joint, no point or transform for it, or a
+            non-finite translation.
+    """
+    try:
+        index = list(names).index(TIP_JOINT)
+    except ValueError as err:
+        raise common.BadMessage(f'tip/reference: joint_names {list(names)} lack '
+                                f'{TIP_JOINT!r}') from err
+    if not points or len(points[0].transforms) <= index:
+        raise common.BadMessage(f'tip/reference: no point with a transform for {TIP_JOINT!r}')
+    t = points[0].transforms[index].translation
+    point = (t.x, t.y, t.z)
+    if not all(map(math.isfinite, point)):
+        raise common.BadMessage(f'tip/reference: non-finite translation {list(point)}')
+    return point
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the sensor node until shutdown; exit code 2 on an invalid parameter."""
+    return common.run_node(SensorNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

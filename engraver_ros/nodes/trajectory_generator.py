@@ -1,0 +1,112 @@
+"""trajectory_generator: publishes the scenario's tool-tip reference ahead of sim time."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ..core import Kinematics, Trajectory, make_trajectory
+from .common import (DATA_QOS, REFERENCE_QOS, Diagnostics, declare, declare_machine,
+                     declare_rate_and_mode, run_node, stamp_ns, step_of, step_stamp)
+from .messages import tip_reference_msg
+
+__all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory', 'main']
+
+#: scenario.trajectory.* parameters: name -> (default, description). Defaults as the core's.
+TRAJECTORY_PARAMETERS: dict[str, tuple[Any, str]] = {
+    'type': ('circle', 'trajectory type: circle, line or hold'),
+    'radius_m': (0.1, 'circle radius [m]'),
+    'period_s': (7.0, 'circle period T [s]'),
+    'center_m': ([0.0, 0.0, -0.5], 'circle centre in base_link [m]'),
+    'phase_rad': (0.0, 'circle phase at t = 0 [rad] (0 starts at centre + (0, r, 0))'),
+    'start_m': ([0.0, 0.0, -0.5], 'line start in base_link [m]'),
+    'end_m': ([0.1, 0.0, -0.5], 'line end in base_link [m]'),
+    'feed_m_s': (0.02, 'line feed [m/s]'),
+    'accel_m_s2': (0.0, 'line feed ramp [m/s^2] (0: the feed steps)'),
+    'start_time_s': (0.0, 'line start time [s]'),
+    'point_m': ([0.0, 0.0, -0.5], 'hold point in base_link [m]'),
+    'ramp_s': (0.0, 'blend in from the home tip over this time [s] (0: no blend)'),
+}
+
+_ARGS = {'circle': ('radius_m', 'period_s', 'center_m', 'phase_rad'),
+         'line': ('start_m', 'end_m', 'feed_m_s', 'accel_m_s2', 'start_time_s'),
+         'hold': ('point_m',)}
+
+
+def declare_trajectory(node: Node, start_m: Sequence[float]) -> Trajectory:
+    """Declare ``scenario.trajectory.*`` (read-only) and build the trajectory.
+
+    Args:
+        start_m: the machine's tip at t = 0 [m] (for ``ramp_s``).
+
+    Raises:
+        ValueError: the values do not make a trajectory (the message names the argument).
+    """
+    values = {}
+    for name, (default, text) in TRAJECTORY_PARAMETERS.items():
+        choices = tuple(_ARGS) if name == 'type' else None
+        values[name] = declare(node, f'scenario.trajectory.{name}', default, text,
+                               read_only=True, choices=choices)
+    kind = values['type']
+    spec = {'type': kind, 'ramp_s': values['ramp_s'],
+            **{name: values[name] for name in _ARGS[kind]}}
+    return make_trajectory(spec, start_m=start_m)
+
+
+class TrajectoryGenerator(Node):
+    """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant's /clock."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('trajectory_generator', **kwargs)
+        self.rate_hz, self.mode = declare_rate_and_mode(self)
+        machine = declare_machine(self)
+        self.lead_steps = int(declare(self, 'lead_steps', 20, 'steps published ahead of /clock',
+                                      read_only=True, low=1, high=100000))
+        self.duration_s = float(declare(self, 'scenario.duration_s', 0.0,
+                                        'run length [s]; references stop after it (0: never)',
+                                        read_only=True, low=0.0))
+        declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
+        kin = Kinematics(machine)
+        self.trajectory = declare_trajectory(self, kin.pose_to_tip(kin.home_pose()))
+        self.last_step = (round(self.duration_s * self.rate_hz) if self.duration_s > 0
+                          else None)
+
+        self.publisher = self.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
+                                               REFERENCE_QOS)
+        self.create_subscription(Clock, '/clock', self.on_clock, DATA_QOS)
+        self.diagnostics = Diagnostics(self)
+        self.next_step = 0
+        self.publish_until(self.lead_steps)
+        self.diagnostics.set('OK', f'{self.trajectory.kind} reference, {self.lead_steps} '
+                             'steps ahead')
+
+    def publish_until(self, step: int) -> None:
+        """Publish the references of every step up to ``step`` not yet published."""
+        if self.last_step is not None:
+            step = min(step, self.last_step)
+        while self.next_step <= step:
+            stamp = step_stamp(self.next_step, self.rate_hz)
+            sample = self.trajectory.sample(self.next_step / self.rate_hz)
+            self.publisher.publish(tip_reference_msg(stamp, sample))
+            self.next_step += 1
+        self.diagnostics.values['published'] = str(self.next_step)
+
+    def on_clock(self, msg: Clock) -> None:
+        """Keep ``lead_steps`` references ahead of sim time."""
+        stamp = stamp_ns(msg.clock)
+        self.diagnostics.stamp = stamp
+        self.publish_until(step_of(stamp, self.rate_hz) + self.lead_steps)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node (``ros2 run engraver_ros trajectory_generator``)."""
+    return run_node(TrajectoryGenerator, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

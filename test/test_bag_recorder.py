@@ -1,0 +1,283 @@
+"""bag_recorder and bagfile: round trips, sim-time stamps, refusals, SIGTERM, bag errors."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime, timedelta, timezone
+from pathlib import Path
+
+import pytest
+import rosutil
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+
+from engraver_ros import __version__
+from engraver_ros.bagfile import BagError, BagWriter, bag_name, read_messages, read_summary
+from engraver_ros.nodes import common
+from engraver_ros.nodes.bag_recorder import BagRecorder
+
+REPO = Path(__file__).resolve().parents[1]
+N_STATES = 50
+N_WRENCHES = 5
+GAINS = json.dumps({'kp': 2000.0, 'kd': 6000.0})
+
+
+def state_values(k: int) -> tuple[list[float], list[float], list[float]]:
+    """Positions, velocities, efforts of the k-th test JointState (not round in binary)."""
+    return ([0.4 + 1e-3 * k, 0.41 - 1e-3 * k, 1.0 / 3.0 + k],
+            [0.1 * k, -0.2 * k, 0.3],
+            [1000.0 / 7.0 * k, -92.77, 180.97 + k])
+
+
+def overrides(tmp_path: Path, storage: str, topics: list[str]) -> list[Parameter]:
+    return [Parameter('output_dir', value=str(tmp_path)),
+            Parameter('bag_name', value=f'round_trip_{storage}'),
+            Parameter('storage', value=storage),
+            Parameter('topics', value=topics),
+            Parameter('run.law', value='computed_torque'),
+            Parameter('run.scenario', value='paper_simulation'),
+            Parameter('run.seed', value=7),
+            Parameter('run.gains_json', value=GAINS),
+            Parameter('rate_hz', value=500.0),
+            Parameter('use_sim_time', value=True)]
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
+    """Published values come back exactly, stamped with the sim time of /clock."""
+    topics = ['joint_states', 'disturbance/applied', '/clock']
+    with rosutil.ros_context() as (context, executor):
+        source = Node('bag_source', context=context)
+        recorder = BagRecorder(context=context,
+                               parameter_overrides=overrides(tmp_path, storage, topics),
+                               process_args=['bag_recorder', '--ros-args', '--params-file',
+                                             'a.yaml', '--params-file', 'b.yaml'])
+        executor.add_node(source)
+        executor.add_node(recorder)
+        states = source.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+        wrenches = source.create_publisher(WrenchStamped, 'disturbance/applied',
+                                           common.DATA_QOS)
+        clock = source.create_publisher(Clock, '/clock', common.DATA_QOS)
+        assert rosutil.spin_until(executor, lambda: states.get_subscription_count() >= 1
+                                  and wrenches.get_subscription_count() >= 1
+                                  and clock.get_subscription_count() >= 2)  # + TimeSource
+        now = recorder.get_clock().now
+
+        clock.publish(Clock(clock=common.to_time(5_000_000_000)))
+        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 5_000_000_000)
+        for k in range(N_STATES):
+            states.publish(common.joint_state(common.step_stamp(k, 500.0), *state_values(k)))
+        assert rosutil.spin_until(
+            executor, lambda: recorder.counts.get('/joint_states') == N_STATES)
+
+        clock.publish(Clock(clock=common.to_time(6_500_000_000)))
+        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 6_500_000_000)
+        for k in range(N_WRENCHES):
+            msg = WrenchStamped()
+            msg.header.frame_id = 'tool_tip'
+            msg.header.stamp = common.to_time(k)
+            msg.wrench.force.x = 1000.0 * k + 0.125
+            msg.wrench.torque.z = -0.1 * k
+            wrenches.publish(msg)
+        assert rosutil.spin_until(
+            executor, lambda: recorder.counts.get('/disturbance/applied') == N_WRENCHES
+            and recorder.counts.get('/clock') == 2)
+        bag = recorder.bag_path
+        recorder.close()
+        recorder.close()  # idempotent
+        recorder.destroy_node()
+        source.destroy_node()
+
+    assert bag == tmp_path / f'round_trip_{storage}'
+    summary = read_summary(bag)
+    assert summary.storage == storage
+    assert summary.counts == {'/clock': 2, '/joint_states': N_STATES,
+                              '/disturbance/applied': N_WRENCHES}
+    assert summary.types == {'/clock': 'rosgraph_msgs/msg/Clock',
+                             '/joint_states': 'sensor_msgs/msg/JointState',
+                             '/disturbance/applied': 'geometry_msgs/msg/WrenchStamped'}
+    assert summary.end_ns == 6_500_000_000
+    assert summary.duration_ns == summary.end_ns - summary.start_ns
+    assert summary.custom_data['engraver_ros.version'] == __version__
+    assert {k: summary.custom_data[k] for k in
+            ('law', 'scenario', 'seed', 'rate_hz', 'mode', 'gains', 'params_files')} == {
+        'law': 'computed_torque', 'scenario': 'paper_simulation', 'seed': '7',
+        'rate_hz': '500.0', 'mode': 'lockstep', 'gains': GAINS,
+        'params_files': 'a.yaml,b.yaml'}
+    started = datetime.strptime(summary.custom_data['started_utc'], '%Y-%m-%dT%H:%M:%S.%fZ')
+    assert abs(started.replace(tzinfo=UTC) - datetime.now(UTC)) < timedelta(minutes=5)
+
+    decoded = read_messages(bag, 'joint_states')
+    assert len(decoded) == N_STATES
+    for k, (stamp, msg) in enumerate(decoded):
+        assert stamp == 5_000_000_000  # receive time in sim time, not the header stamp
+        assert common.stamp_ns(msg.header.stamp) == common.step_stamp(k, 500.0)
+        assert list(msg.name) == list(common.JOINT_NAMES)
+        positions, velocities, efforts = state_values(k)
+        assert [float(v) for v in msg.position] == positions
+        assert [float(v) for v in msg.velocity] == velocities
+        assert [float(v) for v in msg.effort] == efforts
+    decoded = read_messages(bag, '/disturbance/applied')
+    assert [stamp for stamp, _ in decoded] == [6_500_000_000] * N_WRENCHES
+    assert [m.wrench.force.x for _, m in decoded] == [1000.0 * k + 0.125
+                                                      for k in range(N_WRENCHES)]
+    assert [m.wrench.torque.z for _, m in decoded] == [-0.1 * k for k in range(N_WRENCHES)]
+    assert {m.header.frame_id for _, m in decoded} == {'tool_tip'}
+    clocks = [common.stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
+    assert clocks == [5_000_000_000, 6_500_000_000]
+
+
+def test_refuses_bad_configuration(tmp_path: Path) -> None:
+    """Unknown topics, a bag that exists, bad JSON or storage: the node does not start."""
+    with rosutil.ros_context() as (context, _):
+        def make(**values: object) -> BagRecorder:
+            params = {'output_dir': str(tmp_path), 'bag_name': 'b', **values}
+            return BagRecorder(context=context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in params.items()])
+
+        with pytest.raises(ValueError, match='unknown topic no_such_topic'):
+            make(topics=['joint_states', 'no_such_topic'])
+        with pytest.raises(ValueError, match='run.gains_json'):
+            make(**{'run.gains_json': '{kp: 1'})
+        with pytest.raises(ParameterException, match='storage'):
+            make(storage='rosbag1')
+        assert not (tmp_path / 'b').exists()
+        (tmp_path / 'b').mkdir()
+        with pytest.raises(BagError, match=str(tmp_path / 'b')):
+            make(topics=['joint_states'])
+
+
+def test_unknown_topic_is_a_one_line_error(tmp_path: Path) -> None:
+    """The executable exits with code 2 and one line naming the topic."""
+    proc = subprocess.run(
+        [sys.executable, '-m', 'engraver_ros.nodes.bag_recorder', '--ros-args',
+         '-p', f'output_dir:={tmp_path}', '-p', 'topics:=[joint_states, no_such_topic]'],
+        cwd=REPO, env=rosutil.isolated_env(rosutil.unique_domain()), capture_output=True,
+        text=True, timeout=30)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'no_such_topic' in lines[0], proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
+    """A recorder process stopped by SIGTERM finalizes its bag with every message."""
+    domain = rosutil.unique_domain()
+    log = (tmp_path / 'recorder.log').open('w')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'engraver_ros.nodes.bag_recorder', '--ros-args',
+         '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=x', '-p', 'topics:=[joint_states]'],
+        cwd=REPO, env=rosutil.isolated_env(domain), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        counts: dict[str, str] = {}
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status:
+                if status.hardware_id == 'bag_recorder':
+                    counts.update({kv.key: kv.value for kv in status.values})
+
+        with rosutil.ros_context(domain) as (context, executor):
+            node = Node('bag_source', context=context)
+            executor.add_node(node)
+            node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+            pub = node.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+            assert rosutil.spin_until(executor, lambda: node.count_subscribers(
+                'joint_states') >= 1, timeout_s=15.0), 'recorder did not subscribe'
+            for k in range(20):
+                pub.publish(common.joint_state(k, *state_values(k)))
+            assert rosutil.spin_until(
+                executor, lambda: counts.get('messages /joint_states') == '20',
+                timeout_s=5.0), counts
+            node.destroy_node()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        log.close()
+    output = (tmp_path / 'recorder.log').read_text()
+    summary = read_summary(tmp_path / 'x')
+    assert summary.counts == {'/joint_states': 20}, output
+    assert summary.storage == 'mcap'
+    decoded = read_messages(tmp_path / 'x', 'joint_states')
+    assert [list(m.position) for _, m in decoded] == [state_values(k)[0] for k in range(20)]
+    assert [stamp for stamp, _ in decoded] == sorted(stamp for stamp, _ in decoded)
+    # wall time: the stamps are of today, not sim time zero
+    assert abs(decoded[0][0] / 1e9 - time.time()) < 300
+
+
+def test_bag_errors_name_the_path(tmp_path: Path) -> None:
+    """A missing path, a folder or file that is not a bag, an empty bag: BagError."""
+    missing = tmp_path / 'missing'
+    with pytest.raises(BagError, match=f'{missing}.*does not exist'):
+        read_summary(missing)
+    with pytest.raises(BagError, match=str(missing)):
+        read_messages(missing, 'joint_states')
+    folder = tmp_path / 'folder'
+    folder.mkdir()
+    (folder / 'notes.txt').write_text('not a bag')
+    with pytest.raises(BagError, match=f'{folder} is not a bag'):
+        read_summary(folder)
+    with pytest.raises(BagError, match=f'{folder / "notes.txt"} is not a bag'):
+        read_summary(folder / 'notes.txt')
+    (folder / 'metadata.yaml').write_text('just: [text')
+    with pytest.raises(BagError, match=str(folder)):
+        read_summary(folder)
+
+    empty = BagWriter(tmp_path / 'empty', 'sqlite3', {'law': 'pd'})
+    empty.close()
+    empty.close()
+    with pytest.raises(BagError, match=f'{tmp_path / "empty"} is empty'):
+        read_summary(tmp_path / 'empty')
+    with pytest.raises(BagError, match='exists already'):
+        BagWriter(tmp_path / 'empty')
+    with pytest.raises(ValueError, match='storage'):
+        BagWriter(tmp_path / 'other', 'rosbag1')
+
+
+def test_bag_writer_counts_and_topics(tmp_path: Path) -> None:
+    """Raw CDR bytes in, decoded messages out; a topic keeps its type; topics named."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    clock = store.types['rosgraph_msgs/msg/Clock']
+    stamp = store.types['builtin_interfaces/msg/Time'](sec=1, nanosec=500_000_000)
+    raw = bytes(store.serialize_cdr(clock(clock=stamp), 'rosgraph_msgs/msg/Clock'))
+    writer = BagWriter(tmp_path / 'w', custom_data={'law': 'pd'})
+    writer.write('/clock', 'rosgraph_msgs/msg/Clock', 10, raw)
+    writer.write('/clock', 'rosgraph_msgs/msg/Clock', 20, raw)
+    assert writer.counts == {'/clock': 2}
+    with pytest.raises(BagError, match='/clock has type rosgraph_msgs/msg/Clock'):
+        writer.write('/clock', 'sensor_msgs/msg/JointState', 30, raw)
+    writer.close()
+    with pytest.raises(BagError, match='closed'):
+        writer.write('/clock', 'rosgraph_msgs/msg/Clock', 40, raw)
+    summary = read_summary(tmp_path / 'w')
+    assert (summary.start_ns, summary.end_ns, summary.duration_ns) == (10, 20, 10)
+    assert summary.custom_data == {'law': 'pd'} and summary.message_count == 2
+    assert [common.stamp_ns(m.clock) for _, m in read_messages(tmp_path / 'w', 'clock')] == [
+        1_500_000_000] * 2
+    with pytest.raises(BagError, match='no topic joint_states'):
+        read_messages(tmp_path / 'w', 'joint_states')
+
+
+def test_bag_name_format_and_sanitizing() -> None:
+    when = datetime(2025, 3, 4, 5, 6, 7, 890, tzinfo=UTC)
+    assert bag_name('computed_torque', 'paper_simulation', when) == (
+        '20250304T050607Z_computed_torque_paper_simulation')
+    # aware times are converted to UTC, naive ones are taken as UTC
+    local = when.astimezone(timezone(timedelta(hours=8)))
+    assert bag_name('pd', 'x', local) == '20250304T050607Z_pd_x'
+    assert bag_name('pd', 'x', when.replace(tzinfo=None)) == '20250304T050607Z_pd_x'
+    assert bag_name('pd gravity/comp', 'exp 1.5 kN:ü', when) == (
+        '20250304T050607Z_pd_gravity_comp_exp_1.5_kN__')
+    assert bag_name('', '', when) == '20250304T050607Z'
+    assert bag_name('pd', '../..', when) == '20250304T050607Z_pd_.._..'
