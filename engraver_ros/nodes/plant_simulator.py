@@ -212,6 +212,14 @@ class PlantSimulator(Node):
         if sent is not None:
             self.stats.latency(now - sent)
         current = step_stamp(self.plant.steps, self.rate_hz)
+        if self.braking and self.mode == 'lockstep' and stamp in self.published_wall:
+            # a controller answers again (a state it saw while braking): stop braking and
+            # wait for its answer to the current state, under the usual timeout
+            self.braking = False
+            if self.brake_timer is not None:
+                self.brake_timer.cancel()
+            self.waiting_since = now
+            self.diagnostics.set('OK', 'commands again: lockstep resumed')
         if stamp != current:
             if self.latest is not None and stamp <= self.latest[0] or stamp > current:
                 self.diagnostics.drop('stale_command', BadMessage(
@@ -220,11 +228,6 @@ class PlantSimulator(Node):
         self.latest = (stamp, forces, now)
         if self.mode != 'lockstep' or not self.running or stamp != current:
             return
-        if self.braking:
-            self.braking = False
-            if self.brake_timer is not None:
-                self.brake_timer.cancel()
-            self.diagnostics.set('OK', 'commands again: lockstep resumed')
         self.advance(forces)
 
     def tick_realtime(self) -> None:

@@ -1,0 +1,259 @@
+"""The nodes in one process: each against the core, parameters, bad input, lockstep."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from engraver_ros.core import (Circle, ControllerConfig, Kinematics, MachineParams, RodReference,
+                               RodState, TipSample, UniformRandom, simulate)
+from engraver_ros.nodes.common import (DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns,
+                                       step_stamp)
+from engraver_ros.nodes.controller import Controller
+from engraver_ros.nodes.inverse_kinematics import InverseKinematics
+from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
+from engraver_ros.nodes.plant_simulator import PlantSimulator
+from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
+
+from rosutil import isolated_env, ros_context, spin_until, unique_domain
+
+REPO = Path(__file__).resolve().parent.parent
+MACHINE = MachineParams()
+KIN = Kinematics(MACHINE)
+
+
+def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
+    with ros_context() as (ctx, ex):
+        ik = InverseKinematics(context=ctx)
+        tap = Node('tap', context=ctx)
+        pub = tap.create_publisher(MultiDOFJointTrajectory, 'tip/reference', REFERENCE_QOS)
+        got: list[JointTrajectory] = []
+        tap.create_subscription(JointTrajectory, 'joint_reference', got.append, REFERENCE_QOS)
+        ex.add_node(ik)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: ik.count_publishers('tip/reference') >= 1)
+        circle = Circle()
+        samples = [circle.sample(t) for t in (0.0, 0.5, 1.0)]
+        samples.append(TipSample(1.5, np.array([0.0, 0.0, -1.5]), np.zeros(3), np.zeros(3)))
+        samples.append(TipSample(2.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3)))
+        for k, s in enumerate(samples):
+            pub.publish(tip_reference_msg(step_stamp(k, 1000.0), s))
+        assert spin_until(ex, lambda: len(got) == 5)
+        for msg, s in zip(got[:3], samples[:3], strict=True):
+            q, qd, qdd = KIN.rod_motion_from_tip(s.position, s.velocity, s.acceleration)
+            point = msg.points[0]
+            np.testing.assert_array_equal(point.positions, q)
+            np.testing.assert_array_equal(point.velocities, qd)
+            np.testing.assert_array_equal(point.accelerations, qdd)
+        # unreachable and NaN references are not passed on: the last reachable one is held
+        last = np.array(got[2].points[0].positions)
+        for msg in got[3:]:
+            np.testing.assert_allclose(msg.points[0].positions, last, atol=1e-12)
+            assert list(msg.points[0].velocities) == [0.0, 0.0, 0.0]
+        assert ik.diagnostics.counters['rejected_unreachable'] == 1
+        assert ik.diagnostics.counters['dropped_bad_reference'] == 1
+        ik.destroy_node()
+        tap.destroy_node()
+
+
+def controller_roundtrip(law: str, overrides: list[Parameter] | None = None):
+    """Send one reference and one state to a controller; return the node and its command."""
+    ctx_manager = ros_context()
+    ctx, ex = ctx_manager.__enter__()
+    node = Controller(context=ctx, parameter_overrides=[Parameter('controller.law', value=law),
+                                                        *(overrides or [])])
+    tap = Node('tap', context=ctx)
+    ref_pub = tap.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
+    state_pub = tap.create_publisher(JointState, 'joint_states', DATA_QOS)
+    got: list[JointState] = []
+    tap.create_subscription(JointState, 'rod_forces/command', got.append, DATA_QOS)
+    ex.add_node(node)
+    ex.add_node(tap)
+    assert spin_until(ex, lambda: node.count_publishers('joint_states') >= 1
+                      and node.count_publishers('joint_reference') >= 1
+                      and tap.count_subscribers('rod_forces/command') >= 1)
+    return ctx_manager, ex, node, tap, ref_pub, state_pub, got
+
+
+@pytest.mark.parametrize('law', ['pd', 'pd_gravity', 'computed_torque'])
+def test_controller_equals_core_law(law: str) -> None:
+    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(law)
+    try:
+        q = KIN.rod_lengths([0.05, -0.03, 0.37])
+        ref = RodReference.of(q + 0.002, [0.01, -0.02, 0.0], [0.1, 0.2, -0.3])
+        state = RodState.of(q, [0.005, 0.0, -0.01])
+        stamp = step_stamp(5, 1000.0)
+        ref_pub.publish(joint_reference_msg(stamp, ref))
+        state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+        assert spin_until(ex, lambda: len(got) == 1)
+        expected = ControllerConfig(law=law).make_law(MACHINE).command(ref, state)
+        np.testing.assert_array_equal(got[0].effort, expected)
+        assert stamp_ns(got[0].header.stamp) == stamp
+    finally:
+        node.destroy_node()
+        tap.destroy_node()
+        cm.__exit__(None, None, None)
+
+
+def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
+    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip('pd')
+    try:
+        q = KIN.rod_lengths(KIN.home_pose())
+        ref, state = RodReference.of(q + 0.001), RodState.of(q, [0.0, 0.0, 0.0])
+        bad = node.set_parameters_atomically([Parameter('controller.law', value='lqr')])
+        assert not bad.successful and 'controller.law must be one of' in bad.reason
+        bad = node.set_parameters_atomically([Parameter('controller.pd.kp',
+                                                        value=[1.0, -2.0, 3.0])])
+        assert not bad.successful and 'controller.pd.kp must be >= 0' in bad.reason
+        bad = node.set_parameters_atomically([Parameter('controller.pd.kd', value=[1.0, 2.0])])
+        assert not bad.successful and 'needs 3 values' in bad.reason
+        for k, law in enumerate(['pd', 'computed_torque']):
+            ok = node.set_parameters_atomically([Parameter('controller.law', value=law)])
+            assert ok.successful
+            stamp = step_stamp(k + 1, 1000.0)
+            ref_pub.publish(joint_reference_msg(stamp, ref))
+            state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+            assert spin_until(ex, lambda n=k: len(got) == n + 1)
+            expected = ControllerConfig(law=law).make_law(MACHINE).command(ref, state)
+            np.testing.assert_array_equal(got[-1].effort, expected)
+        assert node.diagnostics.values['law'] == 'computed_torque'
+        assert node.diagnostics.values['law_since_step'] == '2'
+        # a gain change applies from the next command, too
+        assert node.set_parameters_atomically([Parameter('controller.computed_torque.kp',
+                                                         value=[100.0] * 3)]).successful
+        stamp = step_stamp(3, 1000.0)
+        ref_pub.publish(joint_reference_msg(stamp, ref))
+        state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+        assert spin_until(ex, lambda: len(got) == 3)
+        config = ControllerConfig(law='computed_torque',
+                                  gains={**ControllerConfig().gains,
+                                         'computed_torque': ([100.0] * 3, [89.44271909999159] * 3)})
+        np.testing.assert_allclose(got[-1].effort, config.make_law(MACHINE).command(ref, state),
+                                   rtol=1e-12)
+    finally:
+        node.destroy_node()
+        tap.destroy_node()
+        cm.__exit__(None, None, None)
+
+
+def test_controller_drops_bad_states_and_times_out_on_missing_reference() -> None:
+    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(
+        'pd', [Parameter('reference_timeout_s', value=0.2)])
+    try:
+        q = KIN.rod_lengths(KIN.home_pose())
+        state_pub.publish(joint_state(step_stamp(1, 1000.0), [math.nan, 0.3, 0.3], [0, 0, 0]))
+        bad_names = joint_state(step_stamp(2, 1000.0), q, [0, 0, 0])
+        bad_names.name = ['a', 'b']
+        state_pub.publish(bad_names)
+        assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_bad_state') == 2)
+        assert got == []
+        # a state whose reference never comes: zero force after the timeout, and ERROR
+        state_pub.publish(joint_state(step_stamp(3, 1000.0), q, [0, 0, 0]))
+        assert spin_until(ex, lambda: len(got) == 1, timeout_s=5.0)
+        assert list(got[0].effort) == [0.0, 0.0, 0.0]
+        assert node.diagnostics.level == 'ERROR'
+        assert 'no joint_reference' in node.diagnostics.message
+    finally:
+        node.destroy_node()
+        tap.destroy_node()
+        cm.__exit__(None, None, None)
+
+
+def test_plant_lockstep_drops_bad_commands_and_brakes_without_commands() -> None:
+    with ros_context() as (ctx, ex):
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            Parameter('command_timeout_s', value=0.3), Parameter('start_delay_s', value=0.0)])
+        tap = Node('tap', context=ctx)
+        states: list[JointState] = []
+        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+        ex.add_node(plant)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: len(states) == 1)
+        hold = -228.22397814
+        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=[hold] * 3))
+        assert spin_until(ex, lambda: len(states) == 2)
+        assert stamp_ns(states[1].header.stamp) == step_stamp(1, 1000.0)
+        np.testing.assert_allclose(states[1].effort, [hold] * 3)
+        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=[math.nan, 0.0, 0.0]))
+        cmd.publish(joint_state(step_stamp(7, 1000.0), efforts=[0.0, 0.0, 0.0]))
+        assert spin_until(ex, lambda: plant.diagnostics.counters.get('dropped_bad_command') == 1
+                          and plant.diagnostics.counters.get('dropped_stale_command') == 1)
+        assert len(states) == 2
+        # the controller is gone: after the timeout the plant brakes (zero force) and says so
+        assert spin_until(ex, lambda: plant.braking and len(states) > 20, timeout_s=5.0)
+        assert plant.diagnostics.level == 'ERROR' and 'braking' in plant.diagnostics.message
+        assert list(states[-1].effort) == [0.0, 0.0, 0.0]
+        # commands again (answering a state seen while braking): lockstep resumes
+        cmd.publish(joint_state(stamp_ns(states[-1].header.stamp), efforts=[hold] * 3))
+        assert spin_until(ex, lambda: not plant.braking)
+        k = plant.plant.steps
+        cmd.publish(joint_state(step_stamp(k, 1000.0), efforts=[hold] * 3))
+        assert spin_until(ex, lambda: plant.plant.steps == k + 1 and stamp_ns(
+            states[-1].header.stamp) == step_stamp(k + 1, 1000.0))
+        np.testing.assert_allclose(states[-1].effort, [hold] * 3)
+        plant.destroy_node()
+        tap.destroy_node()
+
+
+def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.ndarray:
+    with ros_context() as (ctx, ex):
+        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=overrides),
+                 InverseKinematics(context=ctx), Controller(context=ctx),
+                 PlantSimulator(context=ctx, parameter_overrides=[
+                     *overrides, Parameter('start_delay_s', value=0.0)])]
+        states: list[JointState] = []
+        nodes[0].create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+        for n in nodes:
+            ex.add_node(n)
+        assert spin_until(ex, lambda: nodes[3].finished, timeout_s=60.0)
+        assert spin_until(ex, lambda: len(states) == round(duration_s * 1000))
+        for n in nodes:
+            n.destroy_node()
+    return np.array([m.position for m in states])
+
+
+def test_graph_in_process_equals_core_loop_bit_for_bit() -> None:
+    """The nodes compute exactly what the core loop computes: same floats, step by step."""
+    duration = 0.25
+    overrides = [Parameter('scenario.duration_s', value=duration),
+                 Parameter('scenario.disturbance.type', value='uniform_random'),
+                 Parameter('scenario.disturbance.seed', value=3)]
+    positions = run_graph_in_process(duration, overrides)
+    law = ControllerConfig().make_law(MACHINE)
+    core = simulate(MACHINE, law, Circle(), duration,
+                    disturbance=UniformRandom(0.0, 1000.0, seed=3))
+    np.testing.assert_array_equal(positions, core.rod_lengths)
+
+
+@pytest.mark.parametrize(('overrides', 'match'), [
+    ([Parameter('controller.law', value='lqr')], 'controller.law'),
+    ([Parameter('rate_hz', value=0.5)], 'rate_hz'),
+    ([Parameter('machine.r2_m', value=0.5)], 'r2_m'),
+    ([Parameter('controller.pd.kp', value=[1.0, -1.0, 1.0])], 'controller.pd.kp'),
+])
+def test_bad_parameters_refuse_to_start(overrides: list[Parameter], match: str) -> None:
+    with ros_context() as (ctx, _), pytest.raises((ParameterException, ValueError), match=match):
+        Controller(context=ctx, parameter_overrides=overrides)
+
+
+def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    rate_hz: 1000\n')  # integer, not double
+    out = subprocess.run([sys.executable, '-m', 'engraver_ros.nodes.controller', '--ros-args',
+                          '--params-file', str(bad)], capture_output=True, text=True,
+                         timeout=60, env=isolated_env(unique_domain()), cwd=REPO)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert 'parameter rate_hz' in lines[0] and str(bad) in lines[0]
