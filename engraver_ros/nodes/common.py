@@ -24,6 +24,7 @@ from ..core.params import MACHINE_NAMESPACE
 __all__ = [
     'DATA_QOS',
     'JOINT_NAMES',
+    'LIVE_QOS',
     'MODES',
     'REFERENCE_QOS',
     'TOPIC_TYPES',
@@ -66,8 +67,15 @@ TOPIC_TYPES: dict[str, str] = {
     '/rosout': 'rcl_interfaces/msg/Log',
 }
 
-#: Data streams: reliable, deep enough that a reader may lag seconds at 1 kHz and lose nothing.
+#: Data streams: reliable, deep enough that a reader may lag seconds at 1 kHz and lose
+#: nothing, and kept by the writer for readers that match late (a recorder whose discovery
+#: of one writer finishes after the first samples still gets them).
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Readers on the control path (controller's states, plant's commands): live data only.
+LIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 

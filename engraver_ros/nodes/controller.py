@@ -15,7 +15,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core import (DEFAULT_GAINS, LAW_NAMES, ControlLaw, ControllerConfig, MachineParams,
                     RodReference, RodState, WorkspaceError)
-from .common import (DATA_QOS, REFERENCE_QOS, BadMessage, Diagnostics, check_value, declare,
+from .common import (DATA_QOS, LIVE_QOS, REFERENCE_QOS, BadMessage, Diagnostics, check_value, declare,
                      declare_machine, declare_rate_and_mode, joint_state, read_joint_values,
                      run_node, stamp_ns, step_of)
 from .messages import read_joint_reference
@@ -71,7 +71,7 @@ class Controller(Node):
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.publisher = self.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        self.create_subscription(JointState, 'joint_states', self.on_state, DATA_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_state, LIVE_QOS)
         self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
                                  REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)

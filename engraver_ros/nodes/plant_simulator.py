@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 
 from ..core import Disturbance, Kinematics, Plant, PlantDivergedError, make_disturbance
 from ..core.stats import LoopStats
-from .common import (DATA_QOS, BadMessage, Diagnostics, declare, declare_machine,
+from .common import (DATA_QOS, LIVE_QOS, BadMessage, Diagnostics, declare, declare_machine,
                      declare_rate_and_mode, joint_state, read_joint_values, run_node,
                      stamp_ns, step_stamp, to_time)
 from .messages import point_msg, read_wrench, wrench_msg
@@ -106,7 +106,7 @@ class PlantSimulator(Node):
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
         self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
         self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
-        self.create_subscription(JointState, 'rod_forces/command', self.on_command, DATA_QOS)
+        self.create_subscription(JointState, 'rod_forces/command', self.on_command, LIVE_QOS)
         self.create_subscription(WrenchStamped, 'disturbance/wrench', self.on_wrench,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.diagnostics = Diagnostics(self)

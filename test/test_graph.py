@@ -1,0 +1,108 @@
+"""The real executables as separate processes, in lockstep, recorded to bags."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engraver_ros.bagfile import read_messages, read_summary
+from engraver_ros.nodes.common import TOPIC_TYPES
+
+from rosutil import isolated_env, unique_domain
+
+REPO = Path(__file__).resolve().parent.parent
+DURATION_S = 1.5
+STEPS = round(DURATION_S * 1000)
+
+SCENARIO = f"""/**:
+  ros__parameters:
+    scenario:
+      name: graph_test
+      duration_s: {DURATION_S}
+      trajectory:
+        type: circle
+        radius_m: 0.1
+        period_s: 7.0
+        center_m: [0.0, 0.0, -0.5]
+      disturbance:
+        type: uniform_random
+        min_n: 0.0
+        max_n: 1000.0
+        direction: [1.0, 0.0, 0.0]
+        hold_s: 0.1
+        seed: 4
+"""
+
+
+def bringup(tmp: Path, name: str, law_file: str) -> dict:
+    scenario = tmp / 'graph_test.yaml'
+    scenario.write_text(SCENARIO)
+    out = subprocess.run(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+         '--params-file', law_file, '--output-dir', str(tmp), '--name', name, '--quiet',
+         '--json', '--timeout-s', '150'],
+        capture_output=True, text=True, timeout=200, env=isolated_env(unique_domain()),
+        cwd=REPO)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return json.loads(out.stdout[out.stdout.index('{'):])
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    tmp = tmp_path_factory.mktemp('graph')
+    return {'ct': bringup(tmp, 'ct', 'computed_torque.yaml'),
+            'ct_again': bringup(tmp, 'ct_again', 'computed_torque.yaml'),
+            'pd': bringup(tmp, 'pd', 'pd.yaml')}
+
+
+def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) -> None:
+    bag = Path(runs['ct']['bag'])
+    summary = read_summary(bag)
+    expected = {n if n.startswith('/') else f'/{n}': t for n, t in TOPIC_TYPES.items()}
+    # only when someone pushes, or changes a parameter after the start
+    always = set(expected) - {'/disturbance/wrench', '/parameter_events'}
+    assert always <= set(summary.types), sorted(always - set(summary.types))
+    for topic in summary.types:
+        assert summary.types[topic] == expected[topic], topic
+    for topic in ('/joint_states', '/rod_forces/command', '/tip/state', '/disturbance/applied',
+                  '/sensors/rod_1/wrench', '/sensors/tip_displacement'):
+        assert summary.counts[topic] == STEPS, topic
+    assert summary.custom_data['law'] == 'computed_torque'
+    assert summary.custom_data['scenario'] == 'graph_test'
+    assert summary.custom_data['mode'] == 'lockstep'
+    for topic in summary.types:  # every message decodes
+        assert len(read_messages(bag, topic)) == summary.counts[topic]
+
+
+def test_one_state_and_one_command_per_step(runs: dict[str, dict]) -> None:
+    bag = Path(runs['ct']['bag'])
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+              for _, m in read_messages(bag, 'joint_states')]
+    assert stamps == [k * 1_000_000 for k in range(STEPS)]
+    commands = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                for _, m in read_messages(bag, 'rod_forces/command')]
+    assert commands == stamps
+
+
+def test_computed_torque_converges_and_beats_pd(runs: dict[str, dict]) -> None:
+    ct, pd = runs['ct'], runs['pd']
+    assert ct['tip_error_max_m'] == pytest.approx(0.1, abs=1e-9)  # starts at home: 0.1 m off
+    assert ct['settled_tip_error_max_m'] < 0.02
+    assert pd['settled_tip_error_rms_m'] > 5 * ct['settled_tip_error_rms_m']
+    assert read_summary(Path(pd['bag'])).custom_data['law'] == 'pd'
+
+
+def test_two_lockstep_runs_are_identical(runs: dict[str, dict]) -> None:
+    for topic, field in (('joint_states', 'position'), ('joint_states', 'velocity'),
+                         ('rod_forces/command', 'effort')):
+        a = np.array([getattr(m, field) for _, m in read_messages(Path(runs['ct']['bag']),
+                                                                 topic)])
+        b = np.array([getattr(m, field) for _, m in read_messages(Path(runs['ct_again']['bag']),
+                                                                 topic)])
+        assert a.shape == (STEPS, 3)
+        np.testing.assert_array_equal(a, b)
