@@ -21,13 +21,14 @@ $(STAMP): $(SOURCES)
 test: install
 	$(BIN)/python -m pytest -q test
 
-## run: the main job, the paper's circle with computed torque for 7 s (default scenario)
+## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six
+## nodes, recorded to a bag under bags/
 run: install
-	$(BIN)/engraver simulate --scenario paper_simulation.yaml --params-file computed_torque.yaml
+	$(BIN)/engraver bringup --scenario paper_simulation.yaml --params-file computed_torque.yaml
 
-## bench: benchmark figures of the numerical core (not a test)
+## bench: benchmark figures of the numerical core and of the node graph (not a test)
 bench: install
-	$(BIN)/engraver bench
+	$(BIN)/engraver bench --graph
 
 ## lint: ruff and mypy
 lint: install

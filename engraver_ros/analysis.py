@@ -96,3 +96,21 @@ def run_metrics(path: str | Path, settle_s: float | None = None) -> dict[str, An
         'rod_force_min_n': float(np.min(run.rod_forces)),
         'rod_force_max_n': float(np.max(run.rod_forces)),
     }
+
+
+def last_status(path: str | Path, node: str) -> dict[str, str]:
+    """The values of the last /diagnostics status a node published in the bag.
+
+    Raises:
+        BagError: the bag has no /diagnostics, or none from ``node``.
+    """
+    values: dict[str, str] | None = None
+    for _, msg in read_messages(Path(path), '/diagnostics'):
+        for status in msg.status:
+            if status.hardware_id == node:
+                values = {kv.key: kv.value for kv in status.values}
+                values['level'] = str(status.level)
+                values['message'] = status.message
+    if values is None:
+        raise BagError(f'{path}: no /diagnostics status from {node}')
+    return values

@@ -85,3 +85,42 @@ def print_benchmark(figures: dict[str, float]) -> None:
     target = 10000.0
     verdict = 'meets' if figures['plant_steps_per_s'] >= target else 'MISSES'
     print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')
+
+
+def run_graph_benchmark(output_dir: str = 'bags/bench') -> dict[str, float]:
+    """The full graph of separate processes at 1 kHz: lockstep 7 s paper run, realtime 3 s.
+
+    Returns the lockstep real-time factor (sim s per wall s while stepping) and, in
+    realtime mode, the achieved rate, the command latency p50/p99/max and missed periods.
+    """
+    import shutil
+
+    from .analysis import last_status
+    from .bringup import bringup
+
+    shutil.rmtree(output_dir, ignore_errors=True)
+    figures: dict[str, float] = {}
+    lock = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name='lockstep',
+                   progress=None)
+    plant = last_status(lock.bag_path, 'plant_simulator')
+    figures['lockstep_real_time_factor'] = float(plant['real_time_factor'])
+    figures['lockstep_wall_s_incl_startup'] = lock.wall_s
+    real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name='realtime',
+                   mode='realtime', progress=None, check_counts=False)
+    plant = last_status(real.bag_path, 'plant_simulator')
+    for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
+                'periods', 'missed_periods', 'missed_fraction'):
+        figures[f'realtime_{key}'] = float(plant[key])
+    return figures
+
+
+def print_graph_benchmark(figures: dict[str, float]) -> None:
+    """Print the graph figures with the targets."""
+    for key, value in figures.items():
+        print(f'{key:<40} {value:12.4f}')
+    rtf = figures['lockstep_real_time_factor']
+    p99 = figures['realtime_latency_p99_ms']
+    missed = figures['realtime_missed_fraction']
+    print(f'target lockstep >= 1.0x real time: {"meets" if rtf >= 1.0 else "MISSES"}')
+    print(f'target realtime p99 < 1 ms and < 1 % missed: '
+          f'{"meets" if p99 < 1.0 and missed < 0.01 else "MISSES"}')

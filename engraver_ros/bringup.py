@@ -99,7 +99,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
             mode: str = 'lockstep', seed: int | None = None, output_dir: str | Path = 'bags',
             storage: str = 'mcap', name: str | None = None, timeout_s: float | None = None,
             progress: TextIO | None = sys.stderr,
-            extra: dict[str, list[str]] | None = None) -> BringupResult:
+            extra: dict[str, list[str]] | None = None,
+            check_counts: bool | None = None) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -116,6 +117,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         timeout_s: wall-time bound of the run (default 60 s + 20x the scenario).
         progress: stream for the progress bar (None: quiet).
         extra: more command-line arguments per node name.
+        check_counts: require one state and one command per plant step in the bag
+            (default: in lockstep; in realtime a late command may miss its step).
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
@@ -192,7 +195,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         monitor.close()
         run_file.unlink(missing_ok=True)
     summary = read_summary(bag_path)
-    for topic in ('/joint_states', '/rod_forces/command'):
+    strict = mode == 'lockstep' if check_counts is None else check_counts
+    for topic in ('/joint_states', '/rod_forces/command') if strict else ('/joint_states',):
         count = summary.counts.get(topic, 0)
         if count != steps:
             raise BringupError(f'{bag_path}: {count} {topic} messages for {steps} plant steps')

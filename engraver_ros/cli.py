@@ -94,6 +94,11 @@ def _bench(args: argparse.Namespace) -> int:
 
     print(f'engraver {__version__} core benchmark (one process, one core)')
     print_benchmark(run_benchmark(quick=args.quick))
+    if args.graph:
+        from .bench import print_graph_benchmark, run_graph_benchmark
+
+        print(f'engraver {__version__} graph benchmark (six processes, 1 kHz)')
+        print_graph_benchmark(run_graph_benchmark())
     return 0
 
 
@@ -132,6 +137,8 @@ def _parser() -> argparse.ArgumentParser:
     up.set_defaults(func=_bringup)
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
+    bench.add_argument('--graph', action='store_true',
+                       help='also run the node graph: lockstep and realtime (about 1 min)')
     bench.set_defaults(func=_bench)
     return parser
 

@@ -206,6 +206,7 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
             proc.wait()
         log.close()
     output = (tmp_path / 'recorder.log').read_text()
+    assert 'Traceback' not in output and 'closed, 20 messages' in output, output
     summary = read_summary(tmp_path / 'x')
     assert summary.counts == {'/joint_states': 20}, output
     assert summary.storage == 'mcap'

@@ -257,3 +257,53 @@ def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1, out.stderr
     assert 'parameter rate_hz' in lines[0] and str(bad) in lines[0]
+
+
+def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
+    from engraver_ros.bagfile import read_messages
+    from engraver_ros.nodes.bag_recorder import BagRecorder
+
+    duration = 0.4
+    overrides = [Parameter('scenario.duration_s', value=duration)]
+    with ros_context() as (ctx, ex):
+        recorder = BagRecorder(context=ctx, parameter_overrides=[
+            Parameter('output_dir', value=str(tmp_path)), Parameter('bag_name', value='switch'),
+            Parameter('run.law', value='computed_torque')])
+        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=overrides),
+                 InverseKinematics(context=ctx), Controller(context=ctx),
+                 PlantSimulator(context=ctx, parameter_overrides=[
+                     *overrides, Parameter('wait_for_subscribers', value=2),
+                     Parameter('start_delay_s', value=0.2)])]
+        for n in [recorder, *nodes]:
+            ex.add_node(n)
+        controller, plant = nodes[2], nodes[3]
+        assert spin_until(ex, lambda: plant.plant.steps >= 200, timeout_s=60.0)
+        assert controller.set_parameters_atomically(
+            [Parameter('controller.law', value='pd')]).successful
+        assert spin_until(ex, lambda: plant.finished, timeout_s=60.0)
+        assert spin_until(ex, lambda: recorder.counts.get('/rod_forces/command', 0) == 400)
+        recorder.close()
+        for n in [recorder, *nodes]:
+            n.destroy_node()
+    bag = tmp_path / 'switch'
+    statuses = [s for _, m in read_messages(bag, '/diagnostics') for s in m.status
+                if s.hardware_id == 'controller'
+                and any(kv.key == 'law' and kv.value == 'pd' for kv in s.values)]
+    assert statuses, 'the switch is not in the bag'
+    step = int(next(kv.value for kv in statuses[0].values if kv.key == 'law_since_step'))
+    assert 200 <= step < 400
+    events = [e for _, e in read_messages(bag, '/parameter_events')
+              if any(p.name == 'controller.law' for p in e.changed_parameters)]
+    assert events and events[0].node == '/controller'
+    # the command at that step is PD's, the one before is computed torque's
+    refs = {stamp_ns(m.header.stamp): m.points[0] for _, m in read_messages(bag, 'joint_reference')}
+    states = {stamp_ns(m.header.stamp): m for _, m in read_messages(bag, 'joint_states')}
+    commands = {stamp_ns(m.header.stamp): m.effort for _, m in read_messages(
+        bag, 'rod_forces/command')}
+    for k, law in ((step - 1, 'computed_torque'), (step, 'pd')):
+        stamp = step_stamp(k, 1000.0)
+        p, s = refs[stamp], states[stamp]
+        ref = RodReference.of(p.positions, p.velocities, p.accelerations)
+        expected = ControllerConfig(law=law).make_law(MACHINE).command(
+            ref, RodState.of(s.position, s.velocity))
+        np.testing.assert_allclose(commands[stamp], expected, rtol=1e-9, atol=1e-9)

@@ -227,9 +227,11 @@ class BagRecorder(Node):
             return
         self._closed = True
         self.writer.close()
-        total = sum(self.writer.counts.values())
-        self.get_logger().info(  # type: ignore[no-untyped-call]
-            f'bag {self.bag_path}: closed, {total} messages')
+        text = f'bag {self.bag_path}: closed, {sum(self.writer.counts.values())} messages'
+        if self.context.ok():
+            self.get_logger().info(text)  # type: ignore[no-untyped-call]
+        else:  # after a shutdown (SIGINT, SIGTERM) the logger's /rosout publisher is gone
+            print(f'[INFO] [{self.get_name()}]: {text}', file=sys.stderr)
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""
@@ -238,8 +240,14 @@ class BagRecorder(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM or shutdown; the bag is finalized on exit."""
-    return common.run_node(partial(BagRecorder, process_args=args), args)
+    """Run the recorder until SIGINT/SIGTERM or shutdown; the bag is finalized on exit.
+
+    The recorder spins a SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor, as
+    installed here, ran no callback (timers nor subscriptions) and did not return on
+    SIGTERM, which would leave the bag unfinished.
+    """
+    return common.run_node(partial(BagRecorder, process_args=args), args,
+                           events_executor=False)
 
 
 if __name__ == '__main__':
