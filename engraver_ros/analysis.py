@@ -39,7 +39,7 @@ class RunData:
     @property
     def tip_error(self) -> np.ndarray:
         """(N, 3) reference minus true tip position [m]."""
-        return self.tip_reference - self.tip
+        return np.asarray(self.tip_reference - self.tip)
 
 
 def _by_stamp(path: Path, topic: str, value: Any) -> dict[int, Any]:

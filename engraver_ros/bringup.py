@@ -163,7 +163,7 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * scen.duration_s
     try:
         for node in NODES:
-            logs[node] = open(log_dir / f'{node}.log', 'wb')  # noqa: SIM115
+            logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env)
         while True:

@@ -80,8 +80,9 @@ def _bringup(args: argparse.Namespace) -> int:
     print(f'  law       {m["law"]}, scenario {m["scenario"]}')
     print(f'  tip error, whole run:  RMS {m["tip_error_rms_m"] * 1e3:9.3f} mm, '
           f'max {m["tip_error_max_m"] * 1e3:9.3f} mm')
-    print(f'  tip error after {m["settle_s"]:g} s: RMS {m["settled_tip_error_rms_m"] * 1e3:9.3f} mm,'
-          f' max {m["settled_tip_error_max_m"] * 1e3:9.3f} mm')
+    settled_rms, settled_max = m['settled_tip_error_rms_m'], m['settled_tip_error_max_m']
+    print(f'  tip error after {m["settle_s"]:g} s: RMS {settled_rms * 1e3:9.3f} mm, '
+          f'max {settled_max * 1e3:9.3f} mm')
     print(f'  rod force range:       {m["rod_force_min_n"]:9.1f} N .. '
           f'{m["rod_force_max_n"]:9.1f} N')
     if args.json:

@@ -12,7 +12,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-_DOMAINS = itertools.count(int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40')) + os.getpid() % 50)
+_BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
+_DOMAINS = itertools.count(_BASE + os.getpid() % 50)
 
 
 def unique_domain() -> int:

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rosutil import isolated_env, unique_domain
 
 from engraver_ros.bagfile import read_messages, read_summary
 from engraver_ros.nodes.common import TOPIC_TYPES
-
-from rosutil import isolated_env, unique_domain
 
 REPO = Path(__file__).resolve().parent.parent
 DURATION_S = 1.5

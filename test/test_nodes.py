@@ -12,20 +12,27 @@ import pytest
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rosutil import isolated_env, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from engraver_ros.core import (Circle, ControllerConfig, Kinematics, MachineParams, RodReference,
-                               RodState, TipSample, UniformRandom, simulate)
-from engraver_ros.nodes.common import (DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns,
-                                       step_stamp)
+from engraver_ros.core import (
+    Circle,
+    ControllerConfig,
+    Kinematics,
+    MachineParams,
+    RodReference,
+    RodState,
+    TipSample,
+    UniformRandom,
+    simulate,
+)
+from engraver_ros.nodes.common import DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns, step_stamp
 from engraver_ros.nodes.controller import Controller
 from engraver_ros.nodes.inverse_kinematics import InverseKinematics
 from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
 from engraver_ros.nodes.plant_simulator import PlantSimulator
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
-
-from rosutil import isolated_env, ros_context, spin_until, unique_domain
 
 REPO = Path(__file__).resolve().parent.parent
 MACHINE = MachineParams()
@@ -147,7 +154,7 @@ def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
 
 
 def test_controller_drops_bad_states_and_times_out_on_missing_reference() -> None:
-    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(
+    cm, ex, node, tap, _, state_pub, got = controller_roundtrip(
         'pd', [Parameter('reference_timeout_s', value=0.2)])
     try:
         q = KIN.rod_lengths(KIN.home_pose())

@@ -39,6 +39,8 @@ SYSTEM_TOPICS = frozenset({'/diagnostics', '/parameter_events', '/rosout'})
 
 #: History depth of the system topics (an int is rclpy's default QoS at that depth).
 SYSTEM_QOS_DEPTH = 1000
+#: Topics a user publishes to by hand (volatile): read volatile to match them.
+USER_TOPICS = frozenset({'disturbance/wrench'})
 
 NS_PER_S = 1_000_000_000
 
@@ -64,6 +66,8 @@ def topic_qos(topic: str) -> QoSProfile | int:
         return common.REFERENCE_QOS
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
+    if topic in USER_TOPICS:
+        return common.LIVE_QOS  # written by users from a terminal: volatile writers
     return common.DATA_QOS
 
 
@@ -186,10 +190,11 @@ class BagRecorder(Node):
         self.diagnostics.values['storage'] = storage
         for topic in self._resolved.values():
             self.diagnostics.counters[f'messages {topic}'] = 0
-        self.diagnostics.set('OK', f'recording {len(topics)} topics to {self.bag_path}')
-        self.get_logger().info(  # type: ignore[no-untyped-call]
-            f'bag {self.bag_path} ({storage}): recording '
-            f'{", ".join(self._resolved.values())}')
+        # set() logs the message: that is the start-up line naming the bag
+        self.diagnostics.set('OK', f'recording {len(topics)} topics to {self.bag_path} '
+                             f'({storage})')
+        self.get_logger().debug(
+            f'recording {", ".join(self._resolved.values())}')
 
     @property
     def counts(self) -> dict[str, int]:
@@ -229,25 +234,23 @@ class BagRecorder(Node):
         self.writer.close()
         text = f'bag {self.bag_path}: closed, {sum(self.writer.counts.values())} messages'
         if self.context.ok():
-            self.get_logger().info(text)  # type: ignore[no-untyped-call]
+            self.get_logger().info(text)
         else:  # after a shutdown (SIGINT, SIGTERM) the logger's /rosout publisher is gone
             print(f'[INFO] [{self.get_name()}]: {text}', file=sys.stderr)
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""
         self.close()
-        super().destroy_node()  # type: ignore[no-untyped-call]
+        super().destroy_node()
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM or shutdown; the bag is finalized on exit.
+    """Run the node (``ros2 run engraver_ros bag_recorder``).
 
-    The recorder spins a SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor, as
-    installed here, ran no callback (timers nor subscriptions) and did not return on
-    SIGTERM, which would leave the bag unfinished.
+    run_node spins rclpy's EventsExecutor with spin_once (its spin() runs no callbacks
+    in rclpy 7.1.x); SIGINT and SIGTERM shut the context down and close() finalizes the bag.
     """
-    return common.run_node(partial(BagRecorder, process_args=args), args,
-                           events_executor=False)
+    return common.run_node(partial(BagRecorder, process_args=args), args)
 
 
 if __name__ == '__main__':

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import rclpy
@@ -153,7 +153,7 @@ def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) 
 class Diagnostics:
     """Counters and values of one node, published on /diagnostics as one DiagnosticStatus."""
 
-    LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+    LEVELS: ClassVar[dict[str, int]] = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
               'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
     def __init__(self, node: Node, period_s: float = 0.5) -> None:
@@ -286,7 +286,7 @@ def _params_files(args: Sequence[str]) -> list[str]:
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
-             events_executor: bool = False) -> int:
+             events_executor: bool = True) -> int:
     """Initialize rclpy, build the node, spin until shutdown; the body of every main().
 
     A parameter that is invalid (wrong type, out of range, unknown choice) or a machine
@@ -307,12 +307,16 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
                   file=sys.stderr)
             return 2
         if events_executor:
+            # About 5x the message throughput of SingleThreadedExecutor here (1.1k vs
+            # 5.9k ping-pong round trips/s). Its spin() runs no timers in rclpy 7.1.x,
+            # spin_once() does: hence the loop.
             from rclpy.experimental.events_executor import EventsExecutor
             executor: Any = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -13,11 +13,32 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core import (DEFAULT_GAINS, LAW_NAMES, ControlLaw, ControllerConfig, MachineParams,
-                    RodReference, RodState, WorkspaceError)
-from .common import (DATA_QOS, LIVE_QOS, REFERENCE_QOS, BadMessage, Diagnostics, check_value, declare,
-                     declare_machine, declare_rate_and_mode, joint_state, read_joint_values,
-                     run_node, stamp_ns, step_of)
+from ..core import (
+    DEFAULT_GAINS,
+    LAW_NAMES,
+    ControlLaw,
+    ControllerConfig,
+    MachineParams,
+    RodReference,
+    RodState,
+    WorkspaceError,
+)
+from .common import (
+    DATA_QOS,
+    LIVE_QOS,
+    REFERENCE_QOS,
+    BadMessage,
+    Diagnostics,
+    check_value,
+    declare,
+    declare_machine,
+    declare_rate_and_mode,
+    joint_state,
+    read_joint_values,
+    run_node,
+    stamp_ns,
+    step_of,
+)
 from .messages import read_joint_reference
 
 __all__ = ['Controller', 'main']

@@ -10,8 +10,16 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from ..core import Kinematics, RodReference, WorkspaceError
-from .common import (REFERENCE_QOS, BadMessage, Diagnostics, declare, declare_machine,
-                     declare_rate_and_mode, run_node, stamp_ns)
+from .common import (
+    REFERENCE_QOS,
+    BadMessage,
+    Diagnostics,
+    declare,
+    declare_machine,
+    declare_rate_and_mode,
+    run_node,
+    stamp_ns,
+)
 from .messages import joint_reference_msg, read_tip_reference
 
 __all__ = ['InverseKinematics', 'main']

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, Transform, Twist, WrenchStamped
-from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
-                                 MultiDOFJointTrajectoryPoint)
+from trajectory_msgs.msg import (
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MultiDOFJointTrajectory,
+    MultiDOFJointTrajectoryPoint,
+)
 
 from ..core import RodReference, TipSample
 from .common import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns, to_time
@@ -106,7 +110,7 @@ def read_joint_reference(msg: JointTrajectory) -> tuple[int, RodReference]:
     return stamp_ns(msg.header.stamp), ref
 
 
-def point_msg(stamp: int, position: Sequence[float], frame: str = 'base_link') -> PointStamped:
+def point_msg(stamp: int, position: Iterable[float], frame: str = 'base_link') -> PointStamped:
     """A PointStamped [m]."""
     msg = PointStamped()
     msg.header.stamp = to_time(stamp)
@@ -115,7 +119,7 @@ def point_msg(stamp: int, position: Sequence[float], frame: str = 'base_link') -
     return msg
 
 
-def wrench_msg(stamp: int, force: Sequence[float], frame: str) -> WrenchStamped:
+def wrench_msg(stamp: int, force: Iterable[float], frame: str) -> WrenchStamped:
     """A WrenchStamped with a force [N] and no torque."""
     msg = WrenchStamped()
     msg.header.stamp = to_time(stamp)

@@ -15,9 +15,21 @@ from sensor_msgs.msg import JointState
 
 from ..core import Disturbance, Kinematics, Plant, PlantDivergedError, make_disturbance
 from ..core.stats import LoopStats
-from .common import (DATA_QOS, LIVE_QOS, BadMessage, Diagnostics, declare, declare_machine,
-                     declare_rate_and_mode, joint_state, read_joint_values, run_node,
-                     stamp_ns, step_stamp, to_time)
+from .common import (
+    DATA_QOS,
+    LIVE_QOS,
+    BadMessage,
+    Diagnostics,
+    declare,
+    declare_machine,
+    declare_rate_and_mode,
+    joint_state,
+    read_joint_values,
+    run_node,
+    stamp_ns,
+    step_stamp,
+    to_time,
+)
 from .messages import point_msg, read_wrench, wrench_msg
 
 __all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance', 'main']
@@ -112,7 +124,7 @@ class PlantSimulator(Node):
         self.diagnostics = Diagnostics(self)
         self.stats = LoopStats()
         self.published_wall: dict[int, float] = {}
-        self.external = np.zeros(3)
+        self.external: np.ndarray = np.zeros(3)
         self.external_until = -1
         self.running = False
         self.finished = False
@@ -121,7 +133,7 @@ class PlantSimulator(Node):
         self.started_wall = 0.0
         self.finished_wall = 0.0
         self.latest: tuple[int, np.ndarray, float] | None = None  # stamp, forces, wall time
-        self.step_force = np.zeros(3)
+        self.step_force: np.ndarray = np.zeros(3)
         self.brake_timer: Any = None
         self.ready_since: float | None = None
         self.start_timer = self.create_timer(0.05, self.try_start)
@@ -221,7 +233,7 @@ class PlantSimulator(Node):
             self.waiting_since = now
             self.diagnostics.set('OK', 'commands again: lockstep resumed')
         if stamp != current:
-            if self.latest is not None and stamp <= self.latest[0] or stamp > current:
+            if (self.latest is not None and stamp <= self.latest[0]) or stamp > current:
                 self.diagnostics.drop('stale_command', BadMessage(
                     f'command stamped {stamp} ns while the plant is at {current} ns'))
                 return

@@ -77,7 +77,7 @@ class SensorNode(Node):
         try:
             self._declare()
         except Exception:
-            self.destroy_node()  # type: ignore[no-untyped-call]
+            self.destroy_node()
             raise
 
         self._wrench_msgs: list[WrenchStamped] = []
@@ -252,7 +252,7 @@ class SensorNode(Node):
         if (level, message) == (diag.level, diag.message):
             return
         diag.level, diag.message = level, message
-        log = self.get_logger()  # type: ignore[no-untyped-call]
+        log = self.get_logger()
         if level == 'OK':
             log.info(message)
         else:

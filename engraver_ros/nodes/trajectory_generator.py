@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 from typing import Any
 
 from rclpy.node import Node
@@ -11,8 +10,18 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core import Kinematics, Trajectory, make_trajectory
-from .common import (DATA_QOS, REFERENCE_QOS, Diagnostics, declare, declare_machine,
-                     declare_rate_and_mode, run_node, stamp_ns, step_of, step_stamp)
+from .common import (
+    DATA_QOS,
+    REFERENCE_QOS,
+    Diagnostics,
+    declare,
+    declare_machine,
+    declare_rate_and_mode,
+    run_node,
+    stamp_ns,
+    step_of,
+    step_stamp,
+)
 from .messages import tip_reference_msg
 
 __all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory', 'main']
@@ -38,7 +47,7 @@ _ARGS = {'circle': ('radius_m', 'period_s', 'center_m', 'phase_rad'),
          'hold': ('point_m',)}
 
 
-def declare_trajectory(node: Node, start_m: Sequence[float]) -> Trajectory:
+def declare_trajectory(node: Node, start_m: Any) -> Trajectory:
     """Declare ``scenario.trajectory.*`` (read-only) and build the trajectory.
 
     Args:
