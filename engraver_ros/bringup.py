@@ -234,11 +234,6 @@ class _Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rosgraph_msgs.msg import Clock
-
-        from .nodes.common import DATA_QOS, stamp_ns
-
-        self._stamp_ns = stamp_ns
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('engraver_bringup', context=self.context,
@@ -248,16 +243,16 @@ class _Monitor:
         self.sim_time_s = 0.0
         self.finished = False
         self.failure = ''
-        self.node.create_subscription(Clock, '/clock', self._on_clock, DATA_QOS)
+        # the plant's status (2 Hz) carries its sim time: no 1 kHz /clock reader here
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
-
-    def _on_clock(self, msg: Any) -> None:
-        self.sim_time_s = self._stamp_ns(msg.clock) * 1e-9
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
             if status.hardware_id != 'plant_simulator':
                 continue
+            for kv in status.values:
+                if kv.key == 'sim_time_s':
+                    self.sim_time_s = float(kv.value)
             if status.message.startswith('finished'):
                 self.finished = True
             elif status.level == 2 and 'diverged' in status.message:

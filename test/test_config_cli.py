@@ -128,6 +128,10 @@ def test_installed_layout_for_ros2_run() -> None:
     assert (prefix / 'share/engraver_ros/package.xml').is_file()
     shipped = sorted(p.name for p in REPO_CONFIG.glob('*.yaml'))
     assert sorted(p.name for p in (prefix / 'share/engraver_ros/config').glob('*.yaml')) == shipped
+    for name in ('trajectory_generator', 'inverse_kinematics', 'controller', 'plant_simulator',
+                 'sensor_node', 'bag_recorder', 'engraver'):
+        assert (prefix / 'lib/engraver_ros' / name).stat().st_mode & 0o111, name
+        assert (prefix / 'bin' / name).is_file(), name
     launcher = prefix / 'lib/engraver_ros/engraver'
     out = subprocess.run([str(launcher), '--version'], capture_output=True, text=True,
                          timeout=60, check=True)

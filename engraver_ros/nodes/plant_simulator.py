@@ -206,8 +206,10 @@ class PlantSimulator(Node):
             self.finish('ERROR', str(err))
             return
         if self.total_steps is not None and self.plant.steps >= self.total_steps:
+            wall = time.monotonic() - self.started_wall
             self.finish('OK', f'finished: {self.plant.steps} steps, '
-                        f'{self.plant.time_s:.3f} s of sim time')
+                        f'{self.plant.time_s:.3f} s of sim time in {wall:.3f} s of wall time '
+                        f'({self.plant.time_s / wall:.2f}x real time)')
             return
         self.publish_state()
 
