@@ -183,7 +183,7 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         if monitor.failure:
             raise BringupError(f'plant_simulator: {monitor.failure}')
         wall = time.monotonic() - t0
-        if progress is not None:
+        if progress is not None and progress.isatty():
             _progress(progress, scen.duration_s, scen.duration_s)
             progress.write('\n')
         time.sleep(0.2)  # let the last messages reach the recorder
