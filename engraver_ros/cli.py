@@ -103,17 +103,22 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments ``simulate`` and ``bringup`` share."""
+    parser.add_argument('--machine', default='machine.yaml', help='machine parameter file')
+    parser.add_argument('--params-file', action='append', default=[],
+                        help='controller parameter file(s), e.g. pd.yaml (repeatable)')
+    parser.add_argument('--law', choices=LAW_NAMES, help="override the files' controller.law")
+    parser.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
+    parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
     parser.add_argument('--version', action='version', version=f'engraver {__version__}')
     sub = parser.add_subparsers(dest='command', required=True)
     sim = sub.add_parser('simulate', help='run the core loop of a scenario (no ROS graph)')
-    sim.add_argument('--machine', default='machine.yaml', help='machine parameter file')
-    sim.add_argument('--params-file', action='append', default=[],
-                     help='controller parameter file(s), e.g. pd.yaml (repeatable)')
-    sim.add_argument('--law', choices=LAW_NAMES, help='override the law of the files')
-    sim.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
-    sim.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    _run_arguments(sim)
     sim.add_argument('--substeps', type=int, default=1, help='RK4 substeps per period')
     sim.add_argument('--seed', type=int, help="override the random disturbance's seed")
     sim.add_argument('--settle-s', type=float, default=3.0,
@@ -121,12 +126,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument('--json', action='store_true', help='also print the summary as JSON')
     sim.set_defaults(func=_simulate)
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
-    up.add_argument('--machine', default='machine.yaml', help='machine parameter file')
-    up.add_argument('--params-file', action='append', default=[],
-                    help='controller parameter file(s), e.g. pd.yaml (repeatable)')
-    up.add_argument('--law', choices=LAW_NAMES, help='override the files\' controller.law')
-    up.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
-    up.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    _run_arguments(up)
     up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
     up.add_argument('--output-dir', default='bags', help='folder of the bags')

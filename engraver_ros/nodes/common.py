@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -33,6 +33,7 @@ __all__ = [
     'declare',
     'declare_machine',
     'declare_rate_and_mode',
+    'declare_typed_section',
     'joint_state',
     'read_joint_values',
     'run_node',
@@ -251,6 +252,26 @@ def check_value(value: Any, low: float | None, high: float | None,
         if high is not None and isinstance(v, (int, float)) and v > high:
             return f'must be <= {high}, got {value!r}'
     return None
+
+
+def declare_typed_section(node: Node, prefix: str, table: Mapping[str, tuple[Any, str]],
+                          args: Mapping[str, Sequence[str]],
+                          extra: Sequence[str] = ()) -> dict[str, Any]:
+    """Declare ``<prefix>.<name>`` for every row of ``table`` (read-only); return the spec.
+
+    Args:
+        table: name -> (default, description); it must have a ``type`` row.
+        args: type -> the names that type takes.
+        extra: names passed on whatever the type.
+
+    Returns:
+        ``{'type': ..., <that type's arguments and the extras>}``, for the core's factory.
+    """
+    values = {name: declare(node, f'{prefix}.{name}', default, text, read_only=True,
+                            choices=tuple(args) if name == 'type' else None)
+              for name, (default, text) in table.items()}
+    kind = values['type']
+    return {'type': kind, **{n: values[n] for n in (*args[kind], *extra)}}
 
 
 def declare_machine(node: Node) -> MachineParams:

@@ -23,6 +23,7 @@ from .common import (
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_typed_section,
     joint_state,
     read_joint_values,
     run_node,
@@ -60,13 +61,8 @@ _ARGS = {'none': (), 'uniform_random': ('min_n', 'max_n', 'direction', 'hold_s',
 
 def declare_disturbance(node: Node) -> Disturbance:
     """Declare ``scenario.disturbance.*`` (read-only) and build the disturbance."""
-    values = {}
-    for name, (default, text) in DISTURBANCE_PARAMETERS.items():
-        choices = tuple(_ARGS) if name == 'type' else None
-        values[name] = declare(node, f'scenario.disturbance.{name}', default, text,
-                               read_only=True, choices=choices)
-    kind = values['type']
-    return make_disturbance({'type': kind, **{n: values[n] for n in _ARGS[kind]}})
+    return make_disturbance(declare_typed_section(node, 'scenario.disturbance',
+                                                  DISTURBANCE_PARAMETERS, _ARGS))
 
 
 class PlantSimulator(Node):

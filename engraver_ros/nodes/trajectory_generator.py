@@ -17,6 +17,7 @@ from .common import (
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_typed_section,
     run_node,
     stamp_ns,
     step_of,
@@ -56,14 +57,8 @@ def declare_trajectory(node: Node, start_m: Any) -> Trajectory:
     Raises:
         ValueError: the values do not make a trajectory (the message names the argument).
     """
-    values = {}
-    for name, (default, text) in TRAJECTORY_PARAMETERS.items():
-        choices = tuple(_ARGS) if name == 'type' else None
-        values[name] = declare(node, f'scenario.trajectory.{name}', default, text,
-                               read_only=True, choices=choices)
-    kind = values['type']
-    spec = {'type': kind, 'ramp_s': values['ramp_s'],
-            **{name: values[name] for name in _ARGS[kind]}}
+    spec = declare_typed_section(node, 'scenario.trajectory', TRAJECTORY_PARAMETERS, _ARGS,
+                                 extra=('ramp_s',))
     return make_trajectory(spec, start_m=start_m)
 
 
