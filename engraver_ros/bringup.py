@@ -27,6 +27,20 @@ NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
          'trajectory_generator', 'plant_simulator')
 
 
+#: Nodes off the lockstep loop's critical path (plant -> controller -> plant): they run at a
+#: lower CPU priority, so that on a small machine the loop is not kept waiting for a core.
+BACKGROUND = frozenset({'bag_recorder', 'sensor_node', 'inverse_kinematics',
+                        'trajectory_generator'})
+
+
+def _background() -> None:
+    os.nice(BACKGROUND_NICE)
+
+
+#: Niceness added to the background nodes.
+BACKGROUND_NICE = 15
+
+
 class BringupError(RuntimeError):
     """A node failed to start or died, or the run did not complete."""
 
@@ -165,7 +179,9 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         for node in NODES:
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
-                                           stderr=subprocess.STDOUT, env=env)
+                                           stderr=subprocess.STDOUT, env=env,
+                                           preexec_fn=_background if node in BACKGROUND
+                                           else None)
         while True:
             monitor.spin(0.05)
             for node, proc in procs.items():

@@ -23,6 +23,7 @@ from ..core import (
     RodState,
     WorkspaceError,
 )
+from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
     LIVE_QOS,
@@ -96,6 +97,7 @@ class Controller(Node):
         self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
                                  REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)
+        self.stats = LoopStats()
         self.create_timer(0.02, self.watchdog)
         self.references: dict[int, RodReference] = {}
         self.latest_reference = -1
@@ -197,6 +199,7 @@ class Controller(Node):
             return
         self.last_state_stamp = stamp
         self.last_state_wall = time.monotonic()
+        self.stats.tick(self.last_state_wall, stamp in self.references)
         self.started = True
         self.diagnostics.stamp = stamp
         for old in [s for s in self.references if s < stamp]:
@@ -228,6 +231,7 @@ class Controller(Node):
             self.zero_command(stamp, f'law failed: {err}')
             return
         self.publisher.publish(joint_state(stamp, efforts=forces))
+        self.stats.latency(time.monotonic() - self.last_state_wall)
         self.diagnostics.count('commands')
         if self.switched:
             self.switched = False
@@ -248,6 +252,9 @@ class Controller(Node):
     def watchdog(self) -> None:
         """Wall-clock checks: a state waiting too long for its reference; no states."""
         now = time.monotonic()
+        for key, value in self.stats.summary().items():
+            # latency here: state received -> command sent; missed: no reference ready
+            self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
         if self.pending is not None and now - self.pending[2] > self.reference_timeout_s:
             stamp = self.pending[0]
             self.pending = None

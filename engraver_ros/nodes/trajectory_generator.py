@@ -69,7 +69,7 @@ class TrajectoryGenerator(Node):
         super().__init__('trajectory_generator', **kwargs)
         self.rate_hz, self.mode = declare_rate_and_mode(self)
         machine = declare_machine(self)
-        self.lead_steps = int(declare(self, 'lead_steps', 20, 'steps published ahead of /clock',
+        self.lead_steps = int(declare(self, 'lead_steps', 200, 'steps published ahead of /clock',
                                       read_only=True, low=1, high=100000))
         self.duration_s = float(declare(self, 'scenario.duration_s', 0.0,
                                         'run length [s]; references stop after it (0: never)',
