@@ -37,6 +37,7 @@ __all__ = [
     'joint_state',
     'read_joint_values',
     'run_node',
+    'set_stamp',
     'stamp_ns',
     'step_of',
     'step_stamp',
@@ -116,12 +117,23 @@ class BadMessage(ValueError):
     """An incoming message that must be dropped (the reason goes to /diagnostics)."""
 
 
+def set_stamp(header: Any, stamp: int) -> None:
+    """Stamp a message header with ``stamp`` [ns], in place."""
+    header.stamp.sec = stamp // NS_PER_S
+    header.stamp.nanosec = stamp % NS_PER_S
+
+
 def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterable[float] = (),
-                efforts: Iterable[float] = ()) -> JointState:
-    """A JointState of the three rods stamped ``stamp`` [ns] (m, m/s, N)."""
-    msg = JointState()
-    msg.header.stamp = to_time(stamp)
-    msg.name = list(JOINT_NAMES)
+                efforts: Iterable[float] = (), msg: JointState | None = None) -> JointState:
+    """A JointState of the three rods stamped ``stamp`` [ns] (m, m/s, N).
+
+    Args:
+        msg: a message to fill instead of a new one (saves its construction on hot paths).
+    """
+    if msg is None:
+        msg = JointState()
+        msg.name = list(JOINT_NAMES)
+    set_stamp(msg.header, stamp)
     msg.position = [float(v) for v in positions]
     msg.velocity = [float(v) for v in velocities]
     msg.effort = [float(v) for v in efforts]

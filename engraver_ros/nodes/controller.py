@@ -98,6 +98,7 @@ class Controller(Node):
                                  REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)
         self.stats = LoopStats()
+        self._command = joint_state(0)  # filled in place for every command
         self.create_timer(0.02, self.watchdog)
         self.references: dict[int, RodReference] = {}
         self.latest_reference = -1
@@ -230,7 +231,7 @@ class Controller(Node):
         except (WorkspaceError, ValueError) as err:
             self.zero_command(stamp, f'law failed: {err}')
             return
-        self.publisher.publish(joint_state(stamp, efforts=forces))
+        self.publisher.publish(joint_state(stamp, efforts=forces, msg=self._command))
         self.stats.latency(time.monotonic() - self.last_state_wall)
         self.diagnostics.count('commands')
         if self.switched:

@@ -14,7 +14,7 @@ from trajectory_msgs.msg import (
 )
 
 from ..core import RodReference, TipSample
-from .common import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns, to_time
+from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp_ns, to_time
 
 __all__ = [
     'TIP_JOINT',
@@ -110,20 +110,24 @@ def read_joint_reference(msg: JointTrajectory) -> tuple[int, RodReference]:
     return stamp_ns(msg.header.stamp), ref
 
 
-def point_msg(stamp: int, position: Iterable[float], frame: str = 'base_link') -> PointStamped:
-    """A PointStamped [m]."""
-    msg = PointStamped()
-    msg.header.stamp = to_time(stamp)
-    msg.header.frame_id = frame
+def point_msg(stamp: int, position: Iterable[float], frame: str = 'base_link',
+              msg: PointStamped | None = None) -> PointStamped:
+    """A PointStamped [m] (``msg``: one to fill instead of a new one)."""
+    if msg is None:
+        msg = PointStamped()
+        msg.header.frame_id = frame
+    set_stamp(msg.header, stamp)
     msg.point.x, msg.point.y, msg.point.z = (float(v) for v in position)
     return msg
 
 
-def wrench_msg(stamp: int, force: Iterable[float], frame: str) -> WrenchStamped:
-    """A WrenchStamped with a force [N] and no torque."""
-    msg = WrenchStamped()
-    msg.header.stamp = to_time(stamp)
-    msg.header.frame_id = frame
+def wrench_msg(stamp: int, force: Iterable[float], frame: str,
+               msg: WrenchStamped | None = None) -> WrenchStamped:
+    """A WrenchStamped with a force [N] and no torque (``msg``: one to fill)."""
+    if msg is None:
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+    set_stamp(msg.header, stamp)
     msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(v) for v in force)
     return msg
 

@@ -119,6 +119,10 @@ class PlantSimulator(Node):
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.diagnostics = Diagnostics(self)
         self.stats = LoopStats()
+        # messages filled in place each step (no construction on the critical path)
+        self._msgs: tuple[Any, Any, Any, Any] = (
+            joint_state(0), Clock(), point_msg(0, (0.0, 0.0, 0.0)),
+            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
         self.published_wall: dict[int, float] = {}
         self.external: np.ndarray = np.zeros(3)
         self.external_until = -1
@@ -184,10 +188,13 @@ class PlantSimulator(Node):
             force = force + self.external
         self.step_force = force
         # joint_states first: it is the controller's trigger, the rest is off the critical path
-        self.pub_state.publish(joint_state(stamp, lengths, rates, self.plant.applied_forces))
-        self.pub_clock.publish(Clock(clock=to_time(stamp)))
-        self.pub_tip.publish(point_msg(stamp, self.plant.tip_state()[0]))
-        self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip'))
+        self.pub_state.publish(joint_state(stamp, lengths, rates, self.plant.applied_forces,
+                                           msg=self._msgs[0]))
+        clock = self._msgs[1]
+        clock.clock.sec, clock.clock.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
+        self.pub_clock.publish(clock)
+        self.pub_tip.publish(point_msg(stamp, self.plant.tip_state()[0], msg=self._msgs[2]))
+        self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip', msg=self._msgs[3]))
         now = time.monotonic()
         self.published_wall[stamp] = now
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
