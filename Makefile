@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.yaml) \
            $(shell find engraver_ros -name '*.py' 2>/dev/null)
 
-.PHONY: install test run bench lint clean
+.PHONY: install test run bench paper lint clean
 
 ## install: create .venv and install the pinned dependencies and this package
 install: $(STAMP)
@@ -29,6 +29,10 @@ run: install
 ## bench: benchmark figures of the numerical core and of the node graph (not a test)
 bench: install
 	$(BIN)/engraver bench --graph
+
+## paper: the paper's study through the node graph -> docs/results.md (about 6 min)
+paper: install
+	$(BIN)/engraver study paper
 
 ## lint: ruff and mypy
 lint: install

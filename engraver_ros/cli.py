@@ -90,6 +90,20 @@ def _bringup(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study(args: argparse.Namespace) -> int:
+    from .bringup import BringupError
+    from .study import run_study, write_results
+
+    print(f'engraver {__version__}: the paper\'s study through the node graph')
+    try:
+        done = run_study(args.output_dir)
+    except BringupError as err:
+        print(f'engraver: error: {err}', file=sys.stderr)
+        return 1
+    print(f'  results: {write_results(done, args.docs)}')
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from .bench import print_benchmark, run_benchmark
 
@@ -101,6 +115,51 @@ def _bench(args: argparse.Namespace) -> int:
         print(f'engraver {__version__} graph benchmark (six processes, 1 kHz)')
         print_graph_benchmark(run_graph_benchmark())
     return 0
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    from .analysis import analyze_bag, bench_analysis, format_metrics
+
+    if args.bench:
+        seconds = bench_analysis(args.bag, repeat=3)
+        with_figures = bench_analysis(args.bag, repeat=1, figures=True)
+        print(f'engraver {__version__} analysis benchmark: {args.bag}')
+        print(f'  read + metrics        {seconds:8.3f} s (best of 3)')
+        print(f'  read + metrics + PNGs {with_figures:8.3f} s')
+        print(f'target read + metrics < 2 s: {"meets" if seconds < 2.0 else "MISSES"}')
+        return 0
+    try:
+        result = analyze_bag(args.bag, settle_s=args.settle_s, band_m=args.band_m,
+                             out_dir=args.out)
+    except OSError as err:
+        print(f'engraver: error: cannot write the analysis: {err}', file=sys.stderr)
+        return 2
+    print(format_metrics(result.metrics))
+    print(f'\nwrote {result.out_dir}/: {", ".join(f.name for f in result.files)}')
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .analysis import compare_bags
+
+    try:
+        result = compare_bags(args.bags, settle_s=args.settle_s, band_m=args.band_m,
+                              out_dir=args.out)
+    except OSError as err:
+        print(f'engraver: error: cannot write the comparison: {err}', file=sys.stderr)
+        return 2
+    print(result.table)
+    print(f'\nwrote {result.out_dir}/: {", ".join(f.name for f in result.files)}')
+    return 0
+
+
+def _analysis_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments ``analyze`` and ``compare`` share."""
+    parser.add_argument('--settle-s', type=float,
+                        help='start of the settled window [s] (default 3 s, or half a '
+                             'shorter run)')
+    parser.add_argument('--band-m', type=float, default=1e-3,
+                        help='band of the convergence and recovery times [m] (default 1 mm)')
 
 
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -136,11 +195,36 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument('--quiet', action='store_true', help='no progress bar')
     up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
     up.set_defaults(func=_bringup)
+    study = sub.add_parser('study', help="reproduce the paper's study (about 6 min)")
+    study.add_argument('which', choices=('paper',), help='the study to run')
+    study.add_argument('--output-dir', default='bags/study', help='folder of the bags')
+    study.add_argument('--docs', default='docs/results.md', help='results document')
+    study.set_defaults(func=_study)
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
     bench.add_argument('--graph', action='store_true',
                        help='also run the node graph: lockstep and realtime (about 1 min)')
     bench.set_defaults(func=_bench)
+    ana = sub.add_parser(
+        'analyze', help="a bag's metrics and figures",
+        description='Read a bag (never the live graph), print its metrics, and write '
+                    'metrics.json and the PNG figures tip_error.png, rod_forces.png and '
+                    'tip_path.png into <bag>.analysis/ beside the bag folder (or --out).')
+    ana.add_argument('bag', help='folder of the bag')
+    _analysis_arguments(ana)
+    ana.add_argument('--out', help='folder of the files (default <bag>.analysis beside the bag)')
+    ana.add_argument('--bench', action='store_true',
+                     help='only time the analysis of the bag (writes nothing)')
+    ana.set_defaults(func=_analyze)
+    cmp = sub.add_parser(
+        'compare', help='one table and overlay figures of several bags',
+        description='Analyze the bags and write compare.md, compare.csv (a row per bag), '
+                    'compare_error_norm.png and compare_rod_forces.png into --out (default '
+                    'the common parent folder of the bags).')
+    cmp.add_argument('bags', nargs='+', metavar='BAG', help='folders of the bags')
+    _analysis_arguments(cmp)
+    cmp.add_argument('--out', help='folder of the files (default the common parent of the bags)')
+    cmp.set_defaults(func=_compare)
     return parser
 
 

@@ -1,0 +1,199 @@
+"""PNG figures of runs read from bags, like the paper's (matplotlib, Agg, no pyplot).
+
+Every figure is 1000 x 600 px (10 x 6 in at 100 dpi), with labelled axes and units and a
+title naming the law and the scenario. matplotlib is imported inside the functions, so
+importing this module (or :mod:`engraver_ros.analysis`) stays light.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .analysis import RunData
+
+__all__ = [
+    'DPI',
+    'FIGSIZE_IN',
+    'plot_error_norm_overlay',
+    'plot_rod_force_overlay',
+    'plot_rod_forces',
+    'plot_tip_error',
+    'plot_tip_path',
+]
+
+#: Figure size [in] and resolution [dots per inch]: 1000 x 600 px.
+FIGSIZE_IN = (10.0, 6.0)
+DPI = 100
+
+#: Disturbance intervals are shaded only while they cover less than this share of the run
+#: (a random push on the whole run would shade everything).
+SHADE_MAX_SHARE = 0.5
+
+
+def _figure(rows: int = 1) -> tuple[Any, list[Any]]:
+    """A new Agg figure of FIGSIZE_IN at DPI with ``rows`` axes sharing x."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout='constrained')
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(target, dpi=DPI, format='png')
+    return target
+
+
+def _shade(ax: Any, spans: Sequence[tuple[float, float]], time_s: np.ndarray) -> None:
+    """Shade the disturbance intervals (label once), unless they cover most of the run."""
+    duration = float(time_s[-1] - time_s[0]) if time_s.size > 1 else 0.0
+    total = sum(b - a for a, b in spans)
+    if not spans or duration <= 0 or total >= SHADE_MAX_SHARE * duration:
+        return
+    for i, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color='tab:red', alpha=0.15, lw=0,
+                   label='disturbance' if i == 0 else None)
+
+
+def plot_tip_error(run: RunData, path: str | Path, *, title: str = '',
+                   spans: Sequence[tuple[float, float]] = ()) -> Path:
+    """Tool tip error (reference minus tip) along x, y, z against time [mm].
+
+    Args:
+        run: The run.
+        path: PNG file to write.
+        title: Law and scenario, appended to the figure's title.
+        spans: Disturbance intervals [s] to shade.
+
+    Returns:
+        ``path``.
+    """
+    fig, (ax,) = _figure()
+    error_mm = run.tip_error * 1e3
+    for i, (axis, color) in enumerate(zip('xyz', ('tab:blue', 'tab:orange', 'tab:green'),
+                                          strict=True)):
+        ax.plot(run.time_s, error_mm[:, i], color=color, lw=1.0, label=f'e_{axis}')
+    _shade(ax, spans, run.time_s)
+    ax.axhline(0.0, color='0.5', lw=0.5)
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('tip error [mm]')
+    ax.set_title(f'Tool tip error x, y, z: {title}' if title else 'Tool tip error x, y, z')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    return _save(fig, path)
+
+
+def plot_rod_forces(run: RunData, path: str | Path, *, title: str = '',
+                    spans: Sequence[tuple[float, float]] = ()) -> Path:
+    """Commanded rod forces F1..F3 against time [N].
+
+    Args:
+        run: The run.
+        path: PNG file to write.
+        title: Law and scenario, appended to the figure's title.
+        spans: Disturbance intervals [s] to shade.
+
+    Returns:
+        ``path``.
+    """
+    fig, (ax,) = _figure()
+    for i in range(run.rod_forces.shape[1]):
+        ax.plot(run.time_s, run.rod_forces[:, i], lw=1.0, label=f'F{i + 1}')
+    _shade(ax, spans, run.time_s)
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('rod force, commanded [N]')
+    ax.set_title(f'Rod driving forces: {title}' if title else 'Rod driving forces')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    return _save(fig, path)
+
+
+def plot_tip_path(run: RunData, path: str | Path, *, title: str = '') -> Path:
+    """Tool tip path and its reference in plan view (x-y [mm], equal aspect).
+
+    Args:
+        run: The run.
+        path: PNG file to write.
+        title: Law and scenario, appended to the figure's title.
+
+    Returns:
+        ``path``.
+    """
+    fig, (ax,) = _figure()
+    ref, tip = run.tip_reference * 1e3, run.tip * 1e3
+    ax.plot(ref[:, 0], ref[:, 1], '--', color='0.3', lw=1.2, label='reference')
+    ax.plot(tip[:, 0], tip[:, 1], color='tab:blue', lw=1.0, label='tool tip')
+    ax.plot(tip[:1, 0], tip[:1, 1], 'o', color='tab:blue', ms=5, label='start')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [mm]')
+    ax.set_ylabel('y [mm]')
+    ax.set_title(f'Tool tip path, plan view: {title}' if title else 'Tool tip path, plan view')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    return _save(fig, path)
+
+
+def plot_error_norm_overlay(runs: Sequence[RunData], labels: Sequence[str],
+                            path: str | Path, *, title: str = '') -> Path:
+    """Tool tip error norm of several runs against time [mm], one line per run.
+
+    Args:
+        runs: The runs.
+        labels: Legend label of each run.
+        path: PNG file to write.
+        title: Figure title (default names the comparison).
+
+    Raises:
+        ValueError: ``labels`` and ``runs`` differ in length.
+    """
+    if len(labels) != len(runs):
+        raise ValueError(f'labels must have one entry per run ({len(runs)}), got {len(labels)}')
+    fig, (ax,) = _figure()
+    for run, label in zip(runs, labels, strict=True):
+        ax.plot(run.time_s, np.linalg.norm(run.tip_error, axis=1) * 1e3, lw=1.0, label=label)
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('tip error norm [mm]')
+    ax.set_title(title or f'Tool tip error norm, {len(runs)} run(s)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    return _save(fig, path)
+
+
+def plot_rod_force_overlay(runs: Sequence[RunData], labels: Sequence[str],
+                           path: str | Path, *, title: str = '') -> Path:
+    """Commanded rod forces of several runs against time [N], one subplot per rod.
+
+    Args:
+        runs: The runs (each with the same number of rods).
+        labels: Legend label of each run.
+        path: PNG file to write.
+        title: Figure title (default names the comparison).
+
+    Raises:
+        ValueError: ``labels`` and ``runs`` differ in length, or ``runs`` is empty.
+    """
+    if not runs:
+        raise ValueError('runs must hold at least one run')
+    if len(labels) != len(runs):
+        raise ValueError(f'labels must have one entry per run ({len(runs)}), got {len(labels)}')
+    rods = max(run.rod_forces.shape[1] for run in runs)
+    fig, axes = _figure(rods)
+    for run, label in zip(runs, labels, strict=True):
+        for i, ax in enumerate(axes[:run.rod_forces.shape[1]]):
+            ax.plot(run.time_s, run.rod_forces[:, i], lw=1.0, label=label)
+    for i, ax in enumerate(axes):
+        ax.set_ylabel(f'F{i + 1} [N]')
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel('time [s]')
+    axes[0].legend(loc='best')
+    fig.suptitle(title or f'Rod driving forces, commanded, {len(runs)} run(s)')
+    return _save(fig, path)
