@@ -20,7 +20,6 @@ import io
 import json
 import math
 import os
-import struct
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -32,7 +31,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
-from .bagfile import BagError, _check_bag_dir, _metadata, read_messages
+from .bagfile import BagError, check_bag_dir, read_messages, read_metadata
 
 __all__ = [
     'DEFAULT_BAND_M',
@@ -129,116 +128,45 @@ class RunData:
         return np.asarray(self.tip_reference - self.tip)
 
 
-# -- one pass over the bag, with fast CDR decoders -------------------------------------------
+# -- one pass over the bag -------------------------------------------------------------------
 
 _Values = tuple[int, tuple[float, ...], tuple[float, ...]]
 """A decoded sample: stamp [ns], first and second value group."""
-
-
-def _align(pos: int, size: int) -> int:
-    """``pos`` rounded up to a multiple of ``size`` counted after the 4-byte CDR header."""
-    return pos + (-(pos - 4)) % size
-
-
-def _cdr_header(raw: bytes) -> tuple[str, int, int]:
-    """Byte order, stamp [ns] and the offset after a leading std_msgs/Header."""
-    order = '<' if raw[1] & 1 else '>'
-    sec, nanosec, length = struct.unpack_from(order + 'iII', raw, 4)
-    return order, sec * NS_PER_S + nanosec, 16 + length
-
-
-def _skip_strings(raw: bytes, order: str, pos: int) -> int:
-    """The offset after a sequence<string> at ``pos``."""
-    pos = _align(pos, 4)
-    (count,) = struct.unpack_from(order + 'I', raw, pos)
-    pos += 4
-    for _ in range(count):
-        pos = _align(pos, 4)
-        (length,) = struct.unpack_from(order + 'I', raw, pos)
-        pos += 4 + length
-    return pos
-
-
-def _doubles(raw: bytes, order: str, pos: int) -> tuple[tuple[float, ...], int]:
-    """A sequence<float64> at ``pos`` and the offset after it."""
-    pos = _align(pos, 4)
-    (count,) = struct.unpack_from(order + 'I', raw, pos)
-    pos += 4
-    if not count:
-        return (), pos
-    pos = _align(pos, 8)
-    return struct.unpack_from(f'{order}{count}d', raw, pos), pos + 8 * count
-
-
-def _fast_point(raw: bytes) -> _Values:
-    order, stamp, pos = _cdr_header(raw)
-    return stamp, struct.unpack_from(order + '3d', raw, _align(pos, 8)), ()
-
-
-def _fast_wrench(raw: bytes) -> _Values:
-    order, stamp, pos = _cdr_header(raw)
-    values = struct.unpack_from(order + '6d', raw, _align(pos, 8))
-    return stamp, values[:3], values[3:]
-
-
-def _fast_joint_state(raw: bytes) -> _Values:
-    order, stamp, pos = _cdr_header(raw)
-    pos = _skip_strings(raw, order, pos)
-    position, pos = _doubles(raw, order, pos)
-    _, pos = _doubles(raw, order, pos)
-    effort, _ = _doubles(raw, order, pos)
-    return stamp, position, effort
-
-
-def _fast_reference(raw: bytes) -> _Values:
-    order, stamp, pos = _cdr_header(raw)
-    pos = _align(_skip_strings(raw, order, pos), 4)
-    (points,) = struct.unpack_from(order + 'I', raw, pos)
-    (transforms,) = struct.unpack_from(order + 'I', raw, pos + 4)
-    if not points or not transforms:
-        raise ValueError('a tip reference without a point or a transform')
-    return stamp, struct.unpack_from(order + '3d', raw, _align(pos + 8, 8)), ()
 
 
 def _floats(values: Any) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
-def _slow_point(msg: Any) -> _Values:
+def _values_point(msg: Any) -> _Values:
     p = msg.point
     return stamp_of(msg.header.stamp), (float(p.x), float(p.y), float(p.z)), ()
 
 
-def _slow_wrench(msg: Any) -> _Values:
+def _values_wrench(msg: Any) -> _Values:
     f, t = msg.wrench.force, msg.wrench.torque
     return (stamp_of(msg.header.stamp), (float(f.x), float(f.y), float(f.z)),
             (float(t.x), float(t.y), float(t.z)))
 
 
-def _slow_joint_state(msg: Any) -> _Values:
+def _values_joint_state(msg: Any) -> _Values:
     return stamp_of(msg.header.stamp), _floats(msg.position), _floats(msg.effort)
 
 
-def _slow_reference(msg: Any) -> _Values:
+def _values_reference(msg: Any) -> _Values:
     if not msg.points or not msg.points[0].transforms:
         raise ValueError('a tip reference without a point or a transform')
     t = msg.points[0].transforms[0].translation
     return stamp_of(msg.header.stamp), (float(t.x), float(t.y), float(t.z)), ()
 
 
-_DECODERS: dict[str, tuple[Callable[[bytes], _Values], Callable[[Any], _Values]]] = {
-    'geometry_msgs/msg/PointStamped': (_fast_point, _slow_point),
-    'geometry_msgs/msg/WrenchStamped': (_fast_wrench, _slow_wrench),
-    'sensor_msgs/msg/JointState': (_fast_joint_state, _slow_joint_state),
-    'trajectory_msgs/msg/MultiDOFJointTrajectory': (_fast_reference, _slow_reference),
+#: The values the analysis takes from each data message type (rosbags deserializes).
+_DECODERS: dict[str, Callable[[Any], _Values]] = {
+    'geometry_msgs/msg/PointStamped': _values_point,
+    'geometry_msgs/msg/WrenchStamped': _values_wrench,
+    'sensor_msgs/msg/JointState': _values_joint_state,
+    'trajectory_msgs/msg/MultiDOFJointTrajectory': _values_reference,
 }
-
-
-def _same(a: _Values, b: _Values) -> bool:
-    """Whether two decodings agree (NaN equal to NaN)."""
-    return a[0] == b[0] and all(
-        len(x) == len(y) and np.array_equal(np.array(x), np.array(y), equal_nan=True)
-        for x, y in ((a[1], b[1]), (a[2], b[2])))
 
 
 @dataclass
@@ -253,18 +181,16 @@ def _custom_data(bag: Path, reader: AnyReader) -> dict[str, str]:
     metadata = getattr(getattr(reader.readers[0], 'storage', None), 'metadata', None)
     custom = getattr(metadata, 'custom', None)
     if metadata is None or not (custom is None or isinstance(custom, dict)):
-        custom = _metadata(bag).get('custom_data')
+        custom = read_metadata(bag).get('custom_data')
     return {str(k): str(v) for k, v in dict(custom or {}).items()}
 
 
 def _read_streams(bag: Path) -> _Streams:
     """Every run topic of the bag in one pass (rosbags AnyReader).
 
-    Messages of the data topics are decoded by a direct CDR reader, checked against
-    rosbags' deserializer on the first message of each connection (any disagreement, or
-    a layout it does not know, and that connection is deserialized by rosbags).
+    Every message is deserialized by rosbags.
     """
-    _check_bag_dir(bag)
+    check_bag_dir(bag)
     wanted = {**RUN_TOPICS, **OPTIONAL_TOPICS}
     streams = _Streams()
     try:
@@ -283,7 +209,6 @@ def _read_streams(bag: Path) -> _Streams:
                     raise BagError(f'bag {bag}: topic {c.topic} has type {c.msgtype}, '
                                    f'not {wanted[c.topic]}')
                 streams.samples.setdefault(c.topic, [])
-            fast_ok: dict[int, bool] = {}
             for connection, _, raw in reader.messages(connections=connections):
                 topic = connection.topic
                 try:
@@ -295,23 +220,10 @@ def _read_streams(bag: Path) -> _Streams:
                             values['message'] = status.message
                             streams.diagnostics[status.hardware_id] = values
                         continue
-                    fast, slow = _DECODERS[connection.msgtype]
-                    key = id(connection)
-                    ok = fast_ok.get(key)
-                    if ok is None:
-                        reference = slow(reader.deserialize(raw, connection.msgtype))
-                        try:
-                            ok = _same(fast(raw), reference)
-                        except (struct.error, ValueError, IndexError):
-                            ok = False
-                        fast_ok[key] = ok
-                        streams.samples[topic].append(reference)
-                    elif ok:
-                        streams.samples[topic].append(fast(raw))
-                    else:
-                        streams.samples[topic].append(
-                            slow(reader.deserialize(raw, connection.msgtype)))
-                except (struct.error, ValueError, IndexError, AttributeError) as err:
+                    decode = _DECODERS[connection.msgtype]
+                    streams.samples[topic].append(
+                        decode(reader.deserialize(raw, connection.msgtype)))
+                except (ValueError, IndexError, AttributeError) as err:
                     raise BagError(f'bag {bag}: cannot decode a message of {topic}: '
                                    f'{err}') from err
     except BagError:

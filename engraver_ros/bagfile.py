@@ -215,7 +215,7 @@ class BagSummary:
         return sum(self.counts.values())
 
 
-def _check_bag_dir(path: Path) -> None:
+def check_bag_dir(path: Path) -> None:
     """Raise BagError unless ``path`` is a folder with a metadata.yaml."""
     if not path.exists():
         raise BagError(f'no bag at {path}: the path does not exist')
@@ -225,7 +225,7 @@ def _check_bag_dir(path: Path) -> None:
         raise BagError(f'{path} is not a bag: it has no metadata.yaml')
 
 
-def _metadata(path: Path) -> dict[str, Any]:
+def read_metadata(path: Path) -> dict[str, Any]:
     """The rosbag2_bagfile_information mapping of the bag at ``path``."""
     try:
         data = YAML(typ='safe').load((path / 'metadata.yaml').read_text(encoding='utf-8'))
@@ -245,7 +245,7 @@ def read_summary(path: str | Path) -> BagSummary:
             holds no messages.
     """
     path = Path(path)
-    _check_bag_dir(path)
+    check_bag_dir(path)
     try:
         with AnyReader([path]) as reader:
             topics = reader.topics
@@ -258,7 +258,7 @@ def read_summary(path: str | Path) -> BagSummary:
         raise BagError(f'{path} is not a readable bag: {err}') from err
     if total == 0:
         raise BagError(f'bag {path} is empty: it holds no messages')
-    info = _metadata(path)
+    info = read_metadata(path)
     custom = info.get('custom_data') or {}
     return BagSummary(path=path, storage=str(info.get('storage_identifier', '')),
                       counts=counts, types=types,
@@ -282,7 +282,7 @@ def read_messages(path: str | Path, topic: str) -> list[tuple[int, Any]]:
             cannot be decoded.
     """
     path = Path(path)
-    _check_bag_dir(path)
+    check_bag_dir(path)
     try:
         with AnyReader([path]) as reader:
             names = {c.topic for c in reader.connections}

@@ -6,7 +6,6 @@ import csv
 import dataclasses
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,6 @@ import pytest
 from matplotlib.image import imread
 from rosbags.typesys import Stores, get_typestore
 
-from engraver_ros import analysis
 from engraver_ros.analysis import (
     RunData,
     analysis_dir,
@@ -348,42 +346,6 @@ def test_missed_commands_are_held_and_rates_use_the_command_stamps(tmp_path: Pat
     assert m['rod_forces']['rod_2']['min_n'] == pytest.approx(-300.0 * t[-1])
     assert (m['timing']['held_commands'], m['timing']['unaligned_samples']) == (3, 2)
 
-
-def test_fast_decoders_match_rosbags() -> None:
-    """The direct CDR reader gives what rosbags' deserializer gives, also for odd layouts."""
-    for names, velocity in ((['a', 'bb', 'ccc'], []), ([], [1.0, 2.0]), (['rod_1'] * 3, None)):
-        msg = T['sensor_msgs/msg/JointState'](
-            header=T['std_msgs/msg/Header'](stamp=stamp(7)[1], frame_id='x' * 5), name=names,
-            position=np.array([0.1, 0.2, 0.3]), velocity=np.array(velocity or [], float),
-            effort=np.array([1e3, -2.5, math.pi]))
-        raw = bytes(TS.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
-        assert analysis._fast_joint_state(raw) == analysis._slow_joint_state(msg)
-    ref = reference(3, np.array([0.1, -0.2, -0.5]))
-    raw = bytes(TS.serialize_cdr(ref, 'trajectory_msgs/msg/MultiDOFJointTrajectory'))
-    assert analysis._fast_reference(raw) == analysis._slow_reference(ref)
-    w = wrench(9, np.array([1.0, 2.0, 3.0]))
-    raw = bytes(TS.serialize_cdr(w, 'geometry_msgs/msg/WrenchStamped'))
-    assert analysis._fast_wrench(raw) == analysis._slow_wrench(w)
-
-
-def test_slow_path_gives_the_same_run(bags: dict[str, Path],
-                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    fast = load_run(bags['pulse'])
-
-    def broken(raw: bytes) -> analysis._Values:
-        raise ValueError('layout unknown')
-
-    slow_only: dict[str, tuple[Callable[[bytes], analysis._Values],
-                               Callable[[object], analysis._Values]]] = {
-        k: (broken, v[1]) for k, v in analysis._DECODERS.items()}
-    monkeypatch.setattr(analysis, '_DECODERS', slow_only)
-    slow = load_run(bags['pulse'])
-    for name in ('time_s', 'tip_reference', 'tip', 'rod_forces', 'rod_lengths',
-                 'disturbance_force', 'state_stamps_ns'):
-        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
-
-
-# -- files ---------------------------------------------------------------------------------
 
 def check_png(path: Path) -> None:
     assert path.read_bytes()[:8] == PNG_SIGNATURE

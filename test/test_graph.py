@@ -105,3 +105,22 @@ def test_two_lockstep_runs_are_identical(runs: dict[str, dict]) -> None:
                                                                  topic)])
         assert a.shape == (STEPS, 3)
         np.testing.assert_array_equal(a, b)
+
+
+def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
+    """End to end: the bags of the graph through `engraver analyze` and `engraver compare`."""
+    from engraver_ros.cli import main
+
+    ct, pd = Path(runs['ct']['bag']), Path(runs['pd']['bag'])
+    assert main(['analyze', str(ct)]) == 0
+    metrics = json.loads((ct.parent / f'{ct.name}.analysis' / 'metrics.json').read_text())
+    assert metrics['law'] == 'computed_torque' and metrics['samples'] == STEPS
+    # the analysis of the bag agrees with the summary bringup printed
+    assert metrics['tip_error']['norm']['max_m'] == pytest.approx(runs['ct']['tip_error_max_m'])
+    out = ct.parent / 'comparison'
+    assert main(['compare', str(ct), str(pd), '--out', str(out)]) == 0
+    table = [line for line in (out / 'compare.md').read_text().splitlines()
+             if line.startswith('|')]
+    assert len(table) == 2 + 2  # header, separator, one row per bag
+    for name in ('compare_error_norm.png', 'compare_rod_forces.png'):
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
