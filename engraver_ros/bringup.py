@@ -202,7 +202,11 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         if progress is not None and progress.isatty():
             _progress(progress, scen.duration_s, scen.duration_s)
             progress.write('\n')
-        time.sleep(0.2)  # let the last messages reach the recorder
+        # let the recorder catch up (it runs at a lower priority) before it is stopped
+        deadline = time.monotonic() + 60.0
+        while monitor.recorded_states < monitor.plant_steps and time.monotonic() < deadline:
+            monitor.spin(0.1)
+        monitor.spin(0.3)
     finally:
         _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
         _stop(procs, ['bag_recorder'], 20.0)
@@ -257,6 +261,8 @@ class _Monitor:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0
+        self.plant_steps = -1
+        self.recorded_states = 0
         self.finished = False
         self.failure = ''
         # the plant's status (2 Hz) carries its sim time: no 1 kHz /clock reader here
@@ -264,11 +270,17 @@ class _Monitor:
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
+            if status.hardware_id == 'bag_recorder':
+                for kv in status.values:
+                    if kv.key == 'messages /joint_states':
+                        self.recorded_states = int(kv.value)
             if status.hardware_id != 'plant_simulator':
                 continue
             for kv in status.values:
                 if kv.key == 'sim_time_s':
                     self.sim_time_s = float(kv.value)
+                elif kv.key == 'steps':
+                    self.plant_steps = int(kv.value)
             if status.message.startswith('finished'):
                 self.finished = True
             elif status.level == 2 and 'diverged' in status.message:

@@ -203,8 +203,12 @@ class Controller(Node):
         self.stats.tick(self.last_state_wall, stamp in self.references)
         self.started = True
         self.diagnostics.stamp = stamp
-        for old in [s for s in self.references if s < stamp]:
-            del self.references[old]
+        older = [s for s in self.references if s <= stamp]
+        if older:  # keep the newest reference not after the state (realtime falls back on it)
+            keep = max(older)
+            for old in older:
+                if old != keep:
+                    del self.references[old]
         ref = self.references.get(stamp)
         if ref is not None:
             self.command(stamp, ref, state)
@@ -216,9 +220,12 @@ class Controller(Node):
     def command_realtime(self, stamp: int, state: RodState) -> None:
         """Realtime: the latest reference, unless it is older than the timeout."""
         older = [s for s in self.references if s <= stamp]
-        best = max(older) if older else self.latest_reference
+        if not older:
+            self.zero_command(stamp, 'no reference at or before this state')
+            return
+        best = max(older)
         age_s = (stamp - best) * 1e-9
-        if best < 0 or age_s > self.reference_timeout_s or best not in self.references:
+        if age_s > self.reference_timeout_s:
             self.zero_command(stamp, f'reference stale by {age_s:.3f} s')
             return
         self.command(stamp, self.references[best], state)
