@@ -381,7 +381,8 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
         'effective stiffness M^ Kp is also 20 % higher, which rejects the push better. Under '
         f'this disturbance its settled error is {verdict} than with the exact model '
         f'({_mm(ct_heavy)} against {_mm(ct_exact)} mm RMS): computed torque is robust to this '
-        'model error, at the price of larger forces. PD with gravity compensation over-lifts '
+        'model error, at the price of larger forces. PD has no model and is not affected. '
+        'PD with gravity compensation over-lifts '
         'by 0.2 G / Kp, about 2 cm of rod length, on top of its large error.',
         '',
         '### 3b. Gains at the loop rate (1 kHz, zero-order hold, lockstep)',
