@@ -202,8 +202,10 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         if progress is not None and progress.isatty():
             _progress(progress, scen.duration_s, scen.duration_s)
             progress.write('\n')
-        # let the recorder catch up (it runs at a lower priority) before it is stopped
-        deadline = time.monotonic() + 60.0
+        # stop the graph, then let the recorder (at a lower priority, so maybe behind)
+        # write what it has received before it is stopped too
+        _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
+        deadline = time.monotonic() + 30.0
         while monitor.recorded_states < monitor.plant_steps and time.monotonic() < deadline:
             monitor.spin(0.1)
         monitor.spin(0.3)

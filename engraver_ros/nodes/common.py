@@ -12,6 +12,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -177,7 +178,9 @@ class Diagnostics:
         self.counters: dict[str, int] = {}
         self.values: dict[str, str] = {}
         self.publisher = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.timer = node.create_timer(period_s, self.publish)
+        # wall (steady) time: a status must go on when sim time stops (end of a run)
+        self.timer = node.create_timer(period_s, self.publish,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.stamp = 0
 
     def count(self, key: str, n: int = 1) -> None:
