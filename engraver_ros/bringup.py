@@ -202,13 +202,17 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         if progress is not None and progress.isatty():
             _progress(progress, scen.duration_s, scen.duration_s)
             progress.write('\n')
-        # stop the graph, then let the recorder (at a lower priority, so maybe behind)
-        # write what it has received before it is stopped too
-        _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
-        deadline = time.monotonic() + 30.0
-        while monitor.recorded_states < monitor.plant_steps and time.monotonic() < deadline:
-            monitor.spin(0.1)
-        monitor.spin(0.3)
+        # the background nodes (sensors, recorder) may be behind: wait until the recorder
+        # has written every state and then has had nothing new for a second
+        deadline = time.monotonic() + 60.0
+        last, quiet_since = -1, time.monotonic()
+        while time.monotonic() < deadline:
+            monitor.spin(0.25)
+            if monitor.recorded_total != last:
+                last, quiet_since = monitor.recorded_total, time.monotonic()
+            elif (monitor.recorded_states >= monitor.plant_steps
+                  and time.monotonic() - quiet_since > 1.0):
+                break
     finally:
         _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
         _stop(procs, ['bag_recorder'], 20.0)
@@ -248,6 +252,11 @@ def _progress(stream: TextIO, t: float, total: float) -> None:
     stream.flush()
 
 
+#: Recorder counters that go on after a run (status streams): not waited for.
+_STATUS_TOPICS = frozenset({'messages /diagnostics', 'messages /rosout',
+                            'messages /parameter_events'})
+
+
 class _Monitor:
     """A small rclpy node in this process: follows /clock and the plant's status."""
 
@@ -265,6 +274,7 @@ class _Monitor:
         self.sim_time_s = 0.0
         self.plant_steps = -1
         self.recorded_states = 0
+        self.recorded_total = 0
         self.finished = False
         self.failure = ''
         # the plant's status (2 Hz) carries its sim time: no 1 kHz /clock reader here
@@ -273,9 +283,11 @@ class _Monitor:
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
             if status.hardware_id == 'bag_recorder':
-                for kv in status.values:
-                    if kv.key == 'messages /joint_states':
-                        self.recorded_states = int(kv.value)
+                counts = {kv.key: int(kv.value) for kv in status.values
+                          if kv.key.startswith('messages /') and kv.value.isdigit()
+                          and kv.key not in _STATUS_TOPICS}
+                self.recorded_states = counts.get('messages /joint_states', 0)
+                self.recorded_total = sum(counts.values())
             if status.hardware_id != 'plant_simulator':
                 continue
             for kv in status.values:
