@@ -89,11 +89,6 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
                avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
-def params_files(args: Sequence[str]) -> list[str]:
-    """The files named after each ``--params-file`` in ``args``."""
-    return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == '--params-file']
-
-
 class BagRecorder(Node):
     """Subscribes raw to every topic of ``topics`` and writes the bytes into one bag.
 
@@ -179,7 +174,7 @@ class BagRecorder(Node):
             'rate_hz': repr(rate_hz),
             'mode': mode,
             'gains': gains,
-            'params_files': ','.join(params_files(argv)),
+            'params_files': ','.join(common.params_files(argv)),
             'started_utc': started.strftime('%Y-%m-%dT%H:%M:%S.%fZ'),
         }
         self.writer = bagfile.BagWriter(self.bag_path, storage, custom)

@@ -36,6 +36,7 @@ __all__ = [
     'declare_rate_and_mode',
     'declare_typed_section',
     'joint_state',
+    'params_files',
     'read_joint_values',
     'run_node',
     'set_stamp',
@@ -313,12 +314,9 @@ def declare_rate_and_mode(node: Node) -> tuple[float, str]:
 
 # -- main ------------------------------------------------------------------------------------
 
-def _params_files(args: Sequence[str]) -> list[str]:
-    files = []
-    for i, arg in enumerate(args):
-        if arg == '--params-file' and i + 1 < len(args):
-            files.append(args[i + 1])
-    return files
+def params_files(args: Sequence[str]) -> list[str]:
+    """The files named after each ``--params-file`` in ``args``."""
+    return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == '--params-file']
 
 
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
@@ -337,7 +335,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         try:
             node = make_node()
         except (ParameterException, ConfigError, ValueError) as err:
-            files = _params_files(argv)
+            files = params_files(argv)
             where = f' (parameter files: {", ".join(files)})' if files else ''
             print(f'{argv[0].rsplit("/", 1)[-1]}: error: {_describe(err)}{where}',
                   file=sys.stderr)
