@@ -53,6 +53,15 @@ def _save(fig: Any, path: str | Path) -> Path:
     return target
 
 
+def _label(ax: Any, xlabel: str, ylabel: str, title: str) -> None:
+    """Axis labels with units, the title, a light grid and the legend."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+
+
 def _shade(ax: Any, spans: Sequence[tuple[float, float]], time_s: np.ndarray) -> None:
     """Shade the disturbance intervals (label once), unless they cover most of the run."""
     duration = float(time_s[-1] - time_s[0]) if time_s.size > 1 else 0.0
@@ -84,11 +93,8 @@ def plot_tip_error(run: RunData, path: str | Path, *, title: str = '',
         ax.plot(run.time_s, error_mm[:, i], color=color, lw=1.0, label=f'e_{axis}')
     _shade(ax, spans, run.time_s)
     ax.axhline(0.0, color='0.5', lw=0.5)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('tip error [mm]')
-    ax.set_title(f'Tool tip error x, y, z: {title}' if title else 'Tool tip error x, y, z')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
+    _label(ax, 'time [s]', 'tip error [mm]',
+           f'Tool tip error x, y, z: {title}' if title else 'Tool tip error x, y, z')
     return _save(fig, path)
 
 
@@ -109,11 +115,8 @@ def plot_rod_forces(run: RunData, path: str | Path, *, title: str = '',
     for i in range(run.rod_forces.shape[1]):
         ax.plot(run.time_s, run.rod_forces[:, i], lw=1.0, label=f'F{i + 1}')
     _shade(ax, spans, run.time_s)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('rod force, commanded [N]')
-    ax.set_title(f'Rod driving forces: {title}' if title else 'Rod driving forces')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
+    _label(ax, 'time [s]', 'rod force, commanded [N]',
+           f'Rod driving forces: {title}' if title else 'Rod driving forces')
     return _save(fig, path)
 
 
@@ -134,11 +137,8 @@ def plot_tip_path(run: RunData, path: str | Path, *, title: str = '') -> Path:
     ax.plot(tip[:, 0], tip[:, 1], color='tab:blue', lw=1.0, label='tool tip')
     ax.plot(tip[:1, 0], tip[:1, 1], 'o', color='tab:blue', ms=5, label='start')
     ax.set_aspect('equal', adjustable='datalim')
-    ax.set_xlabel('x [mm]')
-    ax.set_ylabel('y [mm]')
-    ax.set_title(f'Tool tip path, plan view: {title}' if title else 'Tool tip path, plan view')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
+    _label(ax, 'x [mm]', 'y [mm]',
+           f'Tool tip path, plan view: {title}' if title else 'Tool tip path, plan view')
     return _save(fig, path)
 
 
@@ -160,11 +160,8 @@ def plot_error_norm_overlay(runs: Sequence[RunData], labels: Sequence[str],
     fig, (ax,) = _figure()
     for run, label in zip(runs, labels, strict=True):
         ax.plot(run.time_s, np.linalg.norm(run.tip_error, axis=1) * 1e3, lw=1.0, label=label)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('tip error norm [mm]')
-    ax.set_title(title or f'Tool tip error norm, {len(runs)} run(s)')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
+    _label(ax, 'time [s]', 'tip error norm [mm]',
+           title or f'Tool tip error norm, {len(runs)} run(s)')
     return _save(fig, path)
 
 

@@ -171,8 +171,11 @@ class Diagnostics:
     LEVELS: ClassVar[dict[str, int]] = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
               'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
-    def __init__(self, node: Node, period_s: float = 0.5) -> None:
+    def __init__(self, node: Node, period_s: float = 0.5,
+                 refresh: Callable[[], None] | None = None) -> None:
+        """Publish every ``period_s`` (wall); ``refresh`` updates the values just before."""
         self.node = node
+        self.refresh = refresh
         self.name = f'engraver_ros: {node.get_fully_qualified_name()}'
         self.level = 'OK'
         self.message = 'starting'
@@ -208,6 +211,8 @@ class Diagnostics:
 
     def publish(self) -> None:
         """Publish the status now (also called by the node's timer)."""
+        if self.refresh is not None:
+            self.refresh()
         status = DiagnosticStatus(level=self.LEVELS[self.level], name=self.name,
                                   message=self.message,
                                   hardware_id=self.node.get_name())

@@ -96,7 +96,7 @@ class Controller(Node):
         self.create_subscription(JointState, 'joint_states', self.on_state, LIVE_QOS)
         self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
                                  REFERENCE_QOS)
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, refresh=self.refresh_values)
         self.stats = LoopStats()
         self._command = joint_state(0)  # filled in place for every command
         self.create_timer(0.02, self.watchdog)
@@ -257,12 +257,14 @@ class Controller(Node):
         self.diagnostics.count('zero_commands')
         self.diagnostics.set('ERROR', f'zero force at t = {stamp * 1e-9:.4f} s: {why}')
 
+    def refresh_values(self) -> None:
+        """Loop timing for /diagnostics: state received -> command sent; missed: no reference."""
+        for key, value in self.stats.summary().items():
+            self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
+
     def watchdog(self) -> None:
         """Wall-clock checks: a state waiting too long for its reference; no states."""
         now = time.monotonic()
-        for key, value in self.stats.summary().items():
-            # latency here: state received -> command sent; missed: no reference ready
-            self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
         if self.pending is not None and now - self.pending[2] > self.reference_timeout_s:
             stamp = self.pending[0]
             self.pending = None

@@ -117,7 +117,7 @@ class PlantSimulator(Node):
         self.create_subscription(JointState, 'rod_forces/command', self.on_command, LIVE_QOS)
         self.create_subscription(WrenchStamped, 'disturbance/wrench', self.on_wrench,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, refresh=self.update_values)
         self.stats = LoopStats()
         # messages filled in place each step (no construction on the critical path)
         self._msgs: tuple[Any, Any, Any, Any] = (
@@ -173,7 +173,6 @@ class PlantSimulator(Node):
         self.pub_clock.publish(Clock(clock=to_time(stamp)))
         self.diagnostics.stamp = stamp
         self.diagnostics.set(level, message)
-        self.update_values()
         self.diagnostics.publish()
 
     # -- stepping ---------------------------------------------------------------------------
@@ -277,7 +276,6 @@ class PlantSimulator(Node):
 
     def watchdog(self) -> None:
         """Lockstep: brake when the command for the current step does not come."""
-        self.update_values()
         if self.mode != 'lockstep' or not self.running or self.braking:
             return
         if time.monotonic() - self.waiting_since > self.command_timeout_s:
@@ -297,7 +295,7 @@ class PlantSimulator(Node):
         self.diagnostics.count('external_wrenches')
 
     def update_values(self) -> None:
-        """Refresh the diagnostic values."""
+        """Refresh the diagnostic values (just before each /diagnostics publication)."""
         values = self.diagnostics.values
         values['steps'] = str(self.plant.steps)
         values['sim_time_s'] = f'{self.plant.time_s:.6f}'
