@@ -44,7 +44,7 @@ class BagError(ValueError):
 
 @cache
 def _typestore() -> Typestore:
-    """The ROS 2 Jazzy message definitions embedded in every bag written here."""
+    """The ROS 2 Jazzy message definitions embedded in every bag written here (one store)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
 

@@ -105,6 +105,11 @@ def run_graph_benchmark(output_dir: str = 'bags/bench') -> dict[str, float]:
     plant = last_status(lock.bag_path, 'plant_simulator')
     figures['lockstep_real_time_factor'] = float(plant['real_time_factor'])
     figures['lockstep_wall_s_incl_startup'] = lock.wall_s
+    for node, cpu in sorted(lock.cpu_s.items()):
+        figures[f'lockstep_cpu_us_per_step_{node}'] = cpu / max(lock.cpu_steps, 1) * 1e6
+    if lock.cpu_s:
+        figures['lockstep_cpu_us_per_step_total'] = (sum(lock.cpu_s.values())
+                                                     / max(lock.cpu_steps, 1) * 1e6)
     real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name='realtime',
                    mode='realtime', progress=None, check_counts=False)
     plant = last_status(real.bag_path, 'plant_simulator')

@@ -54,6 +54,11 @@ class BringupResult:
     wall_s: float
     summary: dict[str, Any] = field(default_factory=dict)
     log_dir: Path | None = None
+    #: CPU time of each node [s] from the plant's first reported step to the end of
+    #: recording (Linux /proc; empty elsewhere)
+    cpu_s: dict[str, float] = field(default_factory=dict)
+    #: plant steps taken over the period of ``cpu_s``
+    cpu_steps: int = 0
 
 
 def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: float,
@@ -99,6 +104,19 @@ def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+def _cpu_s(procs: dict[str, subprocess.Popen[bytes]]) -> dict[str, float]:
+    """User + system CPU time [s] of each running process so far (from /proc)."""
+    tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+    out = {}
+    for name, proc in procs.items():
+        try:
+            fields = Path(f'/proc/{proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        out[name] = (int(fields[11]) + int(fields[12])) / tick
+    return out
 
 
 def _tail(path: Path, lines: int = 8) -> str:
@@ -174,6 +192,9 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     logs: dict[str, Any] = {}
     monitor = _Monitor()
     t0 = time.monotonic()
+    cpu_start: dict[str, float] = {}
+    first_step = 0
+    cpu_end: dict[str, float] = {}
     limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * scen.duration_s
     try:
         for node in NODES:
@@ -188,6 +209,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                 if proc.poll() is not None:
                     raise BringupError(f'{node} exited with code {proc.returncode}:\n'
                                        f'{_tail(log_dir / f"{node}.log")}')
+            if not cpu_start and monitor.plant_steps > 0:
+                cpu_start, first_step = _cpu_s(procs), monitor.plant_steps
             if progress is not None:
                 _progress(progress, monitor.sim_time_s, scen.duration_s)
             if monitor.finished:
@@ -213,6 +236,7 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
             elif (monitor.recorded_states >= monitor.plant_steps
                   and time.monotonic() - quiet_since > 1.0):
                 break
+        cpu_end = _cpu_s(procs)
     finally:
         _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
         _stop(procs, ['bag_recorder'], 20.0)
@@ -228,8 +252,10 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
             raise BringupError(f'{bag_path}: {count} {topic} messages for {steps} plant steps')
     from .analysis import run_metrics
 
+    cpu = {n: cpu_end[n] - cpu_start[n] for n in cpu_end if n in cpu_start}
     return BringupResult(bag_path=bag_path, steps=steps, wall_s=wall,
-                         summary=run_metrics(bag_path), log_dir=log_dir)
+                         summary=run_metrics(bag_path), log_dir=log_dir, cpu_s=cpu,
+                         cpu_steps=steps - first_step)
 
 
 def _as_list(value: Any) -> list[Any]:

@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .dynamics import Dynamics
+from .kernel import Vec
 from .validate import FloatArray, finite_array, positive, vec3
 
 __all__ = [
@@ -101,15 +102,40 @@ class ControlLaw(abc.ABC):
                                                                         'force_limit_n')
         self.unsaturated: FloatArray = np.zeros(3)
         """Rod forces before saturation at the last :meth:`command` [N]."""
+        self._kp: Vec = tuple(self.kp.tolist())
+        self._kd: Vec = tuple(self.kd.tolist())
 
     def command(self, reference: RodReference, state: RodState) -> FloatArray:
         """Rod forces [N] for this reference and state, saturated at the force limit."""
-        self.unsaturated = self._law(reference, state)
-        return saturate(self.unsaturated, self.force_limit_n)
+        r, s = reference, state
+        return np.array(self.command_values(
+            tuple(r.positions.tolist()), tuple(r.velocities.tolist()),
+            tuple(r.accelerations.tolist()), tuple(s.positions.tolist()),
+            tuple(s.velocities.tolist())))
+
+    def command_values(self, ref_positions: Vec, ref_velocities: Vec, ref_accelerations: Vec,
+                       positions: Vec, velocities: Vec) -> Vec:
+        """:meth:`command` on plain floats (the controller node's hot path), bit for bit.
+
+        Args:
+            ref_positions, ref_velocities, ref_accelerations: the reference [m, m/s, m/s^2].
+            positions, velocities: the measured rod state [m, m/s].
+
+        Returns:
+            Rod forces [N], saturated at the force limit.
+        """
+        tau = self._law(ref_positions, ref_velocities, ref_accelerations, positions,
+                        velocities)
+        self.unsaturated = np.array(tau)
+        lim = self.force_limit_n
+        if lim is None:
+            return tau
+        return (min(max(tau[0], -lim), lim), min(max(tau[1], -lim), lim),
+                min(max(tau[2], -lim), lim))
 
     @abc.abstractmethod
-    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
-        """Unsaturated rod forces [N]."""
+    def _law(self, qd: Vec, qd_dot: Vec, qd_ddot: Vec, q: Vec, q_dot: Vec) -> Vec:
+        """Unsaturated rod forces [N] for the reference (qd, qd', qd'') and state (q, q')."""
 
     def describe(self) -> str:
         """One line naming the law and its gains with units."""
@@ -124,9 +150,11 @@ class PD(ControlLaw):
     kp_unit = 'N/m'
     kd_unit = 'N s/m'
 
-    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
-        return (self.kp * (reference.positions - state.positions)
-                + self.kd * (reference.velocities - state.velocities))
+    def _law(self, qd: Vec, qd_dot: Vec, qd_ddot: Vec, q: Vec, q_dot: Vec) -> Vec:
+        kp, kd = self._kp, self._kd
+        return (kp[0] * (qd[0] - q[0]) + kd[0] * (qd_dot[0] - q_dot[0]),
+                kp[1] * (qd[1] - q[1]) + kd[1] * (qd_dot[1] - q_dot[1]),
+                kp[2] * (qd[2] - q[2]) + kd[2] * (qd_dot[2] - q_dot[2]))
 
 
 class PDGravity(PD):
@@ -135,10 +163,12 @@ class PDGravity(PD):
     name = 'pd_gravity'
     needs_model = True
 
-    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+    def _law(self, qd: Vec, qd_dot: Vec, qd_ddot: Vec, q: Vec, q_dot: Vec) -> Vec:
         assert self.model is not None
-        terms = self.model.rod_space(state.positions, np.zeros(3))
-        return super()._law(reference, state) + terms.gravity
+        zero = (0.0, 0.0, 0.0)
+        g = self.model.rod_inverse_values(q, zero, zero)
+        pd = super()._law(qd, qd_dot, qd_ddot, q, q_dot)
+        return (pd[0] + g[0], pd[1] + g[1], pd[2] + g[2])
 
 
 class ComputedTorque(ControlLaw):
@@ -152,12 +182,14 @@ class ComputedTorque(ControlLaw):
     kd_unit = '1/s'
     needs_model = True
 
-    def _law(self, reference: RodReference, state: RodState) -> FloatArray:
+    def _law(self, qd: Vec, qd_dot: Vec, qd_ddot: Vec, q: Vec, q_dot: Vec) -> Vec:
         assert self.model is not None
-        terms = self.model.rod_space(state.positions, state.velocities)
-        u = (reference.accelerations + self.kd * (reference.velocities - state.velocities)
-             + self.kp * (reference.positions - state.positions))
-        return terms.mass @ u + terms.coriolis + terms.gravity
+        kp, kd = self._kp, self._kd
+        u = (qd_ddot[0] + kd[0] * (qd_dot[0] - q_dot[0]) + kp[0] * (qd[0] - q[0]),
+             qd_ddot[1] + kd[1] * (qd_dot[1] - q_dot[1]) + kp[1] * (qd[1] - q[1]),
+             qd_ddot[2] + kd[2] * (qd_dot[2] - q_dot[2]) + kp[2] * (qd[2] - q[2]))
+        # M^ u + V^ q' + G^ is the model's inverse dynamics in rod space at (q, q', u)
+        return self.model.rod_inverse_values(q, q_dot, u)
 
 
 _LAWS: dict[str, type[ControlLaw]] = {cls.name: cls for cls in (PD, PDGravity, ComputedTorque)}

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from .kernel import HeadKernel
-from .kinematics import Kinematics
+from .kernel import HeadKernel, Vec, solve3
+from .kinematics import Kinematics, WorkspaceError
 from .params import MachineParams
 from .validate import FloatArray, vec3
 
@@ -152,6 +152,34 @@ class Dynamics:
         return RodSpaceTerms(pose=pose, pose_rate=pose_rate, jacobian=jac,
                              mass=0.5 * (m_rod + m_rod.T), coriolis=coriolis,
                              gravity=jinv.T @ np.array(g))
+
+    def rod_inverse_values(self, lengths: Vec, rates: Vec, accelerations: Vec) -> Vec:
+        """:meth:`rod_inverse` without a tip force, on plain floats: the laws' hot path.
+
+        tau = J^-T (M J^-1 (q'' - J' x') + c + G) at the pose of the rod lengths
+        [m], rates [m/s] and accelerations [m/s^2]; the caller has checked the inputs are
+        finite.
+
+        Raises:
+            WorkspaceError: the forward kinematics fails or the rod Jacobian is singular.
+        """
+        (a, b, z), rows = self.kinematics.forward_values(lengths)
+        xd = solve3(rows, rates[0], rates[1], rates[2])
+        if xd is None:
+            raise WorkspaceError(f'rod Jacobian singular at pose {[a, b, z]}')
+        mm, c, g, _, _, _, bias = self.kernel.terms(a, b, z, xd[0], xd[1], xd[2])
+        xdd = solve3(rows, accelerations[0] - bias[0], accelerations[1] - bias[1],
+                     accelerations[2] - bias[2])
+        assert xdd is not None  # same matrix as for the rates
+        m11, m12, m13, m22, m23, m33 = mm
+        x1, x2, x3 = xdd
+        w1 = m11 * x1 + m12 * x2 + m13 * x3 + c[0] + g[0]
+        w2 = m12 * x1 + m22 * x2 + m23 * x3 + c[1] + g[1]
+        w3 = m13 * x1 + m23 * x2 + m33 * x3 + c[2] + g[2]
+        (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = rows
+        tau = solve3([(r11, r21, r31), (r12, r22, r32), (r13, r23, r33)], w1, w2, w3)
+        assert tau is not None  # the transpose of a regular matrix
+        return tau
 
     def rod_coriolis_matrix(self, lengths: Any, rates: Any) -> FloatArray:
         """Christoffel-consistent V(q, q') in rod space [kg/s]."""

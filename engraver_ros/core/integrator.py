@@ -86,6 +86,15 @@ class Plant:
         lengths, _, rates, _ = self.kernel.rod_motion(*self._x, *self._v)
         return np.array(lengths), np.array(rates)
 
+    def rod_state_values(self) -> tuple[list[float], list[float]]:
+        """:meth:`rod_state` as plain floats: rod lengths [m] and rates [m/s]."""
+        lengths, _, rates, _ = self.kernel.rod_motion(*self._x, *self._v)
+        return lengths, rates
+
+    def tip_position(self) -> Vec:
+        """Tool tip position in base_link [m] (plain floats)."""
+        return self.kernel.tip(*self._x)
+
     def tip_state(self) -> tuple[FloatArray, FloatArray]:
         """Tool tip position [m] and velocity [m/s] in base_link."""
         pos, cols, _ = self.kernel.tip_motion(*self._x, 0.0, 0.0, 0.0)

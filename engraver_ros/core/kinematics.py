@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .kernel import HeadKernel
+from .kernel import HeadKernel, Vec, solve3
 from .params import MachineParams
 from .validate import FloatArray, vec3
 
@@ -31,7 +31,7 @@ class Kinematics:
     def __init__(self, params: MachineParams) -> None:
         self.params = params
         self.kernel = HeadKernel(params)
-        self._last_pose = self.home_pose()
+        self._last_pose: Vec = (0.0, 0.0, params.home_zp_m)
 
     def home_pose(self) -> FloatArray:
         """The home pose (0, 0, home_zp) [rad, rad, m]."""
@@ -42,6 +42,9 @@ class Kinematics:
     def workspace_violation(self, pose: Any) -> str | None:
         """Describe the first workspace limit ``pose`` violates, or None when inside."""
         a, b, z = vec3(pose, 'pose').tolist()
+        return self._violation(a, b, z)
+
+    def _violation(self, a: float, b: float, z: float) -> str | None:
         p = self.params
         eps = BOUNDARY_TOLERANCE
         if abs(a) > p.tilt_max_rad + eps:
@@ -75,17 +78,24 @@ class Kinematics:
             WorkspaceError: the tip is no further than the tool length from A1, or (with
                 ``check``) the pose is outside the workspace.
         """
-        t = vec3(tip, 'tip')
-        dist = float(np.linalg.norm(t))
+        tx, ty, tz = vec3(tip, 'tip').tolist()
+        return np.array(self._tip_to_pose(tx, ty, tz, check))
+
+    def _tip_to_pose(self, tx: float, ty: float, tz: float, check: bool) -> Vec:
+        dist = math.sqrt(tx * tx + ty * ty + tz * tz)
         zp = dist - self.params.tool_length_m
         if zp <= 0.0:
-            raise WorkspaceError(f'tip {t.tolist()} is within the tool length '
+            raise WorkspaceError(f'tip {[tx, ty, tz]} is within the tool length '
                                  f'{self.params.tool_length_m} m of A1: unreachable')
-        u = -t / dist
-        pose = np.array([math.atan2(-u[1], u[2]), math.asin(max(-1.0, min(1.0, u[0]))), zp])
-        if u[2] <= 0.0:
-            raise WorkspaceError(f'tip {t.tolist()} is not below the static platform')
-        return self.check_pose(pose) if check else pose
+        ux, uy, uz = -tx / dist, -ty / dist, -tz / dist
+        if uz <= 0.0:
+            raise WorkspaceError(f'tip {[tx, ty, tz]} is not below the static platform')
+        a, b = math.atan2(-uy, uz), math.asin(max(-1.0, min(1.0, ux)))
+        if check:
+            why = self._violation(a, b, zp)
+            if why is not None:
+                raise WorkspaceError(f'pose outside the workspace: {why}')
+        return (a, b, zp)
 
     def pose_to_tip(self, pose: Any) -> FloatArray:
         """Tool tip position in base_link [m] for ``pose``."""
@@ -106,13 +116,24 @@ class Kinematics:
             tip: tip position [m]; tip_velocity [m/s]; tip_acceleration [m/s^2]; all base_link.
             check: raise WorkspaceError when the pose is outside the workspace.
         """
-        pose = self.tip_to_pose(tip, check=check)
-        vel = vec3(tip_velocity, 'tip_velocity')
-        acc = vec3(tip_acceleration, 'tip_acceleration')
-        jac = self.tip_jacobian(pose)
-        rate = np.linalg.solve(jac, vel)
-        _, _, bias = self.kernel.tip_motion(*pose.tolist(), *rate.tolist())
-        return pose, rate, np.linalg.solve(jac, acc - np.array(bias))
+        t = vec3(tip, 'tip').tolist()
+        v = vec3(tip_velocity, 'tip_velocity').tolist()
+        acc = vec3(tip_acceleration, 'tip_acceleration').tolist()
+        pose, rate, pacc = self._pose_motion(t, v, acc, check)
+        return np.array(pose), np.array(rate), np.array(pacc)
+
+    def _pose_motion(self, tip: Vec, vel: Vec, acc: Vec, check: bool) -> tuple[Vec, Vec, Vec]:
+        a, b, z = self._tip_to_pose(tip[0], tip[1], tip[2], check)
+        _, cols, _ = self.kernel.tip_motion(a, b, z, 0.0, 0.0, 0.0)
+        c0, c1, c2 = cols
+        rows = [(c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2])]
+        rate = solve3(rows, vel[0], vel[1], vel[2])
+        if rate is None:
+            raise WorkspaceError(f'tip Jacobian singular at pose {[a, b, z]}')
+        _, _, bias = self.kernel.tip_motion(a, b, z, rate[0], rate[1], rate[2])
+        pacc = solve3(rows, acc[0] - bias[0], acc[1] - bias[1], acc[2] - bias[2])
+        assert pacc is not None  # same matrix as for the rate
+        return (a, b, z), rate, pacc
 
     # -- pose <-> rod lengths ---------------------------------------------------------------
 
@@ -134,17 +155,43 @@ class Kinematics:
     def rod_motion(self, pose: Any, pose_rate: Any, pose_acceleration: Any
                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rod lengths [m], rates [m/s] and accelerations [m/s^2] for a pose motion."""
-        x = vec3(pose, 'pose')
-        v = vec3(pose_rate, 'pose_rate')
-        acc = vec3(pose_acceleration, 'pose_acceleration')
-        lengths, rows, rates, bias = self.kernel.rod_motion(*x.tolist(), *v.tolist())
-        return np.array(lengths), np.array(rates), np.array(rows) @ acc + np.array(bias)
+        x = vec3(pose, 'pose').tolist()
+        v = vec3(pose_rate, 'pose_rate').tolist()
+        acc = vec3(pose_acceleration, 'pose_acceleration').tolist()
+        lengths, rates, accels = self._rod_motion(x, v, acc)
+        return np.array(lengths), np.array(rates), np.array(accels)
+
+    def _rod_motion(self, x: Vec, v: Vec, acc: Vec) -> tuple[Vec, Vec, Vec]:
+        lengths, rows, rates, bias = self.kernel.rod_motion(x[0], x[1], x[2], v[0], v[1], v[2])
+        a0, a1, a2 = acc
+        accels = tuple(r[0] * a0 + r[1] * a1 + r[2] * a2 + bk
+                       for r, bk in zip(rows, bias, strict=True))
+        return ((lengths[0], lengths[1], lengths[2]), (rates[0], rates[1], rates[2]),
+                accels)  # type: ignore[return-value]
 
     def rod_motion_from_tip(self, tip: Any, tip_velocity: Any, tip_acceleration: Any,
                             check: bool = True) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rod lengths, rates and accelerations that move the tip as given (the reference)."""
-        pose, rate, acc = self.pose_motion_from_tip(tip, tip_velocity, tip_acceleration, check)
-        return self.rod_motion(pose, rate, acc)
+        lengths, rates, accels = self.rod_motion_from_tip_values(
+            tuple(vec3(tip, 'tip').tolist()),
+            tuple(vec3(tip_velocity, 'tip_velocity').tolist()),
+            tuple(vec3(tip_acceleration, 'tip_acceleration').tolist()),
+            check)
+        return np.array(lengths), np.array(rates), np.array(accels)
+
+    def rod_motion_from_tip_values(self, tip: Vec, tip_velocity: Vec, tip_acceleration: Vec,
+                                   check: bool = True) -> tuple[Vec, Vec, Vec]:
+        """:meth:`rod_motion_from_tip` on plain floats (no checks of the inputs' values).
+
+        The inverse kinematics node's hot path: the caller has checked that every value is
+        finite. Same arithmetic as :meth:`rod_motion_from_tip`, bit for bit.
+
+        Raises:
+            WorkspaceError: the tip is unreachable (or, with ``check``, the pose is outside
+                the workspace), or the tip Jacobian is singular.
+        """
+        pose, rate, pacc = self._pose_motion(tip, tip_velocity, tip_acceleration, check)
+        return self._rod_motion(pose, rate, pacc)
 
     def pose_from_rod_lengths(self, lengths: Any, seed: Any = None, tol: float = 1.0e-13,
                               max_iter: int = 30, check: bool = True) -> FloatArray:
@@ -170,15 +217,33 @@ class Kinematics:
                         <= p.rod_length_max_m + BOUNDARY_TOLERANCE:
                     raise WorkspaceError(f'rod {i} length {ln:.6g} m outside stroke '
                                          f'[{p.rod_length_min_m}, {p.rod_length_max_m}] m')
-        start = self._last_pose if seed is None else vec3(seed, 'seed')
+        start = self._last_pose if seed is None else tuple(vec3(seed, 'seed').tolist())
         try:
             pose, _ = self.kernel.forward_kinematics(
                 (float(target[0]), float(target[1]), float(target[2])),
-                (float(start[0]), float(start[1]), float(start[2])), tol, max_iter)
+                start, tol, max_iter)
         except ArithmeticError as err:
             raise WorkspaceError(f'rod lengths {target.tolist()}: {err}') from err
         x = np.array(pose)
         if check:
             x = self.check_pose(x)
-        self._last_pose = x
+        self._last_pose = pose
         return x
+
+    def forward_values(self, lengths: Vec, tol: float = 1.0e-13, max_iter: int = 30
+                       ) -> tuple[Vec, list[Vec]]:
+        """Forward kinematics on plain floats from the previous solution, no stroke check.
+
+        The control laws' hot path: same iteration as :meth:`pose_from_rod_lengths` with
+        ``check=False``, returning the pose and the rod Jacobian rows there.
+
+        Raises:
+            WorkspaceError: near a singularity, divergence or no convergence.
+        """
+        try:
+            pose, rows = self.kernel.forward_kinematics(lengths, self._last_pose, tol,
+                                                        max_iter)
+        except ArithmeticError as err:
+            raise WorkspaceError(f'rod lengths {list(lengths)}: {err}') from err
+        self._last_pose = pose
+        return pose, rows

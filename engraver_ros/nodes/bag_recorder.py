@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import sys
 from collections.abc import Sequence
@@ -29,7 +28,7 @@ import engraver_ros
 from .. import bagfile
 from . import common
 
-__all__ = ['REFERENCE_TOPICS', 'SYSTEM_TOPICS', 'BagRecorder', 'main', 'message_class']
+__all__ = ['REFERENCE_TOPICS', 'SYSTEM_TOPICS', 'BagRecorder', 'main']
 
 #: Topics produced ahead of the plant and kept for late joiners (transient local).
 REFERENCE_TOPICS = frozenset({'tip/reference', 'joint_reference'})
@@ -43,21 +42,6 @@ SYSTEM_QOS_DEPTH = 1000
 USER_TOPICS = frozenset({'disturbance/wrench'})
 
 NS_PER_S = 1_000_000_000
-
-
-def message_class(msgtype: str) -> Any:
-    """The Python class of a ROS message type written ``pkg/msg/Type``.
-
-    Raises:
-        ValueError: The type is malformed or its package is not installed.
-    """
-    package, kind, name = [*msgtype.split('/'), '', '', ''][:3]
-    if kind != 'msg' or not package or not name:
-        raise ValueError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
-    try:
-        return getattr(importlib.import_module(f'{package}.msg'), name)
-    except (ImportError, AttributeError) as err:
-        raise ValueError(f'message type {msgtype} is not installed') from err
 
 
 def topic_qos(topic: str) -> QoSProfile | int:
@@ -149,7 +133,7 @@ class BagRecorder(Node):
             name = bagfile.bag_name(law, scenario, started)
         elif name in ('.', '..') or '/' in name or '\\' in name:
             raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
-        classes = {t: message_class(common.TOPIC_TYPES[t]) for t in topics}
+        classes = {t: common.message_type(common.TOPIC_TYPES[t]) for t in topics}
 
         self.bag_path = Path(output_dir) / name
         self._types: dict[str, str] = {}

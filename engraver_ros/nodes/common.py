@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -17,6 +18,7 @@ from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from ..core import ConfigError, MachineParams
@@ -36,6 +38,7 @@ __all__ = [
     'declare_rate_and_mode',
     'declare_typed_section',
     'joint_state',
+    'message_type',
     'params_files',
     'read_joint_values',
     'run_node',
@@ -43,6 +46,7 @@ __all__ = [
     'stamp_ns',
     'step_of',
     'step_stamp',
+    'subscribe_decoded',
     'to_time',
 ]
 
@@ -142,27 +146,75 @@ def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterabl
     return msg
 
 
-def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) -> np.ndarray:
-    """The three rods' values of one field of a joint message, in rod order.
+def read_joint_values(names: Sequence[str], values: Sequence[float], what: str
+                      ) -> tuple[float, float, float]:
+    """The three rods' values of one field of a joint message, in rod order (plain floats).
 
     Raises:
         BadMessage: wrong joint count or names, or a value that is NaN or infinite.
     """
-    if len(values) != len(JOINT_NAMES) or len(names) != len(JOINT_NAMES):
+    vals = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    if len(vals) != len(JOINT_NAMES) or len(names) != len(JOINT_NAMES):
         raise BadMessage(f'{what}: expected {len(JOINT_NAMES)} joints {list(JOINT_NAMES)}, '
-                         f'got names {list(names)} with {len(values)} values')
-    if tuple(names) == JOINT_NAMES:
-        out = np.array(values, dtype=float)
-    else:
+                         f'got names {list(names)} with {len(vals)} values')
+    if list(names) != _JOINT_LIST:
         try:
             index = [list(names).index(n) for n in JOINT_NAMES]
         except ValueError as err:
             raise BadMessage(f'{what}: joint names {list(names)} are not '
                              f'{list(JOINT_NAMES)}') from err
-        out = np.array([values[i] for i in index], dtype=float)
-    if not np.all(np.isfinite(out)):
-        raise BadMessage(f'{what}: non-finite value in {out.tolist()}')
-    return out
+        vals = [vals[i] for i in index]
+    v1, v2, v3 = float(vals[0]), float(vals[1]), float(vals[2])
+    if not (math.isfinite(v1) and math.isfinite(v2) and math.isfinite(v3)):
+        raise BadMessage(f'{what}: non-finite value in {[v1, v2, v3]}')
+    return (v1, v2, v3)
+
+
+_JOINT_LIST = list(JOINT_NAMES)
+
+
+def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
+                      on_bad: Callable[[str, BadMessage], None]) -> Any:
+    """Subscribe to ``topic`` (a key of TOPIC_TYPES) and decode each message with rosbags.
+
+    The message arrives as CDR bytes (``raw=True``) and rosbags' generated deserializer
+    turns it into a dataclass with the message's field names: about half the cost of
+    rclpy's conversion to its Python message classes for nested types (measured 26 + 25 us
+    against 104 us for a MultiDOFJointTrajectory). Float arrays arrive as numpy arrays.
+    Bytes that do not decode are passed to ``on_bad('undecodable', error)``.
+    """
+    msgtype = TOPIC_TYPES[topic]
+    deserialize = _typestore().deserialize_cdr
+
+    def on_raw(raw: bytes) -> None:
+        try:
+            msg = deserialize(raw, msgtype)
+        except Exception as err:  # rosbags raises assorted errors for truncated bytes
+            on_bad('undecodable', BadMessage(f'{topic}: cannot decode {msgtype}: {err}'))
+            return
+        callback(msg)
+
+    return node.create_subscription(message_type(msgtype), topic, on_raw, qos, raw=True)
+
+
+def message_type(msgtype: str) -> Any:
+    """The rclpy Python class of a ROS message type written ``pkg/msg/Type``.
+
+    Raises:
+        ValueError: The type is malformed or its package is not installed.
+    """
+    package, kind, name = [*msgtype.split('/'), '', '', ''][:3]
+    if kind != 'msg' or not package or not name:
+        raise ValueError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError) as err:
+        raise ValueError(f'message type {msgtype} is not installed') from err
+
+
+def _typestore() -> Any:
+    from ..bagfile import _typestore as store
+    return store()
 
 
 class Diagnostics:
@@ -347,15 +399,17 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             return 2
         if events_executor:
             # About 5x the message throughput of SingleThreadedExecutor here (1.1k vs
-            # 5.9k ping-pong round trips/s). Its spin() runs no timers in rclpy 7.1.x,
-            # spin_once() does: hence the loop.
+            # 5.9k ping-pong round trips/s). Its spin() runs no timers in rclpy 7.1.x;
+            # spin_until_future_complete() with a timeout does, and it stays in C++
+            # between callbacks (spin_once() costs about 8 us more per message).
             from rclpy.experimental.events_executor import EventsExecutor
             executor: Any = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
+        never = Future()
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(never, timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

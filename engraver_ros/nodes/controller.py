@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from typing import Any
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
 from ..core import (
     DEFAULT_GAINS,
@@ -19,10 +18,9 @@ from ..core import (
     ControlLaw,
     ControllerConfig,
     MachineParams,
-    RodReference,
-    RodState,
     WorkspaceError,
 )
+from ..core.kernel import Vec
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
@@ -39,10 +37,16 @@ from .common import (
     run_node,
     stamp_ns,
     step_of,
+    subscribe_decoded,
 )
 from .messages import read_joint_reference
 
 __all__ = ['Controller', 'main']
+
+#: A rod reference (lengths [m], rates [m/s], accelerations [m/s^2]) and a measured state
+#: (lengths [m], rates [m/s]) as plain floats.
+Reference = tuple[Vec, Vec, Vec]
+State = tuple[Vec, Vec]
 
 _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
@@ -93,16 +97,18 @@ class Controller(Node):
         self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.publisher = self.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        self.create_subscription(JointState, 'joint_states', self.on_state, LIVE_QOS)
-        self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
-                                 REFERENCE_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.refresh_values)
+        subscribe_decoded(self, 'joint_states', self.on_state, LIVE_QOS, self.diagnostics.drop)
+        subscribe_decoded(self, 'joint_reference', self.on_reference, REFERENCE_QOS,
+                          self.diagnostics.drop)
         self.stats = LoopStats()
         self._command = joint_state(0)  # filled in place for every command
         self.create_timer(0.02, self.watchdog)
-        self.references: dict[int, RodReference] = {}
+        # references by stamp, in increasing stamp order (the oldest first)
+        self.references: dict[int, Reference] = {}
+        self.reference_stamps: deque[int] = deque()
         self.latest_reference = -1
-        self.pending: tuple[int, RodState, float] | None = None
+        self.pending: tuple[int, State, float] | None = None
         self.last_state_stamp = -1
         self.last_state_wall = time.monotonic()
         self.started = False
@@ -171,30 +177,34 @@ class Controller(Node):
 
     # -- data -------------------------------------------------------------------------------
 
-    def on_reference(self, msg: JointTrajectory) -> None:
+    def on_reference(self, msg: Any) -> None:
         """Buffer a reference by stamp; answer a state that waited for it."""
         try:
             stamp, ref = read_joint_reference(msg)
+            if stamp <= self.latest_reference:
+                raise BadMessage(f'joint_reference stamp {stamp} ns is not after '
+                                 f'{self.latest_reference} ns')
         except BadMessage as err:
             self.diagnostics.drop('bad_reference', err)
             return
         self.references[stamp] = ref
-        self.latest_reference = max(self.latest_reference, stamp)
+        self.reference_stamps.append(stamp)
+        self.latest_reference = stamp
         if self.pending is not None and self.pending[0] == stamp:
             _, state, _ = self.pending
             self.pending = None
             self.command(stamp, ref, state)
 
-    def on_state(self, msg: JointState) -> None:
+    def on_state(self, msg: Any) -> None:
         """Answer each state with a command stamped like it."""
         stamp = stamp_ns(msg.header.stamp)
         try:
             if stamp <= self.last_state_stamp:
                 raise BadMessage(f'joint_states stamp {stamp} ns is not after '
                                  f'{self.last_state_stamp} ns')
-            names = list(msg.name)
-            state = RodState(read_joint_values(names, msg.position, 'joint_states.position'),
-                             read_joint_values(names, msg.velocity, 'joint_states.velocity'))
+            names = msg.name
+            state = (read_joint_values(names, msg.position, 'joint_states.position'),
+                     read_joint_values(names, msg.velocity, 'joint_states.velocity'))
         except BadMessage as err:
             self.diagnostics.drop('bad_state', err)
             return
@@ -203,13 +213,11 @@ class Controller(Node):
         self.stats.tick(self.last_state_wall, stamp in self.references)
         self.started = True
         self.diagnostics.stamp = stamp
-        older = [s for s in self.references if s <= stamp]
-        if older:  # keep the newest reference not after the state (realtime falls back on it)
-            keep = max(older)
-            for old in older:
-                if old != keep:
-                    del self.references[old]
-        ref = self.references.get(stamp)
+        # keep the newest reference not after the state (realtime falls back on it)
+        stamps, refs = self.reference_stamps, self.references
+        while len(stamps) > 1 and stamps[1] <= stamp:
+            del refs[stamps.popleft()]
+        ref = refs.get(stamp)
         if ref is not None:
             self.command(stamp, ref, state)
         elif self.mode == 'lockstep':
@@ -217,24 +225,24 @@ class Controller(Node):
         else:
             self.command_realtime(stamp, state)
 
-    def command_realtime(self, stamp: int, state: RodState) -> None:
+    def command_realtime(self, stamp: int, state: State) -> None:
         """Realtime: the latest reference, unless it is older than the timeout."""
-        older = [s for s in self.references if s <= stamp]
-        if not older:
+        stamps = self.reference_stamps
+        if not stamps or stamps[0] > stamp:
             self.zero_command(stamp, 'no reference at or before this state')
             return
-        best = max(older)
+        best = stamps[0]  # the newest not after the state (on_state dropped older ones)
         age_s = (stamp - best) * 1e-9
         if age_s > self.reference_timeout_s:
             self.zero_command(stamp, f'reference stale by {age_s:.3f} s')
             return
         self.command(stamp, self.references[best], state)
 
-    def command(self, stamp: int, ref: RodReference, state: RodState) -> None:
+    def command(self, stamp: int, ref: Reference, state: State) -> None:
         """Publish the active law's forces for ``state``."""
         law = self.laws[self.law_name]
         try:
-            forces = law.command(ref, state)
+            forces = law.command_values(ref[0], ref[1], ref[2], state[0], state[1])
         except (WorkspaceError, ValueError) as err:
             self.zero_command(stamp, f'law failed: {err}')
             return
@@ -253,7 +261,7 @@ class Controller(Node):
 
     def zero_command(self, stamp: int, why: str) -> None:
         """Command zero force for ``stamp`` and report ERROR."""
-        self.publisher.publish(joint_state(stamp, efforts=np.zeros(3)))
+        self.publisher.publish(joint_state(stamp, efforts=(0.0, 0.0, 0.0), msg=self._command))
         self.diagnostics.count('zero_commands')
         self.diagnostics.set('ERROR', f'zero force at t = {stamp * 1e-9:.4f} s: {why}')
 

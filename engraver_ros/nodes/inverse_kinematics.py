@@ -7,9 +7,10 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core import Kinematics, RodReference, WorkspaceError
+from ..core.kernel import Vec
 from .common import (
     REFERENCE_QOS,
     BadMessage,
@@ -19,6 +20,7 @@ from .common import (
     declare_rate_and_mode,
     run_node,
     stamp_ns,
+    subscribe_decoded,
 )
 from .messages import joint_reference_msg, read_tip_reference
 
@@ -47,16 +49,16 @@ class InverseKinematics(Node):
                               'or clamp (nearest reachable point toward it)',
                               read_only=True, choices=UNREACHABLE_POLICIES)
         self.publisher = self.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, 'tip/reference', self.on_reference,
-                                 REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)
+        subscribe_decoded(self, 'tip/reference', self.on_reference, REFERENCE_QOS,
+                          self.diagnostics.drop)
         kin = self.kinematics
-        self.last_tip = kin.pose_to_tip(kin.home_pose())
-        self.last_lengths = kin.rod_lengths(kin.home_pose())
+        self.last_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())
+        self._msg = joint_reference_msg(0, RodReference.of(np.zeros(3)))  # filled in place
         self.last_stamp = -1
         self.diagnostics.set('OK', f'waiting for tip/reference (unreachable: {self.policy})')
 
-    def on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def on_reference(self, msg: Any) -> None:
         """Convert one reference; malformed and unreachable ones are replaced by a hold."""
         stamp = stamp_ns(msg.header.stamp)
         if stamp <= self.last_stamp:
@@ -72,7 +74,7 @@ class InverseKinematics(Node):
             self.publish_hold(stamp, self.last_tip)
             return
         try:
-            lengths, rates, accels = self.kinematics.rod_motion_from_tip(pos, vel, acc)
+            motion = self.kinematics.rod_motion_from_tip_values(pos, vel, acc)
         except WorkspaceError as err:
             self.diagnostics.count(f'{self.policy}ed_unreachable')
             self.diagnostics.set('WARN', f'unreachable tip reference at t = {stamp * 1e-9:.4f} '
@@ -80,15 +82,15 @@ class InverseKinematics(Node):
             target = self.clamp(pos) if self.policy == 'clamp' else self.last_tip
             self.publish_hold(stamp, target)
             return
-        self.last_tip, self.last_lengths = pos, lengths
-        self.publisher.publish(joint_reference_msg(stamp, RodReference(lengths, rates, accels)))
+        self.last_tip = pos
+        self.publisher.publish(joint_reference_msg(stamp, motion, msg=self._msg))
         self.diagnostics.count('converted')
         if self.diagnostics.level != 'OK':
             self.diagnostics.set('OK', 'reference reachable again')
 
-    def clamp(self, tip: np.ndarray) -> np.ndarray:
+    def clamp(self, tip: Vec) -> Vec:
         """The reachable point nearest ``tip`` on the segment from the last reachable tip."""
-        inside, outside = self.last_tip, tip
+        inside, outside = np.array(self.last_tip), np.array(tip)
         for _ in range(30):
             mid = 0.5 * (inside + outside)
             try:
@@ -97,13 +99,14 @@ class InverseKinematics(Node):
                 outside = mid
             else:
                 inside = mid
-        return inside
+        return tuple(inside.tolist())
 
-    def publish_hold(self, stamp: int, tip: np.ndarray) -> None:
+    def publish_hold(self, stamp: int, tip: Vec) -> None:
         """Publish the rod lengths of a reachable ``tip`` at rest, stamped ``stamp``."""
         lengths = self.kinematics.rod_lengths(self.kinematics.tip_to_pose(tip))
-        self.last_tip, self.last_lengths = tip, lengths
-        self.publisher.publish(joint_reference_msg(stamp, RodReference.of(lengths)))
+        self.last_tip = tip
+        zero = (0.0, 0.0, 0.0)
+        self.publisher.publish(joint_reference_msg(stamp, (lengths, zero, zero), msg=self._msg))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,10 +1,11 @@
-"""Conversions between the core's arrays and the graph's messages (with input checks)."""
+"""Conversions between the core's values and the graph's messages (with input checks)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import math
+from collections.abc import Iterable
+from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import PointStamped, Transform, Twist, WrenchStamped
 from trajectory_msgs.msg import (
     JointTrajectory,
@@ -14,7 +15,8 @@ from trajectory_msgs.msg import (
 )
 
 from ..core import RodReference, TipSample
-from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp_ns, to_time
+from ..core.kernel import Vec
+from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp_ns
 
 __all__ = [
     'TIP_JOINT',
@@ -33,31 +35,39 @@ TIP_JOINT = 'tool_tip'
 WRENCH_FRAMES = ('', 'tool_tip', 'base_link')
 
 
-def _vec(v: Sequence[float]) -> np.ndarray:
-    return np.array([v.x, v.y, v.z], dtype=float)  # type: ignore[attr-defined]
+def _vec(v: Any) -> Vec:
+    """(x, y, z) of a Vector3 or Point as floats."""
+    return (float(v.x), float(v.y), float(v.z))
 
 
-def tip_reference_msg(stamp: int, sample: TipSample) -> MultiDOFJointTrajectory:
-    """tip/reference: one point, position [m], velocity [m/s], acceleration [m/s^2]."""
-    msg = MultiDOFJointTrajectory()
-    msg.header.stamp = to_time(stamp)
-    msg.header.frame_id = 'base_link'
-    msg.joint_names = [TIP_JOINT]
-    point = MultiDOFJointTrajectoryPoint()
-    tf = Transform()
-    tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in sample.position)
-    tf.rotation.w = 1.0
-    vel, acc = Twist(), Twist()
-    vel.linear.x, vel.linear.y, vel.linear.z = (float(v) for v in sample.velocity)
-    acc.linear.x, acc.linear.y, acc.linear.z = (float(v) for v in sample.acceleration)
-    point.transforms, point.velocities, point.accelerations = [tf], [vel], [acc]
-    msg.points = [point]
+def tip_reference_msg(stamp: int, sample: TipSample,
+                      msg: MultiDOFJointTrajectory | None = None) -> MultiDOFJointTrajectory:
+    """tip/reference: one point, position [m], velocity [m/s], acceleration [m/s^2].
+
+    Args:
+        msg: a message made by this function to fill again instead of a new one.
+    """
+    if msg is None:
+        msg = MultiDOFJointTrajectory()
+        msg.header.frame_id = 'base_link'
+        msg.joint_names = [TIP_JOINT]
+        point = MultiDOFJointTrajectoryPoint()
+        tf = Transform()
+        tf.rotation.w = 1.0
+        point.transforms, point.velocities, point.accelerations = [tf], [Twist()], [Twist()]
+        msg.points = [point]
+    set_stamp(msg.header, stamp)
+    point = msg.points[0]
+    t, v, a = (point.transforms[0].translation, point.velocities[0].linear,
+               point.accelerations[0].linear)
+    t.x, t.y, t.z = (float(x) for x in sample.position)
+    v.x, v.y, v.z = (float(x) for x in sample.velocity)
+    a.x, a.y, a.z = (float(x) for x in sample.acceleration)
     return msg
 
 
-def read_tip_reference(msg: MultiDOFJointTrajectory) -> tuple[int, np.ndarray, np.ndarray,
-                                                             np.ndarray]:
-    """Stamp [ns], position, velocity, acceleration of a tip/reference message.
+def read_tip_reference(msg: Any) -> tuple[int, Vec, Vec, Vec]:
+    """Stamp [ns], position [m], velocity [m/s], acceleration [m/s^2] of a tip/reference.
 
     Raises:
         BadMessage: not one tool_tip point with position, velocity and acceleration, or
@@ -74,27 +84,36 @@ def read_tip_reference(msg: MultiDOFJointTrajectory) -> tuple[int, np.ndarray, n
     pos = _vec(point.transforms[0].translation)
     vel = _vec(point.velocities[0].linear)
     acc = _vec(point.accelerations[0].linear)
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(acc))):
-        raise BadMessage(f'tip/reference: non-finite value (position {pos.tolist()}, '
-                         f'velocity {vel.tolist()}, acceleration {acc.tolist()})')
+    if not all(math.isfinite(v) for v in (*pos, *vel, *acc)):
+        raise BadMessage(f'tip/reference: non-finite value (position {list(pos)}, '
+                         f'velocity {list(vel)}, acceleration {list(acc)})')
     return stamp_ns(msg.header.stamp), pos, vel, acc
 
 
-def joint_reference_msg(stamp: int, ref: RodReference) -> JointTrajectory:
-    """joint_reference: one point of rod lengths [m], rates [m/s], accelerations [m/s^2]."""
-    msg = JointTrajectory()
-    msg.header.stamp = to_time(stamp)
-    msg.joint_names = list(JOINT_NAMES)
-    point = JointTrajectoryPoint()
-    point.positions = [float(v) for v in ref.positions]
-    point.velocities = [float(v) for v in ref.velocities]
-    point.accelerations = [float(v) for v in ref.accelerations]
-    msg.points = [point]
+def joint_reference_msg(stamp: int, ref: RodReference | tuple[Iterable[float], ...],
+                        msg: JointTrajectory | None = None) -> JointTrajectory:
+    """joint_reference: one point of rod lengths [m], rates [m/s], accelerations [m/s^2].
+
+    Args:
+        ref: a RodReference or (lengths, rates, accelerations).
+        msg: a message made by this function to fill again instead of a new one.
+    """
+    if msg is None:
+        msg = JointTrajectory()
+        msg.joint_names = list(JOINT_NAMES)
+        msg.points = [JointTrajectoryPoint()]
+    pos, vel, acc = (ref.positions, ref.velocities, ref.accelerations) \
+        if isinstance(ref, RodReference) else ref
+    set_stamp(msg.header, stamp)
+    point = msg.points[0]
+    point.positions = [float(v) for v in pos]
+    point.velocities = [float(v) for v in vel]
+    point.accelerations = [float(v) for v in acc]
     return msg
 
 
-def read_joint_reference(msg: JointTrajectory) -> tuple[int, RodReference]:
-    """Stamp [ns] and the rod reference of a joint_reference message.
+def read_joint_reference(msg: Any) -> tuple[int, tuple[Vec, Vec, Vec]]:
+    """Stamp [ns] and the rod reference (lengths [m], rates [m/s], accelerations [m/s^2]).
 
     Raises:
         BadMessage: not exactly one point, wrong joints, or a non-finite value.
@@ -102,11 +121,10 @@ def read_joint_reference(msg: JointTrajectory) -> tuple[int, RodReference]:
     if len(msg.points) != 1:
         raise BadMessage(f'joint_reference: expected one point, got {len(msg.points)}')
     point = msg.points[0]
-    names = list(msg.joint_names)
-    ref = RodReference(read_joint_values(names, point.positions, 'joint_reference.positions'),
-                       read_joint_values(names, point.velocities, 'joint_reference.velocities'),
-                       read_joint_values(names, point.accelerations,
-                                         'joint_reference.accelerations'))
+    names = msg.joint_names
+    ref = (read_joint_values(names, point.positions, 'joint_reference.positions'),
+           read_joint_values(names, point.velocities, 'joint_reference.velocities'),
+           read_joint_values(names, point.accelerations, 'joint_reference.accelerations'))
     return stamp_ns(msg.header.stamp), ref
 
 
@@ -132,7 +150,7 @@ def wrench_msg(stamp: int, force: Iterable[float], frame: str,
     return msg
 
 
-def read_wrench(msg: WrenchStamped) -> np.ndarray:
+def read_wrench(msg: Any) -> Vec:
     """The force [N] of a disturbance wrench given at the tool tip in base_link's axes.
 
     Raises:
@@ -144,8 +162,8 @@ def read_wrench(msg: WrenchStamped) -> np.ndarray:
                          f'{WRENCH_FRAMES} (a force at the tool tip, base_link axes)')
     force = _vec(msg.wrench.force)
     torque = _vec(msg.wrench.torque)
-    if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
-        raise BadMessage(f'disturbance/wrench: non-finite value {force.tolist()}')
-    if np.any(torque != 0.0):
+    if not all(math.isfinite(v) for v in (*force, *torque)):
+        raise BadMessage(f'disturbance/wrench: non-finite value {list(force)}')
+    if any(v != 0.0 for v in torque):
         raise BadMessage('disturbance/wrench: a torque is not supported (force at the tip only)')
     return force

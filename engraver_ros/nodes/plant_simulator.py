@@ -6,7 +6,6 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -14,6 +13,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ..core import Disturbance, Kinematics, Plant, PlantDivergedError, make_disturbance
+from ..core.kernel import Vec
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
@@ -29,6 +29,7 @@ from .common import (
     run_node,
     stamp_ns,
     step_stamp,
+    subscribe_decoded,
     to_time,
 )
 from .messages import point_msg, read_wrench, wrench_msg
@@ -114,17 +115,19 @@ class PlantSimulator(Node):
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
         self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
         self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
-        self.create_subscription(JointState, 'rod_forces/command', self.on_command, LIVE_QOS)
-        self.create_subscription(WrenchStamped, 'disturbance/wrench', self.on_wrench,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.diagnostics = Diagnostics(self, refresh=self.update_values)
+        subscribe_decoded(self, 'rod_forces/command', self.on_command, LIVE_QOS,
+                          self.diagnostics.drop)
+        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
+                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+                          self.diagnostics.drop)
         self.stats = LoopStats()
         # messages filled in place each step (no construction on the critical path)
         self._msgs: tuple[Any, Any, Any, Any] = (
             joint_state(0), Clock(), point_msg(0, (0.0, 0.0, 0.0)),
             wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
         self.published_wall: dict[int, float] = {}
-        self.external: np.ndarray = np.zeros(3)
+        self.external: Vec = (0.0, 0.0, 0.0)
         self.external_until = -1
         self.running = False
         self.finished = False
@@ -132,8 +135,8 @@ class PlantSimulator(Node):
         self.waiting_since = 0.0
         self.started_wall = 0.0
         self.finished_wall = 0.0
-        self.latest: tuple[int, np.ndarray, float] | None = None  # stamp, forces, wall time
-        self.step_force: np.ndarray = np.zeros(3)
+        self.latest: tuple[int, Vec, float] | None = None  # stamp, forces [N], wall time [s]
+        self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
         self.brake_timer: Any = None
         self.ready_since: float | None = None
         self.start_timer = self.create_timer(0.05, self.try_start)
@@ -181,10 +184,11 @@ class PlantSimulator(Node):
         """Publish /clock, the state, the tip and the disturbance of the current step."""
         k = self.plant.steps
         stamp = step_stamp(k, self.rate_hz)
-        lengths, rates = self.plant.rod_state()
-        force = self.disturbance.force(k / self.rate_hz)
+        lengths, rates = self.plant.rod_state_values()
+        force = self.disturbance.force(k / self.rate_hz).tolist()
         if k < self.external_until:
-            force = force + self.external
+            ext = self.external
+            force = [force[0] + ext[0], force[1] + ext[1], force[2] + ext[2]]
         self.step_force = force
         # joint_states first: it is the controller's trigger, the rest is off the critical path
         self.pub_state.publish(joint_state(stamp, lengths, rates, self.plant.applied_forces,
@@ -192,7 +196,7 @@ class PlantSimulator(Node):
         clock = self._msgs[1]
         clock.clock.sec, clock.clock.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
         self.pub_clock.publish(clock)
-        self.pub_tip.publish(point_msg(stamp, self.plant.tip_state()[0], msg=self._msgs[2]))
+        self.pub_tip.publish(point_msg(stamp, self.plant.tip_position(), msg=self._msgs[2]))
         self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip', msg=self._msgs[3]))
         now = time.monotonic()
         self.published_wall[stamp] = now
@@ -200,7 +204,7 @@ class PlantSimulator(Node):
         self.waiting_since = now
         self.diagnostics.stamp = stamp
 
-    def advance(self, forces: np.ndarray) -> None:
+    def advance(self, forces: Vec) -> None:
         """Integrate one period with ``forces`` held, then publish the new state."""
         try:
             self.plant.step(forces, self.step_force)
@@ -215,12 +219,12 @@ class PlantSimulator(Node):
             return
         self.publish_state()
 
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, msg: Any) -> None:
         """Lockstep: the command for the current step advances the plant."""
         now = time.monotonic()
         stamp = stamp_ns(msg.header.stamp)
         try:
-            forces = read_joint_values(list(msg.name), msg.effort, 'rod_forces/command.effort')
+            forces = read_joint_values(msg.name, msg.effort, 'rod_forces/command.effort')
         except BadMessage as err:
             self.diagnostics.drop('bad_command', err)
             return
@@ -260,7 +264,7 @@ class PlantSimulator(Node):
                 self.braking = False
                 self.diagnostics.set('OK', 'commands again')
         else:
-            forces = np.zeros(3)
+            forces = (0.0, 0.0, 0.0)
             if not self.braking:
                 self.braking = True
                 self.diagnostics.set('ERROR', f'no command for {self.command_timeout_s} s: '
@@ -272,7 +276,7 @@ class PlantSimulator(Node):
         """Lockstep without commands: one zero-force step per period."""
         if self.running and self.braking:
             self.diagnostics.count('braked_steps')
-            self.advance(np.zeros(3))
+            self.advance((0.0, 0.0, 0.0))
 
     def watchdog(self) -> None:
         """Lockstep: brake when the command for the current step does not come."""
@@ -284,7 +288,7 @@ class PlantSimulator(Node):
                                  f'within {self.command_timeout_s} s: braking (zero force)')
             self.brake_timer = self.create_timer(1.0 / self.rate_hz, self.brake_step)
 
-    def on_wrench(self, msg: WrenchStamped) -> None:
+    def on_wrench(self, msg: Any) -> None:
         """A push from outside: acts for ``external_wrench_hold_s`` from the next step."""
         try:
             self.external = read_wrench(msg)

@@ -31,12 +31,10 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core.sensors import SensorChannel, decimation
 from . import common
@@ -100,15 +98,14 @@ class SensorNode(Node):
         self._pending: tuple[int, Point] | None = None
         self._started = False
 
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states,
-                                 common.DATA_QOS)
-        self.create_subscription(PointStamped, 'tip/state', self._on_tip_state,
-                                 common.DATA_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, 'tip/reference',
-                                 self._on_tip_reference, common.REFERENCE_QOS)
-
-        # The diagnostics' publisher and timer come last: the node's only timer.
+        # The diagnostics' publisher and timer: the node's only timer.
         self.diagnostics = common.Diagnostics(self)
+        drop = self.diagnostics.drop
+        common.subscribe_decoded(self, 'joint_states', self._on_joint_states, common.DATA_QOS,
+                                 drop)
+        common.subscribe_decoded(self, 'tip/state', self._on_tip_state, common.DATA_QOS, drop)
+        common.subscribe_decoded(self, 'tip/reference', self._on_tip_reference,
+                                 common.REFERENCE_QOS, drop)
         self.diagnostics.values.update({
             'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
             'decimation': str(self.decimation), 'mode': self.mode})
@@ -161,7 +158,7 @@ class SensorNode(Node):
     def _output_step(self, stamp: int) -> bool:
         return common.step_of(stamp, self.rate_hz) % self.decimation == 0
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, msg: Any) -> None:
         stamp = common.stamp_ns(msg.header.stamp)
         try:
             efforts = common.read_joint_values(msg.name, msg.effort, 'joint_states.effort')
@@ -177,7 +174,7 @@ class SensorNode(Node):
         if not self._output_step(stamp):
             return
         time = common.to_time(stamp)
-        for value, channel, out, pub in zip(efforts.tolist(), self.force_channels,
+        for value, channel, out, pub in zip(efforts, self.force_channels,
                                             self._wrench_msgs, self._wrench_pubs, strict=True):
             out.header.stamp = time
             out.wrench.force.z = channel.read(value)
@@ -187,10 +184,10 @@ class SensorNode(Node):
             self._started = True
             self._status('OK', 'measuring')
 
-    def _on_tip_state(self, msg: PointStamped) -> None:
+    def _on_tip_state(self, msg: Any) -> None:
         stamp = common.stamp_ns(msg.header.stamp)
         p = msg.point
-        point = (p.x, p.y, p.z)
+        point = (float(p.x), float(p.y), float(p.z))
         if not all(map(math.isfinite, point)):
             self.diagnostics.drop('bad_tip_state', common.BadMessage(
                 f'tip/state: non-finite point {list(point)}'))
@@ -216,7 +213,7 @@ class SensorNode(Node):
             return
         self._publish_displacement(stamp, point, reference)
 
-    def _on_tip_reference(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_tip_reference(self, msg: Any) -> None:
         stamp = common.stamp_ns(msg.header.stamp)
         try:
             reference = _reference_point(msg.joint_names, msg.points)
@@ -296,7 +293,7 @@ def _reference_point(names: Sequence[str], points: Sequence[Any]) -> Point:
     if not points or len(points[0].transforms) <= index:
         raise common.BadMessage(f'tip/reference: no point with a transform for {TIP_JOINT!r}')
     t = points[0].transforms[index].translation
-    point = (t.x, t.y, t.z)
+    point = (float(t.x), float(t.y), float(t.z))
     if not all(map(math.isfinite, point)):
         raise common.BadMessage(f'tip/reference: non-finite translation {list(point)}')
     return point

@@ -6,7 +6,6 @@ import sys
 from typing import Any
 
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core import Kinematics, Trajectory, make_trajectory
@@ -22,6 +21,7 @@ from .common import (
     stamp_ns,
     step_of,
     step_stamp,
+    subscribe_decoded,
 )
 from .messages import tip_reference_msg
 
@@ -82,8 +82,9 @@ class TrajectoryGenerator(Node):
 
         self.publisher = self.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
                                                REFERENCE_QOS)
-        self.create_subscription(Clock, '/clock', self.on_clock, DATA_QOS)
         self.diagnostics = Diagnostics(self)
+        subscribe_decoded(self, '/clock', self.on_clock, DATA_QOS, self.diagnostics.drop)
+        self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
         self.next_step = 0
         self.publish_until(self.lead_steps)
         self.diagnostics.set('OK', f'{self.trajectory.kind} reference, {self.lead_steps} '
@@ -96,11 +97,12 @@ class TrajectoryGenerator(Node):
         while self.next_step <= step:
             stamp = step_stamp(self.next_step, self.rate_hz)
             sample = self.trajectory.sample(self.next_step / self.rate_hz)
-            self.publisher.publish(tip_reference_msg(stamp, sample))
+            self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
+            self.publisher.publish(self._msg)
             self.next_step += 1
         self.diagnostics.values['published'] = str(self.next_step)
 
-    def on_clock(self, msg: Clock) -> None:
+    def on_clock(self, msg: Any) -> None:
         """Keep ``lead_steps`` references ahead of sim time."""
         stamp = stamp_ns(msg.clock)
         self.diagnostics.stamp = stamp
