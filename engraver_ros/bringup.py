@@ -27,10 +27,14 @@ NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
          'trajectory_generator', 'plant_simulator')
 
 
-#: Nodes off the lockstep loop's critical path (plant -> controller -> plant): they run at a
+#: Nodes off the loop's critical path (lockstep: plant -> controller -> plant) run at a
 #: lower CPU priority, so that on a small machine the loop is not kept waiting for a core.
-BACKGROUND = frozenset({'bag_recorder', 'sensor_node', 'inverse_kinematics',
-                        'trajectory_generator'})
+#: In lockstep the references run ahead (and the loop waits for them if they are late); in
+#: realtime they must keep up with the wall clock, so only the recorder and the sensors
+#: are in the background there.
+BACKGROUND = {'lockstep': frozenset({'bag_recorder', 'sensor_node', 'inverse_kinematics',
+                                     'trajectory_generator'}),
+              'realtime': frozenset({'bag_recorder', 'sensor_node'})}
 
 
 def _background() -> None:
@@ -75,7 +79,8 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
             cmd += ['-p', f'controller.law:={law}']
         if name == 'plant_simulator':
             # controller, sensor_node and bag_recorder; the plant and the recorder
-            cmd += ['-p', 'wait_for_subscribers:=3', '-p', 'wait_for_command_subscribers:=2']
+            cmd += ['-p', 'wait_for_subscribers:=3', '-p', 'wait_for_command_subscribers:=2',
+                    '-p', 'wait_for_reference:=true']
             if seed is not None:
                 cmd += ['-p', f'scenario.disturbance.seed:={seed}']
         if name == 'bag_recorder':
@@ -201,7 +206,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env,
-                                           preexec_fn=_background if node in BACKGROUND
+                                           preexec_fn=_background
+                                           if node in BACKGROUND.get(mode, frozenset())
                                            else None)
         while True:
             monitor.spin(0.05)

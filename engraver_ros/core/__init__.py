@@ -22,7 +22,7 @@ from .disturbance import (
                       make_disturbance,
 )
 from .dynamics import Dynamics, RodSpaceTerms
-from .integrator import Plant, PlantDivergedError
+from .integrator import Plant, PlantDivergedError, PlantStep
 from .kinematics import Kinematics, WorkspaceError
 from .params import ConfigError, MachineParams, load_machine_params, read_ros_parameters
 from .scenario import (
@@ -53,7 +53,7 @@ __all__ = [
                       'NoDisturbance',
                       'PDGravity',
                       'Plant',
-                      'PlantDivergedError',
+                      'PlantDivergedError', 'PlantStep',
                       'Pulse',
                       'RodReference',
                       'RodSpaceTerms',

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from math import isfinite
 from typing import Any
 
@@ -11,7 +12,7 @@ from .kernel import HeadKernel, Vec
 from .params import MachineParams
 from .validate import FloatArray, positive, vec3
 
-__all__ = ['Plant', 'PlantDivergedError']
+__all__ = ['Plant', 'PlantDivergedError', 'PlantStep']
 
 
 class PlantDivergedError(RuntimeError):
@@ -123,6 +124,19 @@ class Plant:
             ValueError: an input is not a finite 3-vector.
             PlantDivergedError: the state became non-finite or tilted beyond the model.
         """
+        self.commit(self.propose(rod_forces, tip_force))
+
+    def propose(self, rod_forces: Any, tip_force: Any = (0.0, 0.0, 0.0)) -> PlantStep:
+        """Integrate one period from the current state without taking the step.
+
+        :meth:`commit` then takes it; ``step`` is ``commit(propose(...))``. A realtime
+        plant integrates as soon as the command for the current state arrives and commits
+        at the next tick, so that the integration is not between the tick and the state.
+
+        Raises:
+            ValueError: an input is not a finite 3-vector.
+            PlantDivergedError: the state became non-finite or tilted beyond the model.
+        """
         try:
             f1, f2, f3 = (float(v) for v in rod_forces)
             e1, e2, e3 = (float(v) for v in tip_force)
@@ -133,15 +147,14 @@ class Plant:
             vec3(rod_forces, 'rod_forces')
             vec3(tip_force, 'tip_force')
         ext = (e1, e2, e3)
+        saturated = False
         if self.saturate:
             lim = self.kernel.fmax
             clipped = (min(max(f1, -lim), lim), min(max(f2, -lim), lim),
                        min(max(f3, -lim), lim))
-            if clipped != (f1, f2, f3):
-                self.saturated_steps += 1
+            saturated = clipped != (f1, f2, f3)
             f1, f2, f3 = clipped
         forces = (f1, f2, f3)
-        self.applied_forces = forces
         h = self.dt_s / self.substeps
         accel = self.kernel.accel
         stops = self.end_stops
@@ -153,9 +166,36 @@ class Plant:
             raise PlantDivergedError(
                 f'plant state diverged at t = {self.time_s + self.dt_s:.6g} s: pose {x}, '
                 f'rate {v} (unstable gains for this period, or forces beyond the model)')
-        self._x, self._v = x, v
+        return PlantStep(self.steps, forces, saturated, x, v)
+
+    def commit(self, step: PlantStep) -> None:
+        """Take a step made by :meth:`propose` from the current state.
+
+        Raises:
+            ValueError: the step was proposed from another state (another step count).
+        """
+        if step.from_step != self.steps:
+            raise ValueError(f'step proposed at step {step.from_step}, the plant is at '
+                             f'{self.steps}')
+        self.applied_forces = step.forces
+        self.saturated_steps += 1 if step.saturated else 0
+        self._x, self._v = step.pose, step.pose_rate
         self.steps += 1
         self.time_s = self._t0 + self.steps * self.dt_s
+
+
+@dataclass(frozen=True)
+class PlantStep:
+    """One integrated period, not yet taken: see :meth:`Plant.propose`."""
+
+    from_step: int
+    forces: Vec
+    """The applied rod forces after saturation [N]."""
+    saturated: bool
+    pose: Vec
+    """Pose at the period's end [rad, rad, m]."""
+    pose_rate: Vec
+    """Pose rate at the period's end [rad/s, rad/s, m/s]."""
 
 
 def _rk4(accel: Any, x: Vec, v: Vec, forces: Vec, ext: Vec, stops: bool, h: float

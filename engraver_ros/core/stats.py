@@ -26,6 +26,11 @@ class LoopStats:
         self.missed += 0 if fresh else 1
         self._ticks.append(wall_s)
 
+    def skip(self, periods: int) -> None:
+        """Count ``periods`` periods that passed without a step (the loop fell behind)."""
+        self.periods += periods
+        self.missed += periods
+
     def latency(self, seconds: float) -> None:
         """Record one command latency [s] (state published -> command received)."""
         self.latencies.append(seconds)

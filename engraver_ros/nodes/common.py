@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import gc
 import importlib
 import math
 import sys
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -29,10 +31,12 @@ __all__ = [
     'JOINT_NAMES',
     'LIVE_QOS',
     'MODES',
+    'REALTIME_QOS',
     'REFERENCE_QOS',
     'TOPIC_TYPES',
     'BadMessage',
     'Diagnostics',
+    'control_qos',
     'declare',
     'declare_machine',
     'declare_rate_and_mode',
@@ -86,6 +90,17 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 LIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+#: The same readers in realtime: the latest sample only (an older one is of no use).
+REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+
+
+def control_qos(mode: str) -> QoSProfile:
+    """QoS of the control path's readers: every sample in lockstep, the latest in realtime."""
+    return REALTIME_QOS if mode == 'realtime' else LIVE_QOS
+
 
 #: References are produced ahead of the plant: keep them for late joiners too.
 REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
@@ -220,6 +235,9 @@ def _typestore() -> Any:
 class Diagnostics:
     """Counters and values of one node, published on /diagnostics as one DiagnosticStatus."""
 
+    #: Shortest wall time between two log lines of status messages at one level [s].
+    LOG_PERIOD_S: ClassVar[float] = 1.0
+
     LEVELS: ClassVar[dict[str, int]] = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
               'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
@@ -238,6 +256,7 @@ class Diagnostics:
         self.timer = node.create_timer(period_s, self.publish,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.stamp = 0
+        self._logged_at = -math.inf
 
     def count(self, key: str, n: int = 1) -> None:
         """Add ``n`` to counter ``key``."""
@@ -245,7 +264,12 @@ class Diagnostics:
 
     def set(self, level: str, message: str) -> None:
         """Set the status level (OK, WARN, ERROR, STALE) and message."""
-        if level != self.level or message != self.message:
+        now = time.monotonic()
+        # log a change of level at once, a new message at the same level at most once per
+        # LOG_PERIOD_S (a message that names the step changes at every step)
+        if level != self.level or (message != self.message
+                                   and now - self._logged_at >= self.LOG_PERIOD_S):
+            self._logged_at = now
             # rclpy's logger wants one severity per call site: one call per level.
             log = self.node.get_logger()
             if level == 'ERROR':
@@ -407,9 +431,23 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
+        # Everything built so far (rclpy, numpy, rosbags' type store, the node) lives as
+        # long as the process: keep it out of the collector's full passes, which otherwise
+        # stall a 1 kHz loop for tens of milliseconds.
+        gc.collect()
+        gc.freeze()
         never = Future()
         while rclpy.ok():
-            executor.spin_until_future_complete(never, timeout_sec=0.5)
+            # a node may run its own wall-clock schedule: ``deadline`` (time.monotonic()
+            # seconds, or None) and ``on_deadline()``; the wait for it serves callbacks
+            # (measured here: 17 us p99 lateness, against 0.2 ms p99 period jitter of an
+            # rclpy timer at 1 kHz under the EventsExecutor)
+            deadline = getattr(node, 'deadline', None)
+            timeout = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+            if timeout > 0.0:
+                executor.spin_until_future_complete(never, timeout_sec=timeout)
+            else:
+                node.on_deadline()  # type: ignore[attr-defined]
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

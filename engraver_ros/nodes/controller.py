@@ -24,11 +24,11 @@ from ..core.kernel import Vec
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
-    LIVE_QOS,
     REFERENCE_QOS,
     BadMessage,
     Diagnostics,
     check_value,
+    control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
@@ -98,7 +98,8 @@ class Controller(Node):
 
         self.publisher = self.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.refresh_values)
-        subscribe_decoded(self, 'joint_states', self.on_state, LIVE_QOS, self.diagnostics.drop)
+        subscribe_decoded(self, 'joint_states', self.on_state, control_qos(self.mode),
+                          self.diagnostics.drop)
         subscribe_decoded(self, 'joint_reference', self.on_reference, REFERENCE_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()

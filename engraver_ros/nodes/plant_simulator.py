@@ -12,14 +12,21 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ..core import Disturbance, Kinematics, Plant, PlantDivergedError, make_disturbance
+from ..core import (
+    Disturbance,
+    Kinematics,
+    Plant,
+    PlantDivergedError,
+    PlantStep,
+    make_disturbance,
+)
 from ..core.kernel import Vec
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
-    LIVE_QOS,
     BadMessage,
     Diagnostics,
+    control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
@@ -98,6 +105,10 @@ class PlantSimulator(Node):
                                         'rod_forces/command subscribers (the plant included) '
                                         'to wait for before the first step', read_only=True,
                                         low=0, high=100)
+        self.wait_for_reference = declare(
+            self, 'wait_for_reference', False, 'also wait for a tip/reference and a '
+            'joint_reference publisher before the first step (so that in realtime the '
+            'controller has references from the first state on)', read_only=True)
         self.start_delay_s = declare(self, 'start_delay_s', 0.5, 'wall time between the '
                                      'graph being ready and the first step (lets every '
                                      'endpoint match) [s]', read_only=True, low=0.0)
@@ -116,7 +127,7 @@ class PlantSimulator(Node):
         self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
         self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.update_values)
-        subscribe_decoded(self, 'rod_forces/command', self.on_command, LIVE_QOS,
+        subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop)
         subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
                           QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
@@ -138,6 +149,12 @@ class PlantSimulator(Node):
         self.latest: tuple[int, Vec, float] | None = None  # stamp, forces [N], wall time [s]
         self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
         self.brake_timer: Any = None
+        self.period_s = 1.0 / self.rate_hz
+        #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
+        #: on_deadline() then); None: no tick scheduled
+        self.deadline: float | None = None
+        #: realtime: the period after the current state, integrated with its command
+        self.prepared: PlantStep | None = None
         self.ready_since: float | None = None
         self.start_timer = self.create_timer(0.05, self.try_start)
         self.create_timer(0.05, self.watchdog)
@@ -151,7 +168,10 @@ class PlantSimulator(Node):
         now = time.monotonic()
         if self.count_subscribers('joint_states') < self.wait_for \
                 or self.count_subscribers('rod_forces/command') < self.wait_for_command \
-                or self.count_publishers('rod_forces/command') < 1:
+                or self.count_publishers('rod_forces/command') < 1 \
+                or (self.wait_for_reference
+                    and (self.count_publishers('tip/reference') < 1
+                         or self.count_publishers('joint_reference') < 1)):
             self.ready_since = None
             return
         if self.ready_since is None:
@@ -162,14 +182,15 @@ class PlantSimulator(Node):
         self.running = True
         self.started_wall = time.monotonic()
         self.diagnostics.set('OK', f'running ({self.mode}, {self.rate_hz:g} Hz)')
-        self.publish_state()
+        self.publish_state(self.started_wall)
         if self.mode == 'realtime':
-            self.create_timer(1.0 / self.rate_hz, self.tick_realtime)
+            self.deadline = self.started_wall + self.period_s
 
     def finish(self, level: str, message: str) -> None:
         """Stop stepping; publish the final /clock and the status."""
         self.finished, self.running = True, False
         self.finished_wall = time.monotonic()
+        self.deadline = None
         if self.brake_timer is not None:
             self.brake_timer.cancel()
         stamp = step_stamp(self.plant.steps, self.rate_hz)
@@ -180,8 +201,13 @@ class PlantSimulator(Node):
 
     # -- stepping ---------------------------------------------------------------------------
 
-    def publish_state(self) -> None:
-        """Publish /clock, the state, the tip and the disturbance of the current step."""
+    def publish_state(self, sampled_wall: float) -> None:
+        """Publish /clock, the state, the tip and the disturbance of the current step.
+
+        Args:
+            sampled_wall: wall time the state stands for [s, time.monotonic()]: the
+                command latency is measured from it (realtime: the tick).
+        """
         k = self.plant.steps
         stamp = step_stamp(k, self.rate_hz)
         lengths, rates = self.plant.rod_state_values()
@@ -198,16 +224,25 @@ class PlantSimulator(Node):
         self.pub_clock.publish(clock)
         self.pub_tip.publish(point_msg(stamp, self.plant.tip_position(), msg=self._msgs[2]))
         self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip', msg=self._msgs[3]))
-        now = time.monotonic()
-        self.published_wall[stamp] = now
+        self.published_wall[stamp] = sampled_wall
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
-        self.waiting_since = now
+        self.waiting_since = time.monotonic()
         self.diagnostics.stamp = stamp
 
-    def advance(self, forces: Vec) -> None:
-        """Integrate one period with ``forces`` held, then publish the new state."""
+    def advance(self, forces: Vec, prepared: PlantStep | None = None,
+                sampled_wall: float | None = None) -> None:
+        """Integrate one period with ``forces`` held (or take ``prepared``), then publish.
+
+        Args:
+            forces: rod forces held over the period [N].
+            prepared: the same period already integrated with ``forces`` (realtime).
+            sampled_wall: wall time of the new state [s] (default: now).
+        """
         try:
-            self.plant.step(forces, self.step_force)
+            if prepared is not None:
+                self.plant.commit(prepared)
+            else:
+                self.plant.step(forces, self.step_force)
         except PlantDivergedError as err:
             self.finish('ERROR', str(err))
             return
@@ -217,7 +252,7 @@ class PlantSimulator(Node):
                         f'{self.plant.time_s:.3f} s of sim time in {wall:.3f} s of wall time '
                         f'({self.plant.time_s / wall:.2f}x real time)')
             return
-        self.publish_state()
+        self.publish_state(time.monotonic() if sampled_wall is None else sampled_wall)
 
     def on_command(self, msg: Any) -> None:
         """Lockstep: the command for the current step advances the plant."""
@@ -246,15 +281,35 @@ class PlantSimulator(Node):
                     f'command stamped {stamp} ns while the plant is at {current} ns'))
                 return
         self.latest = (stamp, forces, now)
-        if self.mode != 'lockstep' or not self.running or stamp != current:
+        if not self.running or stamp != current:
             return
-        self.advance(forces)
+        if self.mode == 'lockstep':
+            self.advance(forces)
+        elif not self.braking:
+            # realtime: integrate the coming period now; the tick only has to publish
+            try:
+                self.prepared = self.plant.propose(forces, self.step_force)
+            except PlantDivergedError:
+                self.prepared = None  # the tick integrates again and reports
 
-    def tick_realtime(self) -> None:
-        """Realtime: one step per wall period with the latest command."""
-        if not self.running:
+    def on_deadline(self) -> None:
+        """Realtime: the tick; the lost periods are skipped (and counted) if it is late."""
+        if self.deadline is None:
             return
         now = time.monotonic()
+        self.tick_realtime(now)
+        if self.deadline is None:  # the run finished in this tick
+            return
+        self.deadline += self.period_s
+        if self.deadline <= now:
+            lost = int((now - self.deadline) / self.period_s) + 1
+            self.deadline += lost * self.period_s
+            self.stats.skip(lost)
+
+    def tick_realtime(self, now: float) -> None:
+        """Realtime: one step per wall period with the latest command (``now``: the tick)."""
+        if not self.running:
+            return
         previous = step_stamp(self.plant.steps, self.rate_hz)
         fresh = self.latest is not None and self.latest[0] == previous
         self.stats.tick(now, fresh)
@@ -270,7 +325,10 @@ class PlantSimulator(Node):
                 self.diagnostics.set('ERROR', f'no command for {self.command_timeout_s} s: '
                                      'braking (zero force)')
         self.diagnostics.count('braked_steps', 1 if self.braking else 0)
-        self.advance(forces)
+        prepared, self.prepared = self.prepared, None
+        if not fresh or self.braking or prepared is None or prepared.from_step != self.plant.steps:
+            prepared = None
+        self.advance(forces, prepared, now)
 
     def brake_step(self) -> None:
         """Lockstep without commands: one zero-force step per period."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 from rclpy.node import Node
@@ -13,6 +14,7 @@ from .common import (
     DATA_QOS,
     REFERENCE_QOS,
     Diagnostics,
+    control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
@@ -63,7 +65,13 @@ def declare_trajectory(node: Node, start_m: Any) -> Trajectory:
 
 
 class TrajectoryGenerator(Node):
-    """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant's /clock."""
+    """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant.
+
+    lockstep: follows /clock (sim time): every /clock keeps ``lead_steps`` references
+    ahead of it. realtime: the first live /clock ties sim time to wall time; from then on
+    a wall timer (``batch_period_s``) publishes up to ``lead_steps`` ahead of the sim time
+    the wall clock implies, and /clock is no longer read.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('trajectory_generator', **kwargs)
@@ -74,6 +82,9 @@ class TrajectoryGenerator(Node):
         self.duration_s = float(declare(self, 'scenario.duration_s', 0.0,
                                         'run length [s]; references stop after it (0: never)',
                                         read_only=True, low=0.0))
+        self.batch_period_s = float(declare(
+            self, 'batch_period_s', 0.01, 'realtime: wall period of the reference batches [s]',
+            read_only=True, low=1e-4, high=1.0))
         declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
         kin = Kinematics(machine)
         self.trajectory = declare_trajectory(self, kin.pose_to_tip(kin.home_pose()))
@@ -83,7 +94,12 @@ class TrajectoryGenerator(Node):
         self.publisher = self.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
                                                REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)
-        subscribe_decoded(self, '/clock', self.on_clock, DATA_QOS, self.diagnostics.drop)
+        # realtime: only the first live /clock matters (volatile: no old samples)
+        self.clock_sub = subscribe_decoded(
+            self, '/clock', self.on_clock,
+            DATA_QOS if self.mode == 'lockstep' else control_qos(self.mode),
+            self.diagnostics.drop)
+        self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
         self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
         self.next_step = 0
         self.publish_until(self.lead_steps)
@@ -103,10 +119,25 @@ class TrajectoryGenerator(Node):
         self.diagnostics.values['published'] = str(self.next_step)
 
     def on_clock(self, msg: Any) -> None:
-        """Keep ``lead_steps`` references ahead of sim time."""
+        """Keep ``lead_steps`` references ahead of sim time (realtime: the first /clock)."""
         stamp = stamp_ns(msg.clock)
         self.diagnostics.stamp = stamp
-        self.publish_until(step_of(stamp, self.rate_hz) + self.lead_steps)
+        step = step_of(stamp, self.rate_hz)
+        if self.mode == 'realtime':
+            if self.wall_origin is None:
+                self.wall_origin = (time.monotonic(), step)
+                self.destroy_subscription(self.clock_sub)
+                self.create_timer(self.batch_period_s, self.on_batch)
+            return
+        self.publish_until(step + self.lead_steps)
+
+    def on_batch(self) -> None:
+        """Realtime: publish up to ``lead_steps`` ahead of the sim time of the wall clock."""
+        assert self.wall_origin is not None
+        wall0, step0 = self.wall_origin
+        now_step = step0 + int((time.monotonic() - wall0) * self.rate_hz)
+        self.diagnostics.stamp = step_stamp(now_step, self.rate_hz)
+        self.publish_until(now_step + self.lead_steps)
 
 
 def main(args: list[str] | None = None) -> int:
