@@ -12,6 +12,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from engraver_ros.nodes.common import serve_deadline
+
 _BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
 _DOMAINS = itertools.count(_BASE + os.getpid() % 50)
 
@@ -51,5 +53,7 @@ def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool],
     while time.monotonic() < deadline:
         if condition():
             return True
-        executor.spin_once(timeout_sec=0.01)
+        # as run_node: nodes with their own wall-clock schedule (the realtime plant)
+        wait = min((serve_deadline(n, 0.01) for n in executor.get_nodes()), default=0.01)
+        executor.spin_once(timeout_sec=wait)
     return condition()

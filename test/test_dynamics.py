@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import workspace_grid
 
-from engraver_ros.core import Dynamics, Kinematics, MachineParams, Plant
+from engraver_ros.core import Dynamics, Kinematics, MachineParams, Plant, WorkspaceError
 
 RNG = np.random.default_rng(20261213)
 
@@ -254,3 +254,25 @@ def test_bad_dynamics_inputs(dyn: Dynamics) -> None:
         dyn.forward(x, [0, 0, 0], [0, 0, 0], tip_force='push')
     with pytest.raises(ValueError, match='rates'):
         dyn.rod_space(Kinematics(dyn.params).rod_lengths(x), [0.0, 0.0])
+
+
+def test_rod_inverse_values_inverts_the_rod_forward(dyn: Dynamics,
+                                                    rich_grid: list[np.ndarray]) -> None:
+    """The plain-float inverse dynamics (the laws' path) against the matrix route."""
+    kin = dyn.kinematics
+    for x in rich_grid:
+        v = RNG.normal(size=3) * 0.5
+        lengths, rates, _ = kin.rod_motion(x, v, np.zeros(3))
+        forces = RNG.normal(size=3) * 400.0
+        qdd = dyn.rod_forward(lengths, rates, forces)
+        tau = dyn.rod_inverse_values(tuple(lengths.tolist()), tuple(rates.tolist()),
+                                     tuple(qdd.tolist()))
+        np.testing.assert_allclose(tau, forces, atol=1e-6)
+        zero = (0.0, 0.0, 0.0)
+        np.testing.assert_allclose(dyn.rod_inverse_values(tuple(lengths.tolist()), zero, zero),
+                                   dyn.rod_space(lengths, np.zeros(3)).gravity, rtol=1e-10)
+
+
+def test_rod_inverse_values_refuses_impossible_lengths(dyn: Dynamics) -> None:
+    with pytest.raises(WorkspaceError, match='rod lengths'):
+        dyn.rod_inverse_values((0.05, 0.05, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from rosutil import isolated_env, unique_domain
 
+from engraver_ros.analysis import last_status
 from engraver_ros.bagfile import read_messages, read_summary
 from engraver_ros.nodes.common import TOPIC_TYPES
 
@@ -38,13 +39,13 @@ SCENARIO = f"""/**:
 """
 
 
-def bringup(tmp: Path, name: str, law_file: str) -> dict:
+def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict:
     scenario = tmp / 'graph_test.yaml'
     scenario.write_text(SCENARIO)
     out = subprocess.run(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', law_file, '--output-dir', str(tmp), '--name', name, '--quiet',
-         '--json', '--timeout-s', '150'],
+         '--json', '--timeout-s', '150', '--mode', mode],
         capture_output=True, text=True, timeout=200, env=isolated_env(unique_domain()),
         cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr
@@ -124,3 +125,21 @@ def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
     assert len(table) == 2 + 2  # header, separator, one row per bag
     for name in ('compare_error_norm.png', 'compare_rod_forces.png'):
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_realtime_run_records_every_state_and_its_loop_figures(tmp_path: Path) -> None:
+    """Realtime through the real executables: the plant's wall schedule and its figures."""
+    run = bringup(tmp_path, 'rt', 'computed_torque.yaml', mode='realtime')
+    bag = Path(run['bag'])
+    summary = read_summary(bag)
+    assert summary.custom_data['mode'] == 'realtime'
+    assert summary.counts['/joint_states'] == STEPS
+    assert 0 < summary.counts['/rod_forces/command'] <= STEPS
+    plant = last_status(bag, 'plant_simulator')
+    assert plant['message'].startswith('finished')
+    assert 0.0 < float(plant['real_time_factor']) <= 1.0  # never ahead of the wall clock
+    assert float(plant['achieved_rate_hz']) > 0.0
+    assert float(plant['periods']) >= STEPS - 1
+    assert 0.0 <= float(plant['missed_fraction']) <= 1.0
+    assert 0.0 < float(plant['latency_p50_ms']) <= float(plant['latency_p99_ms']) \
+        <= float(plant['latency_max_ms'])

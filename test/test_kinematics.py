@@ -174,3 +174,15 @@ def test_bad_input_names_argument(kin: Kinematics, bad: object) -> None:
         kin.pose_from_rod_lengths(bad)
     with pytest.raises(ValueError, match='tip_velocity'):
         kin.pose_motion_from_tip([0.0, 0.0, -0.5], bad, [0.0, 0.0, 0.0])
+
+
+def test_plain_float_ik_equals_the_array_api(kin: Kinematics) -> None:
+    tip, vel, acc = (0.03, -0.08, -0.52), (0.05, 0.02, -0.01), (0.3, -0.1, 0.2)
+    lengths, rates, accels = kin.rod_motion_from_tip_values(tip, vel, acc)
+    pose, prate, pacc = kin.pose_motion_from_tip(tip, vel, acc)
+    ref = kin.rod_motion(pose, prate, pacc)
+    assert [list(lengths), list(rates), list(accels)] == [a.tolist() for a in ref]
+    with pytest.raises(WorkspaceError, match='not below the static platform'):
+        kin.rod_motion_from_tip_values((0.0, 0.0, 0.9), vel, acc)
+    with pytest.raises(WorkspaceError, match='outside the workspace'):
+        kin.rod_motion_from_tip_values((0.0, 0.5, -0.4), vel, acc)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,14 @@ from engraver_ros.core import (
     UniformRandom,
     simulate,
 )
-from engraver_ros.nodes.common import DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns, step_stamp
+from engraver_ros.nodes.common import (
+    DATA_QOS,
+    REFERENCE_QOS,
+    Diagnostics,
+    joint_state,
+    stamp_ns,
+    step_stamp,
+)
 from engraver_ros.nodes.controller import Controller
 from engraver_ros.nodes.inverse_kinematics import InverseKinematics
 from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
@@ -176,6 +184,48 @@ def test_controller_drops_bad_states_and_times_out_on_missing_reference() -> Non
         cm.__exit__(None, None, None)
 
 
+def test_controller_drops_undecodable_bytes_and_out_of_order_references() -> None:
+    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip('pd')
+    try:
+        state_pub.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f')  # CDR header, then garbage
+        assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_undecodable') == 1)
+        q = KIN.rod_lengths(KIN.home_pose())
+        ref_pub.publish(joint_reference_msg(step_stamp(5, 1000.0), RodReference.of(q)))
+        ref_pub.publish(joint_reference_msg(step_stamp(4, 1000.0), RodReference.of(q + 0.01)))
+        assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_bad_reference') == 1)
+        assert list(node.references) == [step_stamp(5, 1000.0)]
+        assert got == []
+    finally:
+        node.destroy_node()
+        tap.destroy_node()
+        cm.__exit__(None, None, None)
+
+
+def test_status_messages_that_change_every_step_are_logged_once_per_period() -> None:
+    with ros_context() as (ctx, _):
+        node = Node('logger_test', context=ctx)
+        diag = Diagnostics(node)
+        lines: list[tuple[str, str]] = []
+
+        class Log:
+            def error(self, text: str) -> None:
+                lines.append(('ERROR', text))
+
+            def warning(self, text: str) -> None:
+                lines.append(('WARN', text))
+
+            def info(self, text: str) -> None:
+                lines.append(('INFO', text))
+
+        node.get_logger = Log  # type: ignore[method-assign]
+        for k in range(100):
+            diag.set('ERROR', f'zero force at step {k}')
+        diag.set('OK', 'commanding')
+        assert lines == [('ERROR', 'zero force at step 0'), ('INFO', 'commanding')]
+        assert diag.message == 'commanding'
+        node.destroy_node()
+
+
 def test_plant_lockstep_drops_bad_commands_and_brakes_without_commands() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
@@ -228,6 +278,39 @@ def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.nd
         for n in nodes:
             n.destroy_node()
     return np.array([m.position for m in states])
+
+
+def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
+    """Realtime: the plant ticks on its own wall schedule, never faster than real time."""
+    rate, duration = 200.0, 0.5
+    overrides = [Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate),
+                 Parameter('scenario.duration_s', value=duration)]
+    with ros_context() as (ctx, ex):
+        traj = TrajectoryGenerator(context=ctx, parameter_overrides=[
+            *overrides, Parameter('lead_steps', value=20)])
+        ik = InverseKinematics(context=ctx, parameter_overrides=overrides)
+        ctrl = Controller(context=ctx, parameter_overrides=overrides)
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *overrides, Parameter('start_delay_s', value=0.0),
+            Parameter('wait_for_reference', value=True)])
+        nodes = [traj, ik, ctrl, plant]
+        for n in nodes:
+            ex.add_node(n)
+        assert spin_until(ex, lambda: plant.running, timeout_s=10.0)
+        t0 = time.monotonic()
+        assert spin_until(ex, lambda: plant.finished, timeout_s=20.0)
+        wall = time.monotonic() - t0
+        steps = round(rate * duration)
+        assert plant.plant.steps == steps
+        assert wall >= (steps - 1) / rate  # one tick per period at most
+        assert traj.wall_origin is not None  # references followed the wall clock
+        summary = plant.stats.summary()
+        assert summary['periods'] >= steps - 1
+        assert 0 <= summary['missed_periods'] <= summary['periods']
+        assert summary['latency_p50_ms'] > 0.0
+        assert ctrl.diagnostics.counters.get('commands', 0) > 0
+        for n in nodes:
+            n.destroy_node()
 
 
 def test_graph_in_process_equals_core_loop_bit_for_bit() -> None:

@@ -138,3 +138,31 @@ def test_bad_step_input_names_argument_and_keeps_state(params: MachineParams) ->
         plant.step((0.0, 0.0, 0.0), (0.0, math.inf, 0.0))
     np.testing.assert_array_equal(plant.pose, before)
     assert plant.steps == 1
+
+
+def test_propose_then_commit_is_a_step_bit_for_bit(params: MachineParams) -> None:
+    """The realtime plant integrates ahead (propose) and takes the step at the tick."""
+    stepped, proposed = Plant(params, 1e-3), Plant(params, 1e-3)
+    for k in range(200):
+        forces = (-300.0 + 2e4 * math.sin(0.05 * k), 150.0 * math.cos(0.1 * k), -50.0)
+        tip = (200.0 * math.sin(0.02 * k), 0.0, 30.0)
+        stepped.step(forces, tip)
+        step = proposed.propose(forces, tip)
+        assert proposed.steps == k  # not taken yet
+        proposed.commit(step)
+    assert proposed.steps == stepped.steps == 200
+    assert proposed.pose.tolist() == stepped.pose.tolist()
+    assert proposed.pose_rate.tolist() == stepped.pose_rate.tolist()
+    assert proposed.applied_forces == stepped.applied_forces
+    assert proposed.saturated_steps == stepped.saturated_steps > 0
+    assert proposed.time_s == stepped.time_s
+
+
+def test_commit_refuses_a_step_proposed_from_another_state(params: MachineParams) -> None:
+    plant = Plant(params, 1e-3)
+    stale = plant.propose((0.0, 0.0, 0.0))
+    plant.step((0.0, 0.0, 0.0))
+    pose = plant.pose.tolist()
+    with pytest.raises(ValueError, match='proposed at step 0, the plant is at 1'):
+        plant.commit(stale)
+    assert plant.pose.tolist() == pose and plant.steps == 1

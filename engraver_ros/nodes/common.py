@@ -46,6 +46,7 @@ __all__ = [
     'params_files',
     'read_joint_values',
     'run_node',
+    'serve_deadline',
     'set_stamp',
     'stamp_ns',
     'step_of',
@@ -400,6 +401,24 @@ def params_files(args: Sequence[str]) -> list[str]:
     return [args[i + 1] for i, arg in enumerate(args[:-1]) if arg == '--params-file']
 
 
+def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
+    """Run a node's own wall-clock schedule, if it has one; return how long to wait [s].
+
+    A node may keep ``deadline`` (``time.monotonic()`` seconds, or None) and
+    ``on_deadline()``: this calls ``on_deadline()`` once the deadline has passed and
+    returns the time left until the next one (at most ``idle_s``), for the executor to
+    serve callbacks meanwhile. Measured here at 1 kHz: 17 us p99 lateness when idle,
+    against 0.2-0.7 ms p99 period jitter of an rclpy timer under the EventsExecutor.
+    """
+    deadline = getattr(node, 'deadline', None)
+    if deadline is not None and deadline <= time.monotonic():
+        node.on_deadline()  # type: ignore[attr-defined]
+        deadline = getattr(node, 'deadline', None)
+    if deadline is None:
+        return idle_s
+    return min(idle_s, max(0.0, deadline - time.monotonic()))
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              events_executor: bool = True) -> int:
     """Initialize rclpy, build the node, spin until shutdown; the body of every main().
@@ -438,16 +457,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         gc.freeze()
         never = Future()
         while rclpy.ok():
-            # a node may run its own wall-clock schedule: ``deadline`` (time.monotonic()
-            # seconds, or None) and ``on_deadline()``; the wait for it serves callbacks
-            # (measured here: 17 us p99 lateness, against 0.2 ms p99 period jitter of an
-            # rclpy timer at 1 kHz under the EventsExecutor)
-            deadline = getattr(node, 'deadline', None)
-            timeout = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
-            if timeout > 0.0:
-                executor.spin_until_future_complete(never, timeout_sec=timeout)
-            else:
-                node.on_deadline()  # type: ignore[attr-defined]
+            executor.spin_until_future_complete(never, timeout_sec=serve_deadline(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
