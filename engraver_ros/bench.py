@@ -87,45 +87,73 @@ def print_benchmark(figures: dict[str, float]) -> None:
     print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')
 
 
-def run_graph_benchmark(output_dir: str = 'bags/bench') -> dict[str, float]:
-    """The full graph of separate processes at 1 kHz: lockstep 7 s paper run, realtime 3 s.
+def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
+                        realtime_rates_hz: tuple[float, ...] = (1000.0, 500.0, 250.0)
+                        ) -> dict[str, float]:
+    """The full graph of separate processes: lockstep 7 s paper runs, then realtime.
 
-    Returns the lockstep real-time factor (sim s per wall s while stepping) and, in
-    realtime mode, the achieved rate, the command latency p50/p99/max and missed periods.
+    Figures: the machine's speed now (a core plant step), the platform's floor (a
+    JointState echo through a second process, paced at 1 kHz and back to back), the
+    lockstep real-time factor (sim s per wall s while stepping) of ``repeats`` runs
+    (median and best) with each node's CPU time per step in the median run, and in
+    realtime at each rate the achieved rate, the command latency (state sampled ->
+    command at the plant) p50/p99/max and the share of missed periods.
     """
     import shutil
+    import statistics
 
     from .analysis import last_status
     from .bringup import bringup
+    from .echo import measure_echo
 
     shutil.rmtree(output_dir, ignore_errors=True)
     figures: dict[str, float] = {}
-    lock = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name='lockstep',
-                   progress=None)
-    plant = last_status(lock.bag_path, 'plant_simulator')
-    figures['lockstep_real_time_factor'] = float(plant['real_time_factor'])
-    figures['lockstep_wall_s_incl_startup'] = lock.wall_s
-    for node, cpu in sorted(lock.cpu_s.items()):
-        figures[f'lockstep_cpu_us_per_step_{node}'] = cpu / max(lock.cpu_steps, 1) * 1e6
-    if lock.cpu_s:
-        figures['lockstep_cpu_us_per_step_total'] = (sum(lock.cpu_s.values())
-                                                     / max(lock.cpu_steps, 1) * 1e6)
-    real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name='realtime',
-                   mode='realtime', progress=None, check_counts=False)
-    plant = last_status(real.bag_path, 'plant_simulator')
-    for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
-                'periods', 'missed_periods', 'missed_fraction'):
-        figures[f'realtime_{key}'] = float(plant[key])
+    figures['machine_plant_step_us'] = run_benchmark(quick=True)['plant_step_us']
+    for label, rate in (('paced_1khz', 1000.0), ('back_to_back', None)):
+        echo = measure_echo(2000, rate)
+        for key in ('rtt_p50_ms', 'rtt_p99_ms'):
+            figures[f'echo_{label}_{key}'] = echo[key]
+    runs = []
+    for i in range(repeats):
+        lock = bringup(scenario='paper_simulation.yaml', output_dir=output_dir,
+                       name=f'lockstep_{i}', progress=None)
+        runs.append((float(last_status(lock.bag_path, 'plant_simulator')['real_time_factor']),
+                     lock))
+    runs.sort(key=lambda r: r[0])
+    rtf, median = runs[len(runs) // 2]
+    figures['lockstep_real_time_factor_median'] = rtf
+    figures['lockstep_real_time_factor_best'] = runs[-1][0]
+    figures['lockstep_real_time_factor_worst'] = runs[0][0]
+    figures['lockstep_wall_s_incl_startup'] = statistics.median(r[1].wall_s for r in runs)
+    per_step = max(median.cpu_steps, 1)
+    for node, cpu in sorted(median.cpu_s.items()):
+        figures[f'lockstep_cpu_us_per_step_{node}'] = cpu / per_step * 1e6
+    if median.cpu_s:
+        figures['lockstep_cpu_us_per_step_total'] = sum(median.cpu_s.values()) / per_step * 1e6
+    for rate in realtime_rates_hz:
+        tag = f'realtime_{rate:g}hz'
+        real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
+                       mode='realtime', rate_hz=rate, progress=None, check_counts=False,
+                       extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']})
+        plant = last_status(real.bag_path, 'plant_simulator')
+        for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
+                    'missed_fraction'):
+            figures[f'{tag}_{key}'] = float(plant[key])
+        if real.cpu_s:
+            figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
+                                                         / max(real.cpu_steps, 1) * 1e6)
     return figures
 
 
 def print_graph_benchmark(figures: dict[str, float]) -> None:
     """Print the graph figures with the targets."""
     for key, value in figures.items():
-        print(f'{key:<40} {value:12.4f}')
-    rtf = figures['lockstep_real_time_factor']
-    p99 = figures['realtime_latency_p99_ms']
-    missed = figures['realtime_missed_fraction']
-    print(f'target lockstep >= 1.0x real time: {"meets" if rtf >= 1.0 else "MISSES"}')
-    print(f'target realtime p99 < 1 ms and < 1 % missed: '
-          f'{"meets" if p99 < 1.0 and missed < 0.01 else "MISSES"}')
+        print(f'{key:<48} {value:12.4f}')
+    rtf = figures['lockstep_real_time_factor_median']
+    p99 = figures['realtime_1000hz_latency_p99_ms']
+    missed = figures['realtime_1000hz_missed_fraction']
+    print(f'target lockstep >= 1.0x real time (median of the runs): '
+          f'{"meets" if rtf >= 1.0 else "MISSES"}')
+    print(f'target realtime at 1 kHz, p99 < 1 ms and < 1 % missed: '
+          f'{"meets" if p99 < 1.0 and missed < 0.01 else "MISSES"} (the paced echo alone '
+          f'has p99 {figures["echo_paced_1khz_rtt_p99_ms"]:.2f} ms here)')
