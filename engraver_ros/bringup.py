@@ -63,6 +63,8 @@ class BringupResult:
     cpu_s: dict[str, float] = field(default_factory=dict)
     #: plant steps taken over the period of ``cpu_s``
     cpu_steps: int = 0
+    #: sim seconds per wall second while stepping, as the plant reported it (0: unknown)
+    real_time_factor: float = 0.0
 
 
 def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: float,
@@ -261,7 +263,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     cpu = {n: cpu_end[n] - cpu_start[n] for n in cpu_end if n in cpu_start}
     return BringupResult(bag_path=bag_path, steps=steps, wall_s=wall,
                          summary=run_metrics(bag_path), log_dir=log_dir, cpu_s=cpu,
-                         cpu_steps=steps - first_step)
+                         cpu_steps=steps - first_step,
+                         real_time_factor=monitor.real_time_factor)
 
 
 def _as_list(value: Any) -> list[Any]:
@@ -305,6 +308,7 @@ class _Monitor:
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0
         self.plant_steps = -1
+        self.real_time_factor = 0.0
         self.recorded_states = 0
         self.recorded_total = 0
         self.finished = False
@@ -327,6 +331,8 @@ class _Monitor:
                     self.sim_time_s = float(kv.value)
                 elif kv.key == 'steps':
                     self.plant_steps = int(kv.value)
+                elif kv.key == 'real_time_factor':
+                    self.real_time_factor = float(kv.value)
             if status.message.startswith('finished'):
                 self.finished = True
             elif status.level == 2 and 'diverged' in status.message:

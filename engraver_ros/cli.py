@@ -75,8 +75,8 @@ def _bringup(args: argparse.Namespace) -> int:
         return 1
     m = result.summary
     print(f'  bag       {result.bag_path}')
-    print(f'  ran {result.steps} steps in {result.wall_s:.2f} s wall '
-          f'({result.steps / (args.rate_hz * result.wall_s):.2f}x real time)')
+    print(f'  ran {result.steps} steps at {result.real_time_factor:.2f}x real time '
+          f'({result.wall_s:.2f} s wall with the start-up)')
     print(f'  law       {m["law"]}, scenario {m["scenario"]}')
     print(f'  tip error, whole run:  RMS {m["tip_error_rms_m"] * 1e3:9.3f} mm, '
           f'max {m["tip_error_max_m"] * 1e3:9.3f} mm')

@@ -129,7 +129,10 @@ class TrajectoryGenerator(Node):
                 self.destroy_subscription(self.clock_sub)
                 self.create_timer(self.batch_period_s, self.on_batch)
             return
-        self.publish_until(step + self.lead_steps)
+        # refill in batches of half the lead: the readers (inverse kinematics, controller,
+        # sensors, recorder) then wake once per batch instead of once per step
+        if self.next_step - step <= self.lead_steps // 2 + 1:
+            self.publish_until(step + self.lead_steps)
 
     def on_batch(self) -> None:
         """Realtime: publish up to ``lead_steps`` ahead of the sim time of the wall clock."""
