@@ -255,7 +255,11 @@ class PlantSimulator(Node):
         self.publish_state(time.monotonic() if sampled_wall is None else sampled_wall)
 
     def on_command(self, msg: Any) -> None:
-        """Lockstep: the command for the current step advances the plant."""
+        """A rod force command: held as the latest; for the current state, it is used.
+
+        lockstep: the command for the current step advances the plant at once. realtime:
+        it is integrated over the coming period now and taken at the next tick.
+        """
         now = time.monotonic()
         stamp = stamp_ns(msg.header.stamp)
         try:
