@@ -33,6 +33,7 @@ from engraver_ros.nodes.common import (
     REFERENCE_QOS,
     Diagnostics,
     joint_state,
+    serve_deadline,
     stamp_ns,
     step_stamp,
 )
@@ -397,3 +398,22 @@ def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
         expected = ControllerConfig(law=law).make_law(MACHINE).command(
             ref, RodState.of(s.position, s.velocity))
         np.testing.assert_allclose(commands[stamp], expected, rtol=1e-9, atol=1e-9)
+
+
+def test_serve_deadline_runs_a_due_schedule_once_and_returns_the_wait() -> None:
+    class Scheduled:
+        def __init__(self, deadline: float | None) -> None:
+            self.deadline, self.calls = deadline, 0
+
+        def on_deadline(self) -> None:
+            self.calls += 1
+            self.deadline = time.monotonic() + 0.2
+
+    idle = Scheduled(None)
+    assert serve_deadline(idle, idle_s=0.5) == 0.5 and idle.calls == 0  # type: ignore[arg-type]
+    due = Scheduled(time.monotonic() - 0.01)
+    wait = serve_deadline(due, idle_s=0.5)  # type: ignore[arg-type]
+    assert due.calls == 1 and 0.1 < wait <= 0.2
+    later = Scheduled(time.monotonic() + 0.05)
+    assert 0.0 < serve_deadline(later, idle_s=0.01) <= 0.01  # type: ignore[arg-type]
+    assert later.calls == 0

@@ -126,7 +126,6 @@ class TrajectoryGenerator(Node):
         if self.mode == 'realtime':
             if self.wall_origin is None:
                 self.wall_origin = (time.monotonic(), step)
-                self.destroy_subscription(self.clock_sub)
                 self.create_timer(self.batch_period_s, self.on_batch)
             return
         # refill in batches of half the lead: the readers (inverse kinematics, controller,
@@ -137,6 +136,9 @@ class TrajectoryGenerator(Node):
     def on_batch(self) -> None:
         """Realtime: publish up to ``lead_steps`` ahead of the sim time of the wall clock."""
         assert self.wall_origin is not None
+        if self.clock_sub is not None:  # not from within its own callback
+            self.destroy_subscription(self.clock_sub)
+            self.clock_sub = None
         wall0, step0 = self.wall_origin
         now_step = step0 + int((time.monotonic() - wall0) * self.rate_hz)
         self.diagnostics.stamp = step_stamp(now_step, self.rate_hz)
