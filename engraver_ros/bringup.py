@@ -41,6 +41,39 @@ def _background() -> None:
     os.nice(BACKGROUND_NICE)
 
 
+#: Realtime: the loop's processes get SCHED_FIFO ``rt_priority`` where permitted (the
+#: reference chain at normal priority; FIFO for it too starved the niced recorder and
+#: sensors so much that the loop waited on them: 38-55 % missed periods against 8-17 %).
+REALTIME_LOOP = {'plant_simulator': 0, 'controller': 0}
+
+#: Default SCHED_FIFO priority of the realtime loop (ros2_control's controller manager
+#: asks for 50 as well).
+DEFAULT_RT_PRIORITY = 50
+
+
+def fifo_permitted(priority: int) -> bool:
+    """Whether this process may give a child SCHED_FIFO ``priority`` (root, CAP_SYS_NICE or
+    an rtprio limit); tried on this process and undone."""
+    if not hasattr(os, 'SCHED_FIFO') or priority <= 0:
+        return False
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(0, policy, param)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _realtime_loop(priority: int) -> Any:
+    def apply() -> None:
+        try:  # the whole process: its DDS threads are on the loop too
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:
+            pass
+    return apply
+
+
 #: Niceness added to the background nodes.
 BACKGROUND_NICE = 15
 
@@ -139,7 +172,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
             storage: str = 'mcap', name: str | None = None, timeout_s: float | None = None,
             progress: TextIO | None = sys.stderr,
             extra: dict[str, list[str]] | None = None,
-            check_counts: bool | None = None) -> BringupResult:
+            check_counts: bool | None = None,
+            rt_priority: int = DEFAULT_RT_PRIORITY) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -158,11 +192,17 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         extra: more command-line arguments per node name.
         check_counts: require one state and one command per plant step in the bag
             (default: in lockstep; in realtime a late command may miss its step).
+        rt_priority: realtime only: SCHED_FIFO priority (1-99) of the plant and the
+            controller where the system permits it (0: normal scheduling); a note goes to
+            ``progress`` when it is not permitted.
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
         BringupError: a node died or the run did not finish in time.
+        ValueError: ``rt_priority`` is outside 0..99.
     """
+    if not 0 <= rt_priority <= 99:
+        raise ValueError(f'rt_priority must be 0..99, got {rt_priority}')
     machine_file = config_file(machine)
     load_machine_params(machine_file)
     law_files = [config_file(f) for f in (params_files or [])] or [
@@ -195,6 +235,10 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     # loop is latency-bound, so publish synchronously unless the user chose otherwise.
     env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
     commands = node_commands(files, run_file, law, rate_hz, mode, seed, extra=extra)
+    fifo = mode == 'realtime' and rt_priority > 0 and fifo_permitted(rt_priority)
+    if mode == 'realtime' and rt_priority > 0 and not fifo and progress is not None:
+        progress.write(f'  note: SCHED_FIFO {rt_priority} not permitted here; the plant and '
+                       'the controller run with normal scheduling\n')
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs: dict[str, Any] = {}
     monitor = _Monitor()
@@ -210,7 +254,9 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                                            stderr=subprocess.STDOUT, env=env,
                                            preexec_fn=_background
                                            if node in BACKGROUND.get(mode, frozenset())
-                                           else None)
+                                           else _realtime_loop(
+                                               max(1, rt_priority - REALTIME_LOOP[node]))
+                                           if fifo and node in REALTIME_LOOP else None)
         while True:
             monitor.spin(0.05)
             for node, proc in procs.items():

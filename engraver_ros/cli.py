@@ -69,7 +69,8 @@ def _bringup(args: argparse.Namespace) -> int:
                          machine=args.machine, rate_hz=args.rate_hz, mode=args.mode,
                          seed=args.seed, output_dir=args.output_dir, storage=args.storage,
                          name=args.name, timeout_s=args.timeout_s,
-                         progress=None if args.quiet else sys.stderr)
+                         progress=None if args.quiet else sys.stderr,
+                         rt_priority=args.rt_priority)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return 1
@@ -187,6 +188,9 @@ def _parser() -> argparse.ArgumentParser:
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
     up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    up.add_argument('--rt-priority', type=int, default=50, metavar='N',
+                    help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
+                         'where permitted (0: normal scheduling; default 50)')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
     up.add_argument('--output-dir', default='bags', help='folder of the bags')
     up.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')

@@ -143,3 +143,12 @@ def test_realtime_run_records_every_state_and_its_loop_figures(tmp_path: Path) -
     assert 0.0 <= float(plant['missed_fraction']) <= 1.0
     assert 0.0 < float(plant['latency_p50_ms']) <= float(plant['latency_p99_ms']) \
         <= float(plant['latency_max_ms'])
+
+
+def test_realtime_priority_is_checked_and_probed() -> None:
+    from engraver_ros.bringup import bringup as run_bringup
+    from engraver_ros.bringup import fifo_permitted
+    assert fifo_permitted(0) is False
+    assert isinstance(fifo_permitted(50), bool)  # root or CAP_SYS_NICE: True; else False
+    with pytest.raises(ValueError, match='rt_priority must be 0..99, got 120'):
+        run_bringup(mode='realtime', rt_priority=120, progress=None)
