@@ -75,8 +75,8 @@ OPTIONAL_TOPICS: dict[str, str] = {
 }
 #: Loop-timing values copied from the plant's last /diagnostics status.
 PLANT_TIMING_KEYS = ('latency_p50_ms', 'latency_p99_ms', 'latency_max_ms', 'achieved_rate_hz',
-                     'periods', 'missed_periods', 'missed_fraction', 'real_time_factor',
-                     'saturated_steps')
+                     'periods', 'missed_periods', 'skipped_periods', 'missed_fraction',
+                     'real_time_factor', 'saturated_steps')
 AXES = ('x', 'y', 'z')
 
 
@@ -423,7 +423,8 @@ def _plant_timing(run: RunData) -> dict[str, float]:
         except (KeyError, ValueError):
             continue
     if not out.get('periods'):  # lockstep: no wall-clock periods, so no rate nor misses
-        for key in ('achieved_rate_hz', 'periods', 'missed_periods', 'missed_fraction'):
+        for key in ('achieved_rate_hz', 'periods', 'missed_periods', 'skipped_periods',
+                    'missed_fraction'):
             out.pop(key, None)
     return out
 

@@ -137,8 +137,8 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
                        extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']})
         plant = last_status(real.bag_path, 'plant_simulator')
         for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
-                    'missed_fraction'):
-            figures[f'{tag}_{key}'] = float(plant[key])
+                    'missed_fraction', 'periods', 'skipped_periods'):
+            figures[f'{tag}_{key}'] = float(plant.get(key, 'nan'))
         if real.cpu_s:
             figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
                                                          / max(real.cpu_steps, 1) * 1e6)

@@ -307,7 +307,8 @@ def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
         assert traj.wall_origin is not None  # references followed the wall clock
         summary = plant.stats.summary()
         assert summary['periods'] >= steps - 1
-        assert 0 <= summary['missed_periods'] <= summary['periods']
+        assert 0 <= summary['skipped_periods'] <= summary['missed_periods'] \
+            <= summary['periods']
         assert summary['latency_p50_ms'] > 0.0
         assert ctrl.diagnostics.counters.get('commands', 0) > 0
         for n in nodes:

@@ -18,6 +18,7 @@ class LoopStats:
         self.latencies: deque[float] = deque(maxlen=window)
         self.periods = 0
         self.missed = 0
+        self.skipped = 0
         self._ticks: deque[float] = deque(maxlen=window)
 
     def tick(self, wall_s: float, fresh: bool) -> None:
@@ -30,6 +31,7 @@ class LoopStats:
         """Count ``periods`` periods that passed without a step (the loop fell behind)."""
         self.periods += periods
         self.missed += periods
+        self.skipped += periods
 
     def latency(self, seconds: float) -> None:
         """Record one command latency [s] (state published -> command received)."""
@@ -42,7 +44,8 @@ class LoopStats:
         return (len(self._ticks) - 1) / (self._ticks[-1] - self._ticks[0])
 
     def summary(self) -> dict[str, float]:
-        """p50, p99 and max latency [ms], rate [Hz], periods, missed periods and their share."""
+        """p50, p99 and max latency [ms], rate [Hz], periods, missed periods (of which
+        skipped: no step at all, the loop was late by a period or more) and their share."""
         lat = np.array(self.latencies) * 1e3 if self.latencies else np.zeros(1)
         return {
             'latency_p50_ms': float(np.percentile(lat, 50)),
@@ -51,5 +54,6 @@ class LoopStats:
             'achieved_rate_hz': self.rate_hz(),
             'periods': float(self.periods),
             'missed_periods': float(self.missed),
+            'skipped_periods': float(self.skipped),
             'missed_fraction': self.missed / self.periods if self.periods else 0.0,
         }
