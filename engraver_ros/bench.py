@@ -87,6 +87,10 @@ def print_benchmark(figures: dict[str, float]) -> None:
     print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')
 
 
+#: SCHED_FIFO priority of the benchmark's extra realtime run at the first rate.
+DEFAULT_FIFO_PRIORITY = 50
+
+
 def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
                         realtime_rates_hz: tuple[float, ...] = (1000.0, 500.0, 250.0)
                         ) -> dict[str, float]:
@@ -97,13 +101,15 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     lockstep real-time factor (sim s per wall s while stepping) of ``repeats`` runs
     (median and best) with each node's CPU time per step in the median run, and in
     realtime at each rate the achieved rate, the command latency (state sampled ->
-    command at the plant) p50/p99/max and the share of missed periods.
+    command at the plant) p50/p99/max, the share of missed periods (and the skipped ones)
+    and how many states the controller answered without their own reference; at the
+    first rate once more with the plant and controller at SCHED_FIFO, where permitted.
     """
     import shutil
     import statistics
 
     from .analysis import last_status
-    from .bringup import bringup
+    from .bringup import bringup, fifo_permitted
     from .echo import measure_echo
 
     shutil.rmtree(output_dir, ignore_errors=True)
@@ -130,15 +136,25 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
         figures[f'lockstep_cpu_us_per_step_{node}'] = cpu / per_step * 1e6
     if median.cpu_s:
         figures['lockstep_cpu_us_per_step_total'] = sum(median.cpu_s.values()) / per_step * 1e6
-    for rate in realtime_rates_hz:
-        tag = f'realtime_{rate:g}hz'
+    cases = [(rate, 0) for rate in realtime_rates_hz]
+    if realtime_rates_hz and fifo_permitted(DEFAULT_FIFO_PRIORITY):
+        cases.insert(1, (realtime_rates_hz[0], DEFAULT_FIFO_PRIORITY))
+    for rate, priority in cases:
+        tag = f'realtime_{rate:g}hz' + (f'_fifo{priority}' if priority else '')
         real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
                        mode='realtime', rate_hz=rate, progress=None, check_counts=False,
-                       extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']})
+                       extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']},
+                       rt_priority=priority)
         plant = last_status(real.bag_path, 'plant_simulator')
         for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
                     'missed_fraction', 'periods', 'skipped_periods'):
             figures[f'{tag}_{key}'] = float(plant.get(key, 'nan'))
+        # the controller's side: states answered without their own reference (an older one,
+        # or zero force once it is stale), as when the reference chain is starved of CPU
+        ctrl = last_status(real.bag_path, 'controller')
+        figures[f'{tag}_states_without_their_reference'] = float(
+            ctrl.get('compute_missed_fraction', 'nan'))
+        figures[f'{tag}_zero_force_commands'] = float(ctrl.get('zero_commands', 0))
         if real.cpu_s:
             figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
                                                          / max(real.cpu_steps, 1) * 1e6)

@@ -46,9 +46,10 @@ def _background() -> None:
 #: sensors so much that the loop waited on them: 38-55 % missed periods against 8-17 %).
 REALTIME_LOOP = {'plant_simulator': 0, 'controller': 0}
 
-#: Default SCHED_FIFO priority of the realtime loop (ros2_control's controller manager
-#: asks for 50 as well).
-DEFAULT_RT_PRIORITY = 50
+#: Default SCHED_FIFO priority of the realtime loop: 0, normal scheduling. 50 (what
+#: ros2_control's controller manager asks for) helps while the machine can carry the loop,
+#: but on an overloaded one it starves the reference chain (see docs/graph.md).
+DEFAULT_RT_PRIORITY = 0
 
 
 def fifo_permitted(priority: int) -> bool:

@@ -188,9 +188,9 @@ def _parser() -> argparse.ArgumentParser:
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
     up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
-    up.add_argument('--rt-priority', type=int, default=50, metavar='N',
+    up.add_argument('--rt-priority', type=int, default=0, metavar='N',
                     help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
-                         'where permitted (0: normal scheduling; default 50)')
+                         'where permitted (default 0: normal scheduling)')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
     up.add_argument('--output-dir', default='bags', help='folder of the bags')
     up.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
