@@ -10,7 +10,6 @@ from .control import (
                       RodState,
                       discrete_loop_radius,
                       make_law,
-                      saturate,
 )
 from .disturbance import (
                       Disturbance,
@@ -23,6 +22,7 @@ from .disturbance import (
 )
 from .dynamics import Dynamics, RodSpaceTerms
 from .integrator import Plant, PlantDivergedError, PlantStep
+from .kernel import saturate
 from .kinematics import Kinematics, WorkspaceError
 from .params import ConfigError, MachineParams, load_machine_params, read_ros_parameters
 from .scenario import (

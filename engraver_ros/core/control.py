@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .dynamics import Dynamics
-from .kernel import Vec
+from .kernel import Vec, saturate
 from .validate import FloatArray, finite_array, positive, vec3
 
 __all__ = [
@@ -22,7 +22,6 @@ __all__ = [
     'RodState',
     'discrete_loop_radius',
     'make_law',
-    'saturate',
 ]
 
 #: Names accepted by :func:`make_law` (and by the controller's ``law`` parameter).
@@ -70,11 +69,6 @@ def _gains(value: Any, name: str) -> FloatArray:
     if np.any(arr < 0.0):
         raise ValueError(f'{name} must be >= 0, got {arr.tolist()}')
     return arr
-
-
-def saturate(forces: FloatArray, limit_n: float | None) -> FloatArray:
-    """Clip each rod force to [-limit_n, limit_n] [N]; None leaves them as they are."""
-    return forces if limit_n is None else np.clip(forces, -limit_n, limit_n)
 
 
 class ControlLaw(abc.ABC):
@@ -127,11 +121,7 @@ class ControlLaw(abc.ABC):
         tau = self._law(ref_positions, ref_velocities, ref_accelerations, positions,
                         velocities)
         self.unsaturated = np.array(tau)
-        lim = self.force_limit_n
-        if lim is None:
-            return tau
-        return (min(max(tau[0], -lim), lim), min(max(tau[1], -lim), lim),
-                min(max(tau[2], -lim), lim))
+        return saturate(tau, self.force_limit_n)
 
     @abc.abstractmethod
     def _law(self, qd: Vec, qd_dot: Vec, qd_ddot: Vec, q: Vec, q_dot: Vec) -> Vec:

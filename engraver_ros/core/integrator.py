@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .kernel import HeadKernel, Vec
+from .kernel import HeadKernel, Vec, saturate
 from .params import MachineParams
 from .validate import FloatArray, positive, vec3
 
@@ -84,7 +84,7 @@ class Plant:
 
     def rod_state(self) -> tuple[FloatArray, FloatArray]:
         """Rod lengths [m] and rates [m/s]."""
-        lengths, _, rates, _ = self.kernel.rod_motion(*self._x, *self._v)
+        lengths, rates = self.rod_state_values()
         return np.array(lengths), np.array(rates)
 
     def rod_state_values(self) -> tuple[list[float], list[float]]:
@@ -147,14 +147,9 @@ class Plant:
             vec3(rod_forces, 'rod_forces')
             vec3(tip_force, 'tip_force')
         ext = (e1, e2, e3)
-        saturated = False
-        if self.saturate:
-            lim = self.kernel.fmax
-            clipped = (min(max(f1, -lim), lim), min(max(f2, -lim), lim),
-                       min(max(f3, -lim), lim))
-            saturated = clipped != (f1, f2, f3)
-            f1, f2, f3 = clipped
-        forces = (f1, f2, f3)
+        commanded = (f1, f2, f3)
+        forces = saturate(commanded, self.kernel.fmax if self.saturate else None)
+        saturated = forces != commanded
         h = self.dt_s / self.substeps
         accel = self.kernel.accel
         stops = self.end_stops

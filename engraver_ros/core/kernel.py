@@ -12,7 +12,7 @@ from math import cos, radians, sin, sqrt
 
 from .params import MachineParams
 
-__all__ = ['JOINT_ANGLES_DEG', 'HeadKernel']
+__all__ = ['JOINT_ANGLES_DEG', 'HeadKernel', 'saturate']
 
 #: Angular positions theta_i of the joints B_i and b_i about Z, i = 1, 2, 3 [deg].
 JOINT_ANGLES_DEG = (210.0, 90.0, 330.0)
@@ -383,3 +383,12 @@ def solve3(rows: list[Vec], q1: float, q2: float, q3: float,
     y2 = (q1 * c12 + q2 * (a11 * a33 - a13 * a31) + q3 * (a13 * a21 - a11 * a23)) * inv
     y3 = (q1 * c13 + q2 * (a12 * a31 - a11 * a32) + q3 * (a11 * a22 - a12 * a21)) * inv
     return (y1, y2, y3)
+
+
+def saturate(forces: Vec, limit_n: float | None) -> Vec:
+    """Clip each rod force to [-limit_n, limit_n] [N]; None leaves them as they are."""
+    if limit_n is None:
+        return forces
+    f1, f2, f3 = forces
+    return (min(max(f1, -limit_n), limit_n), min(max(f2, -limit_n), limit_n),
+            min(max(f3, -limit_n), limit_n))
