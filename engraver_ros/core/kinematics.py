@@ -218,12 +218,8 @@ class Kinematics:
                     raise WorkspaceError(f'rod {i} length {ln:.6g} m outside stroke '
                                          f'[{p.rod_length_min_m}, {p.rod_length_max_m}] m')
         start = self._last_pose if seed is None else tuple(vec3(seed, 'seed').tolist())
-        try:
-            pose, _ = self.kernel.forward_kinematics(
-                (float(target[0]), float(target[1]), float(target[2])),
-                start, tol, max_iter)
-        except ArithmeticError as err:
-            raise WorkspaceError(f'rod lengths {target.tolist()}: {err}') from err
+        pose, _ = self._newton((float(target[0]), float(target[1]), float(target[2])),
+                               start, tol, max_iter)
         x = np.array(pose)
         if check:
             x = self.check_pose(x)
@@ -240,10 +236,13 @@ class Kinematics:
         Raises:
             WorkspaceError: near a singularity, divergence or no convergence.
         """
-        try:
-            pose, rows = self.kernel.forward_kinematics(lengths, self._last_pose, tol,
-                                                        max_iter)
-        except ArithmeticError as err:
-            raise WorkspaceError(f'rod lengths {list(lengths)}: {err}') from err
+        pose, rows = self._newton(lengths, self._last_pose, tol, max_iter)
         self._last_pose = pose
         return pose, rows
+
+    def _newton(self, lengths: Vec, start: Vec, tol: float, max_iter: int
+                ) -> tuple[Vec, list[Vec]]:
+        try:
+            return self.kernel.forward_kinematics(lengths, start, tol, max_iter)
+        except ArithmeticError as err:
+            raise WorkspaceError(f'rod lengths {list(lengths)}: {err}') from err
