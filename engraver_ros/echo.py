@@ -15,26 +15,28 @@ __all__ = ['measure_echo']
 PING, PONG = 'engraver_echo/ping', 'engraver_echo/pong'
 
 
-def _setup(name: str) -> tuple[Any, Any, Any, Any]:
+def _setup(name: str) -> tuple[Any, Any, Any]:
+    """rclpy initialized, a node, its EventsExecutor and a future that never completes."""
     import rclpy
     from rclpy.experimental.events_executor import EventsExecutor
     from rclpy.task import Future
 
-    from .nodes.common import LIVE_QOS, joint_state
     rclpy.init()
     node = rclpy.create_node(name, start_parameter_services=False)
     executor = EventsExecutor()
     executor.add_node(node)
-    return node, executor, Future(), (LIVE_QOS, joint_state)  # type: ignore[no-untyped-call]
+    return node, executor, Future()  # type: ignore[no-untyped-call]
 
 
 def _pong(duration_s: float) -> None:
     """Echo every ping back at once, for ``duration_s`` [s] of wall time."""
     import rclpy
     from sensor_msgs.msg import JointState
-    node, executor, never, (qos, _) = _setup('engraver_echo_pong')
-    pub = node.create_publisher(JointState, PONG, qos)
-    node.create_subscription(JointState, PING, pub.publish, qos)
+
+    from .nodes.common import LIVE_QOS
+    node, executor, never = _setup('engraver_echo_pong')
+    pub = node.create_publisher(JointState, PONG, LIVE_QOS)
+    node.create_subscription(JointState, PING, pub.publish, LIVE_QOS)
     end = time.monotonic() + duration_s
     try:
         while rclpy.ok() and time.monotonic() < end:
@@ -48,11 +50,13 @@ def _ping(count: int, rate_hz: float | None) -> list[float]:
     """Round trips [s] of ``count`` pings, one per period (``rate_hz``) or back to back."""
     import rclpy
     from sensor_msgs.msg import JointState
-    node, executor, never, (qos, joint_state) = _setup('engraver_echo_ping')
-    pub = node.create_publisher(JointState, PING, qos)
+
+    from .nodes.common import LIVE_QOS, joint_state
+    node, executor, never = _setup('engraver_echo_ping')
+    pub = node.create_publisher(JointState, PING, LIVE_QOS)
     back: list[float] = []
     node.create_subscription(JointState, PONG, lambda _m: back.append(time.perf_counter()),
-                             qos)
+                             LIVE_QOS)
     try:
         deadline = time.monotonic() + 20.0
         while pub.get_subscription_count() < 1 or node.count_publishers(PONG) < 1:
