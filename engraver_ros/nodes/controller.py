@@ -108,7 +108,6 @@ class Controller(Node):
         # references by stamp, in increasing stamp order (the oldest first)
         self.references: dict[int, Reference] = {}
         self.reference_stamps: deque[int] = deque()
-        self.latest_reference = -1
         self.pending: tuple[int, State, float] | None = None
         self.last_state_stamp = -1
         self.last_state_wall = time.monotonic()
@@ -182,15 +181,16 @@ class Controller(Node):
         """Buffer a reference by stamp; answer a state that waited for it."""
         try:
             stamp, ref = read_joint_reference(msg)
-            if stamp <= self.latest_reference:
+            # the newest buffered reference (pruning always keeps one)
+            latest = self.reference_stamps[-1] if self.reference_stamps else -1
+            if stamp <= latest:
                 raise BadMessage(f'joint_reference stamp {stamp} ns is not after '
-                                 f'{self.latest_reference} ns')
+                                 f'{latest} ns')
         except BadMessage as err:
             self.diagnostics.drop('bad_reference', err)
             return
         self.references[stamp] = ref
         self.reference_stamps.append(stamp)
-        self.latest_reference = stamp
         if self.pending is not None and self.pending[0] == stamp:
             _, state, _ = self.pending
             self.pending = None
