@@ -1,0 +1,313 @@
+"""Run metrics from a read run: tip error, convergence, rod forces, disturbance, timing."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .series import AXES, NS_PER_S, RunData, load_run
+
+__all__ = ['DEFAULT_BAND_M', 'DEFAULT_SETTLE_S', 'DISTURBANCE_THRESHOLD_N', 'PLANT_TIMING_KEYS',
+           'analyze_run', 'check_settings', 'run_metrics', 'settle_default_s', 'time_inside']
+
+#: Band of the convergence and recovery times [m] (1 mm).
+DEFAULT_BAND_M = 1e-3
+#: Start of the settled window [s], unless the run is shorter than twice this.
+DEFAULT_SETTLE_S = 3.0
+#: A disturbance sample counts as a push when its force norm exceeds this [N].
+DISTURBANCE_THRESHOLD_N = 1e-9
+
+#: Topics a run needs, with their message types.
+PLANT_TIMING_KEYS = ('latency_p50_ms', 'latency_p99_ms', 'latency_max_ms', 'achieved_rate_hz',
+                     'periods', 'missed_periods', 'skipped_periods', 'missed_fraction',
+                     'real_time_factor', 'saturated_steps')
+
+
+def settle_default_s(end_s: float) -> float:
+    """The default settled-window start [s]: 3 s, or half a run ending before 6 s."""
+    return min(DEFAULT_SETTLE_S, 0.5 * end_s)
+
+
+def run_metrics(path: str | Path, settle_s: float | None = None) -> dict[str, Any]:
+    """Tip error RMS and max (whole run and after ``settle_s``), rod force range.
+
+    Args:
+        settle_s: start of the settled window [s]; default 3 s, or half a shorter run.
+    """
+    run = load_run(path)
+    end = float(run.time_s[-1])
+    settle = settle_default_s(end) if settle_s is None else settle_s
+    norm = np.linalg.norm(run.tip_error, axis=1)
+    late = norm[run.time_s >= settle]
+    if late.size == 0:
+        late = norm[-1:]
+    return {
+        'law': run.custom_data.get('law', ''),
+        'scenario': run.custom_data.get('scenario', ''),
+        'samples': int(run.time_s.size),
+        'settle_s': settle,
+        'tip_error_rms_m': float(np.sqrt(np.mean(norm ** 2))),
+        'tip_error_max_m': float(np.max(norm)),
+        'settled_tip_error_rms_m': float(np.sqrt(np.mean(late ** 2))),
+        'settled_tip_error_max_m': float(np.max(late)),
+        'rod_force_min_n': float(np.min(run.rod_forces)),
+        'rod_force_max_n': float(np.max(run.rod_forces)),
+    }
+
+
+def time_inside(time_s: np.ndarray, values: np.ndarray, limit: float,
+                start: int = 0) -> float | None:
+    """The first sample time from which ``values <= limit`` holds to the end.
+
+    Args:
+        time_s: (N,) sample times [s].
+        values: (N,) the signal (same unit as ``limit``).
+        limit: The bound.
+        start: First sample index considered.
+
+    Returns:
+        The time [s] of the first sample (at or after ``start``) after the last one
+        outside the limit, ``time_s[start]`` when none is outside, or None when the last
+        sample is outside (it never settles).
+    """
+    outside = np.flatnonzero(values[start:] > limit)
+    if outside.size == 0:
+        return float(time_s[start])
+    last = start + int(outside[-1])
+    if last == values.size - 1:
+        return None
+    return float(time_s[last + 1])
+
+
+def _stats(values: np.ndarray) -> dict[str, float]:
+    return {'max_m': float(np.max(values)), 'min_m': float(np.min(values)),
+            'rms_m': float(np.sqrt(np.mean(values ** 2)))}
+
+
+def _range(values: np.ndarray, unit: str) -> dict[str, float] | None:
+    if values.size == 0:
+        return None
+    return {f'min_{unit}': float(np.min(values)), f'max_{unit}': float(np.max(values))}
+
+
+def _intervals(time_s: np.ndarray, active: np.ndarray, period_s: float) -> list[list[float]]:
+    """[start, end) [s] of each run of active samples; a run ends at the next sample."""
+    edges = np.diff(np.concatenate(([0], active.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    out = []
+    for i, j in zip(starts, ends, strict=True):
+        end = float(time_s[j]) if j < time_s.size else float(time_s[-1]) + period_s
+        out.append([float(time_s[i]), end])
+    return out
+
+
+def _disturbance_metrics(run: RunData, norm: np.ndarray, band_m: float,
+                         period_s: float) -> dict[str, Any] | None:
+    """The effect of the pushes in /disturbance/applied, None without any."""
+    if run.disturbance_force is None:
+        return None
+    magnitude = np.linalg.norm(run.disturbance_force, axis=1)
+    active = magnitude > DISTURBANCE_THRESHOLD_N
+    if not active.any():
+        return None
+    t, error, forces = run.time_s, run.tip_error, run.rod_forces
+    intervals = _intervals(t, active, period_s)
+    first = int(np.flatnonzero(active)[0])
+    last = int(np.flatnonzero(active)[-1])
+    start_s, end_s = intervals[0][0], intervals[-1][1]
+    after = last + 1  # first sample after the last push
+    change = forces[first:] - forces[first]
+    before_m = float(norm[first])
+    level = before_m + band_m
+    recovery_at = time_inside(t, norm, level, after) if after < t.size else None
+    during, later = error[first:after], error[after:]
+    return {
+        'pulses': len(intervals),
+        'intervals_s': intervals[:100],
+        'start_s': start_s,
+        'end_s': end_s,
+        'lasts_to_end': after >= t.size,
+        'peak_force_n': float(np.max(magnitude)),
+        'before_error_norm_m': before_m,
+        'peak_deviation_m': float(np.max(norm[first:])),
+        'peak_deviation_time_s': float(t[first + int(np.argmax(norm[first:]))]),
+        'peak_change_m': float(np.max(np.linalg.norm(error[first:] - error[first], axis=1))),
+        'error_during': {a: _range(during[:, i], 'm') for i, a in enumerate(AXES)},
+        'error_after': {a: _range(later[:, i], 'm') for i, a in enumerate(AXES)},
+        'rod_force_change': {
+            **{f'rod_{i + 1}': _range(change[:, i], 'n') for i in range(change.shape[1])},
+            'all': _range(change, 'n')},
+        'recovery_level_m': level,
+        'recovery_time_s': None if recovery_at is None else recovery_at - end_s,
+    }
+
+
+def _plant_timing(run: RunData) -> dict[str, float]:
+    """PLANT_TIMING_KEYS of the plant's last status (the period figures only in realtime)."""
+    status = run.diagnostics.get('plant_simulator', {})
+    out = {}
+    for key in PLANT_TIMING_KEYS:
+        try:
+            out[key] = float(status[key])
+        except (KeyError, ValueError):
+            continue
+    if not out.get('periods'):  # lockstep: no wall-clock periods, so no rate nor misses
+        for key in ('achieved_rate_hz', 'periods', 'missed_periods', 'skipped_periods',
+                    'missed_fraction'):
+            out.pop(key, None)
+    return out
+
+
+def _controller_timing(run: RunData) -> dict[str, float]:
+    out = {}
+    for key, value in run.diagnostics.get('controller', {}).items():
+        if key.startswith('compute_'):
+            try:
+                out[key] = float(value)
+            except ValueError:
+                continue
+    return out
+
+
+def _rate_hz(run: RunData) -> float | None:
+    try:
+        rate = float(run.custom_data['rate_hz'])
+    except (KeyError, ValueError):
+        return None
+    return rate if math.isfinite(rate) and rate > 0 else None
+
+
+def _timing(run: RunData, rate_hz: float | None) -> dict[str, Any]:
+    """Sample period statistics from the /joint_states stamps, and the plant's timing."""
+    received = run.state_stamps_ns
+    stamps = np.unique(received)
+    steps_ns = np.diff(stamps).astype(float)  # whole ns: exact sums, no round-off jitter
+    steps = steps_ns / NS_PER_S
+    if rate_hz is not None:
+        nominal = 1.0 / rate_hz
+    elif steps.size:
+        nominal = float(np.median(steps))
+    else:
+        nominal = math.nan
+    timing: dict[str, Any] = {
+        'period_nominal_s': nominal if math.isfinite(nominal) else None,
+        'period_mean_s': float(np.mean(steps_ns)) / NS_PER_S if steps.size else None,
+        'period_jitter_s': float(np.std(steps_ns)) / NS_PER_S if steps.size else None,
+        'period_min_s': float(np.min(steps)) if steps.size else None,
+        'period_max_s': float(np.max(steps)) if steps.size else None,
+        'missing_samples': 0,
+        'gaps': 0,
+        'out_of_order': int(np.count_nonzero(np.diff(received) <= 0)),
+        'unaligned_samples': int(stamps.size - run.time_s.size),
+        'held_commands': run.held_commands,
+    }
+    if steps.size and math.isfinite(nominal) and nominal > 0:
+        periods = np.rint(steps / nominal)
+        timing['missing_samples'] = int(np.sum(np.maximum(periods - 1, 0)))
+        timing['gaps'] = int(np.count_nonzero(steps > 1.5 * nominal))
+    timing['plant'] = _plant_timing(run)
+    timing['controller'] = _controller_timing(run)
+    return timing
+
+
+def check_settings(settle_s: float | None, band_m: float) -> None:
+    if settle_s is not None and not (math.isfinite(settle_s) and settle_s >= 0):
+        raise ValueError(f'settle_s must be a finite time >= 0 [s], got {settle_s}')
+    if not (math.isfinite(band_m) and band_m > 0):
+        raise ValueError(f'band_m must be a finite band > 0 [m], got {band_m}')
+
+
+def analyze_run(run: RunData, *, settle_s: float | None = None,
+                band_m: float = DEFAULT_BAND_M) -> dict[str, Any]:
+    """The metrics of a run (a JSON-ready mapping; a time that never comes is None).
+
+    - ``tip_error``: per axis ``x``, ``y``, ``z`` (signed) and for the ``norm``: ``max_m``,
+      ``min_m``, ``rms_m`` over the whole run and ``settled_*`` from ``settle_s`` on.
+    - ``convergence_time_s``: first time after which the error norm stays <= ``band_m``.
+    - ``rod_forces``: per rod (``rod_1``..) and ``all``: commanded ``min_n``, ``max_n``,
+      ``peak_rate_n_s`` (largest |dF/dt| between consecutive commands, the difference over
+      their stamps' interval, one sample period in lockstep [N/s]) and its time, over
+      every command in the bag.
+    - ``disturbance`` (None without a push in /disturbance/applied): the pushes' intervals
+      (a sample's push lasts to the next sample), ``peak_deviation_m`` (largest error norm
+      from the first push to the end), ``peak_change_m`` (largest norm of the error's change
+      from the pre-disturbance error), ``error_during``/``error_after`` per axis (min..max
+      from the first push to the end of the last, and after it), ``rod_force_change``
+      (command minus the pre-disturbance command, min..max, from the first push to the
+      end), ``recovery_time_s`` (from the end of the last push until the error norm is
+      back <= pre-disturbance norm + ``band_m`` and stays; None if it never is or the
+      push lasts to the end). The pre-disturbance values are those of the first pushed
+      sample: its state and the command answering it precede the push, which acts over
+      [t_k, t_k+1).
+    - ``timing``: sample period mean, jitter (std of the stamp differences), min, max;
+      missing samples and gaps (against ``rate_hz`` of custom_data, else the median
+      period); ``unaligned_samples`` (states without a reference or tip state, or before
+      the first command), ``held_commands`` (samples without their own command); the
+      plant's and controller's last /diagnostics timing values if present (latency
+      p50/p99/max in both modes; achieved rate and missed periods in realtime).
+
+    Args:
+        run: The run, as load_run() reads it.
+        settle_s: Start of the settled window [s]; default 3 s, or half a shorter run.
+        band_m: Band of the convergence and recovery times [m].
+
+    Raises:
+        ValueError: ``settle_s`` is negative or not finite, ``band_m`` not > 0.
+    """
+    check_settings(settle_s, band_m)
+    t, error, forces = run.time_s, run.tip_error, run.rod_forces
+    end = float(t[-1])
+    settle = settle_default_s(end) if settle_s is None else float(settle_s)
+    norm = np.linalg.norm(error, axis=1)
+    late = t >= settle
+    if not late.any():
+        late = np.zeros(t.size, dtype=bool)
+        late[-1] = True
+    tip_error: dict[str, dict[str, float]] = {}
+    for name, values in (*((a, error[:, i]) for i, a in enumerate(AXES)), ('norm', norm)):
+        whole, settled = _stats(values), _stats(values[late])
+        tip_error[name] = {**whole, **{f'settled_{k}': v for k, v in settled.items()}}
+    rate_hz = _rate_hz(run)
+    dt = np.diff(t)
+    period = (1.0 / rate_hz if rate_hz else float(np.median(dt)) if dt.size else math.nan)
+    if run.commands is None or run.command_time_s is None:
+        command_t, commands = t, forces
+    else:
+        command_t, commands = run.command_time_s, run.commands
+    command_dt = np.diff(command_t)
+    rates = (np.abs(np.diff(commands, axis=0)) / command_dt[:, None] if command_dt.size
+             else np.zeros((0, commands.shape[1])))
+    rod_forces: dict[str, dict[str, float | None]] = {}
+    for i in range(commands.shape[1]):
+        k = int(np.argmax(rates[:, i])) if rates.size else None
+        rod_forces[f'rod_{i + 1}'] = {
+            'min_n': float(np.min(commands[:, i])), 'max_n': float(np.max(commands[:, i])),
+            'peak_rate_n_s': None if k is None else float(rates[k, i]),
+            'peak_rate_time_s': None if k is None else float(command_t[k + 1])}
+    peak = max((r for r in rod_forces.values() if r['peak_rate_n_s'] is not None),
+               key=lambda r: float(r['peak_rate_n_s'] or 0.0), default=None)
+    rod_forces['all'] = {'min_n': float(np.min(commands)), 'max_n': float(np.max(commands)),
+                         'peak_rate_n_s': None if peak is None else peak['peak_rate_n_s'],
+                         'peak_rate_time_s': None if peak is None else peak['peak_rate_time_s']}
+    data = run.custom_data
+    return {
+        'bag': '' if run.path is None else str(run.path),
+        'law': data.get('law', ''),
+        'scenario': data.get('scenario', ''),
+        'mode': data.get('mode', ''),
+        'seed': data.get('seed', ''),
+        'rate_hz': rate_hz,
+        'samples': int(t.size),
+        'start_s': float(t[0]),
+        'end_s': end,
+        'settle_s': settle,
+        'band_m': float(band_m),
+        'tip_error': tip_error,
+        'convergence_time_s': time_inside(t, norm, band_m),
+        'rod_forces': rod_forces,
+        'disturbance': _disturbance_metrics(run, norm, band_m, period),
+        'timing': _timing(run, rate_hz),
+    }
