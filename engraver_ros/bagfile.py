@@ -24,6 +24,7 @@ __all__ = [
     'BagSummary',
     'BagWriter',
     'bag_name',
+    'check_bag_dir',
     'read_messages',
     'read_summary',
 ]
@@ -34,6 +35,11 @@ STORAGES: dict[str, StoragePlugin] = {'mcap': StoragePlugin.MCAP,
 
 #: rosbag2 metadata version written (Jazzy's).
 BAG_VERSION: Literal[9] = 9
+
+#: custom_data key of the provisional metadata.yaml written when a bag is opened: a bag
+#: that still has it was not closed by its writer (see ``engraver bag repair``).
+PROVISIONAL_KEY = 'engraver_ros.provisional'
+PROVISIONAL_TEXT = 'metadata written at open; the writer did not close this bag'
 
 _UNSAFE = re.compile(r'[^A-Za-z0-9_.-]')
 
@@ -81,22 +87,40 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, storage: str = 'mcap',
-                 custom_data: Mapping[str, str] | None = None) -> None:
+                 custom_data: Mapping[str, str] | None = None,
+                 flush_period_ns: int | None = None) -> None:
         """Create the bag folder and open it for writing.
+
+        A provisional metadata.yaml (the custom_data and the PROVISIONAL_KEY marker, no
+        topics) is written at once, so that a bag whose writer never closes it is known
+        as unfinished and ``engraver bag repair`` recovers its custom_data; close()
+        replaces it with the real one.
 
         Args:
             path: Folder of the new bag; it must not exist (its parents are created).
             storage: Storage plugin, ``mcap`` or ``sqlite3``.
             custom_data: Key-value pairs stored in the bag's metadata.
+            flush_period_ns: Crash safety: the longest span of message timestamps [ns]
+                kept unflushed (mcap: the open chunk in memory; sqlite3: the open
+                transaction). A write whose timestamp is this far past the oldest
+                unflushed one flushes (flush()). None: only rosbags' own chunking (1 MiB)
+                and close().
 
         Raises:
-            ValueError: ``storage`` is not a known storage plugin.
+            ValueError: ``storage`` is not a known storage plugin, or ``flush_period_ns``
+                is not positive.
             BagError: ``path`` exists already or cannot be created.
         """
         if storage not in STORAGES:
             raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+        if flush_period_ns is not None and flush_period_ns <= 0:
+            raise ValueError(f'flush_period_ns must be > 0, got {flush_period_ns}')
         self.path = Path(path)
         self.storage = storage
+        self.flush_period_ns = flush_period_ns
+        #: flushes done so far (chunks closed or transactions committed by flush())
+        self.flushes = 0
+        self._pending_since_ns: int | None = None  # oldest unflushed timestamp
         self._connections: dict[str, Connection] = {}
         self._counts: dict[str, int] = {}
         self._closed = False
@@ -106,8 +130,22 @@ class BagWriter:
             for key, value in (custom_data or {}).items():
                 self._writer.set_custom_data(key, value)
             self._writer.open()
+            write_provisional_metadata(self.path, storage, self._storage_file().name,
+                                       dict(custom_data or {}))
         except (WriterError, OSError) as err:
             raise BagError(f'cannot create bag {self.path}: {err}') from err
+        storage_writer = self._writer.storage
+        needed = ('chunk', 'close_chunk', 'bio') if storage == 'mcap' else ('conn',)
+        if not all(hasattr(storage_writer, name) for name in needed):
+            # flush() uses these attributes of rosbags 0.11's storage writers
+            self._writer.abort()
+            raise BagError(f'cannot create bag {self.path}: this rosbags '
+                           f'({type(storage_writer).__module__}) has no '
+                           f'{", ".join(needed)} to flush with')
+
+    def _storage_file(self) -> Path:
+        """The storage file rosbags writes (``<folder name>.mcap`` or ``.db3``)."""
+        return self.path / f'{self.path.name}.{"mcap" if self.storage == "mcap" else "db3"}'
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one key-value pair of the metadata's custom_data (written by close()).
@@ -159,6 +197,43 @@ class BagWriter:
             raise BagError(f'bag {self.path}: cannot write {topic} ({msgtype}): '
                            f'{err}') from err
         self._counts[topic] += 1
+        if self._pending_since_ns is None:
+            self._pending_since_ns = timestamp_ns
+        elif (self.flush_period_ns is not None
+              and timestamp_ns - self._pending_since_ns >= self.flush_period_ns):
+            self.flush()
+
+    @property
+    def pending(self) -> bool:
+        """Whether messages were written since the last flush (they would be lost with
+        the process)."""
+        return self._pending_since_ns is not None
+
+    def flush(self) -> None:
+        """Put every message written so far into the file, where a killed process leaves it.
+
+        mcap: the open chunk is closed (rosbags' McapWriter.close_chunk, as it does itself
+        at 1 MiB) and the file object flushed to the OS; a killed writer leaves complete
+        chunks and no summary, which ``engraver bag repair`` rebuilds. sqlite3: the open
+        transaction is committed. No os.fsync: this survives the process, not the machine.
+
+        Raises:
+            BagError: The bag is closed or the storage fails.
+        """
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed')
+        storage: Any = self._writer.storage
+        try:
+            if self.storage == 'mcap':
+                if storage.chunk.msgs:  # a chunk of schemas and channels alone waits
+                    storage.close_chunk()
+                storage.bio.flush()
+            else:
+                storage.conn.commit()
+        except Exception as err:  # OSError, sqlite3.Error
+            raise BagError(f'bag {self.path}: cannot flush: {err}') from err
+        self._pending_since_ns = None
+        self.flushes += 1
 
     @property
     def counts(self) -> dict[str, int]:
@@ -216,13 +291,48 @@ class BagSummary:
 
 
 def check_bag_dir(path: Path) -> None:
-    """Raise BagError unless ``path`` is a folder with a metadata.yaml."""
+    """Raise BagError unless ``path`` is a folder with a final metadata.yaml.
+
+    A bag whose writer did not close it (killed recorder) has no metadata.yaml or only
+    the provisional one: the error says so and names ``engraver bag repair``.
+    """
     if not path.exists():
         raise BagError(f'no bag at {path}: the path does not exist')
     if not path.is_dir():
         raise BagError(f'{path} is not a bag: a rosbag2 bag is a folder')
+    unfinished = (f'bag {path} was not finalized (its recorder stopped without closing '
+                  f'it): `engraver bag repair {path}` rebuilds it')
     if not (path / 'metadata.yaml').is_file():
+        if any(path.glob('*.mcap')) or any(path.glob('*.db3')):
+            raise BagError(unfinished)
         raise BagError(f'{path} is not a bag: it has no metadata.yaml')
+    if PROVISIONAL_KEY in (read_metadata(path).get('custom_data') or {}):
+        raise BagError(unfinished)
+
+
+def write_provisional_metadata(path: Path, storage: str, file_name: str,
+                               custom_data: Mapping[str, str]) -> None:
+    """Write the metadata.yaml of a bag being written: its custom_data, no topics yet.
+
+    It carries PROVISIONAL_KEY in custom_data, so readers refuse the bag as unfinished
+    until the writer's close() replaces the file, and a repair recovers the custom_data.
+
+    Raises:
+        OSError: The file cannot be written.
+    """
+    info = {'version': BAG_VERSION, 'storage_identifier': storage,
+            'relative_file_paths': [file_name], 'duration': {'nanoseconds': 0},
+            'starting_time': {'nanoseconds_since_epoch': 0}, 'message_count': 0,
+            'topics_with_message_count': [], 'compression_format': '',
+            'compression_mode': '', 'files': [],
+            'custom_data': {**custom_data, PROVISIONAL_KEY: PROVISIONAL_TEXT},
+            'ros_distro': 'rosbags'}
+    yaml = YAML(typ='safe')
+    yaml.default_flow_style = False
+    tmp = path / 'metadata.yaml.tmp'
+    with tmp.open('w', encoding='utf-8') as stream:
+        yaml.dump({'rosbag2_bagfile_information': info}, stream)
+    tmp.replace(path / 'metadata.yaml')
 
 
 def read_metadata(path: Path) -> dict[str, Any]:

@@ -14,23 +14,21 @@ from .core import (
     ConfigError,
     PlantDivergedError,
     WorkspaceError,
-    load_controller_config,
-    load_machine_params,
-    load_scenario,
     simulate,
 )
+from .core.parameter_files import resolve_run_files
 from .paths import config_file
 
 __all__ = ['main']
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    machine_file = config_file(args.machine)
-    machine = load_machine_params(machine_file)
-    law_files = [config_file(f) for f in args.params_file] or [config_file(
-        f'{args.law or "computed_torque"}.yaml')]
-    config = load_controller_config(*law_files)
-    scenario = load_scenario(config_file(args.scenario))
+    run = resolve_run_files(args.params_file, find=config_file, machine=args.machine,
+                            scenario=args.scenario, law=args.law, command='simulate',
+                            set_by={'rate_hz': '--rate-hz', 'substeps': '--substeps'})
+    machine, config, scenario = run.machine, run.controller, run.scenario
+    machine_file = ', '.join(str(f) for f in run.machine_files)
+    law_files = run.controller_files
     law = config.make_law(machine, args.law)
     kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
     trajectory = scenario.make_trajectory(start_m=kin_tip)
@@ -154,6 +152,13 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bag_repair(args: argparse.Namespace) -> int:
+    from .bagrepair import repair_bag
+
+    print(repair_bag(args.bag, out=args.out).describe())
+    return 0
+
+
 def _analysis_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``analyze`` and ``compare`` share."""
     parser.add_argument('--settle-s', type=float,
@@ -165,11 +170,15 @@ def _analysis_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``simulate`` and ``bringup`` share."""
-    parser.add_argument('--machine', default='machine.yaml', help='machine parameter file')
+    parser.add_argument('--machine', help='machine parameter file (default machine.yaml, '
+                        'unless a --params-file holds machine.* keys)')
     parser.add_argument('--params-file', action='append', default=[],
-                        help='controller parameter file(s), e.g. pd.yaml (repeatable)')
+                        help='parameter file(s), e.g. pd.yaml (repeatable, later files win); '
+                             'a file holding machine.*, controller.* or scenario.* keys is '
+                             'read as the machine, controller or scenario file')
     parser.add_argument('--law', choices=LAW_NAMES, help="override the files' controller.law")
-    parser.add_argument('--scenario', default='paper_simulation.yaml', help='scenario file')
+    parser.add_argument('--scenario', help='scenario file (default paper_simulation.yaml, '
+                        'unless a --params-file holds scenario.* keys)')
     parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
 
 
@@ -229,6 +238,24 @@ def _parser() -> argparse.ArgumentParser:
     _analysis_arguments(cmp)
     cmp.add_argument('--out', help='folder of the files (default the common parent of the bags)')
     cmp.set_defaults(func=_compare)
+    bag = sub.add_parser('bag', help='bag tools (repair)')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True)
+    rep = bag_sub.add_parser(
+        'repair', help='rebuild a bag its recorder did not finish (killed, crashed)',
+        description='Read every complete record of the bag\'s mcap file (up to its last '
+                    'complete chunk or message) or sqlite3 database (its last committed '
+                    'transaction), and write a complete bag: the same connections, bytes '
+                    'and timestamps, the custom_data of its (provisional) metadata.yaml, '
+                    'a new summary and metadata.yaml, as `ros2 bag reindex` does. In '
+                    'place by default: the original storage file is kept as <file>.orig '
+                    'and metadata.yaml as metadata.yaml.orig, never overwritten. With '
+                    '--out DIR the repaired bag goes to DIR and the original is left '
+                    'untouched. Prints the messages recovered per topic and the last '
+                    'stamp; exit code 2 for a path that is not a bag.')
+    rep.add_argument('bag', help='folder of the bag')
+    rep.add_argument('--out', metavar='DIR',
+                     help='write the repaired bag to DIR (a new folder) instead of in place')
+    rep.set_defaults(func=_bag_repair)
     return parser
 
 
