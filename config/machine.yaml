@@ -34,6 +34,7 @@
       zp_max_m: 0.55               # [m] longest chain extension Zp; choice
       tilt_max_rad: 0.5236         # [rad] |alpha|, |beta| limit of the Hooke joint A1 (30 deg); choice
       rod_force_max_n: 10000.0     # [N] actuator force limit, either sign; choice
+      external_force_max_n: 5000.0 # [N] largest push on disturbance/wrench the plant takes; choice
       end_stop_stiffness_n_m: 2000000.0 # [N/m] rod end stop beyond the stroke; choice
       end_stop_damping_n_s_m: 20000.0 # [N s/m] rod end stop damping; choice
       home_zp_m: 0.35              # [m] home pose (alpha = beta = 0, tip at z = -0.5 m); choice

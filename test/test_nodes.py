@@ -64,20 +64,29 @@ def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
         samples.append(TipSample(2.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3)))
         for k, s in enumerate(samples):
             pub.publish(tip_reference_msg(step_stamp(k, 1000.0), s))
-        assert spin_until(ex, lambda: len(got) == 5)
+        # the NaN reference at step 4 is dropped before its stamp counts: a valid one
+        # with the same stamp still passes; then a far-future stamp is dropped
+        pub.publish(tip_reference_msg(step_stamp(4, 1000.0), samples[0]))
+        pub.publish(tip_reference_msg(step_stamp(10**6, 1000.0), samples[0]))
+        pub.publish(tip_reference_msg(step_stamp(5, 1000.0), samples[1]))
+        assert spin_until(ex, lambda: len(got) == 6)
         for msg, s in zip(got[:3], samples[:3], strict=True):
             q, qd, qdd = KIN.rod_motion_from_tip(s.position, s.velocity, s.acceleration)
             point = msg.points[0]
             np.testing.assert_array_equal(point.positions, q)
             np.testing.assert_array_equal(point.velocities, qd)
             np.testing.assert_array_equal(point.accelerations, qdd)
-        # unreachable and NaN references are not passed on: the last reachable one is held
+        # an unreachable reference is not passed on: the last reachable one is held
         last = np.array(got[2].points[0].positions)
-        for msg in got[3:]:
-            np.testing.assert_allclose(msg.points[0].positions, last, atol=1e-12)
-            assert list(msg.points[0].velocities) == [0.0, 0.0, 0.0]
+        np.testing.assert_allclose(got[3].points[0].positions, last, atol=1e-12)
+        assert list(got[3].points[0].velocities) == [0.0, 0.0, 0.0]
+        assert [stamp_ns(m.header.stamp) for m in got] == [step_stamp(k, 1000.0)
+                                                           for k in range(6)]
+        np.testing.assert_array_equal(got[4].points[0].positions, got[0].points[0].positions)
+        np.testing.assert_array_equal(got[5].points[0].positions, got[1].points[0].positions)
         assert ik.diagnostics.counters['rejected_unreachable'] == 1
         assert ik.diagnostics.counters['dropped_bad_reference'] == 1
+        assert ik.diagnostics.counters['dropped_bad_reference_out_of_window'] == 1
         ik.destroy_node()
         tap.destroy_node()
 
@@ -162,8 +171,8 @@ def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
         cm.__exit__(None, None, None)
 
 
-def test_controller_drops_bad_states_and_times_out_on_missing_reference() -> None:
-    cm, ex, node, tap, _, state_pub, got = controller_roundtrip(
+def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
+    cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(
         'pd', [Parameter('reference_timeout_s', value=0.2)])
     try:
         q = KIN.rod_lengths(KIN.home_pose())
@@ -173,12 +182,33 @@ def test_controller_drops_bad_states_and_times_out_on_missing_reference() -> Non
         state_pub.publish(bad_names)
         assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_bad_state') == 2)
         assert got == []
-        # a state whose reference never comes: zero force after the timeout, and ERROR
+        # a state whose reference is late: no command, however long it waits (never a
+        # substitute); the wait is reported as ERROR and counted once
         state_pub.publish(joint_state(step_stamp(3, 1000.0), q, [0, 0, 0]))
-        assert spin_until(ex, lambda: len(got) == 1, timeout_s=5.0)
-        assert list(got[0].effort) == [0.0, 0.0, 0.0]
+        assert spin_until(ex, lambda: node.diagnostics.counters['late_references'] == 1,
+                          timeout_s=5.0)
         assert node.diagnostics.level == 'ERROR'
-        assert 'no joint_reference' in node.diagnostics.message
+        assert 'waiting for joint_reference' in node.diagnostics.message
+        spin_until(ex, lambda: False, timeout_s=0.3)
+        assert got == [] and node.diagnostics.counters['late_references'] == 1
+        # stray states meanwhile (far future, between steps, old) change nothing
+        state_pub.publish(joint_state(step_stamp(10**6, 1000.0), q, [0, 0, 0]))
+        state_pub.publish(joint_state(step_stamp(4, 1000.0) - 1, q, [0, 0, 0]))
+        state_pub.publish(joint_state(step_stamp(2, 1000.0), q, [0, 0, 0]))
+        counters = node.diagnostics.counters
+        assert spin_until(ex, lambda: counters.get('dropped_bad_state_out_of_window') == 1
+                          and counters.get('dropped_bad_state_off_grid') == 1
+                          and counters.get('dropped_bad_state_old_stamp') == 1)
+        # the reference comes: the waiting state is answered with the law's own forces
+        ref = RodReference.of(q + 0.001)
+        ref_pub.publish(joint_reference_msg(step_stamp(3, 1000.0), ref))
+        assert spin_until(ex, lambda: len(got) == 1)
+        assert stamp_ns(got[0].header.stamp) == step_stamp(3, 1000.0)
+        expected = ControllerConfig(law='pd').make_law(MACHINE).command(
+            ref, RodState.of(q, np.zeros(3)))
+        np.testing.assert_array_equal(got[0].effort, expected)
+        assert node.diagnostics.level == 'OK'
+        assert node.diagnostics.counters['commands'] == 1
     finally:
         node.destroy_node()
         tap.destroy_node()
@@ -193,7 +223,8 @@ def test_controller_drops_undecodable_bytes_and_out_of_order_references() -> Non
         q = KIN.rod_lengths(KIN.home_pose())
         ref_pub.publish(joint_reference_msg(step_stamp(5, 1000.0), RodReference.of(q)))
         ref_pub.publish(joint_reference_msg(step_stamp(4, 1000.0), RodReference.of(q + 0.01)))
-        assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_bad_reference') == 1)
+        assert spin_until(ex, lambda: node.diagnostics.counters.get(
+            'dropped_bad_reference_old_stamp') == 1)
         assert list(node.references) == [step_stamp(5, 1000.0)]
         assert got == []
     finally:
@@ -227,10 +258,11 @@ def test_status_messages_that_change_every_step_are_logged_once_per_period() -> 
         node.destroy_node()
 
 
-def test_plant_lockstep_drops_bad_commands_and_brakes_without_commands() -> None:
+def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
-            Parameter('command_timeout_s', value=0.3), Parameter('start_delay_s', value=0.0)])
+            Parameter('late_after_s', value=0.2), Parameter('liveness_timeout_s', value=1.5),
+            Parameter('start_delay_s', value=0.0)])
         tap = Node('tap', context=ctx)
         states: list[JointState] = []
         tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
@@ -245,21 +277,28 @@ def test_plant_lockstep_drops_bad_commands_and_brakes_without_commands() -> None
         np.testing.assert_allclose(states[1].effort, [hold] * 3)
         cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=[math.nan, 0.0, 0.0]))
         cmd.publish(joint_state(step_stamp(7, 1000.0), efforts=[0.0, 0.0, 0.0]))
-        assert spin_until(ex, lambda: plant.diagnostics.counters.get('dropped_bad_command') == 1
-                          and plant.diagnostics.counters.get('dropped_stale_command') == 1)
-        assert len(states) == 2
-        # the controller is gone: after the timeout the plant brakes (zero force) and says so
-        assert spin_until(ex, lambda: plant.braking and len(states) > 20, timeout_s=5.0)
-        assert plant.diagnostics.level == 'ERROR' and 'braking' in plant.diagnostics.message
-        assert list(states[-1].effort) == [0.0, 0.0, 0.0]
-        # commands again (answering a state seen while braking): lockstep resumes
-        cmd.publish(joint_state(stamp_ns(states[-1].header.stamp), efforts=[hold] * 3))
-        assert spin_until(ex, lambda: not plant.braking)
-        k = plant.plant.steps
-        cmd.publish(joint_state(step_stamp(k, 1000.0), efforts=[hold] * 3))
-        assert spin_until(ex, lambda: plant.plant.steps == k + 1 and stamp_ns(
-            states[-1].header.stamp) == step_stamp(k + 1, 1000.0))
-        np.testing.assert_allclose(states[-1].effort, [hold] * 3)
+        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=[0.0, 0.0, 0.0]))
+        counters = plant.diagnostics.counters
+        assert spin_until(ex, lambda: counters.get('dropped_bad_command') == 1
+                          and counters.get('dropped_future_command') == 1
+                          and counters.get('dropped_stale_command') == 1)
+        # a late command: reported (WARN, counted once), sim time does not move
+        assert spin_until(ex, lambda: counters['late_commands'] == 1, timeout_s=3.0)
+        assert plant.diagnostics.level == 'WARN' and 'waiting for' in plant.diagnostics.message
+        assert len(states) == 2 and plant.plant.steps == 1
+        # it comes: lockstep goes on with it
+        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=[hold] * 3))
+        assert spin_until(ex, lambda: len(states) == 3)
+        assert plant.diagnostics.level == 'OK'
+        # no command any more: after the liveness deadline the run ends, loudly
+        assert spin_until(ex, lambda: plant.finished, timeout_s=5.0)
+        assert plant.diagnostics.level == 'ERROR'
+        assert plant.diagnostics.message.startswith('failed: no rod_forces/command stamped')
+        assert len(states) == 3 and plant.plant.steps == 2
+        assert counters['braked_steps'] == 0
+        cmd.publish(joint_state(step_stamp(2, 1000.0), efforts=[hold] * 3))
+        spin_until(ex, lambda: False, timeout_s=0.3)
+        assert plant.plant.steps == 2
         plant.destroy_node()
         tap.destroy_node()
 

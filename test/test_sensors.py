@@ -161,11 +161,12 @@ class Harness:
         spin_until(self.executor, lambda: False, seconds)
 
     def send_joints(self, k: int, efforts: Sequence[float],
-                    names: Sequence[str] = common.JOINT_NAMES) -> None:
+                    names: Sequence[str] = common.JOINT_NAMES,
+                    positions: Sequence[float] | None = None) -> None:
         msg = JointState()
         msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
         msg.name = list(names)
-        msg.position = [0.5] * len(efforts)
+        msg.position = [0.5] * len(efforts) if positions is None else list(positions)
         msg.velocity = [0.0] * len(efforts)
         msg.effort = [float(e) for e in efforts]
         self.joints.publish(msg)
@@ -326,6 +327,9 @@ def test_a_missing_reference_is_counted_and_a_late_one_still_matches() -> None:
     ({'efforts': [1.0, 2.0], 'names': ['rod_1', 'rod_2']}, 'dropped_bad_joint_states'),
     ({'efforts': [1.0, 2.0, 3.0], 'names': ['rod_1', 'rod_2', 'rod_9']},
      'dropped_bad_joint_states'),
+    # a NaN position, though the sensors measure only the efforts
+    ({'efforts': [1.0, 2.0, 3.0], 'positions': [0.5, math.nan, 0.5]},
+     'dropped_bad_joint_states'),
 ])
 def test_bad_joint_states_are_dropped(bad: dict[str, Any], reason: str) -> None:
     with harness() as h:
@@ -341,7 +345,7 @@ def test_bad_joint_states_are_dropped(bad: dict[str, Any], reason: str) -> None:
         assert h.wrenches['rod_1'][1].wrench.force.z == EFFORTS[0]
         counters = h.node.diagnostics.counters
         assert counters[reason] == 1
-        assert counters['dropped_stale_joint_states'] == 1
+        assert counters['dropped_bad_joint_states_old_stamp'] == 1
         assert counters['published_wrenches'] == 9
 
 
@@ -359,7 +363,7 @@ def test_bad_tip_state_and_reference_are_dropped() -> None:
         counters = h.node.diagnostics.counters
         assert counters['dropped_bad_tip_reference'] == 1
         assert counters['dropped_bad_tip_state'] == 1
-        assert counters['dropped_stale_tip_state'] == 1
+        assert counters['dropped_bad_tip_state_old_stamp'] == 1
 
 
 def test_noisy_sensors_are_reproducible_channels() -> None:

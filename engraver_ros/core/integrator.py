@@ -163,6 +163,18 @@ class Plant:
                 f'rate {v} (unstable gains for this period, or forces beyond the model)')
         return PlantStep(self.steps, forces, saturated, x, v)
 
+    def hold(self) -> None:
+        """Advance one period with the rods braked: lengths locked, at rest, no actuator force.
+
+        A mechanical brake on every rod: the pose is kept, its rate set to zero, and the
+        actuators apply nothing (the brake carries the load); sim time advances. The next
+        :meth:`step` starts from rest at the held pose (a clean hand-over).
+        """
+        self.applied_forces = (0.0, 0.0, 0.0)
+        self._v = (0.0, 0.0, 0.0)
+        self.steps += 1
+        self.time_s = self._t0 + self.steps * self.dt_s
+
     def commit(self, step: PlantStep) -> None:
         """Take a step made by :meth:`propose` from the current state.
 

@@ -386,9 +386,15 @@ def solve3(rows: list[Vec], q1: float, q2: float, q3: float,
 
 
 def saturate(forces: Vec, limit_n: float | None) -> Vec:
-    """Clip each rod force to [-limit_n, limit_n] [N]; None leaves them as they are."""
+    """Clip each rod force to [-limit_n, limit_n] [N]; None leaves them as they are.
+
+    Raises:
+        ValueError: a force is NaN (a NaN compares false both ways and would pass a clip).
+    """
+    f1, f2, f3 = forces
+    if f1 != f1 or f2 != f2 or f3 != f3:
+        raise ValueError(f'rod forces must not be NaN, got {list(forces)}')
     if limit_n is None:
         return forces
-    f1, f2, f3 = forces
     return (min(max(f1, -limit_n), limit_n), min(max(f2, -limit_n), limit_n),
             min(max(f3, -limit_n), limit_n))

@@ -15,6 +15,7 @@ import yaml
 __all__ = [
     'ConfigError',
     'MachineParams',
+    'check_machine_complete',
     'load_machine_params',
     'read_ros_parameters',
 ]
@@ -102,6 +103,9 @@ class MachineParams:
     """Largest |alpha| and |beta| the Hooke joint A1 allows [rad] (choice, 30 deg)."""
     rod_force_max_n: float = 10000.0
     """Largest axial force an actuator delivers, either sign [N] (choice)."""
+    external_force_max_n: float = 5000.0
+    """Largest magnitude of a push from outside (disturbance/wrench) the plant takes [N]
+    (choice: half the rod force limit; a larger one is dropped and counted)."""
     end_stop_stiffness_n_m: float = 2.0e6
     """Stiffness of each rod's end stop beyond its stroke [N/m] (choice)."""
     end_stop_damping_n_s_m: float = 2.0e4
@@ -130,7 +134,7 @@ class MachineParams:
 
     def _validate(self) -> None:
         positive = ('r1_m', 'r2_m', 'platform_mass_kg', 'rod_length_min_m', 'zp_min_m',
-                    'tilt_max_rad', 'rod_force_max_n')
+                    'tilt_max_rad', 'rod_force_max_n', 'external_force_max_n')
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
@@ -218,18 +222,27 @@ class MachineParams:
         return _FIELD_DOCS.get(name, name)
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], source: str = '<mapping>') -> MachineParams:
+    def from_mapping(cls, values: Mapping[str, Any], source: str = '<mapping>',
+                     complete: bool = False) -> MachineParams:
         """Build from a flat mapping of field names; unknown names are an error.
 
+        Args:
+            values: field name -> value.
+            source: where the values came from (a file), for the messages.
+            complete: every field must be given (a machine file, the nodes' parameters);
+                False lets missing fields keep their defaults (tests, studies).
+
         Raises:
-            ConfigError: a name is unknown or a value is invalid; the message names
-                the parameter and ``source``.
+            ConfigError: a name is unknown, missing (``complete``) or a value is invalid;
+                the message names the parameter and ``source``.
         """
         known = set(cls.field_names())
         unknown = sorted(set(values) - known)
         if unknown:
             raise ConfigError(f'{source}: unknown machine parameter {MACHINE_NAMESPACE}.'
                               f'{unknown[0]} (known: {", ".join(sorted(known))})')
+        if complete:
+            check_machine_complete(values, source)
         try:
             return cls(**dict(values))
         except (TypeError, ValueError) as err:
@@ -308,15 +321,34 @@ def read_ros_parameters(path: str | Path, node_name: str | None = None) -> dict[
     return merged
 
 
+def check_machine_complete(values: Mapping[str, Any], source: str) -> None:
+    """Refuse a machine that lacks a field: every ``machine.*`` value must come from a file.
+
+    Args:
+        values: field name (without ``machine.``) -> value.
+        source: the files or parameters the values came from, for the message.
+
+    Raises:
+        ConfigError: a field is missing (the message names the first and counts the rest).
+    """
+    missing = [n for n in MachineParams.field_names() if n not in values]
+    if missing:
+        more = f' and {len(missing) - 1} more' if len(missing) > 1 else ''
+        raise ConfigError(f'{source}: missing machine parameter {MACHINE_NAMESPACE}.'
+                          f'{missing[0]}{more} (every machine.* value must come from a '
+                          'parameter file, e.g. config/machine.yaml)')
+
+
 def load_machine_params(path: str | Path, node_name: str | None = None) -> MachineParams:
     """Load the ``machine.*`` parameters of a ROS 2 parameter file.
 
-    Missing names keep their defaults (see :class:`MachineParams`).
+    The file is the machine: every field must be in it (no default is used).
 
     Raises:
-        ConfigError: the file cannot be read, or a machine parameter is unknown or invalid.
+        ConfigError: the file cannot be read, or a machine parameter is unknown, missing
+            or invalid (the message names the parameter and the file).
     """
     flat = read_ros_parameters(path, node_name)
     prefix = f'{MACHINE_NAMESPACE}.'
     values = {k[len(prefix):]: v for k, v in flat.items() if k.startswith(prefix)}
-    return MachineParams.from_mapping(values, source=str(path))
+    return MachineParams.from_mapping(values, source=str(path), complete=True)

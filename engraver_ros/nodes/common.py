@@ -14,7 +14,12 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -24,22 +29,30 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from ..core import ConfigError, MachineParams
-from ..core.params import MACHINE_NAMESPACE
+from ..core.parameter_files import GRAPH_PARAMETERS, owns, read_parameter_file
+from ..core.params import MACHINE_NAMESPACE, check_machine_complete
 
 __all__ = [
     'DATA_QOS',
     'JOINT_NAMES',
+    'JOIN_QOS',
     'LIVE_QOS',
+    'LOCKSTEP_QOS',
     'MODES',
     'REALTIME_QOS',
     'REFERENCE_QOS',
     'TOPIC_TYPES',
     'BadMessage',
     'Diagnostics',
+    'StampGate',
+    'check_overrides',
+    'check_parameter_update',
+    'check_params_files',
     'control_qos',
     'declare',
     'declare_machine',
     'declare_rate_and_mode',
+    'declare_stamp_window',
     'declare_typed_section',
     'joint_state',
     'message_type',
@@ -98,9 +111,23 @@ REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           durability=DurabilityPolicy.VOLATILE)
 
 
+#: Lockstep readers on the control path: every sample is kept until it is taken, whatever
+#: else arrives (a flood from a second writer cannot push the plant's sample out of a
+#: KEEP_LAST queue; reliable writers are held back instead of losing samples).
+LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+
+#: A controller that joins (or rejoins) a running lockstep graph: the newest state the
+#: plant published, from its writer's history (the plant waits for its answer).
+JOIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def control_qos(mode: str) -> QoSProfile:
     """QoS of the control path's readers: every sample in lockstep, the latest in realtime."""
-    return REALTIME_QOS if mode == 'realtime' else LIVE_QOS
+    return REALTIME_QOS if mode == 'realtime' else LOCKSTEP_QOS
 
 
 #: References are produced ahead of the plant: keep them for late joiners too.
@@ -136,7 +163,55 @@ def stamp_ns(time: Time) -> int:
 # -- messages --------------------------------------------------------------------------------
 
 class BadMessage(ValueError):
-    """An incoming message that must be dropped (the reason goes to /diagnostics)."""
+    """An incoming message that must be dropped (the reason goes to /diagnostics).
+
+    Attributes:
+        reason: a short key for the drop counter (``dropped_<reason>``), or '' to let
+            the receiver choose it.
+    """
+
+    def __init__(self, message: str, reason: str = '') -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+class StampGate:
+    """Which stamps a reader accepts: on the step grid, newer than the last accepted one,
+    and at most ``window_s`` of sim time after it.
+
+    A message outside is dropped without changing the reader's state: a stray stamp (one
+    far in the future, a stale one, one between steps) can neither end control nor move
+    the reader's notion of time. The first stamp is bounded by ``first_max_ns`` when set.
+    """
+
+    def __init__(self, topic: str, rate_hz: float, window_s: float,
+                 first_max_ns: int | None = None) -> None:
+        self.topic = topic
+        self.rate_hz = rate_hz
+        self.window_ns = round(window_s * NS_PER_S)
+        self.first_max_ns = first_max_ns
+        #: the newest accepted stamp [ns] (-1: none yet)
+        self.last = -1
+
+    def check(self, stamp: int, newest: int | None = None) -> None:
+        """Raise BadMessage (reason off_grid, old_stamp or out_of_window) for a stamp that
+        must be dropped; ``newest``: the stamp the window counts from (default: the last)."""
+        if stamp < 0 or step_stamp(step_of(stamp, self.rate_hz), self.rate_hz) != stamp:
+            raise BadMessage(f'{self.topic} stamp {stamp} ns is not on the '
+                             f'{self.rate_hz:g} Hz step grid', 'off_grid')
+        if stamp <= self.last:
+            raise BadMessage(f'{self.topic} stamp {stamp} ns is not after {self.last} ns',
+                             'old_stamp')
+        base = self.last if newest is None else newest
+        limit = base + self.window_ns if base >= 0 else self.first_max_ns
+        if limit is not None and stamp > limit:
+            raise BadMessage(f'{self.topic} stamp {stamp} ns is beyond the window: '
+                             f'{self.window_ns * 1e-9:g} s after {max(base, 0)} ns',
+                             'out_of_window')
+
+    def accept(self, stamp: int) -> None:
+        """Record ``stamp`` as the newest accepted."""
+        self.last = stamp
 
 
 def set_stamp(header: Any, stamp: int) -> None:
@@ -282,8 +357,10 @@ class Diagnostics:
         self.level, self.message = level, message
 
     def drop(self, reason: str, err: Exception) -> None:
-        """Count a dropped message under ``reason`` and log why (throttled)."""
-        self.count(f'dropped_{reason}')
+        """Count a dropped message under ``reason`` (a BadMessage's own reason, when it has
+        one, is appended) and log why (throttled)."""
+        own = getattr(err, 'reason', '')
+        self.count(f'dropped_{reason}_{own}' if own else f'dropped_{reason}')
         self.node.get_logger().warning(f'dropped a message: {err}', throttle_duration_sec=1.0)
 
     def publish(self) -> None:
@@ -307,20 +384,28 @@ def declare(node: Node, name: str, default: Any, description: str, *,
             choices: Sequence[str] | None = None) -> Any:
     """Declare a parameter with a descriptor (description, range, read-only) and return it.
 
-    Ranges are enforced by rclpy for scalars; for arrays and ``choices`` the check is
-    made here, with the same exception rclpy raises.
+    The range goes into the descriptor's ``floating_point_range`` / ``integer_range`` for
+    scalars and for double and integer arrays alike (``ros2 param describe`` shows it);
+    for arrays it applies to every element and is also written into
+    ``additional_constraints``. rclpy 7.1.6 enforces a descriptor's range for scalars
+    only (``Node._apply_descriptor`` skips arrays), so arrays and ``choices`` are checked
+    here at declaration and, at run time, by :func:`check_parameter_update`, which the
+    first call installs as an on-set callback of the node.
 
     Raises:
         rclpy.exceptions.ParameterException: the override's type or value is invalid.
     """
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    constraints = []
     if choices:
-        descriptor.additional_constraints = f'one of: {", ".join(choices)}'
-    scalar = isinstance(default, (int, float)) and not isinstance(default, bool)
-    if scalar and (low is not None or high is not None):
+        constraints.append(f'one of: {", ".join(choices)}')
+    is_array = isinstance(default, (list, tuple)) and len(default) > 0
+    sample = default[0] if is_array else default
+    numeric = isinstance(sample, (int, float)) and not isinstance(sample, bool)
+    if numeric and (low is not None or high is not None):
         lo = -math.inf if low is None else low
         hi = math.inf if high is None else high
-        if isinstance(default, int):
+        if isinstance(sample, int):
             descriptor.integer_range = [IntegerRange(from_value=int(lo) if math.isfinite(lo)
                                                      else -(2 ** 62),
                                                      to_value=int(hi) if math.isfinite(hi)
@@ -329,11 +414,51 @@ def declare(node: Node, name: str, default: Any, description: str, *,
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=lo if math.isfinite(lo) else -sys.float_info.max,
                 to_value=hi if math.isfinite(hi) else sys.float_info.max, step=0.0)]
+        if is_array:
+            constraints.append(f'each element in [{lo:g}, {hi:g}]')
+    if constraints:
+        descriptor.additional_constraints = '; '.join(constraints)
+    if not getattr(node, '_engraver_update_check', False):
+        node.add_on_set_parameters_callback(lambda params: check_parameter_update(node, params))
+        node._engraver_update_check = True  # type: ignore[attr-defined]
     value = node.declare_parameter(name, default, descriptor).value
     reason = check_value(value, low, high, choices)
     if reason is not None:
         raise InvalidParameterValueException(name, value, reason)
     return value
+
+
+def check_parameter_update(node: Node, params: Sequence[Any]) -> SetParametersResult:
+    """On-set callback of every node: what rclpy does not check for a run-time change.
+
+    Refuses a non-finite double (scalar or element), an array element outside the
+    descriptor's range, and a string outside the choices of ``additional_constraints``.
+    The reason names the parameter. (Read-only parameters and scalar ranges are refused by
+    rclpy itself, before this runs.)
+    """
+    for p in params:
+        try:
+            descriptor = node.describe_parameter(p.name)
+        except ParameterException:
+            continue
+        value = p.value
+        values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+        low = high = None
+        if descriptor.floating_point_range:
+            low = descriptor.floating_point_range[0].from_value
+            high = descriptor.floating_point_range[0].to_value
+        elif descriptor.integer_range:
+            low = descriptor.integer_range[0].from_value
+            high = descriptor.integer_range[0].to_value
+        choices = None
+        text = descriptor.additional_constraints
+        if text.startswith('one of: '):
+            choices = tuple(text[len('one of: '):].split('; ')[0].split(', '))
+        reason = check_value(values if isinstance(value, (list, tuple, np.ndarray)) else value,
+                             low, high, choices)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=f'{p.name} {reason}')
+    return SetParametersResult(successful=True)
 
 
 def check_value(value: Any, low: float | None, high: float | None,
@@ -382,7 +507,51 @@ def declare_machine(node: Node) -> MachineParams:
     values = {name: declare(node, f'{MACHINE_NAMESPACE}.{name}', default,
                             MachineParams.field_doc(name), read_only=True)
               for name, default in defaults.items()}
+    # the parameter files are the machine: a key missing from them is an error, never the
+    # dataclass default (declaring with a default only gives the descriptor its type)
+    given = {name: v for name, v in values.items()
+             if f'{MACHINE_NAMESPACE}.{name}' in node._parameter_overrides}
+    check_machine_complete(given, 'parameters')
     return MachineParams.from_mapping(values, source='parameters')
+
+
+def check_overrides(node: Node) -> None:
+    """Refuse overrides (parameter files, ``-p``, ``parameter_overrides``) this node ignores.
+
+    rclpy drops an override of a parameter the node never declares without a word. Call
+    this once every parameter is declared: an undeclared override is an error if it lies in
+    a namespace the node owns fully, or if no node of the graph declares it
+    (``core.parameter_files``: OWNED_NAMESPACES, NODE_PARAMETERS). A key of another node
+    (``lead_steps`` in a ``/**`` section reaching the controller) is that node's.
+
+    Raises:
+        ConfigError: the first such override, named.
+    """
+    name = node.get_name()
+    for key in sorted(node._parameter_overrides):
+        if node.has_parameter(key):
+            continue
+        if owns(name, key) or key not in GRAPH_PARAMETERS:
+            whose = (f'{name} declares no such parameter' if owns(name, key)
+                     else 'no node of the graph declares it')
+            raise ConfigError(f'unknown parameter {key} ({whose})')
+
+
+def check_params_files(argv: Sequence[str]) -> None:
+    """Check every ``--params-file`` of a node's command line before rclpy reads it.
+
+    rclpy.init turns a missing file or a YAML error into a 16-line RCLError; this gives
+    one line naming the file (and line) instead, and applies the graph's strictness to
+    the file's keys (``core.parameter_files.read_parameter_file``: a key no node declares,
+    or one the section's node does not, a null value, a mixed-type array).
+
+    Raises:
+        ConfigError: the first bad file; the message starts with ``<file>[:<line>]:``.
+    """
+    for path in params_files(argv):
+        read_parameter_file(path)
+
+
 
 
 def declare_rate_and_mode(node: Node) -> tuple[float, str]:
@@ -392,6 +561,13 @@ def declare_rate_and_mode(node: Node) -> tuple[float, str]:
     mode = declare(node, 'mode', 'lockstep', 'lockstep: the plant waits for each command; '
                    'realtime: the plant steps on a wall timer', read_only=True, choices=MODES)
     return float(rate), str(mode)
+
+
+def declare_stamp_window(node: Node) -> float:
+    """Declare ``stamp_window_s``: how far past the newest accepted stamp a message may be."""
+    return float(declare(node, 'stamp_window_s', 1.0, 'largest step of sim time from the '
+                         'newest accepted stamp to the next; a message stamped beyond it is '
+                         'dropped and counted [s]', read_only=True, low=1e-6, high=1e6))
 
 
 # -- main ------------------------------------------------------------------------------------
@@ -428,12 +604,18 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     parameter and the parameter files, and exit code 2.
     """
     argv = list(sys.argv if args is None else args)
+    try:  # a missing or bad file: one line, not rclpy.init's RCLError
+        check_params_files(argv)
+    except ConfigError as err:
+        print(f'{argv[0].rsplit("/", 1)[-1]}: error: {err}', file=sys.stderr)
+        return 2
     rclpy.init(args=argv)
     node: Node | None = None
     code = 0
     try:
         try:
             node = make_node()
+            check_overrides(node)
         except (ParameterException, ConfigError, ValueError) as err:
             files = params_files(argv)
             where = f' (parameter files: {", ".join(files)})' if files else ''

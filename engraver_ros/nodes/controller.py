@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import deque
@@ -24,14 +25,17 @@ from ..core.kernel import Vec
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
+    JOIN_QOS,
     REFERENCE_QOS,
     BadMessage,
     Diagnostics,
+    StampGate,
     check_value,
     control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_stamp_window,
     joint_state,
     read_joint_values,
     run_node,
@@ -56,9 +60,14 @@ class Controller(Node):
     """Computes the rod forces for each measured state, with the reference of its stamp.
 
     lockstep: the command for the state stamped t uses the reference stamped t (it is
-    produced ahead); a state whose reference has not come within ``reference_timeout_s``
-    (wall) gets zero force and an ERROR. realtime: the latest reference not newer than the
-    state is used; one older than ``reference_timeout_s`` (sim) gives zero force and ERROR.
+    produced ahead); a state waits for its reference as long as it takes (after
+    ``reference_timeout_s`` of wall time the wait is reported as ERROR and counted
+    ``late_references``); nothing ever replaces the law's answer, and a law that fails
+    ends the run (status 'failed: ...'). realtime: the newest reference not after the
+    state is used; with none, or one older than ``reference_timeout_s`` (sim), no command
+    is sent (counted ``unanswered_states``) and the plant brakes if commands stop.
+    Stamps are gated (StampGate): off the grid, old, or beyond ``stamp_window_s`` from
+    the newest accepted one, a message is dropped and counted without changing anything.
     The law and gains can be changed at run time; the change applies from the next command.
     """
 
@@ -92,6 +101,7 @@ class Controller(Node):
         self.state_timeout_s = declare(self, 'state_timeout_s', 1.0,
                                        'wall time without joint_states before ERROR [s]',
                                        low=1e-6)
+        self.stamp_window_s = declare_stamp_window(self)
         self.laws = self.build_laws()
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
@@ -100,6 +110,13 @@ class Controller(Node):
         self.diagnostics = Diagnostics(self, refresh=self.refresh_values)
         subscribe_decoded(self, 'joint_states', self.on_state, control_qos(self.mode),
                           self.diagnostics.drop)
+        #: lockstep: a reader of the plant's newest state from its history, so that a
+        #: controller started (or restarted) while the plant waits answers that state;
+        #: dropped after the first state (every later one comes on the live reader)
+        self.join_sub: Any = None
+        if self.mode == 'lockstep':
+            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_state, JOIN_QOS,
+                                              self.diagnostics.drop)
         subscribe_decoded(self, 'joint_reference', self.on_reference, REFERENCE_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()
@@ -108,11 +125,17 @@ class Controller(Node):
         # references by stamp, in increasing stamp order (the oldest first)
         self.references: dict[int, Reference] = {}
         self.reference_stamps: deque[int] = deque()
-        self.pending: tuple[int, State, float] | None = None
-        self.last_state_stamp = -1
+        self.state_gate = StampGate('joint_states', self.rate_hz, self.stamp_window_s)
+        self.reference_gate = StampGate('joint_reference', self.rate_hz, self.stamp_window_s)
+        #: lockstep: the state waiting for its reference: stamp [ns], state, wall time [s],
+        #: and whether its wait was counted late
+        self.pending: tuple[int, State, float, bool] | None = None
         self.last_state_wall = time.monotonic()
         self.started = False
         self.switched = True
+        self.failed = False
+        for key in ('commands', 'unanswered_states', 'late_references', 'law_failures'):
+            self.diagnostics.count(key, 0)
         self.diagnostics.values['law'] = self.law_name
         self.diagnostics.set('OK', 'waiting for joint_states '
                              f'({self.laws[self.law_name].describe()})')
@@ -178,42 +201,53 @@ class Controller(Node):
     # -- data -------------------------------------------------------------------------------
 
     def on_reference(self, msg: Any) -> None:
-        """Buffer a reference by stamp; answer a state that waited for it."""
+        """Buffer a reference by stamp; answer a state that waited for it.
+
+        Accepted stamps are on the step grid, after the newest buffered one and within
+        ``stamp_window_s`` of it (of the newest state before any reference); others are
+        dropped and counted, and change nothing.
+        """
         try:
             stamp, ref = read_joint_reference(msg)
-            # the newest buffered reference (pruning always keeps one)
-            latest = self.reference_stamps[-1] if self.reference_stamps else -1
-            if stamp <= latest:
-                raise BadMessage(f'joint_reference stamp {stamp} ns is not after '
-                                 f'{latest} ns')
+            gate = self.reference_gate
+            gate.check(stamp, None if gate.last >= 0 else
+                       (self.state_gate.last if self.state_gate.last >= 0 else None))
         except BadMessage as err:
             self.diagnostics.drop('bad_reference', err)
             return
+        self.reference_gate.accept(stamp)
         self.references[stamp] = ref
         self.reference_stamps.append(stamp)
         if self.pending is not None and self.pending[0] == stamp:
-            _, state, _ = self.pending
+            state = self.pending[1]
             self.pending = None
             self.command(stamp, ref, state)
 
     def on_state(self, msg: Any) -> None:
-        """Answer each state with a command stamped like it."""
+        """Answer each state with a command stamped like it.
+
+        lockstep: with the reference of its stamp, waiting for it as long as it takes
+        (never a substitute). realtime: with the newest reference not after it.
+        """
         stamp = stamp_ns(msg.header.stamp)
         try:
-            if stamp <= self.last_state_stamp:
-                raise BadMessage(f'joint_states stamp {stamp} ns is not after '
-                                 f'{self.last_state_stamp} ns')
+            self.state_gate.check(stamp)
             names = msg.name
             state = (read_joint_values(names, msg.position, 'joint_states.position'),
                      read_joint_values(names, msg.velocity, 'joint_states.velocity'))
         except BadMessage as err:
+            if err.reason == 'old_stamp' and stamp == self.state_gate.last:
+                return  # the same state on the join reader and the live one
             self.diagnostics.drop('bad_state', err)
             return
-        self.last_state_stamp = stamp
+        self.state_gate.accept(stamp)
         self.last_state_wall = time.monotonic()
         self.stats.tick(self.last_state_wall, stamp in self.references)
         self.started = True
         self.diagnostics.stamp = stamp
+        if self.pending is not None:  # the plant moved on without this controller's answer
+            self.diagnostics.count('unanswered_states')
+            self.pending = None
         # keep the newest reference not after the state (realtime falls back on it)
         stamps, refs = self.reference_stamps, self.references
         while len(stamps) > 1 and stamps[1] <= stamp:
@@ -222,30 +256,44 @@ class Controller(Node):
         if ref is not None:
             self.command(stamp, ref, state)
         elif self.mode == 'lockstep':
-            self.pending = (stamp, state, time.monotonic())
+            self.pending = (stamp, state, self.last_state_wall, False)
         else:
             self.command_realtime(stamp, state)
 
     def command_realtime(self, stamp: int, state: State) -> None:
-        """Realtime: the latest reference, unless it is older than the timeout."""
+        """Realtime: the newest reference not after the state, unless older than the timeout.
+
+        Without one, no command is sent (the plant brakes when commands stop): a zero or
+        held force is never substituted.
+        """
         stamps = self.reference_stamps
         if not stamps or stamps[0] > stamp:
-            self.zero_command(stamp, 'no reference at or before this state')
+            self.unanswered(stamp, 'no joint_reference at or before this state')
             return
         best = stamps[0]  # the newest not after the state (on_state dropped older ones)
         age_s = (stamp - best) * 1e-9
         if age_s > self.reference_timeout_s:
-            self.zero_command(stamp, f'reference stale by {age_s:.3f} s')
+            self.unanswered(stamp, f'joint_reference stale by {age_s:.3f} s')
             return
         self.command(stamp, self.references[best], state)
 
     def command(self, stamp: int, ref: Reference, state: State) -> None:
-        """Publish the active law's forces for ``state``."""
+        """Publish the active law's forces for ``state`` (finite, within the force limit)."""
         law = self.laws[self.law_name]
         try:
             forces = law.command_values(ref[0], ref[1], ref[2], state[0], state[1])
+            if not all(math.isfinite(f) for f in forces):
+                raise ValueError(f'non-finite rod forces {list(forces)}')
         except (WorkspaceError, ValueError) as err:
-            self.zero_command(stamp, f'law failed: {err}')
+            self.diagnostics.count('law_failures')
+            if self.mode == 'lockstep':
+                # nothing may replace the law's answer: the run cannot go on
+                self.failed = True
+                self.diagnostics.set('ERROR', f'failed: {law.name} at t = {stamp * 1e-9:.4f} s:'
+                                     f' {err}')
+                self.diagnostics.publish()
+            else:
+                self.unanswered(stamp, f'law failed: {err}')
             return
         self.publisher.publish(joint_state(stamp, efforts=forces, msg=self._command))
         self.stats.latency(time.monotonic() - self.last_state_wall)
@@ -260,11 +308,10 @@ class Controller(Node):
         elif self.diagnostics.level != 'OK':
             self.diagnostics.set('OK', f'commanding with {law.describe()}')
 
-    def zero_command(self, stamp: int, why: str) -> None:
-        """Command zero force for ``stamp`` and report ERROR."""
-        self.publisher.publish(joint_state(stamp, efforts=(0.0, 0.0, 0.0), msg=self._command))
-        self.diagnostics.count('zero_commands')
-        self.diagnostics.set('ERROR', f'zero force at t = {stamp * 1e-9:.4f} s: {why}')
+    def unanswered(self, stamp: int, why: str) -> None:
+        """Realtime: send no command for ``stamp``; count it and report ERROR."""
+        self.diagnostics.count('unanswered_states')
+        self.diagnostics.set('ERROR', f'no command for t = {stamp * 1e-9:.4f} s: {why}')
 
     def refresh_values(self) -> None:
         """Loop timing for /diagnostics: state received -> command sent; missed: no reference."""
@@ -272,15 +319,21 @@ class Controller(Node):
             self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
 
     def watchdog(self) -> None:
-        """Wall-clock checks: a state waiting too long for its reference; no states."""
+        """Wall-clock checks: report (never replace) a reference that is late; no states."""
+        if self.join_sub is not None and self.started:
+            self.destroy_subscription(self.join_sub)  # not from within its own callback
+            self.join_sub = None
         now = time.monotonic()
-        if self.pending is not None and now - self.pending[2] > self.reference_timeout_s:
-            stamp = self.pending[0]
-            self.pending = None
-            self.zero_command(stamp, f'no joint_reference within {self.reference_timeout_s} s')
+        pending = self.pending
+        if pending is not None and now - pending[2] > self.reference_timeout_s:
+            if not pending[3]:
+                self.diagnostics.count('late_references')
+                self.pending = (pending[0], pending[1], pending[2], True)
+            self.diagnostics.set('ERROR', f'waiting for joint_reference stamped '
+                                 f'{pending[0] * 1e-9:.4f} s for {now - pending[2]:.1f} s')
         if self.started and now - self.last_state_wall > self.state_timeout_s \
-                and self.diagnostics.level != 'ERROR':
-            self.diagnostics.set('ERROR', f'no joint_states for {self.state_timeout_s} s')
+                and self.diagnostics.level == 'OK' and not self.failed:
+            self.diagnostics.set('WARN', f'no joint_states for {self.state_timeout_s} s')
 
 
 def main(args: list[str] | None = None) -> int:

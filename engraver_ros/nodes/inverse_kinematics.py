@@ -15,11 +15,12 @@ from .common import (
     REFERENCE_QOS,
     BadMessage,
     Diagnostics,
+    StampGate,
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_stamp_window,
     run_node,
-    stamp_ns,
     subscribe_decoded,
 )
 from .messages import joint_reference_msg, read_tip_reference
@@ -33,11 +34,12 @@ UNREACHABLE_POLICIES = ('reject', 'clamp')
 class InverseKinematics(Node):
     """Maps each tip reference to rod lengths, rates and accelerations (closed form).
 
-    An unreachable reference (outside the workspace), or one that is malformed, is not
-    passed on. ``unreachable: reject`` holds the last reachable rod reference at rest for
-    that stamp; ``clamp`` holds the reachable point nearest to the request on the segment
-    from the last reachable tip. Either way the stamp is answered, so the lockstep loop
-    goes on, and the event is counted on /diagnostics.
+    An unreachable reference (outside the workspace) is not passed on:
+    ``unreachable: reject`` holds the last reachable rod reference at rest for that stamp;
+    ``clamp`` holds the reachable point nearest to the request on the segment from the
+    last reachable tip. Either way the stamp is answered and the event is counted on
+    /diagnostics (bringup warns, and exits non-zero under ``reject``). A malformed
+    reference is dropped and counted; nothing is published for it.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -55,24 +57,27 @@ class InverseKinematics(Node):
         kin = self.kinematics
         self.last_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())
         self._msg = joint_reference_msg(0, RodReference.of(np.zeros(3)))  # filled in place
-        self.last_stamp = -1
+        self.gate = StampGate('tip/reference', self.rate_hz, declare_stamp_window(self))
+        for key in (f'{self.policy}ed_unreachable', 'converted'):
+            self.diagnostics.count(key, 0)
         self.diagnostics.set('OK', f'waiting for tip/reference (unreachable: {self.policy})')
 
     def on_reference(self, msg: Any) -> None:
-        """Convert one reference; malformed and unreachable ones are replaced by a hold."""
-        stamp = stamp_ns(msg.header.stamp)
-        if stamp <= self.last_stamp:
-            self.diagnostics.drop('old_stamp', BadMessage(
-                f'tip/reference stamp {stamp} ns is not after {self.last_stamp} ns'))
-            return
-        self.last_stamp = stamp
-        self.diagnostics.stamp = stamp
+        """Convert one reference; unreachable ones are replaced as ``unreachable`` says.
+
+        A malformed reference (bad layout, a non-finite value) or one whose stamp the gate
+        refuses (off the grid, not after the last, beyond ``stamp_window_s``) is dropped
+        and counted, and changes nothing: the content is checked before the stamp is
+        recorded, so a bad message cannot move this node's notion of time.
+        """
         try:
-            _, pos, vel, acc = read_tip_reference(msg)
+            stamp, pos, vel, acc = read_tip_reference(msg)
+            self.gate.check(stamp)
         except BadMessage as err:
             self.diagnostics.drop('bad_reference', err)
-            self.publish_hold(stamp, self.last_tip)
             return
+        self.gate.accept(stamp)
+        self.diagnostics.stamp = stamp
         try:
             motion = self.kinematics.rod_motion_from_tip_values(pos, vel, acc)
         except WorkspaceError as err:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Any
@@ -30,6 +31,7 @@ from .common import (
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_stamp_window,
     declare_typed_section,
     joint_state,
     read_joint_values,
@@ -77,11 +79,13 @@ class PlantSimulator(Node):
     """Integrates the head (RK4) from the commanded rod forces and the disturbance.
 
     lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1
-    only with the command stamped t_k. With no command for ``command_timeout_s`` (wall)
-    it brakes: zero force, one step per period, until commands come again.
+    only with the command stamped t_k, however long it takes: sim time never runs on
+    without it. A wait beyond ``late_after_s`` (wall) is reported and counted
+    (``late_commands``); beyond ``liveness_timeout_s`` the run ends with an ERROR status
+    'failed: ...' naming the step.
     realtime: steps on a wall timer with the latest command, held no longer than
-    ``command_timeout_s``, then zero force; latency, rate and missed periods go to
-    /diagnostics.
+    ``command_timeout_s``; then the rods are braked (held at their lengths) until commands
+    come again. Latency, rate and missed periods go to /diagnostics.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -113,11 +117,22 @@ class PlantSimulator(Node):
                                      'graph being ready and the first step (lets every '
                                      'endpoint match) [s]', read_only=True, low=0.0)
         self.command_timeout_s = declare(self, 'command_timeout_s', 1.0,
-                                         'longest wait for (lockstep) or hold of (realtime) '
-                                         'a command before braking [s, wall]', low=1e-6)
+                                         'realtime: longest hold of the latest command '
+                                         'before the rods are braked [s, wall]', low=1e-6,
+                                         read_only=True)
+        self.late_after_s = declare(self, 'late_after_s', 1.0,
+                                    'lockstep: wall time after which a missing command is '
+                                    'reported late (the plant still waits) [s]',
+                                    low=1e-6, read_only=True)
+        self.liveness_timeout_s = declare(
+            self, 'liveness_timeout_s', 30.0, 'lockstep: wall time without the command for '
+            'the current step after which the run ends with an error naming what is late '
+            '(0: wait for ever) [s]', low=0.0, read_only=True)
         self.wrench_hold_s = declare(self, 'external_wrench_hold_s', 0.2,
                                      'sim time a disturbance/wrench message acts [s]',
-                                     low=0.0)
+                                     low=0.0, read_only=True)
+        self.stamp_window_s = declare_stamp_window(self)
+        self.external_force_max_n = machine.external_force_max_n
         self.plant = Plant(machine, 1.0 / self.rate_hz, substeps=substeps, pose=pose)
         self.kinematics = Kinematics(machine)
         self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
@@ -143,12 +158,12 @@ class PlantSimulator(Node):
         self.running = False
         self.finished = False
         self.braking = False
+        self.late_counted = False
         self.waiting_since = 0.0
         self.started_wall = 0.0
         self.finished_wall = 0.0
         self.latest: tuple[int, Vec, float] | None = None  # stamp, forces [N], wall time [s]
         self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
-        self.brake_timer: Any = None
         self.period_s = 1.0 / self.rate_hz
         #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
         #: on_deadline() then); None: no tick scheduled
@@ -156,6 +171,9 @@ class PlantSimulator(Node):
         #: realtime: the period after the current state, integrated with its command
         self.prepared: PlantStep | None = None
         self.ready_since: float | None = None
+        for key in ('braked_steps', 'late_commands', 'foreign_publishers',
+                    'external_wrenches'):
+            self.diagnostics.count(key, 0)
         self.start_timer = self.create_timer(0.05, self.try_start)
         self.create_timer(0.05, self.watchdog)
         self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
@@ -191,8 +209,6 @@ class PlantSimulator(Node):
         self.finished, self.running = True, False
         self.finished_wall = time.monotonic()
         self.deadline = None
-        if self.brake_timer is not None:
-            self.brake_timer.cancel()
         stamp = step_stamp(self.plant.steps, self.rate_hz)
         self.pub_clock.publish(Clock(clock=to_time(stamp)))
         self.diagnostics.stamp = stamp
@@ -227,24 +243,27 @@ class PlantSimulator(Node):
         self.published_wall[stamp] = sampled_wall
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
         self.waiting_since = time.monotonic()
+        self.late_counted = False
         self.diagnostics.stamp = stamp
 
-    def advance(self, forces: Vec, prepared: PlantStep | None = None,
+    def advance(self, forces: Vec | None, prepared: PlantStep | None = None,
                 sampled_wall: float | None = None) -> None:
         """Integrate one period with ``forces`` held (or take ``prepared``), then publish.
 
         Args:
-            forces: rod forces held over the period [N].
+            forces: rod forces held over the period [N]; None: the rods are braked.
             prepared: the same period already integrated with ``forces`` (realtime).
             sampled_wall: wall time of the new state [s] (default: now).
         """
         try:
-            if prepared is not None:
+            if forces is None:
+                self.plant.hold()
+            elif prepared is not None:
                 self.plant.commit(prepared)
             else:
                 self.plant.step(forces, self.step_force)
         except PlantDivergedError as err:
-            self.finish('ERROR', str(err))
+            self.finish('ERROR', f'failed: {err}')
             return
         if self.total_steps is not None and self.plant.steps >= self.total_steps:
             wall = time.monotonic() - self.started_wall
@@ -255,10 +274,9 @@ class PlantSimulator(Node):
         self.publish_state(time.monotonic() if sampled_wall is None else sampled_wall)
 
     def on_command(self, msg: Any) -> None:
-        """A rod force command: held as the latest; for the current state, it is used.
-
-        lockstep: the command for the current step advances the plant at once. realtime:
-        it is integrated over the coming period now and taken at the next tick.
+        """A rod force command: in lockstep, the one stamped like the current state advances
+        the plant; in realtime, it is integrated over the coming period now and taken at
+        the next tick. Any other stamp is dropped and counted, and changes nothing.
         """
         now = time.monotonic()
         stamp = stamp_ns(msg.header.stamp)
@@ -267,29 +285,31 @@ class PlantSimulator(Node):
         except BadMessage as err:
             self.diagnostics.drop('bad_command', err)
             return
+        current = step_stamp(self.plant.steps, self.rate_hz)
+        if stamp != current:
+            if stamp > current:
+                why = 'future_command'
+            elif self.mode == 'lockstep' or (self.latest is not None
+                                             and stamp <= self.latest[0]):
+                why = 'stale_command'
+            else:
+                why = ''
+            if why:
+                self.diagnostics.drop(why, BadMessage(
+                    f'command stamped {stamp} ns while the plant is at {current} ns'))
+                return
         sent = self.published_wall.get(stamp)
         if sent is not None:
             self.stats.latency(now - sent)
-        current = step_stamp(self.plant.steps, self.rate_hz)
-        if self.braking and self.mode == 'lockstep' and stamp in self.published_wall:
-            # a controller answers again (a state it saw while braking): stop braking and
-            # wait for its answer to the current state, under the usual timeout
-            self.braking = False
-            if self.brake_timer is not None:
-                self.brake_timer.cancel()
-            self.waiting_since = now
-            self.diagnostics.set('OK', 'commands again: lockstep resumed')
-        if stamp != current:
-            if (self.latest is not None and stamp <= self.latest[0]) or stamp > current:
-                self.diagnostics.drop('stale_command', BadMessage(
-                    f'command stamped {stamp} ns while the plant is at {current} ns'))
-                return
         self.latest = (stamp, forces, now)
         if not self.running or stamp != current:
             return
         if self.mode == 'lockstep':
+            if self.diagnostics.level != 'OK':
+                self.diagnostics.set('OK', f'running ({self.mode}, {self.rate_hz:g} Hz): '
+                                     'commands again')
             self.advance(forces)
-        elif not self.braking:
+        else:
             # realtime: integrate the coming period now; the tick only has to publish
             try:
                 self.prepared = self.plant.propose(forces, self.step_force)
@@ -311,52 +331,85 @@ class PlantSimulator(Node):
             self.stats.skip(lost)
 
     def tick_realtime(self, now: float) -> None:
-        """Realtime: one step per wall period with the latest command (``now``: the tick)."""
+        """Realtime: one step per wall period with the latest command (``now``: the tick).
+
+        A command is held for at most ``command_timeout_s``; then the rods are braked
+        (held at their lengths, at rest) and ERROR is reported until commands come again,
+        when the brake is released from rest at the held pose.
+        """
         if not self.running:
             return
         previous = step_stamp(self.plant.steps, self.rate_hz)
         fresh = self.latest is not None and self.latest[0] == previous
         self.stats.tick(now, fresh)
+        forces: Vec | None
         if self.latest is not None and now - self.latest[2] <= self.command_timeout_s:
             forces = self.latest[1]
             if self.braking:
                 self.braking = False
-                self.diagnostics.set('OK', 'commands again')
+                self.diagnostics.set('OK', f'commands again at t = {self.plant.time_s:.4f} '
+                                     's: brake released')
         else:
-            forces = (0.0, 0.0, 0.0)
+            forces = None
             if not self.braking:
                 self.braking = True
-                self.diagnostics.set('ERROR', f'no command for {self.command_timeout_s} s: '
-                                     'braking (zero force)')
-        self.diagnostics.count('braked_steps', 1 if self.braking else 0)
+                self.diagnostics.set('ERROR', f'braked at t = {self.plant.time_s:.4f} s: no '
+                                     f'command for {self.command_timeout_s} s (rods held)')
+        if self.braking:
+            self.diagnostics.count('braked_steps')
         prepared, self.prepared = self.prepared, None
-        if not fresh or self.braking or prepared is None or prepared.from_step != self.plant.steps:
+        if not fresh or forces is None or prepared is None \
+                or prepared.from_step != self.plant.steps:
             prepared = None
         self.advance(forces, prepared, now)
 
-    def brake_step(self) -> None:
-        """Lockstep without commands: one zero-force step per period."""
-        if self.running and self.braking:
-            self.diagnostics.count('braked_steps')
-            self.advance((0.0, 0.0, 0.0))
-
     def watchdog(self) -> None:
-        """Lockstep: brake when the command for the current step does not come."""
-        if self.mode != 'lockstep' or not self.running or self.braking:
+        """Wall-clock checks: a late command (lockstep: reported, then the liveness
+        deadline ends the run), and a second publisher of the plant's own topics."""
+        foreign = max(self.count_publishers('/clock'), self.count_publishers('joint_states')) - 1
+        if foreign > 0 and self.diagnostics.values.get('foreign_publishers_now') != str(foreign):
+            self.diagnostics.count('foreign_publishers', foreign)
+            self.get_logger().error(
+                f'{foreign} other publisher(s) of /clock or joint_states on this domain '
+                '(a second graph?): their messages are dropped by stamp where they clash')
+        self.diagnostics.values['foreign_publishers_now'] = str(max(foreign, 0))
+        if self.mode != 'lockstep' or not self.running:
             return
-        if time.monotonic() - self.waiting_since > self.command_timeout_s:
-            self.braking = True
-            self.diagnostics.set('ERROR', f'no command for t = {self.plant.time_s:.4f} s '
-                                 f'within {self.command_timeout_s} s: braking (zero force)')
-            self.brake_timer = self.create_timer(1.0 / self.rate_hz, self.brake_step)
+        waited = time.monotonic() - self.waiting_since
+        t = self.plant.time_s
+        if waited > self.late_after_s and not self.late_counted:
+            self.late_counted = True
+            self.diagnostics.count('late_commands')
+            self.diagnostics.set('WARN', f'waiting for rod_forces/command stamped t = {t:.4f} '
+                                 f's for more than {self.late_after_s:g} s')
+        if self.liveness_timeout_s > 0 and waited > self.liveness_timeout_s:
+            self.finish('ERROR', f'failed: no rod_forces/command stamped t = {t:.4f} s within '
+                        f'the liveness deadline of {self.liveness_timeout_s:g} s (wall); '
+                        'sim time stopped there')
 
     def on_wrench(self, msg: Any) -> None:
-        """A push from outside: acts for ``external_wrench_hold_s`` from the next step."""
+        """A push from outside: acts for ``external_wrench_hold_s`` from the next step.
+
+        Unstamped (stamp 0, as from a terminal) or stamped within ``stamp_window_s`` of
+        the current step; larger than ``machine.external_force_max_n``: dropped, counted.
+        """
         try:
-            self.external = read_wrench(msg)
+            force = read_wrench(msg)
+            stamp = stamp_ns(msg.header.stamp)
+            current = step_stamp(self.plant.steps, self.rate_hz)
+            if stamp != 0 and abs(stamp - current) > self.stamp_window_s * 1e9:
+                raise BadMessage(f'disturbance/wrench stamped {stamp} ns, more than '
+                                 f'{self.stamp_window_s:g} s from the plant\'s {current} ns',
+                                 'out_of_window')
+            magnitude = math.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2)
+            if magnitude > self.external_force_max_n:
+                raise BadMessage(f'disturbance/wrench of {magnitude:.6g} N exceeds '
+                                 f'machine.external_force_max_n = {self.external_force_max_n:g}'
+                                 ' N', 'too_large')
         except BadMessage as err:
             self.diagnostics.drop('bad_wrench', err)
             return
+        self.external = force
         self.external_until = self.plant.steps + 1 + round(self.wrench_hold_s * self.rate_hz)
         self.diagnostics.count('external_wrenches')
 

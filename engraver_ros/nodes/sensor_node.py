@@ -91,9 +91,11 @@ class SensorNode(Node):
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
                                                common.DATA_QOS)
 
-        self._last_joint = -1
+        window_s = common.declare_stamp_window(self)
+        self._joint_gate = common.StampGate('joint_states', self.rate_hz, window_s)
+        self._state_gate = common.StampGate('tip/state', self.rate_hz, window_s)
+        self._reference_gate = common.StampGate('tip/reference', self.rate_hz, window_s)
         self._last_state = -1
-        self._last_reference = -1
         self._references: dict[int, Point] = {}
         self._pending: tuple[int, Point] | None = None
         self._started = False
@@ -160,16 +162,15 @@ class SensorNode(Node):
 
     def _on_joint_states(self, msg: Any) -> None:
         stamp = common.stamp_ns(msg.header.stamp)
-        try:
+        try:  # every field is checked, though only the efforts are measured
+            common.read_joint_values(msg.name, msg.position, 'joint_states.position')
+            common.read_joint_values(msg.name, msg.velocity, 'joint_states.velocity')
             efforts = common.read_joint_values(msg.name, msg.effort, 'joint_states.effort')
+            self._joint_gate.check(stamp)
         except common.BadMessage as err:
             self.diagnostics.drop('bad_joint_states', err)
             return
-        if stamp <= self._last_joint:
-            self.diagnostics.drop('stale_joint_states', common.BadMessage(
-                f'joint_states stamp {stamp} ns is not newer than {self._last_joint} ns'))
-            return
-        self._last_joint = stamp
+        self._joint_gate.accept(stamp)
         self.diagnostics.stamp = stamp
         if not self._output_step(stamp):
             return
@@ -188,14 +189,14 @@ class SensorNode(Node):
         stamp = common.stamp_ns(msg.header.stamp)
         p = msg.point
         point = (float(p.x), float(p.y), float(p.z))
-        if not all(map(math.isfinite, point)):
-            self.diagnostics.drop('bad_tip_state', common.BadMessage(
-                f'tip/state: non-finite point {list(point)}'))
+        try:
+            if not all(map(math.isfinite, point)):
+                raise common.BadMessage(f'tip/state: non-finite point {list(point)}')
+            self._state_gate.check(stamp)
+        except common.BadMessage as err:
+            self.diagnostics.drop('bad_tip_state', err)
             return
-        if stamp <= self._last_state:
-            self.diagnostics.drop('stale_tip_state', common.BadMessage(
-                f'tip/state stamp {stamp} ns is not newer than {self._last_state} ns'))
-            return
+        self._state_gate.accept(stamp)
         self._last_state = stamp
         if self._pending is not None:
             self._missing()
@@ -217,14 +218,11 @@ class SensorNode(Node):
         stamp = common.stamp_ns(msg.header.stamp)
         try:
             reference = _reference_point(msg.joint_names, msg.points)
+            self._reference_gate.check(stamp)
         except common.BadMessage as err:
             self.diagnostics.drop('bad_tip_reference', err)
             return
-        if stamp <= self._last_reference:
-            self.diagnostics.drop('stale_tip_reference', common.BadMessage(
-                f'tip/reference stamp {stamp} ns is not newer than {self._last_reference} ns'))
-            return
-        self._last_reference = stamp
+        self._reference_gate.accept(stamp)
         if stamp <= self._last_state:
             pending = self._pending
             if pending is not None and pending[0] == stamp:

@@ -13,11 +13,14 @@ from ..core import Kinematics, Trajectory, make_trajectory
 from .common import (
     DATA_QOS,
     REFERENCE_QOS,
+    BadMessage,
     Diagnostics,
+    StampGate,
     control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
+    declare_stamp_window,
     declare_typed_section,
     run_node,
     stamp_ns,
@@ -99,6 +102,7 @@ class TrajectoryGenerator(Node):
             self, '/clock', self.on_clock,
             DATA_QOS if self.mode == 'lockstep' else control_qos(self.mode),
             self.diagnostics.drop)
+        self.clock_gate = StampGate('/clock', self.rate_hz, declare_stamp_window(self))
         self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
         self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
         self.next_step = 0
@@ -121,6 +125,12 @@ class TrajectoryGenerator(Node):
     def on_clock(self, msg: Any) -> None:
         """Keep ``lead_steps`` references ahead of sim time (realtime: the first /clock)."""
         stamp = stamp_ns(msg.clock)
+        try:  # a stray /clock (another writer, a far-future stamp) must not move time
+            self.clock_gate.check(stamp)
+        except BadMessage as err:
+            self.diagnostics.drop('clock', err)
+            return
+        self.clock_gate.accept(stamp)
         self.diagnostics.stamp = stamp
         step = step_of(stamp, self.rate_hz)
         if self.mode == 'realtime':
