@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
@@ -42,6 +44,13 @@ SYSTEM_QOS_DEPTH = 1000
 USER_TOPICS = frozenset({'disturbance/wrench'})
 
 NS_PER_S = 1_000_000_000
+
+#: On a stop signal the recorder reads on until no data message (system topics aside)
+#: came for DRAIN_QUIET_S [s] of wall time, or for DRAIN_LIMIT_S at most.
+DRAIN_QUIET_S = 0.5
+DRAIN_LIMIT_S = 10.0
+#: Wall time between two looks of the drain at the subscriptions [s].
+DRAIN_SPIN_S = 0.05
 
 
 def topic_qos(topic: str) -> QoSProfile | int:
@@ -114,6 +123,12 @@ class BagRecorder(Node):
         gains = str(common.declare(self, 'run.gains_json', '',
                                    'controller gains of the run, as JSON text',
                                    read_only=True))
+        flush_s = float(common.declare(
+            self, 'flush_period_s', 0.1,
+            'crash safety: longest span of receive stamps [s] (sim time with use_sim_time) '
+            'kept in memory; a killed recorder loses no more (engraver bag repair reads '
+            'the rest); also flushed every flush_period_s of wall time',
+            read_only=True, low=0.001, high=10.0))
         rate_hz, mode = common.declare_rate_and_mode(self)
 
         topics = list(dict.fromkeys(topics))
@@ -139,6 +154,7 @@ class BagRecorder(Node):
         self._types: dict[str, str] = {}
         self._offered: dict[str, list[Qos]] = {}
         self._closed = True  # nothing to finalize until the bag is open
+        self._data_received = 0  # messages of the data topics (drain's quiet test)
         self._subscriptions_by_topic: dict[str, Subscription] = {}
         for topic in topics:
             sub = self.create_subscription(classes[topic], topic,
@@ -160,9 +176,14 @@ class BagRecorder(Node):
             'gains': gains,
             'params_files': ','.join(common.params_files(argv)),
             'started_utc': started.strftime('%Y-%m-%dT%H:%M:%S.%fZ'),
+            'ros_domain_id': str(self.context.get_domain_id()),
         }
-        self.writer = bagfile.BagWriter(self.bag_path, storage, custom)
+        self.writer = bagfile.BagWriter(self.bag_path, storage, custom,
+                                        flush_period_ns=round(flush_s * NS_PER_S))
         self._closed = False
+        # a quiet graph (end of a run, sim time stopped) still gets its tail flushed
+        self._flush_timer = self.create_timer(flush_s, self._flush_pending,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         self.diagnostics = common.Diagnostics(self)
         self.diagnostics.values['bag'] = str(self.bag_path)
@@ -184,6 +205,8 @@ class BagRecorder(Node):
         """Write one message's bytes, stamped with the node clock."""
         if self._closed:
             return
+        if topic not in SYSTEM_TOPICS:
+            self._data_received += 1
         stamp = self.get_clock().now().nanoseconds
         name = self._resolved[topic]
         if name not in self._offered:
@@ -196,6 +219,52 @@ class BagRecorder(Node):
             return
         self.diagnostics.count(f'messages {name}')
         self.diagnostics.stamp = stamp
+
+    def _flush_pending(self) -> None:
+        """Put what was written since the last flush into the file (wall-clock timer)."""
+        if self._closed or not self.writer.pending:
+            return
+        try:
+            self.writer.flush()
+        except bagfile.BagError as err:
+            self.diagnostics.set('ERROR', str(err))
+            self.diagnostics.count('flush_errors')
+
+    def drain(self, spin: Callable[[float], None], quiet_s: float = DRAIN_QUIET_S,
+              limit_s: float = DRAIN_LIMIT_S) -> int:
+        """Read on until the data topics are quiet, after a stop signal (run_node).
+
+        What the publishers sent before they stopped is in this process's queues (up to
+        a topic's depth): it is written, so the bag holds every state and command the
+        plant published. Quiet: no data message for ``quiet_s`` of wall time (the system
+        topics, /diagnostics among them, do not count: they go on while nodes live).
+
+        Args:
+            spin: Serves the executor for up to the given time [s].
+            quiet_s: Quiet time that ends the drain [s].
+            limit_s: Longest drain [s]; past it the recorder closes and says so.
+
+        Returns:
+            Data messages written while draining.
+        """
+        start = time.monotonic()
+        first = last = self._data_received
+        quiet_since = start
+        while True:
+            spin(DRAIN_SPIN_S)
+            now = time.monotonic()
+            if self._data_received != last:
+                last, quiet_since = self._data_received, now
+            elif now - quiet_since >= quiet_s:
+                break
+            if now - start >= limit_s:
+                self.get_logger().warning(
+                    f'still receiving after {limit_s:g} s of draining: closing the bag')
+                break
+        drained = self._data_received - first
+        self.get_logger().info(f'drained {drained} messages in {time.monotonic() - start:.2f} '
+                               f's after the stop signal')
+        return drained
 
     def _publisher_qos(self, topic: str) -> list[Qos]:
         """The QoS offered by the publishers of ``topic`` now (recorded as rosbag2 does)."""
@@ -210,8 +279,13 @@ class BagRecorder(Node):
         if self._closed:
             return
         self._closed = True
+        self._flush_timer.cancel()
         self.writer.close()
         text = f'bag {self.bag_path}: closed, {sum(self.writer.counts.values())} messages'
+        errors = {k: v for k, v in self.diagnostics.counters.items()
+                  if k in ('write_errors', 'flush_errors') and v}
+        if errors:
+            text += ' (NOT written: ' + ', '.join(f'{v} {k}' for k, v in errors.items()) + ')'
         if self.context.ok():
             self.get_logger().info(text)
         else:  # after a shutdown (SIGINT, SIGTERM) the logger's /rosout publisher is gone
@@ -226,8 +300,8 @@ class BagRecorder(Node):
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node (``ros2 run engraver_ros bag_recorder``).
 
-    run_node spins rclpy's EventsExecutor with spin_once (its spin() runs no callbacks
-    in rclpy 7.1.x); SIGINT and SIGTERM shut the context down and close() finalizes the bag.
+    run_node spins rclpy's EventsExecutor; on SIGINT or SIGTERM it calls drain() (read
+    on until the data topics are quiet), then close() finalizes the bag (metadata.yaml).
     """
     return common.run_node(partial(BagRecorder, process_args=args), args)
 

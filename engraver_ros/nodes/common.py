@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 import importlib
 import math
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -25,6 +26,7 @@ from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
@@ -41,9 +43,11 @@ __all__ = [
     'MODES',
     'REALTIME_QOS',
     'REFERENCE_QOS',
+    'STOP_POLL_S',
     'TOPIC_TYPES',
     'BadMessage',
     'Diagnostics',
+    'StopRequest',
     'StampGate',
     'check_overrides',
     'check_parameter_update',
@@ -595,13 +599,48 @@ def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
     return min(idle_s, max(0.0, deadline - time.monotonic()))
 
 
+#: Longest time the executor waits between two looks at the stop request when idle [s].
+STOP_POLL_S = 0.1
+
+
+class StopRequest:
+    """SIGINT and SIGTERM turned into a request to stop, seen by run_node's loop.
+
+    The handlers only note the first signal: no KeyboardInterrupt inside a callback, no
+    context shut down under a publishing node, and a second Ctrl-C while the node
+    finalizes (the recorder's metadata dump) is ignored.
+    """
+
+    def __init__(self) -> None:
+        """Install the handlers of SIGINT and SIGTERM (main thread only)."""
+        #: the first signal received, or None
+        self.signum: int | None = None
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    @property
+    def requested(self) -> bool:
+        """Whether a stop signal came."""
+        return self.signum is not None
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
              events_executor: bool = True) -> int:
-    """Initialize rclpy, build the node, spin until shutdown; the body of every main().
+    """Initialize rclpy, build the node, spin until a stop signal; the body of every main().
 
     A parameter that is invalid (wrong type, out of range, unknown choice) or a machine
     description that is invalid ends the process with a one-line error naming the
     parameter and the parameter files, and exit code 2.
+
+    SIGINT and SIGTERM (StopRequest; rclpy's own handlers are not installed) end the spin
+    loop within STOP_POLL_S when idle; then the node's optional ``drain(spin)`` runs (the
+    recorder reads until its subscriptions are quiet; ``spin(timeout_s)`` serves the
+    executor), its optional ``close()``, and the node and rclpy are shut down: exit code 0,
+    no traceback, in both modes. Signals after the first are ignored.
     """
     argv = list(sys.argv if args is None else args)
     try:  # a missing or bad file: one line, not rclpy.init's RCLError
@@ -609,7 +648,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     except ConfigError as err:
         print(f'{argv[0].rsplit("/", 1)[-1]}: error: {err}', file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    stop = StopRequest()  # before rclpy.init: a signal during start-up stops as well
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     code = 0
     try:
@@ -638,8 +678,15 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         gc.collect()
         gc.freeze()
         never = Future()
-        while rclpy.ok():
-            executor.spin_until_future_complete(never, timeout_sec=serve_deadline(node))
+
+        def spin(timeout_s: float) -> None:
+            executor.spin_until_future_complete(never, timeout_sec=timeout_s)
+
+        while not stop.requested and rclpy.ok():
+            spin(serve_deadline(node, idle_s=STOP_POLL_S))
+        drain = getattr(node, 'drain', None)
+        if stop.requested and callable(drain) and rclpy.ok():
+            drain(spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
