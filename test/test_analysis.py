@@ -82,20 +82,33 @@ def wrench(k: int, force: np.ndarray) -> object:
         wrench=T['geometry_msgs/msg/Wrench'](force=vector(force), torque=vector(np.zeros(3))))
 
 
-def plant_status(k: int, values: dict[str, str]) -> object:
+def node_status(node: str, values: dict[str, str], level: int = 0,
+                message: str = 'ok') -> object:
     kv = [T['diagnostic_msgs/msg/KeyValue'](key=a, value=b) for a, b in values.items()]
-    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
-        level=0, name='engraver_ros: /plant_simulator', message='ok',
-        hardware_id='plant_simulator', values=kv)
-    return T['diagnostic_msgs/msg/DiagnosticArray'](header=header(k), status=[status])
+    return T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name=f'engraver_ros: /{node}', message=message, hardware_id=node,
+        values=kv)
+
+
+def plant_status(k: int, values: dict[str, str]) -> object:
+    return T['diagnostic_msgs/msg/DiagnosticArray'](
+        header=header(k), status=[node_status('plant_simulator', values)])
 
 
 def write_bag(path: Path, steps: list[int], ref: np.ndarray, tip: np.ndarray,
               forces: np.ndarray, push: np.ndarray | None = None, *,
               law: str = 'computed_torque', scenario: str = 'synthetic',
               skip: tuple[str, ...] = (), diagnostics: dict[str, str] | None = None,
-              no_command: frozenset[int] = frozenset()) -> Path:
-    """A bag of the run topics at samples ``steps`` (rows of the arrays), like the graph's."""
+              no_command: frozenset[int] = frozenset(),
+              statuses: list[object] | None = None,
+              extra: dict[int, list[tuple[str, object]]] | None = None) -> Path:
+    """A bag of the run topics at samples ``steps`` (rows of the arrays), like the graph's.
+
+    As the plant does, the state of step k carries in its effort the forces applied over
+    the period before it: the latest command before k (zero before the first). ``extra``:
+    messages written after the step's own, by step; ``statuses``: /diagnostics statuses
+    written at the end.
+    """
     writer = BagWriter(path, custom_data={'law': law, 'scenario': scenario, 'seed': '3',
                                           'rate_hz': str(RATE_HZ), 'mode': 'lockstep'})
 
@@ -104,19 +117,26 @@ def write_bag(path: Path, steps: list[int], ref: np.ndarray, tip: np.ndarray,
             msgtype = type(msg).__msgtype__  # type: ignore[attr-defined]
             writer.write(topic, msgtype, ns, bytes(TS.serialize_cdr(msg, msgtype)))
 
+    applied = np.zeros(3)
     for row, k in enumerate(steps):
         ns = stamp(k)[0]
         put('/tip/reference', reference(k, ref[row]), ns)
-        put('/joint_states', joint_state(k, [0.4, 0.41, 0.42], forces[row], [0.0] * 3), ns)
+        put('/joint_states', joint_state(k, [0.4, 0.41, 0.42], applied, [0.0] * 3), ns)
         if k not in no_command:
             put('/rod_forces/command', joint_state(k, [], forces[row]), ns)
+            applied = forces[row]
         put('/tip/state', T['geometry_msgs/msg/PointStamped'](
             header=header(k), point=T['geometry_msgs/msg/Point'](
                 x=float(tip[row, 0]), y=float(tip[row, 1]), z=float(tip[row, 2]))), ns)
         if push is not None:
             put('/disturbance/applied', wrench(k, push[row]), ns)
+        for topic, msg in (extra or {}).get(k, []):
+            put(topic, msg, ns)
     if diagnostics is not None:
         put('/diagnostics', plant_status(steps[-1], diagnostics), stamp(steps[-1])[0])
+    if statuses:
+        put('/diagnostics', T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=header(steps[-1]), status=statuses), stamp(steps[-1])[0])
     writer.close()
     return path
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .faults import run_faults
 from .series import AXES, NS_PER_S, RunData, load_run
 
 __all__ = ['DEFAULT_BAND_M', 'DEFAULT_SETTLE_S', 'DISTURBANCE_THRESHOLD_N', 'PLANT_TIMING_KEYS',
@@ -32,7 +33,11 @@ def settle_default_s(end_s: float) -> float:
 
 
 def run_metrics(path: str | Path, settle_s: float | None = None) -> dict[str, Any]:
-    """Tip error RMS and max (whole run and after ``settle_s``), rod force range.
+    """Tip error RMS and max (whole run and after ``settle_s``), rod force range, faults.
+
+    bringup's summary. Also every item of :func:`~.faults.fault_report` (``faults``,
+    ``faults_total``, ``node_status``, ``rejected_messages``, ``rejected_total``,
+    ``commands``, ``warnings``), from the same single read of the bag.
 
     Args:
         settle_s: start of the settled window [s]; default 3 s, or half a shorter run.
@@ -55,6 +60,7 @@ def run_metrics(path: str | Path, settle_s: float | None = None) -> dict[str, An
         'settled_tip_error_max_m': float(np.max(late)),
         'rod_force_min_n': float(np.min(run.rod_forces)),
         'rod_force_max_n': float(np.max(run.rod_forces)),
+        **run_faults(run),
     }
 
 
@@ -200,7 +206,8 @@ def _timing(run: RunData, rate_hz: float | None) -> dict[str, Any]:
         'period_max_s': float(np.max(steps)) if steps.size else None,
         'missing_samples': 0,
         'gaps': 0,
-        'out_of_order': int(np.count_nonzero(np.diff(received) <= 0)),
+        'out_of_order': sum(n for reason, n in run.rejections.counts.get(
+            '/joint_states', {}).items() if reason in ('duplicate_stamp', 'old_stamp')),
         'unaligned_samples': int(stamps.size - run.time_s.size),
         'held_commands': run.held_commands,
     }
@@ -245,9 +252,16 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
     - ``timing``: sample period mean, jitter (std of the stamp differences), min, max;
       missing samples and gaps (against ``rate_hz`` of custom_data, else the median
       period); ``unaligned_samples`` (states without a reference or tip state, or before
-      the first command), ``held_commands`` (samples without their own command); the
+      the first command), ``held_commands`` (samples without their own command),
+      ``out_of_order`` (joint_states rejected for a duplicate or older stamp); the
       plant's and controller's last /diagnostics timing values if present (latency
       p50/p99/max in both modes; achieved rate and missed periods in realtime).
+    - ``rejected_messages`` (topic -> reason -> count of the messages the nodes would
+      have dropped, skipped here; see :mod:`.checks`) and ``rejected_total``;
+      ``commands`` (:class:`~.commands.CommandAccount`: applied, not applied, unverified,
+      states without an applied command); ``faults`` (node -> fault counter -> last
+      value, see :mod:`.faults`), ``faults_total``, ``node_status`` (node -> last level
+      and message) and ``warnings`` (one ``WARNING:`` line each; none for a clean run).
 
     Args:
         run: The run, as load_run() reads it.
@@ -310,4 +324,5 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
         'rod_forces': rod_forces,
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
+        **run_faults(run),
     }

@@ -89,7 +89,30 @@ def format_metrics(metrics: dict[str, Any]) -> str:
         if tm[who]:
             values = ', '.join(f'{k} {v:g}' for k, v in tm[who].items())
             lines.append(f'  {who} (/diagnostics, last): {values}')
-    return '\n'.join(lines)
+    return '\n'.join([*lines, '', *_checks(m)])
+
+
+def _checks(m: dict[str, Any]) -> list[str]:
+    """The rejected messages, the commands' account, fault counters, statuses, warnings."""
+    rejected = '; '.join(f'{topic} ' + ', '.join(f'{k} {v}' for k, v in reasons.items())
+                         for topic, reasons in m['rejected_messages'].items())
+    lines = [f'messages rejected (the nodes would drop them; skipped): {m["rejected_total"]}'
+             + (f' ({rejected})' if rejected else '')]
+    c = m['commands']
+    if c is not None:
+        lines.append(f'commands: {c["received"]} received, {c["applied"]} applied by the plant '
+                     f'({c["applied_late"]} late), {c["not_applied"]} not applied, '
+                     f'{c["unverified"]} unverifiable (no later state); '
+                     f'{c["states_without_applied_command"]} of {c["states_checked"]} '
+                     'state(s) without an applied command')
+    nonzero = [f'{node}.{k} {v}' for node, counters in m['faults'].items()
+               for k, v in counters.items() if v]
+    lines.append(f'fault counters (/diagnostics, last status): total {m["faults_total"]}'
+                 + (f' ({", ".join(nonzero)})' if nonzero else ''))
+    if m['node_status']:
+        lines.append('last status: ' + ', '.join(f'{node} {s["level"]}'
+                                                 for node, s in m['node_status'].items()))
+    return lines + (m['warnings'] or ['no warnings'])
 
 
 def analysis_dir(bag: str | Path) -> Path:

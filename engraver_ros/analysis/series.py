@@ -1,8 +1,11 @@
-"""Reading a run's bag: the signals aligned by sample stamp (one pass, rosbags)."""
+"""Reading a run's bag: the signals aligned by sample stamp (one pass, rosbags).
+
+Messages the graph's nodes would have dropped are skipped and counted (:mod:`.checks`);
+the commands the plant did not apply are told from the applied ones (:mod:`.commands`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,12 +15,15 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
 from ..bagfile import BagError, check_bag_dir, read_messages, read_metadata
+from .checks import Rejected, Rejections, Sample, decode, screen_stamps
+from .commands import CommandAccount, account_commands
 
 __all__ = ['AXES', 'NS_PER_S', 'OPTIONAL_TOPICS', 'RUN_TOPICS', 'RunData', 'last_status',
            'load_run', 'stamp_of']
 
 NS_PER_S = 1_000_000_000
 
+#: Topics a run needs, with their message types.
 RUN_TOPICS: dict[str, str] = {
     '/tip/reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
     '/tip/state': 'geometry_msgs/msg/PointStamped',
@@ -29,7 +35,6 @@ OPTIONAL_TOPICS: dict[str, str] = {
     '/disturbance/applied': 'geometry_msgs/msg/WrenchStamped',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
-#: Loop-timing values copied from the plant's last /diagnostics status.
 AXES = ('x', 'y', 'z')
 
 
@@ -43,8 +48,9 @@ class RunData:
     """A run's signals at the plant's sample times.
 
     The samples are the stamps with a reference, a tip state and a joint state, from the
-    first command on; a sample's command is the one stamped with it, else the latest
-    earlier one (realtime runs miss some: the plant then holds the latest command).
+    first command on; a sample's command is the one stamped with it (the one the plant
+    applied, if several), else the latest earlier one (realtime runs miss some: the plant
+    then holds the latest command). Rejected messages are in none of the arrays.
     """
 
     time_s: np.ndarray
@@ -62,7 +68,7 @@ class RunData:
     """(N, 3) force at the tool tip over [t_k, t_k+1) [N] (zero at a sample without one),
     or None when the bag has no /disturbance/applied."""
     state_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    """Stamps of every /joint_states message in bag order [ns] (loop timing)."""
+    """Stamps of every accepted /joint_states message in bag order [ns] (loop timing)."""
     diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
     """Values of the last /diagnostics status of each node (by hardware_id), with
     ``level`` and ``message``."""
@@ -74,6 +80,12 @@ class RunData:
     """(M, 3) every commanded force [N], by ``command_time_s``."""
     held_commands: int = 0
     """Samples whose command is an earlier one (none had their stamp)."""
+    rejections: Rejections = field(default_factory=Rejections)
+    """Messages skipped because the graph's nodes would have dropped them."""
+    command_account: CommandAccount = field(default_factory=CommandAccount)
+    """The commands against the forces the plant applied."""
+    notes: tuple[str, ...] = ()
+    """What the reading could not check (reported as warnings)."""
 
     @property
     def tip_error(self) -> np.ndarray:
@@ -83,50 +95,12 @@ class RunData:
 
 # -- one pass over the bag -------------------------------------------------------------------
 
-_Values = tuple[int, tuple[float, ...], tuple[float, ...]]
-"""A decoded sample: stamp [ns], first and second value group."""
-
-
-def _floats(values: Any) -> tuple[float, ...]:
-    return tuple(float(v) for v in values)
-
-
-def _values_point(msg: Any) -> _Values:
-    p = msg.point
-    return stamp_of(msg.header.stamp), (float(p.x), float(p.y), float(p.z)), ()
-
-
-def _values_wrench(msg: Any) -> _Values:
-    f, t = msg.wrench.force, msg.wrench.torque
-    return (stamp_of(msg.header.stamp), (float(f.x), float(f.y), float(f.z)),
-            (float(t.x), float(t.y), float(t.z)))
-
-
-def _values_joint_state(msg: Any) -> _Values:
-    return stamp_of(msg.header.stamp), _floats(msg.position), _floats(msg.effort)
-
-
-def _values_reference(msg: Any) -> _Values:
-    if not msg.points or not msg.points[0].transforms:
-        raise ValueError('a tip reference without a point or a transform')
-    t = msg.points[0].transforms[0].translation
-    return stamp_of(msg.header.stamp), (float(t.x), float(t.y), float(t.z)), ()
-
-
-#: The values the analysis takes from each data message type (rosbags deserializes).
-_DECODERS: dict[str, Callable[[Any], _Values]] = {
-    'geometry_msgs/msg/PointStamped': _values_point,
-    'geometry_msgs/msg/WrenchStamped': _values_wrench,
-    'sensor_msgs/msg/JointState': _values_joint_state,
-    'trajectory_msgs/msg/MultiDOFJointTrajectory': _values_reference,
-}
-
-
 @dataclass
 class _Streams:
-    samples: dict[str, list[_Values]] = field(default_factory=dict)
+    samples: dict[str, list[Sample]] = field(default_factory=dict)
     diagnostics: dict[str, dict[str, str]] = field(default_factory=dict)
     custom_data: dict[str, str] = field(default_factory=dict)
+    rejections: Rejections = field(default_factory=Rejections)
 
 
 def _custom_data(bag: Path, reader: AnyReader) -> dict[str, str]:
@@ -138,10 +112,20 @@ def _custom_data(bag: Path, reader: AnyReader) -> dict[str, str]:
     return {str(k): str(v) for k, v in dict(custom or {}).items()}
 
 
-def _read_streams(bag: Path) -> _Streams:
-    """Every run topic of the bag in one pass (rosbags AnyReader).
+def _diagnostics(streams: _Streams, msg: Any) -> None:
+    """Keep the values of the newest status of each node (by hardware_id)."""
+    for status in msg.status:
+        values = {kv.key: kv.value for kv in status.values}
+        values['level'] = str(status.level)
+        values['message'] = status.message
+        streams.diagnostics[status.hardware_id] = values
 
-    Every message is deserialized by rosbags.
+
+def _read_streams(bag: Path) -> _Streams:
+    """Every run topic of the bag in one pass (rosbags AnyReader), checked as the nodes do.
+
+    A message that does not decode or fails a content check is counted in
+    ``rejections`` and skipped; the stamps are screened later (:func:`screen_stamps`).
     """
     check_bag_dir(bag)
     wanted = {**RUN_TOPICS, **OPTIONAL_TOPICS}
@@ -162,23 +146,24 @@ def _read_streams(bag: Path) -> _Streams:
                     raise BagError(f'bag {bag}: topic {c.topic} has type {c.msgtype}, '
                                    f'not {wanted[c.topic]}')
                 streams.samples.setdefault(c.topic, [])
+            index: dict[str, int] = {}
             for connection, _, raw in reader.messages(connections=connections):
                 topic = connection.topic
+                n = index[topic] = index.get(topic, -1) + 1
                 try:
-                    if topic == '/diagnostics':
-                        msg = reader.deserialize(raw, connection.msgtype)
-                        for status in msg.status:  # type: ignore[attr-defined]
-                            values = {kv.key: kv.value for kv in status.values}
-                            values['level'] = str(status.level)
-                            values['message'] = status.message
-                            streams.diagnostics[status.hardware_id] = values
-                        continue
-                    decode = _DECODERS[connection.msgtype]
-                    streams.samples[topic].append(
-                        decode(reader.deserialize(raw, connection.msgtype)))
-                except (ValueError, IndexError, AttributeError) as err:
-                    raise BagError(f'bag {bag}: cannot decode a message of {topic}: '
-                                   f'{err}') from err
+                    msg = reader.deserialize(raw, connection.msgtype)
+                except Exception as err:  # rosbags raises assorted errors for bad bytes
+                    streams.rejections.add(topic, 'undecodable', f'message {n}: {err}')
+                    continue
+                if topic == '/diagnostics':
+                    _diagnostics(streams, msg)
+                    continue
+                try:
+                    streams.samples[topic].append(decode(topic, msg, n))
+                except Rejected as err:
+                    stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
+                    when = '?' if stamp is None else f'{stamp.sec * NS_PER_S + stamp.nanosec}'
+                    streams.rejections.add(topic, err.reason, f'stamped {when} ns: {err}')
     except BagError:
         raise
     except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
@@ -186,26 +171,28 @@ def _read_streams(bag: Path) -> _Streams:
     return streams
 
 
-def _rows(bag: Path, topic: str, samples: list[_Values], group: int,
-          width: int = 3) -> dict[int, tuple[float, ...]]:
-    """Value group ``group`` (1 or 2) of each sample by stamp; each must hold ``width``."""
-    rows: dict[int, tuple[float, ...]] = {}
-    for sample in samples:
-        values = sample[1] if group == 1 else sample[2]
-        if len(values) != width:
-            what = 'effort' if group == 2 and topic != '/disturbance/applied' else 'values'
-            raise BagError(f'bag {bag}: {topic} stamped {sample[0]} ns has {len(values)} '
-                           f'{what}, expected {width}')
-        rows[sample[0]] = values
-    return rows
+def _rate_hz(custom_data: dict[str, str]) -> float | None:
+    try:
+        rate = float(custom_data['rate_hz'])
+    except (KeyError, ValueError):
+        return None
+    return rate if np.isfinite(rate) and rate > 0 else None
+
+
+def _by_stamp(samples: list[Sample], group: int) -> dict[int, tuple[float, ...]]:
+    """Value group ``group`` (1 or 2) of each sample by stamp (stamps are unique here)."""
+    return {s.stamp: (s.first if group == 1 else s.second) for s in samples}
 
 
 def load_run(path: str | Path) -> RunData:
     """Read a bag written by bag_recorder (or any bag with the same topics), in one pass.
 
-    The samples are the stamps present in /tip/reference, /tip/state and /joint_states,
-    from the first /rod_forces/command on; each takes the command of its stamp, else the
-    latest earlier one. /disturbance/applied and /diagnostics are read when present.
+    Every message is checked as the graph's nodes check their input; one they would have
+    dropped is skipped and counted (``RunData.rejections``, see :mod:`.checks`). The
+    samples are the stamps present in /tip/reference, /tip/state and /joint_states, from
+    the first /rod_forces/command on; each takes the command of its stamp (the one the
+    plant applied, told by the next state's effort, see :mod:`.commands`), else the latest
+    earlier one. /disturbance/applied and /diagnostics are read when present.
 
     Raises:
         BagError: the path is missing or not a readable bag, the bag is empty, it lacks a
@@ -213,11 +200,19 @@ def load_run(path: str | Path) -> RunData:
     """
     bag = Path(path)
     streams = _read_streams(bag)
-    s = streams.samples
-    refs = _rows(bag, '/tip/reference', s['/tip/reference'], 1)
-    tips = _rows(bag, '/tip/state', s['/tip/state'], 1)
-    forces = _rows(bag, '/rod_forces/command', s['/rod_forces/command'], 2)
-    states = _rows(bag, '/joint_states', s['/joint_states'], 1)
+    rate_hz = _rate_hz(streams.custom_data)
+    notes: tuple[str, ...] = ()
+    if rate_hz is None:
+        notes = ("the bag's custom_data has no rate_hz: stamps not checked against the "
+                 'step grid',)
+    rejections = streams.rejections
+    s = {topic: screen_stamps(topic, samples, rate_hz, rejections,
+                              order=topic != '/rod_forces/command')
+         for topic, samples in streams.samples.items()}
+    account, forces = account_commands(s['/joint_states'], s['/rod_forces/command'], rate_hz)
+    refs = _by_stamp(s['/tip/reference'], 1)
+    tips = _by_stamp(s['/tip/state'], 1)
+    states = _by_stamp(s['/joint_states'], 1)
     command_ns = np.array(sorted(forces), dtype=np.int64)
     base = np.array(sorted(set(refs) & set(tips) & set(states)), dtype=np.int64)
     held = np.searchsorted(command_ns, base, side='right') - 1  # latest command at or before
@@ -229,7 +224,7 @@ def load_run(path: str | Path) -> RunData:
     commands = np.array([forces[int(k)] for k in command_ns], dtype=float)
     disturbance = None
     if '/disturbance/applied' in s:
-        pushes = _rows(bag, '/disturbance/applied', s['/disturbance/applied'], 1)
+        pushes = _by_stamp(s['/disturbance/applied'], 1)
         zero = (0.0, 0.0, 0.0)
         disturbance = np.array([pushes.get(k, zero) for k in stamps], dtype=float)
     return RunData(time_s=np.array(stamps, dtype=float) / NS_PER_S,
@@ -239,10 +234,11 @@ def load_run(path: str | Path) -> RunData:
                    rod_lengths=np.array([states[k] for k in stamps], dtype=float),
                    custom_data=streams.custom_data,
                    disturbance_force=disturbance,
-                   state_stamps_ns=np.array([v[0] for v in s['/joint_states']], np.int64),
+                   state_stamps_ns=np.array([v.stamp for v in s['/joint_states']], np.int64),
                    diagnostics=streams.diagnostics, path=bag,
                    command_time_s=command_ns.astype(float) / NS_PER_S, commands=commands,
-                   held_commands=int(np.count_nonzero(command_ns[held] != base[keep])))
+                   held_commands=int(np.count_nonzero(command_ns[held] != base[keep])),
+                   rejections=rejections, command_account=account, notes=notes)
 
 
 def last_status(path: str | Path, node: str) -> dict[str, str]:
