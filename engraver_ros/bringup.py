@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -16,11 +17,14 @@ from typing import Any, TextIO
 
 import yaml
 
-from .bagfile import bag_name, read_summary
-from .core import load_controller_config, load_machine_params, load_scenario
+from .bagfile import BagError, bag_name, read_summary
+from .core import ConfigError
+from .core.parameter_files import RunFiles, resolve_run_files
+from .core.sensors import decimation
 from .paths import config_file
 
-__all__ = ['NODES', 'BringupError', 'BringupResult', 'bringup', 'node_commands']
+__all__ = ['BRINGUP_SETS', 'NODES', 'BringupError', 'BringupResult', 'bringup',
+           'check_sensor_rate', 'node_commands']
 
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
@@ -78,6 +82,61 @@ def _realtime_loop(priority: int) -> Any:
 #: Niceness added to the background nodes.
 BACKGROUND_NICE = 15
 
+#: ROS domains bringup picks from when ROS_DOMAIN_ID is not set: above the test helpers'
+#: range (1..200), within what Fast DDS's default port mapping allows (<= 232).
+AUTO_DOMAINS = range(201, 233)
+
+
+class DomainLock:
+    """A ROS domain held by one bringup of this machine (an flock'ed file per domain).
+
+    Two bringups started at once on one machine pick different domains, so neither
+    hears the other's graph. The lock goes with the process (also when it is killed).
+    """
+
+    def __init__(self, domain: int, handle: Any | None) -> None:
+        self.domain = domain
+        self._handle = handle
+
+    @classmethod
+    def acquire(cls, env: dict[str, str]) -> DomainLock:
+        """The domain of ``env['ROS_DOMAIN_ID']`` when set, else the first free one.
+
+        Raises:
+            BringupError: ROS_DOMAIN_ID is not an integer in 0..232, or every automatic
+                domain is held by another bringup.
+        """
+        given = env.get('ROS_DOMAIN_ID', '').strip()
+        if given:
+            try:
+                domain = int(given)
+            except ValueError:
+                domain = -1
+            if not 0 <= domain <= 232:
+                raise BringupError(f'ROS_DOMAIN_ID must be an integer 0..232, got {given!r}')
+            return cls(domain, None)
+        import fcntl
+
+        folder = Path(tempfile.gettempdir()) / f'engraver_ros_domains_{os.getuid()}'
+        folder.mkdir(parents=True, exist_ok=True)
+        for domain in AUTO_DOMAINS:
+            handle = open(folder / f'{domain}.lock', 'w')  # held while the graph runs
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.close()
+                continue
+            return cls(domain, handle)
+        raise BringupError(f'every ROS domain {AUTO_DOMAINS.start}..{AUTO_DOMAINS.stop - 1} is '
+                           'held by another engraver bringup on this machine; set '
+                           'ROS_DOMAIN_ID to choose one')
+
+    def release(self) -> None:
+        """Let another bringup take the domain."""
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
 
 class BringupError(RuntimeError):
     """A node failed to start or died, or the run did not complete."""
@@ -99,6 +158,47 @@ class BringupResult:
     cpu_steps: int = 0
     #: sim seconds per wall second while stepping, as the plant reported it (0: unknown)
     real_time_factor: float = 0.0
+    #: the ROS domain the graph ran on
+    domain_id: int = 0
+    #: every node's last status: name -> (level, message, {counter: value})
+    statuses: dict[str, tuple[str, str, dict[str, int]]] = field(default_factory=dict)
+
+    def fault_counts(self) -> dict[str, dict[str, int]]:
+        """Non-zero fault counters of each node (drops, late, braked, unreachable, ...)."""
+        return {node: faults for node, (_, _, counters) in self.statuses.items()
+                if (faults := fault_counters(counters))}
+
+
+#: Parameters bringup sets on the command line of the nodes (after the files, so they
+#: would silently win over a file): a file setting one is an error naming the option.
+BRINGUP_SETS: dict[str, str] = {
+    'rate_hz': '--rate-hz', 'mode': '--mode',
+    'wait_for_subscribers': 'engraver bringup (the graph it starts)',
+    'wait_for_command_subscribers': 'engraver bringup (the graph it starts)',
+    'wait_for_reference': 'engraver bringup (the graph it starts)',
+    'use_sim_time': 'engraver bringup (the recorder stamps in sim time)',
+    'output_dir': '--output-dir', 'bag_name': '--name', 'storage': '--storage',
+    'run.law': 'engraver bringup (--law and the files)', 'run.scenario': 'engraver bringup',
+    'run.seed': 'engraver bringup (--seed and the files)',
+    'run.gains_json': 'engraver bringup (the files)',
+}
+
+
+def check_sensor_rate(run: RunFiles, rate_hz: float) -> None:
+    """Refuse a ``sensors.rate_hz`` of the files that does not divide ``rate_hz``.
+
+    0 (the default) is every plant sample, whatever the rate.
+
+    Raises:
+        ConfigError: the two rates, named, do not fit.
+    """
+    sensor = run.node_value('sensor_node', 'sensors.rate_hz', 0.0)
+    if isinstance(sensor, (int, float)) and sensor > 0:
+        try:
+            decimation(rate_hz, float(sensor))
+        except ValueError as err:
+            raise ConfigError(f'sensors.rate_hz ({float(sensor):g} Hz) does not fit rate_hz '
+                              f'({rate_hz:g} Hz, --rate-hz): {err}') from err
 
 
 def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: float,
@@ -127,6 +227,13 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
 
 
 def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s: float) -> None:
+    """SIGINT to the nodes ``names`` at once, then wait for them, SIGKILL past ``timeout_s``.
+
+    A node stops on the first SIGINT (run_node: its loop ends, the recorder drains and
+    finalizes its bag) and ignores later signals, so there is no SIGTERM step: one that
+    has not exited by the deadline is killed (a recorder killed so leaves a bag for
+    ``engraver bag repair``).
+    """
     for name in names:
         proc = procs.get(name)
         if proc is not None and proc.poll() is None:
@@ -139,12 +246,82 @@ def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s
         try:
             proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            proc.terminate()
-            try:
-                proc.wait(timeout=3.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            proc.kill()
+            proc.wait()
+
+
+class BringupInterrupted(BringupError):
+    """bringup stopped the graph on SIGINT or SIGTERM (the message says where the bag is).
+
+    Attributes:
+        signum: The signal received.
+        exit_code: 128 + signum, as a shell reports a process ended by it (130, 143).
+    """
+
+    def __init__(self, signum: int, message: str) -> None:
+        super().__init__(message)
+        self.signum = signum
+        self.exit_code = 128 + signum
+
+
+class _Interrupted(Exception):
+    """Raised in bringup's loops once a stop signal was noted (caught there)."""
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM during a bringup: the first is noted, later ones are ignored.
+
+    The nodes run in sessions of their own (a terminal's Ctrl-C reaches bringup only);
+    bringup's loops see the note and stop the graph in order, the recorder last.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():  # else: no handlers
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    def check(self) -> None:
+        """Raise _Interrupted once a signal was noted."""
+        if self.signum is not None:
+            raise _Interrupted
+
+    def restore(self) -> None:
+        """Put the handlers back that were there before."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def error(self, bag_path: Path, sim_time_s: float, log_dir: Path) -> BringupInterrupted:
+        """The error to raise once the graph is stopped: the signal and the bag's state."""
+        assert self.signum is not None
+        name = signal.Signals(self.signum).name
+        try:
+            summary = read_summary(bag_path)
+            topics = ', '.join(f'{summary.counts.get(t, 0)} {t}'
+                               for t in ('/joint_states', '/rod_forces/command'))
+            bag = (f'bag {bag_path} is complete ({summary.message_count} messages: '
+                   f'{topics})')
+        except BagError as err:
+            bag = str(err)
+        return BringupInterrupted(self.signum, f'interrupted by {name} at sim time '
+                                  f'{sim_time_s:.3f} s: every node stopped; {bag}; logs '
+                                  f'in {log_dir}')
+
+
+def _death(node: str, returncode: int) -> str:
+    """How a node's process ended: its exit code, or the signal that killed it."""
+    if returncode < 0:
+        try:
+            return f'{node} was killed by {signal.Signals(-returncode).name}'
+        except ValueError:
+            return f'{node} was killed by signal {-returncode}'
+    return f'{node} exited with code {returncode}'
 
 
 def _cpu_s(procs: dict[str, subprocess.Popen[bytes]]) -> dict[str, float]:
@@ -167,8 +344,8 @@ def _tail(path: Path, lines: int = 8) -> str:
         return ''
 
 
-def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simulation.yaml',
-            law: str | None = None, machine: str = 'machine.yaml', rate_hz: float = 1000.0,
+def bringup(params_files: list[str] | None = None, scenario: str | None = None,
+            law: str | None = None, machine: str | None = None, rate_hz: float = 1000.0,
             mode: str = 'lockstep', seed: int | None = None, output_dir: str | Path = 'bags',
             storage: str = 'mcap', name: str | None = None, timeout_s: float | None = None,
             progress: TextIO | None = sys.stderr,
@@ -178,8 +355,11 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
-        params_files: controller parameter files (default: ``<law>.yaml``, else
-            computed_torque.yaml); machine and scenario files are added.
+        params_files: parameter files, classified by their keys' namespaces
+            (``core.parameter_files.resolve_run_files``): machine.*, controller.*,
+            scenario.*; other keys go to their nodes. A class no file holds gets its
+            default file: machine.yaml, ``<law>.yaml`` (else computed_torque.yaml),
+            paper_simulation.yaml.
         scenario: scenario parameter file (name in the config folder, or a path).
         law: override the files' ``controller.law``.
         machine: machine parameter file.
@@ -204,14 +384,12 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     """
     if not 0 <= rt_priority <= 99:
         raise ValueError(f'rt_priority must be 0..99, got {rt_priority}')
-    machine_file = config_file(machine)
-    load_machine_params(machine_file)
-    law_files = [config_file(f) for f in (params_files or [])] or [
-        config_file(f'{law or "computed_torque"}.yaml')]
-    config = load_controller_config(*law_files)
+    resolved = resolve_run_files(params_files or [], find=config_file, machine=machine,
+                                 scenario=scenario, law=law, command='bringup',
+                                 set_by=BRINGUP_SETS)
+    config, scen = resolved.controller, resolved.scenario
+    check_sensor_rate(resolved, rate_hz)
     active_law = law or config.law
-    scenario_file = config_file(scenario)
-    scen = load_scenario(scenario_file)
     steps = round(scen.duration_s * rate_hz)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -230,11 +408,16 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                                      delete=False) as tmp:
         yaml.safe_dump(run, tmp)
         run_file = Path(tmp.name)
-    files = [machine_file, *law_files, scenario_file]
+    files = list(resolved.files)
     env = os.environ.copy()
     # Fast DDS's asynchronous publication adds a thread hop per message: in lockstep the
     # loop is latency-bound, so publish synchronously unless the user chose otherwise.
     env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+    # a graph of its own: a domain no other bringup here holds, discovery on this host
+    domain = DomainLock.acquire(env)
+    env['ROS_DOMAIN_ID'] = str(domain.domain)
+    if 'ROS_LOCALHOST_ONLY' not in env:
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     commands = node_commands(files, run_file, law, rate_hz, mode, seed, extra=extra)
     fifo = mode == 'realtime' and rt_priority > 0 and fifo_permitted(rt_priority)
     if mode == 'realtime' and rt_priority > 0 and not fifo and progress is not None:
@@ -242,17 +425,21 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                        'the controller run with normal scheduling\n')
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs: dict[str, Any] = {}
-    monitor = _Monitor()
+    monitor = _Monitor(domain.domain)
     t0 = time.monotonic()
     cpu_start: dict[str, float] = {}
     first_step = 0
     cpu_end: dict[str, float] = {}
     limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * scen.duration_s
+    stops = _StopSignals()
     try:
         for node in NODES:
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env,
+                                           # a terminal's Ctrl-C goes to bringup only,
+                                           # which stops the graph in order
+                                           start_new_session=True,
                                            preexec_fn=_background
                                            if node in BACKGROUND.get(mode, frozenset())
                                            else _realtime_loop(
@@ -260,9 +447,10 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                                            if fifo and node in REALTIME_LOOP else None)
         while True:
             monitor.spin(0.05)
+            stops.check()
             for node, proc in procs.items():
                 if proc.poll() is not None:
-                    raise BringupError(f'{node} exited with code {proc.returncode}:\n'
+                    raise BringupError(f'{_death(node, proc.returncode)}:\n'
                                        f'{_tail(log_dir / f"{node}.log")}')
             if not cpu_start and monitor.plant_steps > 0:
                 cpu_start, first_step = _cpu_s(procs), monitor.plant_steps
@@ -275,7 +463,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
                                    f'{monitor.sim_time_s:.3f} s of {scen.duration_s} s); '
                                    f'logs in {log_dir}')
         if monitor.failure:
-            raise BringupError(f'plant_simulator: {monitor.failure}')
+            raise BringupError(f'{monitor.failure}\n{monitor.describe()}\n'
+                               f'  the bag holds the run up to there; logs in {log_dir}')
         wall = time.monotonic() - t0
         if progress is not None and progress.isatty():
             _progress(progress, scen.duration_s, scen.duration_s)
@@ -286,19 +475,26 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
         last, quiet_since = -1, time.monotonic()
         while time.monotonic() < deadline:
             monitor.spin(0.25)
+            stops.check()
             if monitor.recorded_total != last:
                 last, quiet_since = monitor.recorded_total, time.monotonic()
             elif (monitor.recorded_states >= monitor.plant_steps
                   and time.monotonic() - quiet_since > 1.0):
                 break
         cpu_end = _cpu_s(procs)
+    except _Interrupted:
+        pass  # the graph is stopped below, then the signal is reported
     finally:
         _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
         _stop(procs, ['bag_recorder'], 20.0)
+        stops.restore()
         for f in logs.values():
             f.close()
         monitor.close()
+        domain.release()
         run_file.unlink(missing_ok=True)
+    if stops.signum is not None:
+        raise stops.error(bag_path, monitor.sim_time_s, log_dir)
     summary = read_summary(bag_path)
     strict = mode == 'lockstep' if check_counts is None else check_counts
     for topic in ('/joint_states', '/rod_forces/command') if strict else ('/joint_states',):
@@ -311,7 +507,8 @@ def bringup(params_files: list[str] | None = None, scenario: str = 'paper_simula
     return BringupResult(bag_path=bag_path, steps=steps, wall_s=wall,
                          summary=run_metrics(bag_path), log_dir=log_dir, cpu_s=cpu,
                          cpu_steps=steps - first_step,
-                         real_time_factor=monitor.real_time_factor)
+                         real_time_factor=monitor.real_time_factor,
+                         domain_id=domain.domain, statuses=dict(monitor.statuses))
 
 
 def _as_list(value: Any) -> list[Any]:
@@ -339,16 +536,29 @@ _STATUS_TOPICS = frozenset({'messages /diagnostics', 'messages /rosout',
                             'messages /parameter_events'})
 
 
+_LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+#: Counter name prefixes that count faults: a non-zero one is reported after the run.
+FAULT_PREFIXES = ('dropped_', 'rejected_', 'clamped_', 'zero_', 'braked', 'saturated', 'late_',
+                  'unanswered', 'law_failures', 'foreign_', 'missing_', 'discarded_',
+                  'write_errors', 'skipped')
+
+
+def fault_counters(counters: dict[str, int]) -> dict[str, int]:
+    """The non-zero fault counters of one node's status."""
+    return {k: v for k, v in counters.items() if v and k.startswith(FAULT_PREFIXES)}
+
+
 class _Monitor:
     """A small rclpy node in this process: follows /clock and the plant's status."""
 
-    def __init__(self) -> None:
+    def __init__(self, domain_id: int) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         self.context = Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('engraver_bringup', context=self.context,
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -360,11 +570,25 @@ class _Monitor:
         self.recorded_total = 0
         self.finished = False
         self.failure = ''
+        #: every node's last status: name -> (level, message, counters)
+        self.statuses: dict[str, tuple[str, str, dict[str, int]]] = {}
+        #: wall time [s, time.monotonic()] of each node's last status
+        self.heard: dict[str, float] = {}
         # the plant's status (2 Hz) carries its sim time: no 1 kHz /clock reader here
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
 
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
+            node = status.hardware_id
+            counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
+            level = _LEVEL_NAMES.get(int.from_bytes(status.level, 'little')
+                                     if isinstance(status.level, bytes) else int(status.level),
+                                     'UNKNOWN')
+            self.statuses[node] = (level, status.message, counters)
+            self.heard[node] = time.monotonic()
+            if status.message.startswith('failed:') and not self.failure:
+                # a node that cannot go on without substituting a value ends the run
+                self.finished, self.failure = True, f'{node}: {status.message}'
             if status.hardware_id == 'bag_recorder':
                 counts = {kv.key: int(kv.value) for kv in status.values
                           if kv.key.startswith('messages /') and kv.value.isdigit()
@@ -382,8 +606,20 @@ class _Monitor:
                     self.real_time_factor = float(kv.value)
             if status.message.startswith('finished'):
                 self.finished = True
-            elif status.level == 2 and 'diverged' in status.message:
-                self.finished, self.failure = True, status.message
+
+    def describe(self) -> str:
+        """Each node's last status, and how long ago it was heard (a stalled node is silent)."""
+        now = time.monotonic()
+        lines = []
+        for node in NODES:
+            if node not in self.statuses:
+                lines.append(f'  {node}: never heard on /diagnostics')
+                continue
+            level, message, _ = self.statuses[node]
+            age = now - self.heard[node]
+            silent = f' (silent for {age:.1f} s: not responding)' if age > 3.0 else ''
+            lines.append(f'  {node}: {level} {message}{silent}')
+        return '\n'.join(lines)
 
     def spin(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds

@@ -71,7 +71,7 @@ def _bringup(args: argparse.Namespace) -> int:
                          rt_priority=args.rt_priority)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
-        return 1
+        return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
     m = result.summary
     print(f'  bag       {result.bag_path}')
     print(f'  ran {result.steps} steps at {result.real_time_factor:.2f}x real time '
@@ -84,8 +84,21 @@ def _bringup(args: argparse.Namespace) -> int:
           f'max {settled_max * 1e3:9.3f} mm')
     print(f'  rod force range:       {m["rod_force_min_n"]:9.1f} N .. '
           f'{m["rod_force_max_n"]:9.1f} N')
+    print(f'  ROS domain {result.domain_id}')
+    faults = result.fault_counts()
+    for node, counters in faults.items():
+        for key, value in sorted(counters.items()):
+            print(f'  WARNING: {node}: {key} = {value}', file=sys.stderr)
     if args.json:
-        print(json.dumps({'bag': str(result.bag_path), **m}, indent=2, default=str))
+        print(json.dumps({'bag': str(result.bag_path), 'domain_id': result.domain_id,
+                          'faults': faults, **m}, indent=2, default=str))
+    rejected = faults.get('inverse_kinematics', {}).get('rejected_unreachable', 0)
+    if rejected:
+        print(f'engraver: error: {rejected} tip references were unreachable and rejected (the '
+              'last reachable one was held instead); the bag is complete, but the scenario '
+              'did not run as written (choose "unreachable: clamp" for inverse_kinematics to '
+              'accept clamping)', file=sys.stderr)
+        return 3
     return 0
 
 

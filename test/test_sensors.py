@@ -275,8 +275,9 @@ def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
         h.node.diagnostics.publish()
         h.spin_until(lambda: any(s.hardware_id == 'sensor_node'
                                  for a in h.diagnostics for s in a.status))
-        status = next(s for a in h.diagnostics for s in a.status
-                      if s.hardware_id == 'sensor_node')
+        h.settle()
+        status = [s for a in h.diagnostics for s in a.status
+                  if s.hardware_id == 'sensor_node'][-1]  # the timer may have sent older ones
         values = {kv.key: kv.value for kv in status.values}
         assert values['published_wrenches'] == str(3 * n)
         assert values['published_displacements'] == str(n)
@@ -306,9 +307,11 @@ def test_a_missing_reference_is_counted_and_a_late_one_still_matches() -> None:
         h.send_state(0, tip(0))
         h.spin_until(lambda: len(h.displacements) == 1)
         h.send_state(1, tip(1))                  # its reference never comes
-        h.send_state(2, tip(2))                  # its reference comes after it
-        h.spin_until(lambda: h.node.diagnostics.counters['missing_reference'] == 1)
-        h.send_reference(2, ref(2))
+        h.send_state(2, tip(2))                  # its reference comes after it: it waits
+        h.settle()
+        assert h.node.diagnostics.counters['missing_reference'] == 0
+        assert len(h.displacements) == 1
+        h.send_reference(2, ref(2))              # step 1 is skipped: counted missing
         h.spin_until(lambda: len(h.displacements) == 2)
         h.send_reference(3, ref(3))
         h.send_state(3, tip(3))

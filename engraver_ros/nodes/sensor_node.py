@@ -19,9 +19,9 @@ Publishes (every ``rate_hz / sensors.rate_hz``-th plant sample, chosen by step i
         deviation of the tip, true minus reference at the same stamp [m].
     /diagnostics: counts of published, dropped and unmatched samples.
 
-A tip/state whose reference never arrives (none buffered for its exact stamp, and none
-arriving before the next tip/state) has no displacement output and is counted as
-``missing_reference``.
+A tip/state whose reference is not there yet waits for it (the reference chain may lag
+under load; the output must not depend on that). A state skipped by a later reference
+(or beyond the buffer) has no displacement output and is counted as ``missing_reference``.
 """
 
 from __future__ import annotations
@@ -97,7 +97,8 @@ class SensorNode(Node):
         self._reference_gate = common.StampGate('tip/reference', self.rate_hz, window_s)
         self._last_state = -1
         self._references: dict[int, Point] = {}
-        self._pending: tuple[int, Point] | None = None
+        #: output states whose reference has not come yet, by stamp (oldest first)
+        self._pending: dict[int, Point] = {}
         self._started = False
 
         # The diagnostics' publisher and timer: the node's only timer.
@@ -119,17 +120,20 @@ class SensorNode(Node):
 
     def _declare(self) -> None:
         self.rate_hz, self.mode = common.declare_rate_and_mode(self)
-        self.sensor_rate_hz = float(common.declare(
-            self, 'sensors.rate_hz', 1000.0,
-            'output rate of the sensors [Hz]; must divide rate_hz (the output is every '
+        given_rate_hz = float(common.declare(
+            self, 'sensors.rate_hz', 0.0,
+            'output rate of the sensors [Hz]; 0 (default): every plant sample, at rate_hz; '
+            'otherwise it must divide rate_hz (the output is every '
             '(rate_hz / sensors.rate_hz)-th plant sample)', read_only=True,
-            low=1.0e-3, high=20000.0))
+            low=0.0, high=20000.0))
+        self.sensor_rate_hz = given_rate_hz if given_rate_hz > 0.0 else self.rate_hz
         try:
             self.decimation = decimation(self.rate_hz, self.sensor_rate_hz)
         except ValueError as err:
             raise InvalidParameterValueException(
                 'sensors.rate_hz', self.sensor_rate_hz,
-                f'{err} (rate_hz is {self.rate_hz:g} Hz)') from err
+                f'{err} (sensors.rate_hz is {self.sensor_rate_hz:g} Hz, rate_hz is '
+                f'{self.rate_hz:g} Hz)') from err
         seed = int(common.declare(
             self, 'sensors.seed', 0, 'seed of the sensor noise (>= 0); the same seed gives '
             'the same readings', read_only=True, low=0))
@@ -198,8 +202,6 @@ class SensorNode(Node):
             return
         self._state_gate.accept(stamp)
         self._last_state = stamp
-        if self._pending is not None:
-            self._missing()
         refs = self._references
         while refs:
             first = next(iter(refs))
@@ -210,7 +212,12 @@ class SensorNode(Node):
         if not self._output_step(stamp):
             return
         if reference is None:
-            self._pending = (stamp, point)
+            # its reference is late (the reference chain is behind): wait for it, so that
+            # the output never depends on the machine's load
+            self._pending[stamp] = point
+            if len(self._pending) > MAX_BUFFERED_REFERENCES:
+                del self._pending[next(iter(self._pending))]
+                self._missing()
             return
         self._publish_displacement(stamp, point, reference)
 
@@ -224,11 +231,14 @@ class SensorNode(Node):
             return
         self._reference_gate.accept(stamp)
         if stamp <= self._last_state:
-            pending = self._pending
-            if pending is not None and pending[0] == stamp:
-                self._pending = None
-                self._publish_displacement(stamp, pending[1], reference)
-            else:
+            point = self._pending.pop(stamp, None)
+            if point is not None:
+                # states are answered in stamp order: references come in stamp order
+                for older in [k for k in self._pending if k < stamp]:
+                    del self._pending[older]
+                    self._missing()
+                self._publish_displacement(stamp, point, reference)
+            elif self._output_step(stamp):
                 self.diagnostics.count('discarded_late_references')
             return
         refs = self._references
@@ -256,7 +266,6 @@ class SensorNode(Node):
     # -- output ------------------------------------------------------------------------------
 
     def _missing(self) -> None:
-        self._pending = None
         self.diagnostics.count('missing_reference')
         if self.diagnostics.level == 'OK':
             self._status('WARN', 'no tip/reference for some tip/state samples (no '
