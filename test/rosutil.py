@@ -7,15 +7,32 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 
+from engraver_ros.core import load_machine_params
 from engraver_ros.nodes.common import serve_deadline
 
 _BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
 _DOMAINS = itertools.count(_BASE + os.getpid() % 50)
+
+
+REPO_CONFIG = Path(__file__).resolve().parent.parent / 'config'
+
+
+def machine_overrides(**changes: Any) -> list[Parameter]:
+    """The ``machine.*`` parameters of config/machine.yaml as node overrides.
+
+    A node refuses to start without every machine value from a file, so a node built in
+    a test gets the full machine; ``changes`` replace single fields (``r2_m=0.5``).
+    """
+    values = {**load_machine_params(REPO_CONFIG / 'machine.yaml').as_parameters(), **changes}
+    return [Parameter(f'machine.{name}', value=value) for name, value in values.items()]
 
 
 def unique_domain() -> int:

@@ -59,7 +59,7 @@ def test_bad_controller_files(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r'l.yaml: controller.law must be one of'):
         load_controller_config(bad_law)
     bad_gain = write(tmp_path, 'g.yaml', '    controller:\n      pd:\n        kp: -5.0\n')
-    with pytest.raises(ConfigError, match=r'g.yaml: controller.kp must be >= 0'):
+    with pytest.raises(ConfigError, match=r'g.yaml: controller.pd.kp must be in \[0, 1e\+09\]'):
         load_controller_config(bad_gain)
     typo = write(tmp_path, 't.yaml', '    controller:\n      pd:\n        kpp: 5.0\n')
     with pytest.raises(ConfigError, match=r'unknown parameter controller.pd.kpp'):

@@ -13,7 +13,7 @@ import pytest
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosutil import isolated_env, ros_context, spin_until, unique_domain
+from rosutil import isolated_env, machine_overrides, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -45,12 +45,14 @@ from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 
 REPO = Path(__file__).resolve().parent.parent
 MACHINE = MachineParams()
+#: config/machine.yaml as overrides: a node needs every machine value from a file
+MACHINE_FILE = machine_overrides()
 KIN = Kinematics(MACHINE)
 
 
 def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
     with ros_context() as (ctx, ex):
-        ik = InverseKinematics(context=ctx)
+        ik = InverseKinematics(context=ctx, parameter_overrides=MACHINE_FILE)
         tap = Node('tap', context=ctx)
         pub = tap.create_publisher(MultiDOFJointTrajectory, 'tip/reference', REFERENCE_QOS)
         got: list[JointTrajectory] = []
@@ -95,7 +97,8 @@ def controller_roundtrip(law: str, overrides: list[Parameter] | None = None):
     """Send one reference and one state to a controller; return the node and its command."""
     ctx_manager = ros_context()
     ctx, ex = ctx_manager.__enter__()
-    node = Controller(context=ctx, parameter_overrides=[Parameter('controller.law', value=law),
+    node = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE,
+                                                        Parameter('controller.law', value=law),
                                                         *(overrides or [])])
     tap = Node('tap', context=ctx)
     ref_pub = tap.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
@@ -261,6 +264,7 @@ def test_status_messages_that_change_every_step_are_logged_once_per_period() -> 
 def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE,
             Parameter('late_after_s', value=0.2), Parameter('liveness_timeout_s', value=1.5),
             Parameter('start_delay_s', value=0.0)])
         tap = Node('tap', context=ctx)
@@ -305,10 +309,11 @@ def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands
 
 def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.ndarray:
     with ros_context() as (ctx, ex):
-        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=overrides),
-                 InverseKinematics(context=ctx), Controller(context=ctx),
+        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides]),
+                 InverseKinematics(context=ctx, parameter_overrides=MACHINE_FILE),
+                 Controller(context=ctx, parameter_overrides=MACHINE_FILE),
                  PlantSimulator(context=ctx, parameter_overrides=[
-                     *overrides, Parameter('start_delay_s', value=0.0)])]
+                     *MACHINE_FILE, *overrides, Parameter('start_delay_s', value=0.0)])]
         states: list[JointState] = []
         nodes[0].create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
         for n in nodes:
@@ -327,10 +332,12 @@ def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
                  Parameter('scenario.duration_s', value=duration)]
     with ros_context() as (ctx, ex):
         traj = TrajectoryGenerator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE,
             *overrides, Parameter('lead_steps', value=20)])
-        ik = InverseKinematics(context=ctx, parameter_overrides=overrides)
-        ctrl = Controller(context=ctx, parameter_overrides=overrides)
+        ik = InverseKinematics(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
+        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
         plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE,
             *overrides, Parameter('start_delay_s', value=0.0),
             Parameter('wait_for_reference', value=True)])
         nodes = [traj, ik, ctrl, plant]
@@ -375,7 +382,7 @@ def test_graph_in_process_equals_core_loop_bit_for_bit() -> None:
 ])
 def test_bad_parameters_refuse_to_start(overrides: list[Parameter], match: str) -> None:
     with ros_context() as (ctx, _), pytest.raises((ParameterException, ValueError), match=match):
-        Controller(context=ctx, parameter_overrides=overrides)
+        Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
 
 
 def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
@@ -400,10 +407,11 @@ def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
         recorder = BagRecorder(context=ctx, parameter_overrides=[
             Parameter('output_dir', value=str(tmp_path)), Parameter('bag_name', value='switch'),
             Parameter('run.law', value='computed_torque')])
-        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=overrides),
-                 InverseKinematics(context=ctx), Controller(context=ctx),
+        nodes = [TrajectoryGenerator(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides]),
+                 InverseKinematics(context=ctx, parameter_overrides=MACHINE_FILE),
+                 Controller(context=ctx, parameter_overrides=MACHINE_FILE),
                  PlantSimulator(context=ctx, parameter_overrides=[
-                     *overrides, Parameter('wait_for_subscribers', value=2),
+                     *MACHINE_FILE, *overrides, Parameter('wait_for_subscribers', value=2),
                      Parameter('start_delay_s', value=0.2)])]
         for n in [recorder, *nodes]:
             ex.add_node(n)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -69,11 +70,33 @@ def test_unknown_parameter_in_file(tmp_path: Path) -> None:
         load_machine_params(f)
 
 
+def full_machine(**changes: object) -> str:
+    """config/machine.yaml's text with some values changed (``name=value``)."""
+    text = (CONFIG / 'machine.yaml').read_text()
+    for name, value in changes.items():
+        text = re.sub(rf'(\n\s+{name}:)[^#\n]*', rf'\g<1> {value} ', text)
+    return text
+
+
 def test_bad_value_in_file_names_parameter_and_file(tmp_path: Path) -> None:
     f = tmp_path / 'm.yaml'
-    f.write_text('/**:\n  ros__parameters:\n    machine:\n      platform_mass_kg: -3.0\n')
+    f.write_text(full_machine(platform_mass_kg=-3.0))
     with pytest.raises(ConfigError, match=r'm.yaml: machine.platform_mass_kg must be > 0'):
         load_machine_params(f)
+
+
+def test_a_machine_file_missing_a_key_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / 'm.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    machine:\n      platform_mass_kg: 3.0\n')
+    with pytest.raises(ConfigError, match=r'm.yaml: missing machine parameter machine.r1_m '
+                       r'and \d+ more'):
+        load_machine_params(f)
+    lacking = tmp_path / 'lacking.yaml'
+    lacking.write_text(re.sub(r'\n\s+home_zp_m:[^\n]*', '', full_machine()))
+    with pytest.raises(ConfigError, match=r'lacking.yaml: missing machine parameter '
+                       r'machine.home_zp_m \(every machine'):
+        load_machine_params(lacking)
+    assert load_machine_params(CONFIG / 'machine.yaml') == MachineParams()
 
 
 def test_missing_and_malformed_files(tmp_path: Path) -> None:
@@ -91,7 +114,7 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
 
 def test_node_sections_merge_over_wildcard(tmp_path: Path) -> None:
     f = tmp_path / 'p.yaml'
-    f.write_text('/**:\n  ros__parameters:\n    machine:\n      r1_m: 0.40\n'
+    f.write_text(full_machine(r1_m=0.40) +
                  '/plant_simulator:\n  ros__parameters:\n    machine:\n      r1_m: 0.41\n'
                  'controller:\n  ros__parameters:\n    machine:\n      r1_m: 0.42\n')
     assert read_ros_parameters(f, 'plant_simulator')['machine.r1_m'] == 0.41

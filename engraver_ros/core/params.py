@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -267,6 +268,21 @@ def _field_docs() -> dict[str, str]:
 _FIELD_DOCS = _field_docs()
 
 
+class RosYamlLoader(yaml.SafeLoader):  # type: ignore[misc]
+    """PyYAML's safe loader reading numbers as rcl does: ``1e3`` and ``1.0e12`` are doubles.
+
+    PyYAML (YAML 1.1) wants a dot and a signed exponent for a float and reads ``1.0e12``
+    as a string; rcl's parser reads it as a double, so the nodes would get a number where
+    the `engraver` command saw text.
+    """
+
+
+RosYamlLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
 def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for key, value in tree.items():
@@ -297,7 +313,7 @@ def read_ros_parameters(path: str | Path, node_name: str | None = None) -> dict[
     except OSError as err:
         raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=RosYamlLoader)
     except yaml.YAMLError as err:
         raise ConfigError(f'{path}: not valid YAML ({err})') from err
     if not isinstance(doc, Mapping):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -16,8 +17,10 @@ from .trajectory import Trajectory, make_trajectory
 
 __all__ = [
     'DEFAULT_GAINS',
+    'GAIN_MAX',
     'ControllerConfig',
     'Scenario',
+    'check_gains',
     'load_controller_config',
     'load_scenario',
     'subtree',
@@ -32,6 +35,27 @@ DEFAULT_GAINS: dict[str, tuple[float, float]] = {
     'pd_gravity': (2000.0, 6000.0),
     'computed_torque': (2000.0, 2.0 * math.sqrt(2000.0)),
 }
+
+
+#: Largest gains [the law's units: N/m and N s/m for pd and pd_gravity, 1/s^2 and 1/s for
+#: computed_torque]. Any finite error times these stays far from overflow, so every law's
+#: command is finite before its saturation (kp = 1e308 gave inf, then NaN, forces).
+GAIN_MAX: dict[str, float] = {'kp': 1e9, 'kd': 1e7}
+
+
+def check_gains(law: str, kp: Any, kd: Any) -> None:
+    """Refuse gains outside [0, GAIN_MAX] per rod (they are finite, 1 or 3 values).
+
+    Raises:
+        ValueError: a gain is negative, non-finite or above its bound (the message names it).
+    """
+    for name, value in (('kp', kp), ('kd', kd)):
+        values = list(value) if isinstance(value, (list, tuple)) else [value]
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f'{law}.{name} must be finite numbers, got {value!r}')
+            if not 0.0 <= v <= GAIN_MAX[name]:
+                raise ValueError(f'{law}.{name} must be in [0, {GAIN_MAX[name]:g}], got {value!r}')
 
 
 def subtree(flat: Mapping[str, Any], prefix: str) -> dict[str, Any]:
@@ -70,14 +94,20 @@ class Scenario:
         return make_disturbance(spec)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read the ``scenario.*`` parameters of a ROS 2 parameter file.
+def load_scenario(*paths: str | Path) -> Scenario:
+    """Read the ``scenario.*`` parameters of ROS 2 parameter files (later files win).
 
     Raises:
-        ConfigError: the file cannot be read, or the scenario is incomplete or invalid
-            (the message names the parameter and the file).
+        ConfigError: a file cannot be read, or the scenario is incomplete or invalid
+            (the message names the parameter and the files).
     """
-    tree = subtree(read_ros_parameters(path), 'scenario')
+    if not paths:
+        raise ConfigError('load_scenario: no scenario file given')
+    flat: dict[str, Any] = {}
+    for p in paths:
+        flat.update(read_ros_parameters(p))
+    path = ', '.join(str(p) for p in paths)
+    tree = subtree(flat, 'scenario')
     if not tree:
         raise ConfigError(f'{path}: no scenario.* parameters')
     try:
@@ -89,7 +119,7 @@ def load_scenario(path: str | Path) -> Scenario:
     unknown = sorted(set(tree) - {'name', 'duration_s', 'trajectory', 'disturbance'})
     if unknown:
         raise ConfigError(f'{path}: unknown parameter scenario.{unknown[0]}')
-    scenario = Scenario(name=str(tree.get('name', Path(path).stem)), duration_s=duration,
+    scenario = Scenario(name=str(tree.get('name', Path(paths[-1]).stem)), duration_s=duration,
                         trajectory=dict(tree.get('trajectory', {})),
                         disturbance=dict(tree.get('disturbance', {'type': 'none'})))
     try:  # validate now, so a bad file fails before anything runs
@@ -119,8 +149,12 @@ class ControllerConfig:
         if name not in LAW_NAMES:
             raise ValueError(f'law must be one of {", ".join(LAW_NAMES)}, got {name!r}')
         kp, kd = self.gains[name]
+        check_gains(name, kp, kd)
         model = Dynamics(machine.scaled(self.mass_scale, self.payload_kg))
         limit = machine.rod_force_max_n if self.force_limit_n is None else self.force_limit_n
+        if isinstance(limit, (int, float)) and limit > machine.rod_force_max_n:
+            raise ValueError(f'force_limit_n ({limit:g} N) must be <= machine.rod_force_max_n '
+                             f'({machine.rod_force_max_n:g} N)')
         return make_law(name, kp, kd, model=model, force_limit_n=limit)
 
 
@@ -153,10 +187,16 @@ def load_controller_config(*paths: str | Path) -> ControllerConfig:
     config = ControllerConfig(law=law, gains=gains,
                               mass_scale=model.get('mass_scale', 1.0),
                               payload_kg=model.get('payload_kg'), force_limit_n=limit)
+    # validated against the default machine, with room for any force limit (the run
+    # checks the limit against its own machine's rod_force_max_n)
+    machine = MachineParams()
+    if isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0:
+        machine = dataclasses.replace(machine, rod_force_max_n=max(float(limit),
+                                                                    machine.rod_force_max_n))
     try:
         for name in LAW_NAMES:
-            config.make_law(MachineParams(), name)
-        config.make_law(MachineParams())
+            config.make_law(machine, name)
+        config.make_law(machine)
     except ValueError as err:
         raise ConfigError(f'{source}: controller.{err}') from err
     return config

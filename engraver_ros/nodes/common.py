@@ -31,7 +31,12 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from ..core import ConfigError, MachineParams
-from ..core.parameter_files import GRAPH_PARAMETERS, owns, read_parameter_file
+from ..core.parameter_files import (
+    GRAPH_PARAMETERS,
+    NODE_PARAMETERS,
+    owns,
+    read_parameter_file,
+)
 from ..core.params import MACHINE_NAMESPACE, check_machine_complete
 
 __all__ = [
@@ -549,11 +554,26 @@ def check_params_files(argv: Sequence[str]) -> None:
     the file's keys (``core.parameter_files.read_parameter_file``: a key no node declares,
     or one the section's node does not, a null value, a mixed-type array).
 
+    A ``-p name:=value`` (``--param``; ``node:name:=value`` for one node) is checked
+    the same way: its name must be a parameter of some node of the graph (of that node).
+
     Raises:
-        ConfigError: the first bad file; the message starts with ``<file>[:<line>]:``.
+        ConfigError: the first bad file or ``-p`` name; the message starts with
+            ``<file>[:<line>]:`` or names the argument.
     """
     for path in params_files(argv):
         read_parameter_file(path)
+    args = list(argv)
+    for i, arg in enumerate(args[:-1]):
+        if arg not in ('-p', '--param') or ':=' not in args[i + 1]:
+            continue
+        target, _, name = args[i + 1].split(':=', 1)[0].rpartition(':')
+        node = target.rstrip('/').rsplit('/', 1)[-1] if target else ''
+        known = NODE_PARAMETERS.get(node, GRAPH_PARAMETERS)
+        if name not in known:
+            whose = f'node {node} has no such parameter' if node in NODE_PARAMETERS \
+                else 'no node of the graph declares it'
+            raise ConfigError(f'{arg} {args[i + 1]}: unknown parameter {name} ({whose})')
 
 
 

@@ -22,6 +22,7 @@ from ..core import (
     WorkspaceError,
 )
 from ..core.kernel import Vec
+from ..core.scenario import GAIN_MAX
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
@@ -83,9 +84,11 @@ class Controller(Node):
             kp_unit, kd_unit = _UNITS[law]
             kp0, kd0 = DEFAULT_GAINS[law]
             kp = declare(self, f'controller.{law}.kp', [float(kp0)] * 3,
-                         f'{law} proportional gain per rod [{kp_unit}]', low=0.0)
+                         f'{law} proportional gain per rod [{kp_unit}]', low=0.0,
+                         high=GAIN_MAX['kp'])
             kd = declare(self, f'controller.{law}.kd', [float(kd0)] * 3,
-                         f'{law} derivative gain per rod [{kd_unit}]', low=0.0)
+                         f'{law} derivative gain per rod [{kd_unit}]', low=0.0,
+                         high=GAIN_MAX['kd'])
             self.gains[law] = (list(kp), list(kd))
         self.mass_scale = declare(self, 'controller.model.mass_scale', 1.0,
                                   "controller model's masses over the machine's [-]",
@@ -94,13 +97,16 @@ class Controller(Node):
                                   "controller model's tool-tip payload [kg]", low=0.0)
         self.force_limit_n = declare(self, 'controller.force_limit_n',
                                      self.machine.rod_force_max_n,
-                                     'saturation of the commanded rod forces [N]', low=1e-6)
+                                     'saturation of the commanded rod forces [N], at most '
+                                     'machine.rod_force_max_n', low=1e-6,
+                                     high=self.machine.rod_force_max_n)
         self.reference_timeout_s = declare(
             self, 'reference_timeout_s', 1.0, 'lockstep: wall time a state may wait for its '
-            'reference; realtime: largest age of the reference in sim time [s]', low=1e-6)
+            'reference; realtime: largest age of the reference in sim time [s]', low=1e-6,
+            read_only=True)
         self.state_timeout_s = declare(self, 'state_timeout_s', 1.0,
                                        'wall time without joint_states before ERROR [s]',
-                                       low=1e-6)
+                                       low=1e-6, read_only=True)
         self.stamp_window_s = declare_stamp_window(self)
         self.laws = self.build_laws()
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -161,7 +167,7 @@ class Controller(Node):
                 reason = check_value(p.value, None, None, LAW_NAMES)
             elif p.name.endswith(('.kp', '.kd')) and p.name.startswith('controller.'):
                 values = list(p.value) if p.value is not None else []
-                reason = check_value(values, 0.0, None, None)
+                reason = check_value(values, 0.0, GAIN_MAX[p.name.rsplit('.', 1)[1]], None)
                 if reason is None and len(values) != 3:
                     reason = f'needs 3 values (one per rod), got {len(values)}'
             elif p.name == 'controller.model.mass_scale':
@@ -169,7 +175,7 @@ class Controller(Node):
             elif p.name in ('controller.model.payload_kg',):
                 reason = check_value(p.value, 0.0, None, None)
             elif p.name == 'controller.force_limit_n':
-                reason = check_value(p.value, 1e-6, None, None)
+                reason = check_value(p.value, 1e-6, self.machine.rod_force_max_n, None)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=f'{p.name} {reason}')
         return SetParametersResult(successful=True)
