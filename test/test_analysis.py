@@ -19,6 +19,7 @@ from engraver_ros.analysis import (
     analyze_bag,
     analyze_run,
     compare_bags,
+    fault_report,
     format_metrics,
     load_run,
     run_metrics,
@@ -463,3 +464,272 @@ def test_cli_errors_are_one_line_exit_2(tmp_path: Path, bags: dict[str, Path],
     err = capsys.readouterr().err
     assert err.startswith('engraver: error: ') and message in err
     assert err.count('\n') == 1
+
+
+# -- rejected messages, injected commands, fault counters ------------------------------------
+
+def command(k: int, effort: list[float], names: tuple[str, ...] = ('rod_1', 'rod_2', 'rod_3'),
+            ns: int | None = None) -> object:
+    """A rod_forces/command stamped k (or ``ns``), with any efforts and names."""
+    msg = joint_state(k, [], np.asarray(effort, float))
+    if ns is not None:
+        msg.header.stamp = T['builtin_interfaces/msg/Time'](sec=ns // 10**9,
+                                                            nanosec=ns % 10**9)
+    msg.name = list(names)
+    return msg
+
+
+def ramp_run(tmp: Path, name: str, **kwargs: object) -> tuple[Path, np.ndarray]:
+    """1 s: the sine bag's forces (a ramp per rod), error zero; returns the bag and forces."""
+    t = times(200)
+    ref = line_reference(t)
+    forces = np.column_stack([100.0 + 500.0 * t, -200.0 - 1500.0 * t, np.full_like(t, 50.0)])
+    return write_bag(tmp / name, list(range(200)), ref, ref, forces, **kwargs), forces  # type: ignore[arg-type]
+
+
+def test_malformed_and_duplicate_stamp_commands_are_counted_not_fatal(tmp_path: Path) -> None:
+    """One command with 2 efforts and one injected with the stamp of step 20: exactly those."""
+    clean, forces = ramp_run(tmp_path, 'clean')
+    extra = {10: [('/rod_forces/command', command(10, [1.0, 2.0]))],
+             20: [('/rod_forces/command', command(20, [9e3, 9e3, 9e3]))]}
+    bag, _ = ramp_run(tmp_path, 'injected', extra=extra)
+    run = load_run(bag)
+    m = analyze_run(run)
+    assert m['rejected_messages'] == {'/rod_forces/command': {'bad_length': 1}}
+    assert m['rejected_total'] == 1
+    c = m['commands']
+    assert (c['received'], c['applied'], c['applied_late'], c['unverified']) == (201, 199, 0, 1)
+    assert (c['not_applied'], c['not_applied_reasons']) == (1, {'duplicate_stamp': 1})
+    assert c['states_without_applied_command'] == 0 and c['states_checked'] == 199
+    # the metrics use the command the plant applied: the same as the clean bag's
+    np.testing.assert_array_equal(run.rod_forces, forces)
+    reference_m = analyze_run(load_run(clean))
+    assert m['rod_forces'] == reference_m['rod_forces']
+    assert m['tip_error'] == reference_m['tip_error']
+    assert len(m['warnings']) == 2
+    assert m['warnings'][0].startswith('WARNING: 1 message(s) of /rod_forces/command rejected '
+                                       '(bad_length)')
+    assert 'effort: 2 values, expected 3' in m['warnings'][0]
+    assert m['warnings'][1].startswith('WARNING: 1 rod_forces/command message(s) not applied')
+    assert '0.100000 s: [9000.0, 9000.0, 9000.0] N (duplicate_stamp)' in m['warnings'][1]
+    text = format_metrics(m)
+    assert text.count('WARNING') == 2 and 'not applied' in text
+    # the command line prints it and writes the counts, exit 0
+    assert main(['analyze', str(bag), '--out', str(tmp_path / 'a')]) == 0
+    written = json.loads((tmp_path / 'a' / 'metrics.json').read_text())
+    assert written['rejected_messages'] == {'/rod_forces/command': {'bad_length': 1}}
+    assert written['commands']['not_applied'] == 1
+
+
+def test_the_applied_command_is_the_one_the_next_effort_shows(tmp_path: Path) -> None:
+    """An injected command that came first and was applied: the controller's is the one
+    not applied, and the metrics use the injected forces, as the plant did."""
+    t = times(50)
+    ref = line_reference(t)
+    forces = np.column_stack([np.full_like(t, 10.0), np.full_like(t, 20.0), np.full_like(t, 30.0)])
+    injected = forces.copy()
+    injected[25] = [-5.0, 6.0, -7.0]
+    # the bag: the injected command at step 25 first, then the controller's; step 26's
+    # effort is the injected one (the plant took the first and dropped the second)
+    bag = write_bag(tmp_path / 'first', list(range(50)), ref, ref, injected,
+                    extra={25: [('/rod_forces/command', command(25, [10.0, 20.0, 30.0]))]})
+    run = load_run(bag)
+    c = analyze_run(run)['commands']
+    assert (c['applied'], c['not_applied_reasons'], c['unverified']) == (
+        49, {'duplicate_stamp': 1}, 1)
+    assert c['not_applied_examples'] == ['0.125000 s: [10.0, 20.0, 30.0] N (duplicate_stamp)']
+    np.testing.assert_array_equal(run.rod_forces[25], [-5.0, 6.0, -7.0])
+
+
+def test_saturated_commands_match_the_clipped_effort() -> None:
+    from engraver_ros.analysis.commands import matches_applied
+    assert matches_applied((1.0, 2.0, 3.0), (1.0, 2.0, 3.0))
+    assert matches_applied((9000.0, -2.0, -7000.0), (5000.0, -2.0, -5000.0))  # L = 5 kN
+    assert not matches_applied((9000.0, -2.0, -7000.0), (5000.0, -2.0, -4000.0))  # two limits
+    assert not matches_applied((9000.0, 6000.0, 0.0), (5000.0, 6000.0, 0.0))  # 6 kN > L
+    assert not matches_applied((9000.0, 1.0, 0.0), (-5000.0, 1.0, 0.0))  # sign
+    assert not matches_applied((1.0, 2.0, 3.0), (0.0, 0.0, 0.0))  # braked: zero
+
+
+def test_every_reason_a_node_drops_a_message_is_counted_once(tmp_path: Path) -> None:
+    """Non-finite, wrong names, off the grid, duplicate, old and far-future stamps, bytes
+    that do not decode: each skipped and counted once; the metrics are the clean bag's."""
+    clean, _ = ramp_run(tmp_path, 'clean')
+    t = times(200)
+    nan_tip = T['geometry_msgs/msg/PointStamped'](
+        header=header(30), point=T['geometry_msgs/msg/Point'](x=math.nan, y=0.0, z=0.0))
+    far = reference(0, np.zeros(3))
+    far.header.stamp = T['builtin_interfaces/msg/Time'](sec=1000, nanosec=0)
+    off_grid = joint_state(40, [0.4, 0.41, 0.42], np.zeros(3), [0.0] * 3)
+    off_grid.header.stamp.nanosec += 1
+    extra = {
+        30: [('/tip/state', nan_tip)],
+        40: [('/joint_states', off_grid),
+             ('/joint_states', joint_state(40, [0.4, 0.41, 0.42], np.zeros(3), [0.0] * 3))],
+        50: [('/joint_states', joint_state(45, [0.4, 0.41, 0.42], np.zeros(3), [0.0] * 3)),
+             ('/tip/reference', far),
+             ('/rod_forces/command', command(50, [1.0, 2.0, 3.0], ('rod_1', 'rod_9', 'rod_3')))],
+        60: [('/tip/reference', reference(60, line_reference(t)[60]))],
+    }
+    bag, _ = ramp_run(tmp_path, 'dirty', extra=extra)
+    m = analyze_run(load_run(bag))
+    assert m['rejected_messages'] == {
+        '/joint_states': {'off_grid': 1, 'duplicate_stamp': 2},
+        '/rod_forces/command': {'bad_names': 1},
+        '/tip/reference': {'out_of_window': 1, 'duplicate_stamp': 1},
+        '/tip/state': {'non_finite': 1}}
+    assert m['rejected_total'] == 7 and m['timing']['out_of_order'] == 2
+    assert m['commands']['not_applied'] == 0 and m['faults_total'] == 0
+    assert len(m['warnings']) == 6  # one line per topic and reason
+    assert sum(int(w.split()[1]) for w in m['warnings']) == 7
+    base = analyze_run(load_run(clean))
+    for key in ('samples', 'tip_error', 'rod_forces', 'convergence_time_s'):
+        assert m[key] == base[key], key
+    assert m['samples'] == 200  # the tip state of step 30 is there once, valid
+
+
+def test_stamp_screening() -> None:
+    """Off the grid, a lone far-future jump, duplicates and old stamps go; a real gap stays."""
+    from engraver_ros.analysis.checks import Rejections, Sample, screen_stamps
+    ms = 1_000_000
+    stamps = [0, 5 * ms, 10 * ms + 1, 15 * ms, 1000 * 10**9, 20 * ms, 15 * ms, 10 * ms,
+              3 * 10**9, 3 * 10**9 + 5 * ms]
+    rejections = Rejections()
+    kept = screen_stamps('/x', [Sample(s, ()) for s in stamps], RATE_HZ, rejections)
+    assert [k.stamp for k in kept] == [0, 5 * ms, 15 * ms, 20 * ms, 3 * 10**9,
+                                       3 * 10**9 + 5 * ms]
+    assert rejections.counts == {'/x': {'off_grid': 1, 'out_of_window': 1,
+                                        'duplicate_stamp': 1, 'old_stamp': 1}}
+    # commands: only the grid and the window (duplicates are told apart by the efforts)
+    rejections = Rejections()
+    kept = screen_stamps('/c', [Sample(s, ()) for s in stamps], RATE_HZ, rejections,
+                         order=False)
+    assert len(kept) == 8 and rejections.total == 2
+    # a first stamp far ahead of the stream that follows
+    rejections = Rejections()
+    kept = screen_stamps('/y', [Sample(s, ()) for s in (500 * 10**9, 0, 5 * ms)], RATE_HZ,
+                         rejections)
+    assert [k.stamp for k in kept] == [0, 5 * ms]
+    assert rejections.counts == {'/y': {'out_of_window': 1}}
+    # without a rate the grid is not checked (the reading says so: see load_run's notes)
+    assert len(screen_stamps('/z', [Sample(10 * ms + 1, ())], None, Rejections())) == 1
+
+
+def test_undecodable_bytes_are_counted(tmp_path: Path) -> None:
+    t = times(20)
+    ref = line_reference(t)
+    path = tmp_path / 'garbage'
+    writer = BagWriter(path, custom_data={'rate_hz': str(RATE_HZ)})
+    for k in range(20):
+        ns = stamp(k)[0]
+        for topic, msg in (('/tip/reference', reference(k, ref[k])),
+                           ('/joint_states', joint_state(k, [0.4] * 3, np.zeros(3), [0.0] * 3)),
+                           ('/rod_forces/command', command(k, [1.0, 2.0, 3.0])),
+                           ('/tip/state', T['geometry_msgs/msg/PointStamped'](
+                               header=header(k), point=T['geometry_msgs/msg/Point'](
+                                   x=0.0, y=0.0, z=-0.5)))):
+            msgtype = type(msg).__msgtype__  # type: ignore[attr-defined]
+            writer.write(topic, msgtype, ns, bytes(TS.serialize_cdr(msg, msgtype)))
+    writer.write('/tip/state', 'geometry_msgs/msg/PointStamped', 0, b'\x00\x01\x00\x00\x07')
+    writer.close()
+    m = analyze_run(load_run(path))
+    assert m['rejected_messages'] == {'/tip/state': {'undecodable': 1}}
+    # the states' efforts are zero and the commands are not: nothing was applied
+    c = m['commands']
+    assert (c['applied'], c['not_applied'], c['unverified']) == (0, 19, 1)
+    assert c['states_without_reasons'] == {'zero_force': 19}
+
+
+def test_held_commands_are_applied_late_and_states_without_command_counted(
+        tmp_path: Path) -> None:
+    """Realtime: no command for steps 40..42: states 41..43 hold the command of step 39."""
+    t = times(100)
+    ref = line_reference(t)
+    forces = np.column_stack([100.0 * t, -300.0 * t, np.full_like(t, 7.0)])
+    bag = write_bag(tmp_path / 'held', list(range(100)), ref, ref, forces,
+                    no_command=frozenset({0, 1, 40, 41, 42}))
+    m = analyze_run(load_run(bag))
+    c = m['commands']
+    assert (c['received'], c['applied'], c['not_applied'], c['unverified']) == (95, 94, 0, 1)
+    # states 1 and 2: no command yet (zero force); 41..43: the command of step 39, held
+    assert c['states_without_reasons'] == {'zero_force': 2, 'held_command': 3}
+    assert any('5 state(s) without an applied command' in w for w in m['warnings'])
+
+
+def statuses(level: int = 0, **counters: dict[str, str]) -> list[object]:
+    return [node_status(node, values, level if node == 'controller' else 0,
+                        'no joint_states for 1.0 s' if level else 'ok')
+            for node, values in counters.items()]
+
+
+def test_fault_counters_of_the_last_status_warn(tmp_path: Path) -> None:
+    diag = statuses(
+        level=2,
+        plant_simulator={'steps': '200', 'braked_steps': '5', 'saturated_steps': '0',
+                         'late_commands': '0', 'skipped_periods': '3.0000',
+                         'latency_p50_ms': '0.2500', 'missed_fraction': '0.0150'},
+        controller={'commands': '200', 'dropped_bad_state_old_stamp': '2',
+                    'zero_commands': '0', 'law': 'pd'},
+        sensor_node={'missing_reference': '0', 'published_wrenches': '600'},
+        bag_recorder={'write_errors': '1', 'messages /clock': '201'})
+    bag, _ = ramp_run(tmp_path, 'faulty', statuses=diag)
+    m = analyze_run(load_run(bag))
+    assert m['faults'] == {
+        'bag_recorder': {'write_errors': 1},
+        'controller': {'dropped_bad_state_old_stamp': 2, 'zero_commands': 0},
+        'plant_simulator': {'braked_steps': 5, 'late_commands': 0, 'saturated_steps': 0,
+                            'skipped_periods': 3},
+        'sensor_node': {'missing_reference': 0}}
+    assert m['faults_total'] == 11
+    assert m['node_status']['controller'] == {'level': 'ERROR',
+                                              'message': 'no joint_states for 1.0 s'}
+    assert m['warnings'] == [
+        'WARNING: bag_recorder: write_errors = 1 (/diagnostics, last status)',
+        'WARNING: controller: dropped_bad_state_old_stamp = 2 (/diagnostics, last status)',
+        'WARNING: plant_simulator: braked_steps = 5 (/diagnostics, last status)',
+        'WARNING: plant_simulator: skipped_periods = 3 (/diagnostics, last status)',
+        'WARNING: controller: last status ERROR: no joint_states for 1.0 s']
+    text = format_metrics(m)
+    assert text.count('WARNING') == 5
+    assert 'fault counters (/diagnostics, last status): total 11' in text
+    # bringup's entry points give the same warnings
+    assert fault_report(bag)['warnings'] == m['warnings']
+    summary = run_metrics(bag)
+    assert (summary['faults_total'], summary['warnings']) == (11, m['warnings'])
+
+
+def test_fault_report_of_a_bag_without_the_run(tmp_path: Path) -> None:
+    """A run that failed early: the /diagnostics figures, and why the rest is missing."""
+    path = tmp_path / 'early'
+    writer = BagWriter(path)
+    msg = T['diagnostic_msgs/msg/DiagnosticArray'](header=header(0), status=statuses(
+        level=2, controller={'dropped_bad_state': '4'}))
+    writer.write('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 0,
+                 bytes(TS.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray')))
+    writer.close()
+    report = fault_report(path)
+    assert report['faults'] == {'controller': {'dropped_bad_state': 4}}
+    assert (report['faults_total'], report['commands']) == (4, None)
+    assert report['warnings'][0].startswith('WARNING: the run could not be read, only '
+                                            '/diagnostics: bag ')
+    assert 'no topic /tip/reference' in report['warnings'][0]
+    assert report['warnings'][1:] == [
+        'WARNING: controller: dropped_bad_state = 4 (/diagnostics, last status)',
+        'WARNING: controller: last status ERROR: no joint_states for 1.0 s']
+    with pytest.raises(BagError, match='does not exist'):
+        fault_report(tmp_path / 'missing')
+
+
+def test_a_clean_bag_has_no_fault_and_no_warning(bags: dict[str, Path]) -> None:
+    for name in ('sine', 'pulse'):
+        m = analyze_run(load_run(bags[name]))
+        assert (m['faults_total'], m['rejected_total'], m['warnings']) == (0, 0, [])
+        assert m['rejected_messages'] == {}
+        c = m['commands']
+        n = m['samples']
+        assert (c['received'], c['applied'], c['not_applied'], c['unverified']) == (
+            n, n - 1, 0, 1)
+        assert c['states_without_applied_command'] == 0
+        text = format_metrics(m)
+        assert 'WARNING' not in text and text.endswith('no warnings')
+    assert analyze_run(load_run(bags['pulse']))['faults'] == {'plant_simulator': {}}
