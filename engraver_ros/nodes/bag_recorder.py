@@ -56,12 +56,12 @@ DRAIN_SPIN_S = 0.05
 def topic_qos(topic: str) -> QoSProfile | int:
     """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth)."""
     if topic in REFERENCE_TOPICS:
-        return common.REFERENCE_QOS
+        return common.READER_QOS
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
     if topic in USER_TOPICS:
         return common.LIVE_QOS  # written by users from a terminal: volatile writers
-    return common.DATA_QOS
+    return common.READER_QOS
 
 
 def _qos_time(ns: int) -> QosTime:

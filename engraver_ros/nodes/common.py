@@ -46,14 +46,15 @@ __all__ = [
     'LIVE_QOS',
     'LOCKSTEP_QOS',
     'MODES',
+    'READER_QOS',
     'REALTIME_QOS',
     'REFERENCE_QOS',
     'STOP_POLL_S',
     'TOPIC_TYPES',
     'BadMessage',
     'Diagnostics',
-    'StopRequest',
     'StampGate',
+    'StopRequest',
     'check_overrides',
     'check_parameter_update',
     'check_params_files',
@@ -108,6 +109,14 @@ TOPIC_TYPES: dict[str, str] = {
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Readers of the data and reference streams: every sample is kept until it is taken
+#: (KEEP_ALL), so that a flood from another writer cannot push the graph's own samples out
+#: of a reader that lags (the writers' KEEP_LAST histories bound the memory); transient
+#: local, to get what was published before they matched.
+READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Readers on the control path (controller's states, plant's commands): live data only.
 LIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -704,6 +713,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
 
         while not stop.requested and rclpy.ok():
             spin(serve_deadline(node, idle_s=STOP_POLL_S))
+        final = getattr(node, 'diagnostics', None)
+        if isinstance(final, Diagnostics) and rclpy.ok():
+            final.publish()  # the final counters, for the recorder (it is stopped last)
+            spin(0.05)
         drain = getattr(node, 'drain', None)
         if stop.requested and callable(drain) and rclpy.ok():
             drain(spin)

@@ -27,7 +27,7 @@ from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
     JOIN_QOS,
-    REFERENCE_QOS,
+    READER_QOS,
     BadMessage,
     Diagnostics,
     StampGate,
@@ -123,7 +123,7 @@ class Controller(Node):
         if self.mode == 'lockstep':
             self.join_sub = subscribe_decoded(self, 'joint_states', self.on_state, JOIN_QOS,
                                               self.diagnostics.drop)
-        subscribe_decoded(self, 'joint_reference', self.on_reference, REFERENCE_QOS,
+        subscribe_decoded(self, 'joint_reference', self.on_reference, READER_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()
         self._command = joint_state(0)  # filled in place for every command

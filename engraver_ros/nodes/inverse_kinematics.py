@@ -12,6 +12,7 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core import Kinematics, RodReference, WorkspaceError
 from ..core.kernel import Vec
 from .common import (
+    READER_QOS,
     REFERENCE_QOS,
     BadMessage,
     Diagnostics,
@@ -52,7 +53,7 @@ class InverseKinematics(Node):
                               read_only=True, choices=UNREACHABLE_POLICIES)
         self.publisher = self.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
         self.diagnostics = Diagnostics(self)
-        subscribe_decoded(self, 'tip/reference', self.on_reference, REFERENCE_QOS,
+        subscribe_decoded(self, 'tip/reference', self.on_reference, READER_QOS,
                           self.diagnostics.drop)
         kin = self.kinematics
         self.last_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())

@@ -104,11 +104,11 @@ class SensorNode(Node):
         # The diagnostics' publisher and timer: the node's only timer.
         self.diagnostics = common.Diagnostics(self)
         drop = self.diagnostics.drop
-        common.subscribe_decoded(self, 'joint_states', self._on_joint_states, common.DATA_QOS,
-                                 drop)
-        common.subscribe_decoded(self, 'tip/state', self._on_tip_state, common.DATA_QOS, drop)
+        common.subscribe_decoded(self, 'joint_states', self._on_joint_states,
+                                 common.READER_QOS, drop)
+        common.subscribe_decoded(self, 'tip/state', self._on_tip_state, common.READER_QOS, drop)
         common.subscribe_decoded(self, 'tip/reference', self._on_tip_reference,
-                                 common.REFERENCE_QOS, drop)
+                                 common.READER_QOS, drop)
         self.diagnostics.values.update({
             'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
             'decimation': str(self.decimation), 'mode': self.mode})

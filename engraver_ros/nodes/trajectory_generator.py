@@ -11,7 +11,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ..core import Kinematics, Trajectory, make_trajectory
 from .common import (
-    DATA_QOS,
+    READER_QOS,
     REFERENCE_QOS,
     BadMessage,
     Diagnostics,
@@ -100,7 +100,7 @@ class TrajectoryGenerator(Node):
         # realtime: only the first live /clock matters (volatile: no old samples)
         self.clock_sub = subscribe_decoded(
             self, '/clock', self.on_clock,
-            DATA_QOS if self.mode == 'lockstep' else control_qos(self.mode),
+            READER_QOS if self.mode == 'lockstep' else control_qos(self.mode),
             self.diagnostics.drop)
         self.clock_gate = StampGate('/clock', self.rate_hz, declare_stamp_window(self))
         self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
