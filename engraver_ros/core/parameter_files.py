@@ -100,7 +100,7 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                                                               ('displacement', 'm'))
                           for k in ('noise_std', 'bias', 'resolution')]),
     'bag_recorder': _node('output_dir', 'storage', 'bag_name', 'topics', 'run.law',
-                          'run.scenario', 'run.seed', 'run.gains_json'),
+                          'run.scenario', 'run.seed', 'run.gains_json', 'flush_period_s'),
 }
 
 #: Every parameter of the graph: what a ``/**`` section may hold.
@@ -117,7 +117,7 @@ OWNED_NAMESPACES: dict[str, tuple[str, ...]] = {
     'trajectory_generator': ('scenario.trajectory.', 'lead_steps', 'batch_period_s'),
     'inverse_kinematics': ('unreachable',),
     'sensor_node': ('sensors.',),
-    'bag_recorder': ('run.', 'output_dir', 'storage', 'bag_name', 'topics'),
+    'bag_recorder': ('run.', 'output_dir', 'storage', 'bag_name', 'topics', 'flush_period_s'),
 }
 for _name in NODE_PARAMETERS:
     if _name != 'bag_recorder' and _name != 'sensor_node':
