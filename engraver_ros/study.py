@@ -186,6 +186,29 @@ def _num(value: float | None, fmt: str = '.2f') -> str:
     return '—' if value is None else format(value, fmt)
 
 
+def _checks_section(results: dict[str, tuple[StudyRun, Any]]) -> list[str]:
+    """What the analysis checked in each bag: rejected messages, commands, fault counters."""
+    lines = ['## Checks of the bags', '',
+             'From each bag\'s analysis (docs/graph.md, "What `engraver analyze` checks in a '
+             'bag"): messages the nodes would have dropped, commands the plant did not apply, '
+             'the nodes\' fault counters (last /diagnostics status) and the warnings.', '',
+             '| run | rejected messages | commands not applied | states without an applied '
+             'command | fault counters | warnings |', '| --- | --- | --- | --- | --- | --- |']
+    distinct: dict[str, list[str]] = {}
+    for key, (_, res) in results.items():
+        m = res.metrics
+        c = m['commands']
+        lines.append(f'| {key} | {m["rejected_total"]} | {c["not_applied"]} | '
+                     f'{c["states_without_applied_command"]} | {m["faults_total"]} | '
+                     f'{len(m["warnings"])} |')
+        for w in m['warnings']:
+            distinct.setdefault(w, []).append(key)
+    lines.append('')
+    for w, keys in distinct.items():
+        lines.append(f'- {w} ({", ".join(keys)})')
+    return [*lines, ''] if distinct else [*lines, 'No warnings.', '']
+
+
 def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'docs/results.md',
                   machine: MachineParams | None = None) -> Path:
     """Analyze the study's bags and write the results document with its figures.
@@ -403,6 +426,7 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
         'in SI they are stable but the slow pole sits at 0.99967 (a 3 s time constant). The '
         'computed-torque band Kp dt/2 < Kd < 2/dt is derived in docs/model.md.',
         '',
+        *_checks_section(results),
         '## Reproduce',
         '',
         '`make paper` (about 6 minutes on 2 cores): runs the nine bags into `bags/study/`,',
