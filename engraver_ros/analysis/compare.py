@@ -70,6 +70,8 @@ COLUMNS: tuple[_Column, ...] = (
             lambda m: None if m['timing']['period_jitter_s'] is None
             else m['timing']['period_jitter_s'] * 1e3, '.4f'),
     _Column('missing_samples', 'missing', lambda m: m['timing']['missing_samples'], 'd'),
+    _Column('faults_total', 'faults', lambda m: m['faults_total'], 'd'),
+    _Column('warnings', 'warnings', lambda m: len(m['warnings']), 'd'),
 )
 
 
@@ -154,7 +156,9 @@ def compare_bags(bags: Sequence[str | Path], *, settle_s: float | None = None,
     md.write_text(f'# Comparison of {len(rows)} run(s)\n\nSettled window from {settle_text}; '
                   f'convergence and recovery band {band_m * 1e3:g} mm. Tip error = reference '
                   f'minus true tip (norm); rod forces commanded; disturbance figures from the '
-                  f'first push on; "-": never, or no disturbance.\n\n{table}\n',
+                  f'first push on; "-": never, or no disturbance; faults: the sum of the '
+                  f"nodes' fault counters; warnings: the WARNING lines of each bag's "
+                  f'`engraver analyze`.\n\n{table}\n',
                   encoding='utf-8')
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator='\n')
