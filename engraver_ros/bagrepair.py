@@ -46,6 +46,7 @@ NS_PER_S = 1_000_000_000
 
 # mcap record opcodes (https://mcap.dev/spec)
 _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
+_DATA_END = 0x0F  # the summary section (schemas and channels again, indexes) follows
 
 
 class RepairError(BagError):
@@ -274,6 +275,7 @@ class _McapScan:
         self.schemas: dict[int, tuple[str, str]] = {}  # id -> (type name, definition)
         self.custom: dict[str, str] = {}
         self.end = len(MCAP_MAGIC)  # offset just past the last complete top-level record
+        self.channels: set[int] = set()
 
     def run(self) -> tuple[Iterator[_Record], int, dict[str, str]]:
         """The records (read eagerly, so the dropped tail and custom_data are known)."""
@@ -289,8 +291,8 @@ class _McapScan:
                 if op == _CHUNK:  # cut short: keep its complete messages
                     yield from self._chunk(memoryview(data)[body:], partial=True)
                 return
-            if op == _FOOTER:
-                self.end = body + size
+            if op in (_FOOTER, _DATA_END):
+                self.end = len(data)  # the rest is the summary: nothing lost
                 return
             if op == _CHUNK:
                 yield from self._chunk(memoryview(data)[body:body + size], partial=False)
@@ -340,6 +342,9 @@ class _McapScan:
             encoding, pos = _string(rec, pos)
             meta_len, = struct.unpack_from('<I', rec, pos)
             qos = get_qos(bytes(rec[pos + 4:pos + 4 + meta_len]))
+            if cid in self.channels:
+                return  # rosbags writes each channel once; a repeat would be the same
+            self.channels.add(cid)
             if sid not in self.schemas:
                 raise RepairError(f'{self.source}: channel {topic} names schema {sid}, '
                                   f'which has no record before it')

@@ -155,6 +155,7 @@ class BagRecorder(Node):
         self._offered: dict[str, list[Qos]] = {}
         self._closed = True  # nothing to finalize until the bag is open
         self._data_received = 0  # messages of the data topics (drain's quiet test)
+        self._received_at_stop: int | None = None  # _data_received at the stop signal
         self._subscriptions_by_topic: dict[str, Subscription] = {}
         for topic in topics:
             sub = self.create_subscription(classes[topic], topic,
@@ -230,6 +231,10 @@ class BagRecorder(Node):
             self.diagnostics.set('ERROR', str(err))
             self.diagnostics.count('flush_errors')
 
+    def on_stop_signal(self) -> None:
+        """Note how many data messages were in at the stop signal (run_node's hook)."""
+        self._received_at_stop = self._data_received
+
     def drain(self, spin: Callable[[float], None], quiet_s: float = DRAIN_QUIET_S,
               limit_s: float = DRAIN_LIMIT_S) -> int:
         """Read on until the data topics are quiet, after a stop signal (run_node).
@@ -262,8 +267,10 @@ class BagRecorder(Node):
                     f'still receiving after {limit_s:g} s of draining: closing the bag')
                 break
         drained = self._data_received - first
+        after = self._data_received - (first if self._received_at_stop is None
+                                       else self._received_at_stop)
         self.get_logger().info(f'drained {drained} messages in {time.monotonic() - start:.2f} '
-                               f's after the stop signal')
+                               f's; {after} data messages came in after the stop signal')
         return drained
 
     def _publisher_qos(self, topic: str) -> list[Qos]:

@@ -49,6 +49,7 @@ __all__ = [
     'READER_QOS',
     'REALTIME_QOS',
     'REFERENCE_QOS',
+    'ACK_WAIT_S',
     'STOP_POLL_S',
     'TOPIC_TYPES',
     'BadMessage',
@@ -64,6 +65,7 @@ __all__ = [
     'declare_rate_and_mode',
     'declare_stamp_window',
     'declare_typed_section',
+    'wait_acknowledged',
     'joint_state',
     'message_type',
     'params_files',
@@ -631,6 +633,30 @@ def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
 #: Longest time the executor waits between two looks at the stop request when idle [s].
 STOP_POLL_S = 0.1
 
+#: Longest wait of a stopping node for its readers to acknowledge what it published [s].
+ACK_WAIT_S = 2.0
+
+
+def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
+    """Wait until every reliable reader has received what ``node`` published (bounded).
+
+    A DDS writer that is destroyed drops the samples a reader has not acknowledged yet
+    (a lagging recorder's): a stopping node waits for them first, so the recorder's
+    drain finds them in its own queues.
+
+    Returns:
+        The topics still unacknowledged after ``timeout_s`` in all.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for publisher in list(node.publishers):
+        left = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(publisher.topic_name)
+    return late
+
 
 class StopRequest:
     """SIGINT and SIGTERM turned into a request to stop, seen by run_node's loop.
@@ -647,9 +673,15 @@ class StopRequest:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, self._on_signal)
 
+    #: called once, in the signal handler, at the first signal (the recorder notes its
+    #: count of messages there); set by run_node from the node's ``on_stop_signal``
+    hook: Callable[[], None] | None = None
+
     def _on_signal(self, signum: int, _frame: object) -> None:
         if self.signum is None:
             self.signum = signum
+            if self.hook is not None:
+                self.hook()
 
     @property
     def requested(self) -> bool:
@@ -701,6 +733,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
+        stop.hook = getattr(node, 'on_stop_signal', None)
         # Everything built so far (rclpy, numpy, rosbags' type store, the node) lives as
         # long as the process: keep it out of the collector's full passes, which otherwise
         # stall a 1 kHz loop for tens of milliseconds.
@@ -717,6 +750,11 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         if isinstance(final, Diagnostics) and rclpy.ok():
             final.publish()  # the final counters, for the recorder (it is stopped last)
             spin(0.05)
+        if stop.requested and rclpy.ok():
+            late = wait_acknowledged(node)
+            if late:
+                node.get_logger().warning(f'readers of {", ".join(late)} had not received '
+                                          f'everything after {ACK_WAIT_S:g} s')
         drain = getattr(node, 'drain', None)
         if stop.requested and callable(drain) and rclpy.ok():
             drain(spin)
