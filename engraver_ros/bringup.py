@@ -227,22 +227,22 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
 
 
 def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s: float) -> None:
-    """SIGINT to the nodes ``names`` at once, then wait for them, SIGKILL past ``timeout_s``.
+    """Stop the nodes ``names`` one after the other: SIGINT, wait; SIGKILL past the deadline.
 
-    A node stops on the first SIGINT (run_node: its loop ends, the recorder drains and
-    finalizes its bag) and ignores later signals, so there is no SIGTERM step: one that
-    has not exited by the deadline is killed (a recorder killed so leaves a bag for
-    ``engraver bag repair``).
+    A node stops on the first SIGINT (run_node: its loop ends, it waits until its readers
+    have acknowledged what it published, the recorder drains and finalizes its bag) and
+    ignores later signals, so there is no SIGTERM step: one that has not exited by the
+    deadline (``timeout_s`` for all) is killed (a recorder killed so leaves a bag for
+    ``engraver bag repair``). One at a time, in the order given (downstream readers
+    last), every reader of a stopping node is alive and acknowledges at once; readers
+    stopping at the same moment never acknowledge, and the writer would wait its bound.
     """
-    for name in names:
-        proc = procs.get(name)
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
     deadline = time.monotonic() + timeout_s
     for name in names:
         proc = procs.get(name)
-        if proc is None:
+        if proc is None or proc.poll() is not None:
             continue
+        proc.send_signal(signal.SIGINT)
         try:
             proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
@@ -485,7 +485,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     except _Interrupted:
         pass  # the graph is stopped below, then the signal is reported
     finally:
-        _stop(procs, [n for n in NODES if n != 'bag_recorder'], 10.0)
+        # the plant first (sim time stops), then upstream to the recorder's producers
+        _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
         _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():

@@ -49,6 +49,10 @@ NS_PER_S = 1_000_000_000
 #: came for DRAIN_QUIET_S [s] of wall time, or for DRAIN_LIMIT_S at most.
 DRAIN_QUIET_S = 0.5
 DRAIN_LIMIT_S = 10.0
+#: The quiet time while a data topic still has a publisher [s]: longer than the period
+#: (3 s) at which a Fast DDS reliable writer resends what a reader's full KEEP_ALL queue
+#: refused (measured: 305 of 4000 commands of a burst came only so).
+DRAIN_LIVE_QUIET_S = 3.5
 #: Wall time between two looks of the drain at the subscriptions [s].
 DRAIN_SPIN_S = 0.05
 
@@ -241,8 +245,9 @@ class BagRecorder(Node):
 
         What the publishers sent before they stopped is in this process's queues (up to
         a topic's depth): it is written, so the bag holds every state and command the
-        plant published. Quiet: no data message for ``quiet_s`` of wall time (the system
-        topics, /diagnostics among them, do not count: they go on while nodes live).
+        plant published. Quiet: no data message for ``quiet_s`` of wall time, or for
+        DRAIN_LIVE_QUIET_S while a data topic still has a publisher, which may resend (the
+        system topics, /diagnostics among them, do not count: they go on while nodes live).
 
         Args:
             spin: Serves the executor for up to the given time [s].
@@ -260,7 +265,8 @@ class BagRecorder(Node):
             now = time.monotonic()
             if self._data_received != last:
                 last, quiet_since = self._data_received, now
-            elif now - quiet_since >= quiet_s:
+            elif now - quiet_since >= quiet_s and (
+                    now - quiet_since >= DRAIN_LIVE_QUIET_S or not self._publishers_left()):
                 break
             if now - start >= limit_s:
                 self.get_logger().warning(
@@ -272,6 +278,14 @@ class BagRecorder(Node):
         self.get_logger().info(f'drained {drained} messages in {time.monotonic() - start:.2f} '
                                f's; {after} data messages came in after the stop signal')
         return drained
+
+    def _publishers_left(self) -> bool:
+        """Whether a data topic still has a publisher (other than this node's)."""
+        try:
+            return any(self.count_publishers(name) for topic, name in self._resolved.items()
+                       if topic not in SYSTEM_TOPICS)
+        except Exception:  # graph queries fail once the context is shut down
+            return False
 
     def _publisher_qos(self, topic: str) -> list[Qos]:
         """The QoS offered by the publishers of ``topic`` now (recorded as rosbag2 does)."""

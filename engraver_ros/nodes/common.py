@@ -634,15 +634,18 @@ def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
 STOP_POLL_S = 0.1
 
 #: Longest wait of a stopping node for its readers to acknowledge what it published [s].
-ACK_WAIT_S = 2.0
+ACK_WAIT_S = 0.5
 
 
 def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
-    """Wait until every reliable reader has received what ``node`` published (bounded).
+    """Wait until the reliable readers have received what ``node`` published (bounded).
 
     A DDS writer that is destroyed drops the samples a reader has not acknowledged yet
     (a lagging recorder's): a stopping node waits for them first, so the recorder's
-    drain finds them in its own queues.
+    drain finds them in its own queues. The data topics only: the status topics'
+    readers include bringup's monitor, which does not read while it stops the graph.
+    A reader that does not take its samples (a KEEP_ALL queue full) or that stops at
+    the same moment never acknowledges: hence the bound.
 
     Returns:
         The topics still unacknowledged after ``timeout_s`` in all.
@@ -652,6 +655,8 @@ def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
     deadline = time.monotonic() + timeout_s
     late = []
     for publisher in list(node.publishers):
+        if publisher.topic_name in ('/diagnostics', '/rosout', '/parameter_events'):
+            continue
         left = max(0.0, deadline - time.monotonic())
         if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
             late.append(publisher.topic_name)
@@ -748,13 +753,17 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             spin(serve_deadline(node, idle_s=STOP_POLL_S))
         final = getattr(node, 'diagnostics', None)
         if isinstance(final, Diagnostics) and rclpy.ok():
-            final.publish()  # the final counters, for the recorder (it is stopped last)
-            spin(0.05)
+            # the final counters, for the recorder (it is stopped last); no spin after it:
+            # callbacks served then would go on stepping past the final status (the plant
+            # published 24 more states); wait_acknowledged below sees it delivered
+            final.publish()
         if stop.requested and rclpy.ok():
             late = wait_acknowledged(node)
             if late:
-                node.get_logger().warning(f'readers of {", ".join(late)} had not received '
-                                          f'everything after {ACK_WAIT_S:g} s')
+                # a reader in a process stopping at the same moment never acknowledges
+                node.get_logger().info(f'not every reader acknowledged {", ".join(late)} '
+                                       f'within {ACK_WAIT_S:g} s (readers that stopped at '
+                                       'the same time never do)')
         drain = getattr(node, 'drain', None)
         if stop.requested and callable(drain) and rclpy.ok():
             drain(spin)

@@ -1,0 +1,210 @@
+"""SIGINT and SIGTERM: every node stops cleanly (exit 0, no traceback), the bag is complete.
+
+(test_signals.py is about trajectories and disturbances, the control signals.)
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rosutil
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+
+from engraver_ros.analysis import last_status
+from engraver_ros.bagfile import read_messages, read_summary
+from engraver_ros.bringup import NODES
+from engraver_ros.nodes.common import stamp_ns, step_of
+from engraver_ros.paths import config_file
+
+REPO = Path(__file__).resolve().parent.parent
+#: a run longer than the tests wait: they stop it mid-run
+SCENARIO = """/**:
+  ros__parameters:
+    scenario:
+      name: stop_test
+      duration_s: 30.0
+      trajectory:
+        type: circle
+        radius_m: 0.1
+        period_s: 7.0
+        center_m: [0.0, 0.0, -0.5]
+      disturbance:
+        type: uniform_random
+        min_n: 0.0
+        max_n: 1000.0
+        direction: [1.0, 0.0, 0.0]
+        hold_s: 0.1
+        seed: 4
+"""
+#: plant steps to wait for before the signal
+STEPS_BEFORE_STOP = 300
+
+
+def wait_for_steps(domain: int, procs: list[subprocess.Popen[bytes]], steps: int,
+                   timeout_s: float = 40.0) -> int:
+    """Follow the plant's status on ``domain`` until it reports ``steps``; return them."""
+    seen = {'steps': -1}
+
+    def on_status(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.hardware_id == 'plant_simulator':
+                for kv in status.values:
+                    if kv.key == 'steps':
+                        seen['steps'] = int(kv.value)
+
+    with rosutil.ros_context(domain) as (context, executor):
+        node = Node('stop_test_watch', context=context)
+        executor.add_node(node)
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_status, 100)
+        ok = rosutil.spin_until(executor, lambda: seen['steps'] >= steps
+                                or any(p.poll() is not None for p in procs), timeout_s)
+        node.destroy_node()
+    assert ok and seen['steps'] >= steps, f'the plant did not step ({seen})'
+    return seen['steps']
+
+
+def children(pid: int) -> list[int]:
+    """The pids of the processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError):
+                continue
+            if ppid == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (and is not a zombie)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != 'Z'
+
+
+def check_lockstep_bag(bag: Path) -> tuple[int, int]:
+    """A complete bag: every state from step 0 with no gap, the command of each state the
+    plant went on from, and as many as the plant's last status counts."""
+    assert (bag / 'metadata.yaml').is_file()
+    summary = read_summary(bag)  # complete: no repair needed
+    states = [step_of(stamp_ns(m.header.stamp), 1000.0)
+              for _, m in read_messages(bag, 'joint_states')]
+    commands = [step_of(stamp_ns(m.header.stamp), 1000.0)
+                for _, m in read_messages(bag, 'rod_forces/command')]
+    assert states == list(range(len(states))) and len(states) > STEPS_BEFORE_STOP
+    assert commands == list(range(len(commands)))
+    steps = int(last_status(bag, 'plant_simulator')['steps'])
+    # state k+1 is published once command k is applied: steps applied = states - 1
+    assert len(states) == steps + 1, (len(states), steps)
+    assert steps <= len(commands) <= len(states), (len(commands), steps)
+    assert summary.counts['/joint_states'] == len(states)
+    return len(states), len(commands)
+
+
+def bringup_process(tmp_path: Path, domain: int, mode: str) -> subprocess.Popen[str]:
+    scenario = tmp_path / 'stop_test.yaml'
+    scenario.write_text(SCENARIO)
+    return subprocess.Popen(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+         '--output-dir', str(tmp_path), '--name', 'bag', '--quiet', '--mode', mode],
+        cwd=REPO, env=rosutil.isolated_env(domain), stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, start_new_session=True)  # its own group
+
+
+@pytest.mark.parametrize(('how', 'mode'), [('ctrl-c', 'lockstep'), ('sigterm', 'realtime')])
+def test_bringup_stops_the_graph_in_order(tmp_path: Path, how: str, mode: str) -> None:
+    """Ctrl-C in bringup's terminal (SIGINT to its process group) or SIGTERM to bringup:
+    every node stops, the bag is complete, no orphan, no traceback; exit 130 / 143."""
+    domain = rosutil.unique_domain()
+    proc = bringup_process(tmp_path, domain, mode)
+    try:
+        wait_for_steps(domain, [proc], STEPS_BEFORE_STOP)
+        nodes = children(proc.pid)
+        assert len(nodes) == len(NODES), nodes
+        start = time.monotonic()
+        if how == 'ctrl-c':
+            os.killpg(proc.pid, signal.SIGINT)  # the terminal's Ctrl-C: the whole group
+        else:
+            proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=60)
+        stop_s = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    signum = signal.SIGINT if how == 'ctrl-c' else signal.SIGTERM
+    assert proc.returncode == 128 + signum, output
+    assert f'interrupted by {signal.Signals(signum).name}' in output, output
+    assert f'bag {tmp_path / "bag"} is complete' in output, output
+    assert 'Traceback' not in output, output
+    assert [pid for pid in nodes if alive(pid)] == [], 'orphan node processes'
+    logs = tmp_path / '.logs' / 'bag'
+    for name in NODES:
+        text = (logs / f'{name}.log').read_text()
+        assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, (name, text)
+    if mode == 'lockstep':
+        states, commands = check_lockstep_bag(tmp_path / 'bag')
+    else:
+        states = read_summary(tmp_path / 'bag').counts['/joint_states']
+        commands = read_summary(tmp_path / 'bag').counts.get('/rod_forces/command', 0)
+    print(f'{how} {mode}: stopped in {stop_s:.2f} s, {states} states, {commands} commands')
+
+
+@pytest.mark.parametrize(('signum', 'mode'), [(signal.SIGINT, 'lockstep'),
+                                              (signal.SIGTERM, 'realtime')])
+def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode: str) -> None:
+    """The six-terminal graph, every node signalled at once (Ctrl-C in each terminal, or
+    a SIGTERM from a supervisor): each exits 0 without a traceback; the bag is complete."""
+    from engraver_ros.bringup import node_commands
+
+    domain = rosutil.unique_domain()
+    run = tmp_path / 'run.yaml'
+    run.write_text(f"""/**:
+  ros__parameters:
+    output_dir: {tmp_path}
+    bag_name: bag
+    run:
+      law: computed_torque
+      scenario: stop_test
+""")
+    scenario = tmp_path / 'stop_test.yaml'
+    scenario.write_text(SCENARIO)
+    files = [config_file('machine.yaml'), config_file('computed_torque.yaml'), scenario]
+    commands = node_commands(files, run, None, 1000.0, mode, None)
+    env = rosutil.isolated_env(domain)
+    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    try:
+        for name in NODES:
+            procs[name] = subprocess.Popen(
+                commands[name], cwd=REPO, env=env, stdout=(tmp_path / f'{name}.log').open('wb'),
+                stderr=subprocess.STDOUT)
+        wait_for_steps(domain, list(procs.values()), STEPS_BEFORE_STOP)
+        for proc in procs.values():
+            proc.send_signal(signum)
+        codes = {name: proc.wait(timeout=30) for name, proc in procs.items()}
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    logs = {name: (tmp_path / f'{name}.log').read_text() for name in NODES}
+    assert codes == dict.fromkeys(NODES, 0), {n: logs[n][-2000:] for n, c in codes.items() if c}
+    for name, text in logs.items():
+        assert 'Traceback' not in text and 'context is invalid' not in text, (name, text)
+    assert 'closed,' in logs['bag_recorder'], logs['bag_recorder']
+    summary = read_summary(tmp_path / 'bag')
+    assert summary.counts['/joint_states'] > STEPS_BEFORE_STOP
+    if mode == 'lockstep':
+        check_lockstep_bag(tmp_path / 'bag')
