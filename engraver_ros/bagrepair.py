@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import DECOMPRESSORS, get_qos
@@ -223,7 +223,7 @@ def _write_bag(target: Path, storage: str, records: Iterator[_Record],
     writer = Writer(target, version=BAG_VERSION, storage_plugin=STORAGES[storage])
     for key, value in custom.items():
         writer.set_custom_data(key, value)
-    connections: dict[int, object] = {}
+    connections: dict[int, Connection] = {}
     topics: dict[int, str] = {}
     counts: dict[str, int] = {}
     last_ns = 0
@@ -231,7 +231,7 @@ def _write_bag(target: Path, storage: str, records: Iterator[_Record],
         writer.open()
         for record in records:
             if len(record) == 2:
-                cid, channel = record  # type: ignore[misc]
+                cid, channel = record
                 assert isinstance(channel, _Channel)
                 connections[cid] = writer.add_connection(
                     channel.topic, channel.msgtype, msgdef=channel.msgdef,
@@ -240,11 +240,11 @@ def _write_bag(target: Path, storage: str, records: Iterator[_Record],
                 topics[cid] = channel.topic
                 counts.setdefault(channel.topic, 0)
                 continue
-            cid, stamp, data = record  # type: ignore[misc]
+            cid, stamp, data = record
             if cid not in connections:
                 raise RepairError(f'{target}: a message of channel {cid}, which has no '
                                   f'channel record before it')
-            writer.write(connections[cid], stamp, data)  # type: ignore[arg-type]
+            writer.write(connections[cid], stamp, data)
             counts[topics[cid]] += 1
             last_ns = max(last_ns, stamp)
         writer.close()
