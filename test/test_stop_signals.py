@@ -208,3 +208,12 @@ def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode
     assert summary.counts['/joint_states'] > STEPS_BEFORE_STOP
     if mode == 'lockstep':
         check_lockstep_bag(tmp_path / 'bag')
+
+
+def test_a_dead_node_is_named_with_its_signal() -> None:
+    """bringup's report of a node that died: the signal's name, not a negative code."""
+    from engraver_ros.bringup import _death
+
+    assert _death('bag_recorder', -signal.SIGKILL) == 'bag_recorder was killed by SIGKILL'
+    assert _death('controller', -signal.SIGSEGV) == 'controller was killed by SIGSEGV'
+    assert _death('plant_simulator', 2) == 'plant_simulator exited with code 2'
