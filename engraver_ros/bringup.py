@@ -10,6 +10,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -115,11 +116,21 @@ class DomainLock:
             if not 0 <= domain <= 232:
                 raise BringupError(f'ROS_DOMAIN_ID must be an integer 0..232, got {given!r}')
             return cls(domain, None)
+        lock = cls.first_free(AUTO_DOMAINS)
+        if lock is None:
+            raise BringupError(f'every ROS domain {AUTO_DOMAINS.start}..'
+                               f'{AUTO_DOMAINS.stop - 1} is held by another engraver bringup '
+                               'on this machine; set ROS_DOMAIN_ID to choose one')
+        return lock
+
+    @classmethod
+    def first_free(cls, domains: Iterable[int]) -> DomainLock | None:
+        """Lock the first of ``domains`` no other process of this user holds (None: all held)."""
         import fcntl
 
         folder = Path(tempfile.gettempdir()) / f'engraver_ros_domains_{os.getuid()}'
         folder.mkdir(parents=True, exist_ok=True)
-        for domain in AUTO_DOMAINS:
+        for domain in domains:
             handle = open(folder / f'{domain}.lock', 'w')  # held while the graph runs
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -127,9 +138,7 @@ class DomainLock:
                 handle.close()
                 continue
             return cls(domain, handle)
-        raise BringupError(f'every ROS domain {AUTO_DOMAINS.start}..{AUTO_DOMAINS.stop - 1} is '
-                           'held by another engraver bringup on this machine; set '
-                           'ROS_DOMAIN_ID to choose one')
+        return None
 
     def release(self) -> None:
         """Let another bringup take the domain."""
@@ -162,11 +171,6 @@ class BringupResult:
     domain_id: int = 0
     #: every node's last status: name -> (level, message, {counter: value})
     statuses: dict[str, tuple[str, str, dict[str, int]]] = field(default_factory=dict)
-
-    def fault_counts(self) -> dict[str, dict[str, int]]:
-        """Non-zero fault counters of each node (drops, late, braked, unreachable, ...)."""
-        return {node: faults for node, (_, _, counters) in self.statuses.items()
-                if (faults := fault_counters(counters))}
 
 
 #: Parameters bringup sets on the command line of the nodes (after the files, so they
@@ -487,6 +491,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     finally:
         # the plant first (sim time stops), then upstream to the recorder's producers
         _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
+        monitor.spin(0.3)  # the nodes' final counters, published as they stopped
         _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():
@@ -496,17 +501,26 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         run_file.unlink(missing_ok=True)
     if stops.signum is not None:
         raise stops.error(bag_path, monitor.sim_time_s, log_dir)
-    summary = read_summary(bag_path)
-    strict = mode == 'lockstep' if check_counts is None else check_counts
-    for topic in ('/joint_states', '/rod_forces/command') if strict else ('/joint_states',):
-        count = summary.counts.get(topic, 0)
-        if count != steps:
-            raise BringupError(f'{bag_path}: {count} {topic} messages for {steps} plant steps')
+    read_summary(bag_path)
     from .analysis import run_metrics
+
+    metrics = run_metrics(bag_path)
+    # the bag is complete: one state per plant step (messages the nodes would refuse, as
+    # injected ones, are counted apart by the analysis), and in lockstep the command the
+    # plant applied at every step
+    strict = mode == 'lockstep' if check_counts is None else check_counts
+    if metrics['samples'] != steps:
+        raise BringupError(f'{bag_path}: {metrics["samples"]} /joint_states samples for '
+                           f'{steps} plant steps')
+    account = metrics.get('commands') or {}
+    applied = account.get('applied', 0) + account.get('unverified', 0)
+    if strict and applied != steps:
+        raise BringupError(f'{bag_path}: {applied} applied /rod_forces/command for {steps} '
+                           'plant steps')
 
     cpu = {n: cpu_end[n] - cpu_start[n] for n in cpu_end if n in cpu_start}
     return BringupResult(bag_path=bag_path, steps=steps, wall_s=wall,
-                         summary=run_metrics(bag_path), log_dir=log_dir, cpu_s=cpu,
+                         summary=metrics, log_dir=log_dir, cpu_s=cpu,
                          cpu_steps=steps - first_step,
                          real_time_factor=monitor.real_time_factor,
                          domain_id=domain.domain, statuses=dict(monitor.statuses))
@@ -535,19 +549,6 @@ def _progress(stream: TextIO, t: float, total: float) -> None:
 #: Recorder counters that go on after a run (status streams): not waited for.
 _STATUS_TOPICS = frozenset({'messages /diagnostics', 'messages /rosout',
                             'messages /parameter_events'})
-
-
-_LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
-
-#: Counter name prefixes that count faults: a non-zero one is reported after the run.
-FAULT_PREFIXES = ('dropped_', 'rejected_', 'clamped_', 'zero_', 'braked', 'saturated', 'late_',
-                  'unanswered', 'law_failures', 'foreign_', 'missing_', 'discarded_',
-                  'write_errors', 'skipped')
-
-
-def fault_counters(counters: dict[str, int]) -> dict[str, int]:
-    """The non-zero fault counters of one node's status."""
-    return {k: v for k, v in counters.items() if v and k.startswith(FAULT_PREFIXES)}
 
 
 class _Monitor:
@@ -582,7 +583,9 @@ class _Monitor:
         for status in msg.status:
             node = status.hardware_id
             counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
-            level = _LEVEL_NAMES.get(int.from_bytes(status.level, 'little')
+            from .analysis.faults import LEVEL_NAMES
+
+            level = LEVEL_NAMES.get(int.from_bytes(status.level, 'little')
                                      if isinstance(status.level, bytes) else int(status.level),
                                      'UNKNOWN')
             self.statuses[node] = (level, status.message, counters)

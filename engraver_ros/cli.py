@@ -85,14 +85,12 @@ def _bringup(args: argparse.Namespace) -> int:
     print(f'  rod force range:       {m["rod_force_min_n"]:9.1f} N .. '
           f'{m["rod_force_max_n"]:9.1f} N')
     print(f'  ROS domain {result.domain_id}')
-    faults = result.fault_counts()
-    for node, counters in faults.items():
-        for key, value in sorted(counters.items()):
-            print(f'  WARNING: {node}: {key} = {value}', file=sys.stderr)
+    for line in m.get('warnings', []):  # from the bag: counted faults, non-OK statuses
+        print(f'  {line}', file=sys.stderr)
     if args.json:
-        print(json.dumps({'bag': str(result.bag_path), 'domain_id': result.domain_id,
-                          'faults': faults, **m}, indent=2, default=str))
-    rejected = faults.get('inverse_kinematics', {}).get('rejected_unreachable', 0)
+        print(json.dumps({'bag': str(result.bag_path), 'domain_id': result.domain_id, **m},
+                         indent=2, default=str))
+    rejected = m['faults'].get('inverse_kinematics', {}).get('rejected_unreachable', 0)
     if rejected:
         print(f'engraver: error: {rejected} tip references were unreachable and rejected (the '
               'last reachable one was held instead); the bag is complete, but the scenario '

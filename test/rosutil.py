@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +16,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from engraver_ros.bringup import DomainLock
 from engraver_ros.core import load_machine_params
 from engraver_ros.nodes.common import serve_deadline
 
@@ -35,9 +37,23 @@ def machine_overrides(**changes: Any) -> list[Parameter]:
     return [Parameter(f'machine.{name}', value=value) for name, value in values.items()]
 
 
+#: The domains this process holds (the newest few: a test's graph is gone by then).
+_HELD: deque[DomainLock] = deque()
+_HOLD = 8
+
+
 def unique_domain() -> int:
-    """A ROS_DOMAIN_ID for one test (0..232; distinct within this test process)."""
-    return 1 + next(_DOMAINS) % 200
+    """A ROS_DOMAIN_ID for one test (1..200), held against every other test process and
+    bringup of this machine (flock'ed, as bringup picks its own): two suites running at
+    once never share a domain, which would cross-talk their graphs."""
+    start = next(_DOMAINS)
+    lock = DomainLock.first_free(1 + (start + i) % 200 for i in range(200))
+    if lock is None:
+        raise RuntimeError('every test ROS domain 1..200 is held by another process')
+    _HELD.append(lock)
+    while len(_HELD) > _HOLD:
+        _HELD.popleft().release()
+    return lock.domain
 
 
 def isolated_env(domain: int) -> dict[str, str]:

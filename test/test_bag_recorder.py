@@ -79,8 +79,8 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
         assert rosutil.spin_until(
             executor, lambda: recorder.counts.get('/joint_states') == N_STATES)
 
-        clock.publish(Clock(clock=common.to_time(6_500_000_000)))
-        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 6_500_000_000)
+        clock.publish(Clock(clock=common.to_time(5_750_000_000)))
+        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 5_750_000_000)
         for k in range(N_WRENCHES):
             msg = WrenchStamped()
             msg.header.frame_id = 'tool_tip'
@@ -105,7 +105,7 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     assert summary.types == {'/clock': 'rosgraph_msgs/msg/Clock',
                              '/joint_states': 'sensor_msgs/msg/JointState',
                              '/disturbance/applied': 'geometry_msgs/msg/WrenchStamped'}
-    assert summary.end_ns == 6_500_000_000
+    assert summary.end_ns == 5_750_000_000
     assert summary.duration_ns == summary.end_ns - summary.start_ns
     assert summary.custom_data['engraver_ros.version'] == __version__
     assert {k: summary.custom_data[k] for k in
@@ -127,13 +127,13 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
         assert [float(v) for v in msg.velocity] == velocities
         assert [float(v) for v in msg.effort] == efforts
     decoded = read_messages(bag, '/disturbance/applied')
-    assert [stamp for stamp, _ in decoded] == [6_500_000_000] * N_WRENCHES
+    assert [stamp for stamp, _ in decoded] == [5_750_000_000] * N_WRENCHES
     assert [m.wrench.force.x for _, m in decoded] == [1000.0 * k + 0.125
                                                       for k in range(N_WRENCHES)]
     assert [m.wrench.torque.z for _, m in decoded] == [-0.1 * k for k in range(N_WRENCHES)]
     assert {m.header.frame_id for _, m in decoded} == {'tool_tip'}
     clocks = [common.stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
-    assert clocks == [5_000_000_000, 6_500_000_000]
+    assert clocks == [5_000_000_000, 5_750_000_000]
 
 
 def test_refuses_bad_configuration(tmp_path: Path) -> None:

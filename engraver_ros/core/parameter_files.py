@@ -100,7 +100,8 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                                                               ('displacement', 'm'))
                           for k in ('noise_std', 'bias', 'resolution')]),
     'bag_recorder': _node('output_dir', 'storage', 'bag_name', 'topics', 'run.law',
-                          'run.scenario', 'run.seed', 'run.gains_json', 'flush_period_s'),
+                          'run.scenario', 'run.seed', 'run.gains_json', 'flush_period_s',
+                          'stamp_window_s'),
 }
 
 #: Every parameter of the graph: what a ``/**`` section may hold.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import struct
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -89,8 +90,10 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
 class BagRecorder(Node):
     """Subscribes raw to every topic of ``topics`` and writes the bytes into one bag.
 
-    Each message is stamped with the node clock's now(): sim time from /clock when
-    use_sim_time is true (as ``ros2 bag record --use-sim-time``), wall time otherwise.
+    Each message is stamped with its receive time: with use_sim_time (as ``ros2 bag record
+    --use-sim-time``) the newest /clock recorded, through a StampGate (a stray /clock, one
+    far in the future or old, is recorded but does not move the stamps: counted
+    ``dropped_clock_*``); wall time otherwise.
     """
 
     def __init__(self, *, process_args: Sequence[str] | None = None, **kwargs: Any) -> None:
@@ -134,6 +137,13 @@ class BagRecorder(Node):
             'the rest); also flushed every flush_period_s of wall time',
             read_only=True, low=0.001, high=10.0))
         rate_hz, mode = common.declare_rate_and_mode(self)
+        #: receive stamps in sim time: read from the recorded /clock through a stamp gate
+        #: (not rclpy's sim clock, which a stray /clock publisher would move: a far-future
+        #: stamp once put every later message at 1000 s and broke the bag's order)
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._clock_gate = common.StampGate('/clock', rate_hz,
+                                            common.declare_stamp_window(self))
+        self._sim_now = 0
 
         topics = list(dict.fromkeys(topics))
         if not topics:
@@ -212,7 +222,12 @@ class BagRecorder(Node):
             return
         if topic not in SYSTEM_TOPICS:
             self._data_received += 1
-        stamp = self.get_clock().now().nanoseconds
+        if self._sim_time:
+            if topic == '/clock':
+                self._on_clock(raw)
+            stamp = self._sim_now
+        else:
+            stamp = time.time_ns()
         name = self._resolved[topic]
         if name not in self._offered:
             self._offered[name] = self._publisher_qos(name)
@@ -224,6 +239,20 @@ class BagRecorder(Node):
             return
         self.diagnostics.count(f'messages {name}')
         self.diagnostics.stamp = stamp
+
+    def _on_clock(self, raw: bytes) -> None:
+        """Advance the recorder's sim time to a /clock the gate accepts (others counted)."""
+        try:
+            if len(raw) < 12:
+                raise common.BadMessage(f'/clock: {len(raw)} bytes', 'undecodable')
+            sec, nanosec = struct.unpack_from('<iI' if raw[1] == 1 else '>iI', raw, 4)
+            stamp = sec * NS_PER_S + nanosec
+            self._clock_gate.check(stamp)
+        except common.BadMessage as err:
+            self.diagnostics.drop('clock', err)
+            return
+        self._clock_gate.accept(stamp)
+        self._sim_now = stamp
 
     def _flush_pending(self) -> None:
         """Put what was written since the last flush into the file (wall-clock timer)."""

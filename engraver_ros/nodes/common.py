@@ -40,6 +40,7 @@ from ..core.parameter_files import (
 from ..core.params import MACHINE_NAMESPACE, check_machine_complete
 
 __all__ = [
+    'ACK_WAIT_S',
     'DATA_QOS',
     'JOINT_NAMES',
     'JOIN_QOS',
@@ -49,7 +50,6 @@ __all__ = [
     'READER_QOS',
     'REALTIME_QOS',
     'REFERENCE_QOS',
-    'ACK_WAIT_S',
     'STOP_POLL_S',
     'TOPIC_TYPES',
     'BadMessage',
@@ -65,7 +65,6 @@ __all__ = [
     'declare_rate_and_mode',
     'declare_stamp_window',
     'declare_typed_section',
-    'wait_acknowledged',
     'joint_state',
     'message_type',
     'params_files',
@@ -78,6 +77,7 @@ __all__ = [
     'step_stamp',
     'subscribe_decoded',
     'to_time',
+    'wait_acknowledged',
 ]
 
 #: Names of the actuated joints, in order, in every JointState and JointTrajectory.
@@ -112,11 +112,16 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Readers of the data and reference streams: every sample is kept until it is taken
-#: (KEEP_ALL), so that a flood from another writer cannot push the graph's own samples out
-#: of a reader that lags (the writers' KEEP_LAST histories bound the memory); transient
-#: local, to get what was published before they matched.
-READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+#: History depth of every reader: deep enough that a flood from another writer (10,000
+#: samples in a second) cannot push the graph's own samples out of a reader that lags.
+#: KEEP_LAST, not KEEP_ALL: rmw_fastrtps caps a KEEP_ALL reader at 5,000 samples and
+#: refuses the rest, which then come only by slow reliable resends; here a recorder lost
+#: the last quarter of two topics that way (ros2/rmw#385). Memory grows only as used.
+READER_DEPTH = 100_000
+
+#: Readers of the data and reference streams, transient local, to get what was published
+#: before they matched.
+READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=READER_DEPTH,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -131,10 +136,9 @@ REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           durability=DurabilityPolicy.VOLATILE)
 
 
-#: Lockstep readers on the control path: every sample is kept until it is taken, whatever
-#: else arrives (a flood from a second writer cannot push the plant's sample out of a
-#: KEEP_LAST queue; reliable writers are held back instead of losing samples).
-LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+#: Lockstep readers on the control path: live samples, a queue deep enough that a flood
+#: from a second writer cannot push the plant's sample out (READER_DEPTH).
+LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=READER_DEPTH,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 
@@ -633,8 +637,11 @@ def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
 #: Longest time the executor waits between two looks at the stop request when idle [s].
 STOP_POLL_S = 0.1
 
-#: Longest wait of a stopping node for its readers to acknowledge what it published [s].
-ACK_WAIT_S = 0.5
+#: Longest wait of a stopping node for its readers to acknowledge what it published [s]:
+#: a lagging recorder (niced, behind by a second of a 1 kHz run) must get everything; the
+#: wait ends as soon as every reader has it (readers that stop at the same moment never
+#: acknowledge, and then it costs this long once).
+ACK_WAIT_S = 5.0
 
 
 def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:

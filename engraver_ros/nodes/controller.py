@@ -53,6 +53,10 @@ __all__ = ['Controller', 'main']
 Reference = tuple[Vec, Vec, Vec]
 State = tuple[Vec, Vec]
 
+#: Wall time without a new sample after which a joining controller takes the newest state
+#: of the plant's history as the one the plant waits for [s].
+JOIN_SETTLE_S = 0.1
+
 _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
 
@@ -114,15 +118,19 @@ class Controller(Node):
 
         self.publisher = self.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.refresh_values)
-        subscribe_decoded(self, 'joint_states', self.on_state, control_qos(self.mode),
+        subscribe_decoded(self, 'joint_states', self.on_live_state, control_qos(self.mode),
                           self.diagnostics.drop)
-        #: lockstep: a reader of the plant's newest state from its history, so that a
-        #: controller started (or restarted) while the plant waits answers that state;
-        #: dropped after the first state (every later one comes on the live reader)
+        #: lockstep: a reader of the plant's newest state from its writer's history, so
+        #: that a controller started (or restarted) while the plant waits answers that
+        #: state. The history arrives as a burst: the newest of it is answered once the
+        #: burst is over (JOIN_SETTLE_S); the reader goes once the live one delivers.
         self.join_sub: Any = None
+        self.join_candidate: Any = None
+        self.join_due = 0.0
+        self.live = False
         if self.mode == 'lockstep':
-            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_state, JOIN_QOS,
-                                              self.diagnostics.drop)
+            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_join_state,
+                                              JOIN_QOS, self.diagnostics.drop)
         subscribe_decoded(self, 'joint_reference', self.on_reference, READER_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()
@@ -137,6 +145,8 @@ class Controller(Node):
         #: and whether its wait was counted late
         self.pending: tuple[int, State, float, bool] | None = None
         self.last_state_wall = time.monotonic()
+        #: wall time the node was ready [s]: ``first_command_after_s`` counts from it
+        self.created_wall = time.monotonic()
         self.started = False
         self.switched = True
         self.failed = False
@@ -229,6 +239,19 @@ class Controller(Node):
             self.pending = None
             self.command(stamp, ref, state)
 
+    def on_live_state(self, msg: Any) -> None:
+        """A state from the live reader: answered at once."""
+        self.live = True
+        self.join_candidate = None
+        self.on_state(msg)
+
+    def on_join_state(self, msg: Any) -> None:
+        """A state from the plant's history (joining a running graph): the newest is kept
+        and answered when the burst is over, unless the live reader has it first."""
+        if not self.live:
+            self.join_candidate = msg
+            self.join_due = time.monotonic() + JOIN_SETTLE_S
+
     def on_state(self, msg: Any) -> None:
         """Answer each state with a command stamped like it.
 
@@ -303,6 +326,9 @@ class Controller(Node):
             return
         self.publisher.publish(joint_state(stamp, efforts=forces, msg=self._command))
         self.stats.latency(time.monotonic() - self.last_state_wall)
+        if 'first_command_after_s' not in self.diagnostics.values:  # joining time
+            self.diagnostics.values['first_command_after_s'] = \
+                f'{time.monotonic() - self.created_wall:.3f}'
         self.diagnostics.count('commands')
         if self.switched:
             self.switched = False
@@ -326,10 +352,13 @@ class Controller(Node):
 
     def watchdog(self) -> None:
         """Wall-clock checks: report (never replace) a reference that is late; no states."""
-        if self.join_sub is not None and self.started:
+        now = time.monotonic()
+        if self.join_sub is not None and self.live:
             self.destroy_subscription(self.join_sub)  # not from within its own callback
             self.join_sub = None
-        now = time.monotonic()
+        if self.join_candidate is not None and now >= self.join_due:
+            msg, self.join_candidate = self.join_candidate, None
+            self.on_state(msg)
         pending = self.pending
         if pending is not None and now - pending[2] > self.reference_timeout_s:
             if not pending[3]:
@@ -337,7 +366,10 @@ class Controller(Node):
                 self.pending = (pending[0], pending[1], pending[2], True)
             self.diagnostics.set('ERROR', f'waiting for joint_reference stamped '
                                  f'{pending[0] * 1e-9:.4f} s for {now - pending[2]:.1f} s')
-        if self.started and now - self.last_state_wall > self.state_timeout_s \
+        # realtime only: in lockstep the plant owns time and reports a stalled loop itself
+        # (and no states after its last step is the end of the run, not a fault)
+        if self.mode == 'realtime' and self.started \
+                and now - self.last_state_wall > self.state_timeout_s \
                 and self.diagnostics.level == 'OK' and not self.failed:
             self.diagnostics.set('WARN', f'no joint_states for {self.state_timeout_s} s')
 

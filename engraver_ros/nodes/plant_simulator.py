@@ -367,12 +367,12 @@ class PlantSimulator(Node):
         """Wall-clock checks: a late command (lockstep: reported, then the liveness
         deadline ends the run), and a second publisher of the plant's own topics."""
         foreign = max(self.count_publishers('/clock'), self.count_publishers('joint_states')) - 1
-        if foreign > 0 and self.diagnostics.values.get('foreign_publishers_now') != str(foreign):
+        if foreign > 0 and self.diagnostics.values.get('other_publishers_now') != str(foreign):
             self.diagnostics.count('foreign_publishers', foreign)
             self.get_logger().error(
                 f'{foreign} other publisher(s) of /clock or joint_states on this domain '
                 '(a second graph?): their messages are dropped by stamp where they clash')
-        self.diagnostics.values['foreign_publishers_now'] = str(max(foreign, 0))
+        self.diagnostics.values['other_publishers_now'] = str(max(foreign, 0))
         if self.mode != 'lockstep' or not self.running:
             return
         waited = time.monotonic() - self.waiting_since

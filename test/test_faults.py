@@ -1,0 +1,424 @@
+"""Faults injected into running lockstep graphs: the bag stays what a clean run records.
+
+Every run here is the real graph (six processes). A clean bringup run is the reference:
+it equals the core loop (`simulate`) bit for bit, and each faulted run must give the same
+bytes on every data topic (per-topic sha256 of the raw payloads), apart from the messages
+the test injected itself.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock
+from rosutil import isolated_env, ros_context, spin_until, unique_domain
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from engraver_ros.bringup import node_commands
+from engraver_ros.core import (
+    TipSample,
+    load_controller_config,
+    load_machine_params,
+    load_scenario,
+    simulate,
+)
+from engraver_ros.nodes.common import DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns, step_stamp
+from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
+from engraver_ros.paths import config_file
+
+REPO = Path(__file__).resolve().parent.parent
+DURATION_S = 2.0
+STEPS = round(DURATION_S * 1000)
+FAR_S = 1000.0  # a far-future stamp [s]
+
+SCENARIO = f"""/**:
+  ros__parameters:
+    scenario:
+      name: fault_test
+      duration_s: {DURATION_S}
+      trajectory:
+        type: circle
+        radius_m: 0.1
+        period_s: 7.0
+        center_m: [0.0, 0.0, -0.5]
+      disturbance:
+        type: uniform_random
+        min_n: 0.0
+        max_n: 1000.0
+        direction: [1.0, 0.0, 0.0]
+        hold_s: 0.1
+        seed: 4
+"""
+
+#: Topics whose every byte is fixed by the scenario in lockstep.
+DATA_TOPICS = ('/clock', '/joint_states', '/rod_forces/command', '/tip/state',
+               '/disturbance/applied', '/tip/reference', '/joint_reference',
+               '/sensors/rod_1/wrench', '/sensors/rod_2/wrench', '/sensors/rod_3/wrench',
+               '/sensors/tip_displacement')
+
+#: Topics with one message per plant step.
+PER_STEP = ('/joint_states', '/rod_forces/command', '/tip/state', '/disturbance/applied',
+            '/sensors/rod_1/wrench', '/sensors/tip_displacement')
+
+#: A flood's joint positions [m]: distinct from any state of the run.
+FLOOD_POSITIONS = [0.3, 0.3, 0.3]
+
+
+def write_scenario(folder: Path) -> Path:
+    path = folder / 'fault_test.yaml'
+    path.write_text(SCENARIO)
+    return path
+
+
+def digests(bag: Path | str, keep: Callable[[str, Any], bool] | None = None
+            ) -> dict[str, str]:
+    """sha256 and count of each data topic's raw payloads (sorted: order-free)."""
+    raws: dict[str, list[bytes]] = defaultdict(list)
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic in DATA_TOPICS]
+        for connection, _, raw in reader.messages(connections=connections):
+            if keep is None or keep(connection.topic,
+                                    reader.deserialize(raw, connection.msgtype)):
+                raws[connection.topic].append(bytes(raw))
+    return {t: f'{hashlib.sha256(b"".join(sorted(r))).hexdigest()}:{len(r)}'
+            for t, r in sorted(raws.items())}
+
+
+def bag_arrays(bag: Path | str) -> dict[str, np.ndarray]:
+    """The rod states and commands of a bag, in stamp order."""
+    out: dict[str, list[list[float]]] = defaultdict(list)
+    with AnyReader([Path(bag)]) as reader:
+        for topic, fields in (('/joint_states', ('position', 'velocity', 'effort')),
+                              ('/rod_forces/command', ('effort',))):
+            connections = [c for c in reader.connections if c.topic == topic]
+            msgs = sorted((reader.deserialize(raw, c.msgtype) for c, _, raw
+                           in reader.messages(connections=connections)),
+                          key=lambda m: stamp_ns(m.header.stamp))
+            for name in fields:
+                out[f'{topic}.{name}'] = [list(getattr(m, name)) for m in msgs]
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def start_bringup(folder: Path, name: str, env: dict[str, str],
+                  scenario: Path | None = None) -> subprocess.Popen[str]:
+    scenario = scenario or write_scenario(folder)
+    return subprocess.Popen(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+         '--params-file', 'computed_torque.yaml', '--output-dir', str(folder), '--name', name,
+         '--quiet', '--json', '--timeout-s', '240'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+
+
+def finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
+    """bringup's JSON, with ``faults`` reduced to the non-zero counters."""
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out + err
+    result = json.loads(out[out.index('{'):])
+    result['faults'] = {node: nonzero for node, counters in result['faults'].items()
+                        if (nonzero := {k: v for k, v in counters.items() if v})}
+    return result
+
+
+def node_pids(marker: str) -> dict[str, int]:
+    """The graph's node processes whose command line holds ``marker``, by node name."""
+    pids = {}
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            argv = Path(f'/proc/{entry}/cmdline').read_bytes().decode().split('\0')
+        except OSError:
+            continue
+        if marker in argv and '-m' in argv:
+            module = argv[argv.index('-m') + 1]
+            if module.startswith('engraver_ros.nodes.'):
+                pids[module.rsplit('.', 1)[1]] = int(entry)
+    return pids
+
+
+class Watch:
+    """Follows the plant's status on /diagnostics (sim time, finished) in the test."""
+
+    def __init__(self, ctx: Any, ex: Any) -> None:
+        self.node = Node('fault_watch', context=ctx)
+        ex.add_node(self.node)
+        self.sim_time_s = 0.0
+        self.finished = False
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
+
+    def on_diag(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.hardware_id != 'plant_simulator':
+                continue
+            for kv in status.values:
+                if kv.key == 'sim_time_s':
+                    self.sim_time_s = float(kv.value)
+            self.finished = self.finished or status.message.startswith('finished')
+
+
+@contextmanager
+def watching(domain: int) -> Iterator[tuple[Any, Any, Watch]]:
+    with ros_context(domain) as (ctx, ex):
+        watch = Watch(ctx, ex)
+        try:
+            yield ctx, ex, watch
+        finally:
+            watch.node.destroy_node()
+
+
+def wait(ex: Any, seconds: float) -> None:
+    spin_until(ex, lambda: False, timeout_s=seconds)
+
+
+@pytest.fixture(scope='module')
+def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """A clean run: its bag, digests and metrics."""
+    folder = tmp_path_factory.mktemp('clean')
+    result = finish(start_bringup(folder, 'clean', isolated_env(unique_domain())))
+    return {'bag': Path(result['bag']), 'digests': digests(result['bag']), 'result': result}
+
+
+def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> None:
+    scenario = load_scenario(write_scenario(clean['bag'].parent))
+    machine = load_machine_params(config_file('machine.yaml'))
+    law = load_controller_config(config_file('computed_torque.yaml')).make_law(machine)
+    core = simulate(machine, law, scenario.make_trajectory(
+        start_m=(0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))), DURATION_S,
+        disturbance=scenario.make_disturbance())
+    bag = bag_arrays(clean['bag'])
+    np.testing.assert_array_equal(bag['/joint_states.position'], core.rod_lengths)
+    np.testing.assert_array_equal(bag['/joint_states.velocity'], core.rod_rates)
+    np.testing.assert_array_equal(bag['/rod_forces/command.effort'], core.rod_forces)
+    # the state's effort is the force applied over the period before it
+    np.testing.assert_array_equal(bag['/joint_states.effort'][1:], core.rod_forces[:-1])
+    counts = {t: int(d.split(':')[1]) for t, d in clean['digests'].items()}
+    for topic in PER_STEP:
+        assert counts[topic] == STEPS, topic
+    assert counts['/clock'] == STEPS + 1  # and the final one
+    assert clean['result']['faults'] == {}
+    assert clean['result']['warnings'] == []
+
+
+def test_sigstop_of_every_other_node_mid_run_changes_nothing(
+        clean: dict[str, Any], tmp_path: Path) -> None:
+    """Each non-plant node stopped for 3 s of wall time in turn: the same bag."""
+    domain = unique_domain()
+    scenario = write_scenario(tmp_path)
+    proc = start_bringup(tmp_path, 'stopped', isolated_env(domain), scenario)
+    stopped_at: dict[str, float] = {}
+    with watching(domain) as (_, ex, watch):
+        assert spin_until(ex, lambda: watch.sim_time_s >= 0.05, timeout_s=90.0)
+        pids = node_pids(str(scenario))
+        assert len(pids) == 6, pids
+        # the reference chain and the controller, one after the other (each halts the
+        # plant), then the sensors and the recorder together (the plant runs on)
+        for group in (('controller',), ('inverse_kinematics',), ('trajectory_generator',),
+                      ('sensor_node', 'bag_recorder')):
+            assert not watch.finished
+            for name in group:
+                stopped_at[name] = watch.sim_time_s
+                os.kill(pids[name], signal.SIGSTOP)
+            wait(ex, 3.0)
+            for name in group:
+                os.kill(pids[name], signal.SIGCONT)
+    result = finish(proc)
+    assert all(t < DURATION_S for t in stopped_at.values()), stopped_at
+    assert digests(result['bag']) == clean['digests']
+    # the stalls were seen and reported, and nothing was substituted
+    plant = result['faults']['plant_simulator']
+    assert plant['late_commands'] >= 1, plant  # the controller's stop at least
+    assert 'braked_steps' not in plant
+    assert 'zero_commands' not in result['faults'].get('controller', {})
+
+
+def test_a_cpu_hog_changes_nothing(clean: dict[str, Any], tmp_path: Path) -> None:
+    """Four busy processes on the two cores during the whole run: the same bag."""
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(4)]
+    try:
+        result = finish(start_bringup(tmp_path, 'hogged', isolated_env(unique_domain())))
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert digests(result['bag']) == clean['digests']
+
+
+def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path: Path) -> None:
+    """The graph by hand (six processes, as six terminals); the controller is killed
+    mid-run and started again: lockstep resumes and the bag is the clean one."""
+    domain = unique_domain()
+    env = isolated_env(domain)
+    scenario = write_scenario(tmp_path)
+    run_file = tmp_path / 'run.yaml'
+    run_file.write_text(f"""/**:
+  ros__parameters:
+    output_dir: {tmp_path}
+    bag_name: restarted
+    run:
+      law: computed_torque
+      scenario: fault_test
+""")
+    files = [config_file('machine.yaml'), config_file('computed_torque.yaml'), scenario]
+    commands = node_commands(files, run_file, None, 1000.0, 'lockstep', None)
+    logs = {name: open(tmp_path / f'{name}.log', 'wb') for name in commands}
+    procs = {name: subprocess.Popen(cmd, stdout=logs[name], stderr=subprocess.STDOUT,
+                                    env=env, cwd=REPO) for name, cmd in commands.items()}
+    try:
+        with watching(domain) as (_, ex, watch):
+            commands_seen: list[float] = []
+            watch.node.create_subscription(JointState, 'rod_forces/command',
+                                           lambda _: commands_seen.append(time.monotonic()),
+                                           DATA_QOS)
+            assert spin_until(ex, lambda: watch.sim_time_s >= 0.3, timeout_s=90.0)
+            procs['controller'].send_signal(signal.SIGKILL)
+            procs['controller'].wait()
+            wait(ex, 1.0)
+            killed_at = watch.sim_time_s
+            restarted = time.monotonic()
+            procs['controller'] = subprocess.Popen(
+                commands['controller'], stdout=logs['controller'], stderr=subprocess.STDOUT,
+                env=env, cwd=REPO)
+            assert spin_until(ex, lambda: watch.finished, timeout_s=120.0)
+            resumed = min(t for t in commands_seen if t > restarted)
+            print(f'controller restarted at sim {killed_at:.3f} s: first command '
+                  f'{resumed - restarted:.2f} s after its start (process start-up included)')
+            wait(ex, 2.0)  # the recorder catches up
+        for name in [n for n in commands if n != 'bag_recorder']:
+            procs[name].send_signal(signal.SIGINT)
+        for name in [n for n in commands if n != 'bag_recorder']:
+            assert procs[name].wait(timeout=30) == 0, name
+        procs['bag_recorder'].send_signal(signal.SIGINT)
+        assert procs['bag_recorder'].wait(timeout=60) == 0
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+        for f in logs.values():
+            f.close()
+    assert killed_at < DURATION_S
+    from engraver_ros.analysis import last_status
+    joined = float(last_status(tmp_path / 'restarted', 'controller')['first_command_after_s'])
+    print(f'the restarted controller answered {joined:.3f} s after it was up')
+    # every step answered, the references untouched
+    got = digests(tmp_path / 'restarted')
+    for topic in DATA_TOPICS:
+        assert got[topic].split(':')[1] == clean['digests'][topic].split(':')[1], topic
+    for topic in ('/clock', '/tip/reference', '/joint_reference'):
+        assert got[topic] == clean['digests'][topic], topic
+    # The new controller warm-starts its model's forward kinematics (Newton, residual
+    # < 1e-13 m in rod length) from home instead of from the last pose: its commands may
+    # differ from the uninterrupted run's by that residual times the law's stiffness,
+    # about 1e-13 m * kp 2000 1/s^2 * 100 kg = 2e-8 N, and the states by round-off.
+    restarted, uninterrupted = bag_arrays(tmp_path / 'restarted'), bag_arrays(clean['bag'])
+    np.testing.assert_allclose(restarted['/rod_forces/command.effort'],
+                               uninterrupted['/rod_forces/command.effort'], rtol=0, atol=2e-8)
+    np.testing.assert_allclose(restarted['/joint_states.position'],
+                               uninterrupted['/joint_states.position'], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(restarted['/joint_states.velocity'],
+                               uninterrupted['/joint_states.velocity'], rtol=0, atol=1e-12)
+
+
+def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
+        clean: dict[str, Any], tmp_path: Path) -> None:
+    """Far-future stamps on every input, a NaN reference, a 1e12 N push and a flood of
+    10,000 stale states: counted drops, and otherwise the clean bag."""
+    domain = unique_domain()
+    proc = start_bringup(tmp_path, 'injected', isolated_env(domain))
+    far = round(FAR_S * 1e9)
+    with watching(domain) as (ctx, ex, watch):
+        inj = Node('injector', context=ctx)
+        ex.add_node(inj)
+        pubs = {t: inj.create_publisher(m, t, q) for t, m, q in (
+            ('joint_states', JointState, DATA_QOS),
+            ('joint_reference', JointTrajectory, REFERENCE_QOS),
+            ('tip/reference', MultiDOFJointTrajectory, REFERENCE_QOS),
+            ('rod_forces/command', JointState, DATA_QOS),
+            ('/clock', Clock, DATA_QOS),
+            ('disturbance/wrench', WrenchStamped, 10))}
+        assert spin_until(ex, lambda: watch.sim_time_s >= 0.3, timeout_s=90.0)
+        assert spin_until(ex, lambda: all(p.get_subscription_count() > 0
+                                          for p in pubs.values()))
+        home = [0.3751, 0.3751, 0.3751]
+        sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))
+        nan_sample = TipSample(0.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3))
+        pubs['joint_states'].publish(joint_state(far, home, [0.0] * 3, [0.0] * 3))
+        pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 3, [0.0] * 3)))
+        pubs['tip/reference'].publish(tip_reference_msg(far, sample))
+        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(1900, 1000.0), nan_sample))
+        pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 3))
+        pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
+        push = WrenchStamped()
+        push.header.frame_id = 'tool_tip'
+        push.wrench.force.x = 1e12
+        pubs['disturbance/wrench'].publish(push)
+        flood = serialize_message(joint_state(0, FLOOD_POSITIONS, [0.0] * 3, [0.0] * 3))
+        t0 = time.monotonic()
+        for _ in range(10_000):
+            pubs['joint_states'].publish(flood)
+        flood_s = time.monotonic() - t0
+        for pub in pubs.values():  # delivered before the injector goes
+            assert pub.wait_for_all_acked(Duration(seconds=30))
+        inj.destroy_node()
+    result = finish(proc)
+    print(f'flood: 10,000 joint_states in {flood_s:.2f} s')
+
+    def genuine(topic: str, msg: Any) -> bool:
+        stamp = stamp_ns(msg.clock if topic == '/clock' else msg.header.stamp)
+        if stamp >= far:
+            return False
+        if topic == '/joint_states':
+            return list(msg.position) != FLOOD_POSITIONS
+        if topic == '/tip/reference':
+            return not math.isnan(msg.points[0].transforms[0].translation.y)
+        return True
+
+    assert digests(result['bag'], genuine) == clean['digests']
+    faults = result['faults']
+    assert faults['controller']['dropped_bad_state_old_stamp'] == 10_000
+    assert faults['controller']['dropped_bad_state_out_of_window'] == 1
+    assert faults['controller']['dropped_bad_reference_out_of_window'] == 1
+    assert faults['sensor_node']['dropped_bad_joint_states_old_stamp'] == 10_000
+    assert faults['sensor_node']['dropped_bad_joint_states_out_of_window'] == 1
+    assert faults['inverse_kinematics']['dropped_bad_reference_out_of_window'] == 1
+    assert faults['inverse_kinematics']['dropped_bad_reference'] == 1  # the NaN
+    assert faults['trajectory_generator']['dropped_clock_out_of_window'] == 1
+    assert faults['bag_recorder']['dropped_clock_out_of_window'] == 1
+    assert faults['plant_simulator']['dropped_future_command'] == 1
+    assert faults['plant_simulator']['dropped_bad_wrench_too_large'] == 1
+    assert faults['plant_simulator']['foreign_publishers'] >= 1
+
+
+def test_two_concurrent_bringups_equal_the_solo_run(clean: dict[str, Any],
+                                                    tmp_path: Path) -> None:
+    """Two bringups at once, neither given a domain: each picks its own."""
+    env = isolated_env(0)
+    del env['ROS_DOMAIN_ID']
+    procs = [start_bringup(tmp_path / name, name, env)
+             for name in ('first', 'second') if (tmp_path / name).mkdir() is None]
+    results = [finish(p) for p in procs]
+    assert results[0]['domain_id'] != results[1]['domain_id']
+    for result in results:
+        assert digests(result['bag']) == clean['digests']
+        assert 'foreign_publishers' not in result['faults'].get('plant_simulator', {})
