@@ -35,6 +35,7 @@ from rosutil import isolated_env, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+from engraver_ros.analysis import last_status, run_metrics
 from engraver_ros.bringup import node_commands
 from engraver_ros.core import (
     TipSample,
@@ -318,22 +319,33 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
         for f in logs.values():
             f.close()
     assert killed_at < DURATION_S
-    from engraver_ros.analysis import last_status
     joined = float(last_status(tmp_path / 'restarted', 'controller')['first_command_after_s'])
     print(f'the restarted controller answered {joined:.3f} s after it was up')
-    # every step answered, the references untouched
+    # every step answered, the references untouched. Extra commands, never applied: the
+    # joining controller may answer an older state of the plant's history first (its
+    # reader gets the history as a burst; the plant drops it as stale, counted), and the
+    # killed one's last command may have reached the recorder but not the plant (a
+    # duplicate stamp in the bag)
     got = digests(tmp_path / 'restarted')
     for topic in DATA_TOPICS:
-        assert got[topic].split(':')[1] == clean['digests'][topic].split(':')[1], topic
+        if topic != '/rod_forces/command':
+            assert got[topic].split(':')[1] == clean['digests'][topic].split(':')[1], topic
     for topic in ('/clock', '/tip/reference', '/joint_reference'):
         assert got[topic] == clean['digests'][topic], topic
+    metrics = run_metrics(tmp_path / 'restarted')
+    account = metrics['commands']
+    assert account['applied'] + account['unverified'] == STEPS
+    assert account['states_without_applied_command'] == 0
+    extra = int(got['/rod_forces/command'].split(':')[1]) - STEPS
+    assert extra == account['not_applied']
+    assert metrics['faults']['plant_simulator'].get('dropped_stale_command', 0) <= extra
     # The new controller warm-starts its model's forward kinematics (Newton, residual
     # < 1e-13 m in rod length) from home instead of from the last pose: its commands may
     # differ from the uninterrupted run's by that residual times the law's stiffness,
     # about 1e-13 m * kp 2000 1/s^2 * 100 kg = 2e-8 N, and the states by round-off.
     restarted, uninterrupted = bag_arrays(tmp_path / 'restarted'), bag_arrays(clean['bag'])
-    np.testing.assert_allclose(restarted['/rod_forces/command.effort'],
-                               uninterrupted['/rod_forces/command.effort'], rtol=0, atol=2e-8)
+    np.testing.assert_allclose(restarted['/joint_states.effort'],  # the applied forces
+                               uninterrupted['/joint_states.effort'], rtol=0, atol=2e-8)
     np.testing.assert_allclose(restarted['/joint_states.position'],
                                uninterrupted['/joint_states.position'], rtol=0, atol=1e-12)
     np.testing.assert_allclose(restarted['/joint_states.velocity'],

@@ -54,8 +54,10 @@ Reference = tuple[Vec, Vec, Vec]
 State = tuple[Vec, Vec]
 
 #: Wall time without a new sample after which a joining controller takes the newest state
-#: of the plant's history as the one the plant waits for [s].
-JOIN_SETTLE_S = 0.1
+#: of the plant's history as the one the plant waits for [s]. Should the burst pause
+#: longer, an older state is answered first: the plant drops that command as stale
+#: (counted), and the newest is answered when it comes.
+JOIN_SETTLE_S = 0.25
 
 _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
