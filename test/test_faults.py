@@ -434,3 +434,40 @@ def test_two_concurrent_bringups_equal_the_solo_run(clean: dict[str, Any],
     for result in results:
         assert digests(result['bag']) == clean['digests']
         assert 'foreign_publishers' not in result['faults'].get('plant_simulator', {})
+
+
+UNREACHABLE = """/**:
+  ros__parameters:
+    scenario:
+      name: unreachable
+      duration_s: 0.2
+      trajectory:
+        type: circle
+        radius_m: 5.0
+        period_s: 7.0
+        center_m: [0.0, 0.0, -0.5]
+      disturbance:
+        type: none
+"""
+
+
+@pytest.mark.parametrize(('policy', 'code'), [('reject', 3), ('clamp', 0)])
+def test_unreachable_references_are_reported_and_reject_exits_3(
+        tmp_path: Path, policy: str, code: int) -> None:
+    """A 5 m circle: every reference is outside the workspace."""
+    scenario = tmp_path / 'unreachable.yaml'
+    scenario.write_text(UNREACHABLE)
+    ik = tmp_path / 'ik.yaml'
+    ik.write_text(f'inverse_kinematics:\n  ros__parameters:\n    unreachable: {policy}\n')
+    out = subprocess.run(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+         '--params-file', 'computed_torque.yaml', '--params-file', str(ik),
+         '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120'],
+        capture_output=True, text=True, timeout=180, env=isolated_env(unique_domain()),
+        cwd=REPO)
+    assert out.returncode == code, out.stdout + out.stderr
+    warnings = [line for line in out.stderr.splitlines() if 'WARNING' in line]
+    assert any(f'{policy}ed_unreachable' in line for line in warnings), out.stderr
+    if code:
+        assert 'unreachable and rejected' in out.stderr.splitlines()[-1]
+    assert (tmp_path / policy / 'metadata.yaml').is_file()  # the bag is complete either way

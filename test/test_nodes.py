@@ -465,3 +465,92 @@ def test_serve_deadline_runs_a_due_schedule_once_and_returns_the_wait() -> None:
     later = Scheduled(time.monotonic() + 0.05)
     assert 0.0 < serve_deadline(later, idle_s=0.01) <= 0.01  # type: ignore[arg-type]
     assert later.calls == 0
+
+
+def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> None:
+    """Realtime: commands stop (the controller is gone) -> after command_timeout_s the rods
+    are held at their lengths, at rest, with no actuator force, and ERROR is reported; a
+    controller started again releases the brake from rest at the held pose."""
+    rate, duration, timeout = 200.0, 20.0, 0.2
+    overrides = [Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate),
+                 Parameter('scenario.duration_s', value=duration)]
+    with ros_context() as (ctx, ex):
+        traj = TrajectoryGenerator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, *overrides, Parameter('lead_steps', value=20)])
+        ik = InverseKinematics(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
+        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, *overrides, Parameter('start_delay_s', value=0.0),
+            Parameter('wait_for_reference', value=True),
+            Parameter('command_timeout_s', value=timeout)])
+        tap = Node('tap', context=ctx)
+        states: list[JointState] = []
+        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+        for n in (traj, ik, ctrl, plant, tap):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: plant.plant.steps >= 100, timeout_s=20.0)
+        ex.remove_node(ctrl)
+        ctrl.destroy_node()
+        assert spin_until(ex, lambda: plant.braking, timeout_s=5.0)
+        assert plant.diagnostics.level == 'ERROR' and 'braked' in plant.diagnostics.message
+        held_from = len(states)
+        assert spin_until(ex, lambda: len(states) >= held_from + 40, timeout_s=5.0)
+        held = states[held_from:held_from + 40]
+        for msg in held:  # lengths locked, at rest, the brake carries the load
+            np.testing.assert_array_equal(msg.position, held[0].position)
+            assert list(msg.velocity) == [0.0, 0.0, 0.0]
+            assert list(msg.effort) == [0.0, 0.0, 0.0]
+        assert plant.diagnostics.counters['braked_steps'] >= 40
+        assert not plant.finished  # sim time runs on in realtime; the run goes on
+        again = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
+        ex.add_node(again)
+        started = time.monotonic()
+        assert spin_until(ex, lambda: not plant.braking, timeout_s=5.0)
+        released_after = time.monotonic() - started
+        assert plant.diagnostics.level == 'OK' and 'brake released' in plant.diagnostics.message
+        steps = plant.plant.steps
+        assert spin_until(ex, lambda: plant.plant.steps >= steps + 20, timeout_s=5.0)
+        assert not plant.braking
+        assert any(e != 0.0 for e in states[-1].effort)  # commanded again
+        print(f'brake released {released_after:.3f} s after the new controller was up')
+        for n in (traj, ik, again, plant, tap):
+            n.destroy_node()
+
+
+def test_plant_takes_a_push_only_within_its_window_and_limit() -> None:
+    from geometry_msgs.msg import WrenchStamped
+
+    with ros_context() as (ctx, ex):
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, Parameter('start_delay_s', value=0.0),
+            Parameter('wait_for_subscribers', value=0)])
+        tap = Node('tap', context=ctx)
+        applied: list[WrenchStamped] = []
+        tap.create_subscription(WrenchStamped, 'disturbance/applied', applied.append, DATA_QOS)
+        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+        push = tap.create_publisher(WrenchStamped, 'disturbance/wrench', 10)
+        ex.add_node(plant)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: len(applied) == 1 and push.get_subscription_count() > 0)
+
+        def wrench(force_y: float, stamp_s: float) -> WrenchStamped:
+            msg = WrenchStamped()
+            msg.header.frame_id = 'tool_tip'
+            msg.header.stamp = joint_state(round(stamp_s * 1e9)).header.stamp
+            msg.wrench.force.y = force_y
+            return msg
+
+        push.publish(wrench(800.0, 1000.0))                                  # far future
+        push.publish(wrench(MACHINE.external_force_max_n * 1.01, 0.0))      # too large
+        counters = plant.diagnostics.counters
+        assert spin_until(ex, lambda: counters.get('dropped_bad_wrench_out_of_window') == 1
+                          and counters.get('dropped_bad_wrench_too_large') == 1)
+        push.publish(wrench(800.0, 0.0))                                     # unstamped: taken
+        assert spin_until(ex, lambda: counters['external_wrenches'] == 1)
+        for k in range(3):
+            cmd.publish(joint_state(step_stamp(k, 1000.0), efforts=[0.0] * 3))
+            assert spin_until(ex, lambda n=k: len(applied) == n + 2)
+        # from the next step on, for external_wrench_hold_s
+        assert [m.wrench.force.y for m in applied] == [0.0, 800.0, 800.0, 800.0]
+        plant.destroy_node()
+        tap.destroy_node()
