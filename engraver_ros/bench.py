@@ -149,12 +149,14 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
         for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
                     'missed_fraction', 'periods', 'skipped_periods'):
             figures[f'{tag}_{key}'] = float(plant.get(key, 'nan'))
-        # the controller's side: states answered without their own reference (an older one,
-        # or zero force once it is stale), as when the reference chain is starved of CPU
+        # the controller's side: states answered without their own reference (an older
+        # one), states not answered at all (no reference, or a stale one), and the plant's
+        # braked steps, as when the reference chain is starved of CPU
         ctrl = last_status(real.bag_path, 'controller')
         figures[f'{tag}_states_without_their_reference'] = float(
             ctrl.get('compute_missed_fraction', 'nan'))
-        figures[f'{tag}_zero_force_commands'] = float(ctrl.get('zero_commands', 0))
+        figures[f'{tag}_unanswered_states'] = float(ctrl.get('unanswered_states', 0))
+        figures[f'{tag}_braked_steps'] = float(plant.get('braked_steps', 0))
         if real.cpu_s:
             figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
                                                          / max(real.cpu_steps, 1) * 1e6)
