@@ -90,3 +90,26 @@ def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool],
         wait = min((serve_deadline(n, 0.01) for n in executor.get_nodes()), default=0.01)
         executor.spin_once(timeout_sec=wait)
     return condition()
+
+
+def circle_scenario(name: str, duration_s: float, seed: int = 4) -> str:
+    """A scenario file's text: the paper's circle (0.1 m, 7 s period, 0.5 m below the base)
+    with a uniform random disturbance 0..1000 N along x, held 0.1 s, from ``seed``."""
+    return f"""/**:
+  ros__parameters:
+    scenario:
+      name: {name}
+      duration_s: {duration_s}
+      trajectory:
+        type: circle
+        radius_m: 0.1
+        period_s: 7.0
+        center_m: [0.0, 0.0, -0.5]
+      disturbance:
+        type: uniform_random
+        min_n: 0.0
+        max_n: 1000.0
+        direction: [1.0, 0.0, 0.0]
+        hold_s: 0.1
+        seed: {seed}
+"""

@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
-from rosutil import isolated_env, ros_context, spin_until, unique_domain
+from rosutil import circle_scenario, isolated_env, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -53,24 +53,7 @@ DURATION_S = 2.0
 STEPS = round(DURATION_S * 1000)
 FAR_S = 1000.0  # a far-future stamp [s]
 
-SCENARIO = f"""/**:
-  ros__parameters:
-    scenario:
-      name: fault_test
-      duration_s: {DURATION_S}
-      trajectory:
-        type: circle
-        radius_m: 0.1
-        period_s: 7.0
-        center_m: [0.0, 0.0, -0.5]
-      disturbance:
-        type: uniform_random
-        min_n: 0.0
-        max_n: 1000.0
-        direction: [1.0, 0.0, 0.0]
-        hold_s: 0.1
-        seed: 4
-"""
+SCENARIO = circle_scenario('fault_test', DURATION_S)
 
 #: Topics whose every byte is fixed by the scenario in lockstep.
 DATA_TOPICS = ('/clock', '/joint_states', '/rod_forces/command', '/tip/state',

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosutil import isolated_env, unique_domain
+from rosutil import circle_scenario, isolated_env, unique_domain
 
 from engraver_ros.analysis import last_status
 from engraver_ros.bagfile import read_messages, read_summary
@@ -19,24 +19,7 @@ REPO = Path(__file__).resolve().parent.parent
 DURATION_S = 1.5
 STEPS = round(DURATION_S * 1000)
 
-SCENARIO = f"""/**:
-  ros__parameters:
-    scenario:
-      name: graph_test
-      duration_s: {DURATION_S}
-      trajectory:
-        type: circle
-        radius_m: 0.1
-        period_s: 7.0
-        center_m: [0.0, 0.0, -0.5]
-      disturbance:
-        type: uniform_random
-        min_n: 0.0
-        max_n: 1000.0
-        direction: [1.0, 0.0, 0.0]
-        hold_s: 0.1
-        seed: 4
-"""
+SCENARIO = circle_scenario('graph_test', DURATION_S)
 
 
 def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict:
@@ -75,6 +58,9 @@ def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) ->
     assert summary.custom_data['law'] == 'computed_torque'
     assert summary.custom_data['scenario'] == 'graph_test'
     assert summary.custom_data['mode'] == 'lockstep'
+    # bringup's run.* parameters and the nodes' reports agree; both nodes reported
+    assert summary.custom_data['seed'] == '4' and 'machine' in summary.custom_data
+    assert not {'run_parameters_disagree', 'missing_reports'} & set(summary.custom_data)
     for topic in summary.types:  # every message decodes
         assert len(read_messages(bag, topic)) == summary.counts[topic]
 
@@ -152,3 +138,83 @@ def test_realtime_priority_is_checked_and_probed() -> None:
     assert isinstance(fifo_permitted(50), bool)  # root or CAP_SYS_NICE: True; else False
     with pytest.raises(ValueError, match='rt_priority must be 0..99, got 120'):
         run_bringup(mode='realtime', rt_priority=120, progress=None)
+
+
+def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
+    """The README's six commands (the recorder without bringup's run.* parameters but
+    run.law and a stale run.scenario): the bag's custom_data holds the machine, the
+    disturbance and its seed, the law and gains the nodes reported; the stale scenario
+    is named in run_parameters_disagree."""
+    import signal
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.node import Node
+    from rosutil import ros_context, spin_until
+    from ruamel.yaml import YAML
+
+    from engraver_ros.core import load_controller_config
+    from engraver_ros.paths import config_file
+
+    scenario = tmp_path / 'by_hand.yaml'
+    scenario.write_text(SCENARIO.replace('graph_test', 'by_hand')
+                        .replace(f'duration_s: {DURATION_S}', 'duration_s: 0.3'))
+    machine, law_file = str(config_file('machine.yaml')), str(config_file('computed_torque.yaml'))
+    args = {
+        'bag_recorder': ['--params-file', machine, '-p', 'use_sim_time:=true',
+                         '-p', 'run.law:=computed_torque', '-p', 'run.scenario:=paper_simulation',
+                         '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=by_hand'],
+        'sensor_node': ['--params-file', machine],
+        'controller': ['--params-file', machine, '--params-file', law_file],
+        'inverse_kinematics': ['--params-file', machine],
+        'trajectory_generator': ['--params-file', machine, '--params-file', str(scenario)],
+        'plant_simulator': ['--params-file', machine, '--params-file', str(scenario),
+                            '-p', 'wait_for_subscribers:=3'],
+    }
+    domain = unique_domain()
+    env = isolated_env(domain)
+    logs = {name: open(tmp_path / f'{name}.log', 'wb') for name in args}
+    procs = {name: subprocess.Popen(
+        [sys.executable, '-m', f'engraver_ros.nodes.{name}', '--ros-args', *a],
+        stdout=logs[name], stderr=subprocess.STDOUT, env=env, cwd=REPO)
+        for name, a in args.items()}
+    try:
+        with ros_context(domain) as (context, executor):
+            node = Node('watch', context=context)
+            executor.add_node(node)
+            finished: list[str] = []
+            node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: finished.extend(
+                s.message for s in msg.status if s.hardware_id == 'plant_simulator'
+                and s.message.startswith('finished')), 10)
+            assert spin_until(executor, lambda: bool(finished), timeout_s=90.0)
+            end = time.monotonic() + 1.0  # the recorder catches up
+            spin_until(executor, lambda: time.monotonic() > end, timeout_s=2.0)
+            node.destroy_node()
+        # downstream readers last, as bringup stops them; the recorder at the end
+        for name in ('plant_simulator', 'trajectory_generator', 'inverse_kinematics',
+                     'controller', 'sensor_node', 'bag_recorder'):
+            procs[name].send_signal(signal.SIGINT)
+            assert procs[name].wait(timeout=60) == 0, name
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        for f in logs.values():
+            f.close()
+    custom = read_summary(tmp_path / 'by_hand').custom_data
+    yaml_machine = YAML(typ='safe').load(Path(machine).read_text())['/**'][
+        'ros__parameters']['machine']
+    assert json.loads(custom['machine']) == yaml_machine
+    config = load_controller_config(law_file)
+    assert custom['law'] == config.law == 'computed_torque'
+    per_rod = lambda v: [float(x) for x in v] if isinstance(v, list | tuple) else [v] * 3  # noqa: E731
+    assert json.loads(custom['gains']) == {law: {'kp': per_rod(kp), 'kd': per_rod(kd)}
+                                           for law, (kp, kd) in config.gains.items()}
+    assert json.loads(custom['controller_model'])['mass_scale'] == 1.0
+    assert json.loads(custom['disturbance'])['type'] == 'uniform_random'
+    assert custom['seed'] == '4'
+    assert (custom['scenario'], custom['duration_s']) == ('by_hand', '0.3')
+    assert (custom['rate_hz'], custom['mode']) == ('1000.0', 'lockstep')
+    assert custom['run_parameters_disagree'] == 'scenario'
+    assert 'missing_reports' not in custom

@@ -325,21 +325,25 @@ def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.nd
     return np.array([m.position for m in states])
 
 
+def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tuple:
+    """The trajectory, IK, controller and plant in realtime mode at ``rate`` [Hz] for
+    ``duration`` [s]; ``plant``: more plant parameters."""
+    overrides = [*MACHINE_FILE, Parameter('mode', value='realtime'),
+                 Parameter('rate_hz', value=rate), Parameter('scenario.duration_s', value=duration)]
+    return (TrajectoryGenerator(context=ctx, parameter_overrides=[
+                *overrides, Parameter('lead_steps', value=20)]),
+            InverseKinematics(context=ctx, parameter_overrides=overrides),
+            Controller(context=ctx, parameter_overrides=overrides),
+            PlantSimulator(context=ctx, parameter_overrides=[
+                *overrides, Parameter('start_delay_s', value=0.0),
+                Parameter('wait_for_reference', value=True), *plant]))
+
+
 def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
     """Realtime: the plant ticks on its own wall schedule, never faster than real time."""
     rate, duration = 200.0, 0.5
-    overrides = [Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate),
-                 Parameter('scenario.duration_s', value=duration)]
     with ros_context() as (ctx, ex):
-        traj = TrajectoryGenerator(context=ctx, parameter_overrides=[
-            *MACHINE_FILE,
-            *overrides, Parameter('lead_steps', value=20)])
-        ik = InverseKinematics(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
-        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
-        plant = PlantSimulator(context=ctx, parameter_overrides=[
-            *MACHINE_FILE,
-            *overrides, Parameter('start_delay_s', value=0.0),
-            Parameter('wait_for_reference', value=True)])
+        traj, ik, ctrl, plant = realtime_nodes(ctx, rate, duration)
         nodes = [traj, ik, ctrl, plant]
         for n in nodes:
             ex.add_node(n)
@@ -472,17 +476,9 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
     are held at their lengths, at rest, with no actuator force, and ERROR is reported; a
     controller started again releases the brake from rest at the held pose."""
     rate, duration, timeout = 200.0, 20.0, 0.2
-    overrides = [Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate),
-                 Parameter('scenario.duration_s', value=duration)]
     with ros_context() as (ctx, ex):
-        traj = TrajectoryGenerator(context=ctx, parameter_overrides=[
-            *MACHINE_FILE, *overrides, Parameter('lead_steps', value=20)])
-        ik = InverseKinematics(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
-        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
-        plant = PlantSimulator(context=ctx, parameter_overrides=[
-            *MACHINE_FILE, *overrides, Parameter('start_delay_s', value=0.0),
-            Parameter('wait_for_reference', value=True),
-            Parameter('command_timeout_s', value=timeout)])
+        traj, ik, ctrl, plant = realtime_nodes(ctx, rate, duration,
+                                               Parameter('command_timeout_s', value=timeout))
         tap = Node('tap', context=ctx)
         states: list[JointState] = []
         tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
@@ -502,7 +498,8 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
             assert list(msg.effort) == [0.0, 0.0, 0.0]
         assert plant.diagnostics.counters['braked_steps'] >= 40
         assert not plant.finished  # sim time runs on in realtime; the run goes on
-        again = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
+        again = Controller(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate)])
         ex.add_node(again)
         started = time.monotonic()
         assert spin_until(ex, lambda: not plant.braking, timeout_s=5.0)

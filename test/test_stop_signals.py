@@ -25,24 +25,7 @@ from engraver_ros.paths import config_file
 
 REPO = Path(__file__).resolve().parent.parent
 #: a run longer than the tests wait: they stop it mid-run
-SCENARIO = """/**:
-  ros__parameters:
-    scenario:
-      name: stop_test
-      duration_s: 30.0
-      trajectory:
-        type: circle
-        radius_m: 0.1
-        period_s: 7.0
-        center_m: [0.0, 0.0, -0.5]
-      disturbance:
-        type: uniform_random
-        min_n: 0.0
-        max_n: 1000.0
-        direction: [1.0, 0.0, 0.0]
-        hold_s: 0.1
-        seed: 4
-"""
+SCENARIO = rosutil.circle_scenario('stop_test', 30.0)
 #: plant steps to wait for before the signal
 STEPS_BEFORE_STOP = 300
 
