@@ -124,6 +124,7 @@ class BagWriter:
         self._connections: dict[str, Connection] = {}
         self._counts: dict[str, int] = {}
         self._closed = False
+        self._custom: dict[str, str] = dict(custom_data or {})
         try:
             self._writer = Writer(self.path, version=BAG_VERSION,
                                   storage_plugin=STORAGES[storage])
@@ -131,7 +132,7 @@ class BagWriter:
                 self._writer.set_custom_data(key, value)
             self._writer.open()
             write_provisional_metadata(self.path, storage, self._storage_file().name,
-                                       dict(custom_data or {}))
+                                       self._custom)
         except (WriterError, OSError) as err:
             raise BagError(f'cannot create bag {self.path}: {err}') from err
         storage_writer = self._writer.storage
@@ -159,6 +160,22 @@ class BagWriter:
             self._writer.set_custom_data(key, value)
         except WriterError as err:
             raise BagError(f'bag {self.path}: custom_data {key!r}: {err}') from err
+        self._custom[key] = value
+
+    def write_provisional(self) -> None:
+        """Rewrite the provisional metadata.yaml with the custom_data set so far, so that
+        a bag whose writer never closes it is repaired with them.
+
+        Raises:
+            BagError: The bag is closed, or the file cannot be written.
+        """
+        if self._closed:
+            raise BagError(f'bag {self.path} is closed')
+        try:
+            write_provisional_metadata(self.path, self.storage, self._storage_file().name,
+                                       self._custom)
+        except OSError as err:
+            raise BagError(f'bag {self.path}: cannot write metadata.yaml: {err}') from err
 
     def write(self, topic: str, msgtype: str, timestamp_ns: int, raw: bytes,
               offered_qos: Sequence[Qos] = ()) -> None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import rosutil
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -21,7 +21,15 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 
 from engraver_ros import __version__
-from engraver_ros.bagfile import BagError, BagWriter, bag_name, read_messages, read_summary
+from engraver_ros.bagfile import (
+    BagError,
+    BagWriter,
+    bag_name,
+    read_messages,
+    read_metadata,
+    read_summary,
+)
+from engraver_ros.core import MachineParams
 from engraver_ros.nodes import common
 from engraver_ros.nodes.bag_recorder import BagRecorder
 
@@ -215,6 +223,54 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
     assert [stamp for stamp, _ in decoded] == sorted(stamp for stamp, _ in decoded)
     # wall time: the stamps are of today, not sim time zero
     assert abs(decoded[0][0] / 1e9 - time.time()) < 300
+
+
+def test_bag_metadata_holds_what_the_nodes_reported(tmp_path: Path) -> None:
+    """The plant's first /diagnostics report goes into custom_data (also the provisional
+    metadata.yaml while open); a given run.* parameter that differs is named; no
+    controller report: missing_reports names it, and its keys are not set."""
+    machine = json.dumps(MachineParams().as_parameters())
+    disturbance = json.dumps({'type': 'uniform_random', 'min_n': 0.0, 'max_n': 1000.0,
+                              'direction': [1.0, 0.0, 0.0], 'hold_s': 0.1, 'seed': 4})
+
+    def report(name: str, node: str, values: dict[str, str]) -> DiagnosticArray:
+        status = DiagnosticStatus(name=f'engraver_ros: {name}', hardware_id=node)
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        return DiagnosticArray(status=[status])
+
+    plant_values = {'steps': '0', 'machine_json': machine, 'disturbance_json': disturbance,
+                    'scenario': 'graph_test', 'duration_s': '0.3', 'rate_hz': '1000.0',
+                    'mode': 'lockstep'}
+    with rosutil.ros_context() as (context, executor):
+        source = Node('plant_simulator', context=context)
+        recorder = BagRecorder(context=context, parameter_overrides=[
+            Parameter('output_dir', value=str(tmp_path)), Parameter('bag_name', value='r'),
+            Parameter('run.scenario', value='paper_simulation')])
+        executor.add_node(source)
+        executor.add_node(recorder)
+        pub = source.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        assert rosutil.spin_until(executor, lambda: pub.get_subscription_count() >= 1)
+        # another namespace's controller is not this graph's
+        pub.publish(report('/other/controller', 'controller',
+                           {'law': 'pd', 'gains_json': '{}', 'model_json': '{}'}))
+        pub.publish(report('/plant_simulator', 'plant_simulator', plant_values))
+        pub.publish(report('/plant_simulator', 'plant_simulator',
+                           {**plant_values, 'scenario': 'later'}))  # the first one is kept
+        assert rosutil.spin_until(
+            executor, lambda: recorder.counts.get('/diagnostics', 0) >= 3)
+        provisional = read_metadata(recorder.bag_path)['custom_data']
+        assert provisional['machine'] == machine and provisional['seed'] == '4'
+        bag = recorder.bag_path
+        recorder.destroy_node()
+        source.destroy_node()
+    custom = read_summary(bag).custom_data
+    assert json.loads(custom['machine']) == MachineParams().as_parameters()
+    assert json.loads(custom['disturbance'])['type'] == 'uniform_random'
+    assert (custom['seed'], custom['scenario'], custom['duration_s']) == ('4', 'graph_test',
+                                                                          '0.3')
+    assert custom['run_parameters_disagree'] == 'scenario'
+    assert custom['missing_reports'] == 'controller'
+    assert not {'law', 'gains', 'controller_model'} & set(custom), custom
 
 
 def test_bag_errors_name_the_path(tmp_path: Path) -> None:

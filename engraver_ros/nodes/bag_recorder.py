@@ -57,6 +57,10 @@ DRAIN_LIVE_QUIET_S = 3.5
 #: Wall time between two looks of the drain at the subscriptions [s].
 DRAIN_SPIN_S = 0.05
 
+#: The nodes whose first /diagnostics report of what they run goes into the bag's
+#: custom_data: node name -> the value that marks such a report.
+REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'}
+
 
 def topic_qos(topic: str) -> QoSProfile | int:
     """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth)."""
@@ -181,18 +185,24 @@ class BagRecorder(Node):
 
         argv = list(sys.argv if process_args is None else process_args)
         argv += list(kwargs.get('cli_args') or [])
+        #: the run.* parameters given (never their defaults), and the recorder's own rate
+        #: and mode: the values the plant and the controller report win over them
+        self._run_params = {key: value for key, value in (
+            ('law', law), ('scenario', scenario), ('seed', str(seed)), ('gains', gains))
+            if f'run.{"gains_json" if key == "gains" else key}' in self._parameter_overrides}
+        self._run_params.update({'rate_hz': repr(rate_hz), 'mode': mode})
         custom = {
             'engraver_ros.version': engraver_ros.__version__,
-            'law': law,
-            'scenario': scenario,
-            'seed': str(seed),
-            'rate_hz': repr(rate_hz),
-            'mode': mode,
-            'gains': gains,
+            **self._run_params,
             'params_files': ','.join(common.params_files(argv)),
             'started_utc': started.strftime('%Y-%m-%dT%H:%M:%S.%fZ'),
             'ros_domain_id': str(self.context.get_domain_id()),
         }
+        #: first report of each REPORTING_NODES node of this namespace: its values
+        self._reports: dict[str, dict[str, str]] = {}
+        prefix = self.get_namespace().rstrip('/')
+        self._report_names = {f'engraver_ros: {prefix}/{node}': node
+                              for node in REPORTING_NODES}
         self.writer = bagfile.BagWriter(self.bag_path, storage, custom,
                                         flush_period_ns=round(flush_s * NS_PER_S))
         self._closed = False
@@ -222,6 +232,8 @@ class BagRecorder(Node):
             return
         if topic not in SYSTEM_TOPICS:
             self._data_received += 1
+        elif topic == '/diagnostics' and len(self._reports) < len(REPORTING_NODES):
+            self._on_diagnostics(raw)
         if self._sim_time:
             if topic == '/clock':
                 self._on_clock(raw)
@@ -253,6 +265,96 @@ class BagRecorder(Node):
             return
         self._clock_gate.accept(stamp)
         self._sim_now = stamp
+
+    def _on_diagnostics(self, raw: bytes) -> None:
+        """Keep the first report of the plant and the controller of what they run."""
+        try:
+            msg: Any = bagfile._typestore().deserialize_cdr(
+                raw, 'diagnostic_msgs/msg/DiagnosticArray')
+        except Exception as err:  # rosbags raises several types on bad bytes
+            self.diagnostics.drop('diagnostics', common.BadMessage(
+                f'/diagnostics: {err}', 'undecodable'))
+            return
+        new = False
+        for status in msg.status:
+            node = self._report_names.get(status.name)
+            if node is None or node in self._reports or status.hardware_id != node:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            if REPORTING_NODES[node] in values:
+                self._reports[node] = values
+                new = True
+        if new:
+            self._write_reports(final=False)
+
+    def reported_custom_data(self, final: bool = True) -> dict[str, str]:
+        """The custom_data keys from the nodes' reports (see docs/graph.md).
+
+        ``run_parameters_disagree`` names the keys whose given run.* parameter (or the
+        recorder's rate_hz, mode) differs from the report; ``final``: also
+        ``missing_reports``, the nodes that never reported.
+        """
+        custom: dict[str, str] = {}
+        plant = self._reports.get('plant_simulator')
+        if plant is not None:
+            for key, name in (('machine', 'machine_json'), ('disturbance', 'disturbance_json'),
+                              ('scenario', 'scenario'), ('duration_s', 'duration_s'),
+                              ('rate_hz', 'rate_hz'), ('mode', 'mode')):
+                if name in plant:
+                    custom[key] = plant[name]
+            if 'disturbance_json' in plant:
+                try:
+                    seed = json.loads(plant['disturbance_json']).get('seed')
+                except (ValueError, AttributeError):
+                    seed = None
+                custom['seed'] = 'none' if seed is None else str(seed)
+        controller = self._reports.get('controller')
+        if controller is not None:
+            for key, name in (('law', 'law'), ('gains', 'gains_json'),
+                              ('controller_model', 'model_json')):
+                if name in controller:
+                    custom[key] = controller[name]
+        disagree = [key for key, given in self._run_params.items()
+                    if key in custom and not _same(key, given, custom[key])]
+        if disagree:
+            custom['run_parameters_disagree'] = ','.join(disagree)
+        missing = [node for node in REPORTING_NODES if node not in self._reports]
+        if final and missing:
+            custom['missing_reports'] = ','.join(missing)
+        return custom
+
+    def _write_reports(self, final: bool) -> None:
+        """Set the reported custom_data; before close, also into the provisional
+        metadata.yaml (a killed recorder's bag is repaired with them)."""
+        custom = self.reported_custom_data(final)
+        try:
+            for key, value in custom.items():
+                self.writer.set_custom_data(key, value)
+            if not final:
+                self.writer.write_provisional()
+        except bagfile.BagError as err:
+            self.diagnostics.set('ERROR', str(err))
+            self.diagnostics.count('write_errors')
+            return
+        if final:
+            notes = [f'{what}: {custom[key]}' for key, what in (
+                ('run_parameters_disagree', "the nodes' values differ from the run "
+                 'parameters (the nodes\' kept)'),
+                ('missing_reports', 'no report of what they ran from'))
+                if key in custom]
+            if notes:
+                self._log('WARN', f'bag {self.bag_path}: ' + '; '.join(notes))
+
+    def _log(self, level: str, text: str) -> None:
+        """Log ``text``, also after a shutdown (when /rosout's publisher is gone)."""
+        if self.context.ok():
+            log = self.get_logger()
+            if level == 'WARN':
+                log.warning(text)
+            else:
+                log.info(text)
+        else:
+            print(f'[{level}] [{self.get_name()}]: {text}', file=sys.stderr)
 
     def _flush_pending(self) -> None:
         """Put what was written since the last flush into the file (wall-clock timer)."""
@@ -330,21 +432,33 @@ class BagRecorder(Node):
             return
         self._closed = True
         self._flush_timer.cancel()
+        self._write_reports(final=True)
         self.writer.close()
         text = f'bag {self.bag_path}: closed, {sum(self.writer.counts.values())} messages'
         errors = {k: v for k, v in self.diagnostics.counters.items()
                   if k in ('write_errors', 'flush_errors') and v}
         if errors:
             text += ' (NOT written: ' + ', '.join(f'{v} {k}' for k, v in errors.items()) + ')'
-        if self.context.ok():
-            self.get_logger().info(text)
-        else:  # after a shutdown (SIGINT, SIGTERM) the logger's /rosout publisher is gone
-            print(f'[INFO] [{self.get_name()}]: {text}', file=sys.stderr)
+        self._log('INFO', text)
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""
         self.close()
         super().destroy_node()
+
+
+def _same(key: str, given: str, reported: str) -> bool:
+    """Whether a run parameter's text and a node's reported one say the same."""
+    try:
+        if key == 'gains':
+            return bool(json.loads(given) == json.loads(reported))
+        if key == 'rate_hz':
+            return float(given) == float(reported)
+    except ValueError:
+        return False
+    if key == 'seed' and reported == 'none':
+        return True  # the disturbance has no seed: a run.seed has nothing to say
+    return given == reported
 
 
 def main(args: Sequence[str] | None = None) -> int:

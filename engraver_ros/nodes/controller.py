@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -154,7 +155,7 @@ class Controller(Node):
         self.failed = False
         for key in ('commands', 'unanswered_states', 'late_references', 'law_failures'):
             self.diagnostics.count(key, 0)
-        self.diagnostics.values['law'] = self.law_name
+        self.report_config()
         self.diagnostics.set('OK', 'waiting for joint_states '
                              f'({self.laws[self.law_name].describe()})')
 
@@ -214,7 +215,19 @@ class Controller(Node):
         if rebuild:
             self.laws = self.build_laws()
             self.switched = True
-        self.diagnostics.values['law'] = self.law_name
+        self.report_config()
+
+    def report_config(self) -> None:
+        """Put the law, every law's gains and the model in use into the /diagnostics values
+        (the recorder writes the first ones it receives into the bag's metadata)."""
+        values = self.diagnostics.values
+        values['law'] = self.law_name
+        values['gains_json'] = json.dumps(
+            {law: {'kp': [float(v) for v in kp], 'kd': [float(v) for v in kd]}
+             for law, (kp, kd) in self.gains.items()})
+        values['model_json'] = json.dumps({
+            'mass_scale': float(self.mass_scale), 'payload_kg': float(self.payload_kg),
+            'force_limit_n': float(self.force_limit_n)})
 
     # -- data -------------------------------------------------------------------------------
 

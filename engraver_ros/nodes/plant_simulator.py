@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -43,7 +44,8 @@ from .common import (
 )
 from .messages import point_msg, read_wrench, wrench_msg
 
-__all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance', 'main']
+__all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
+           'declare_disturbance_spec', 'main']
 
 #: scenario.disturbance.* parameters: name -> (default, description).
 DISTURBANCE_PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -69,10 +71,15 @@ _ARGS = {'none': (), 'uniform_random': ('min_n', 'max_n', 'direction', 'hold_s',
                       'start_s')}
 
 
+def declare_disturbance_spec(node: Node) -> dict[str, Any]:
+    """Declare ``scenario.disturbance.*`` (read-only); return the spec (type and its
+    arguments) that make_disturbance builds from."""
+    return declare_typed_section(node, 'scenario.disturbance', DISTURBANCE_PARAMETERS, _ARGS)
+
+
 def declare_disturbance(node: Node) -> Disturbance:
     """Declare ``scenario.disturbance.*`` (read-only) and build the disturbance."""
-    return make_disturbance(declare_typed_section(node, 'scenario.disturbance',
-                                                  DISTURBANCE_PARAMETERS, _ARGS))
+    return make_disturbance(declare_disturbance_spec(node))
 
 
 class PlantSimulator(Node):
@@ -97,8 +104,10 @@ class PlantSimulator(Node):
         self.duration_s = declare(self, 'scenario.duration_s', 0.0,
                                   'run length [s] (0: run until stopped)', read_only=True,
                                   low=0.0)
-        declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
-        self.disturbance = declare_disturbance(self)
+        scenario_name = declare(self, 'scenario.name', 'unnamed', 'scenario name',
+                                read_only=True)
+        disturbance_spec = declare_disturbance_spec(self)
+        self.disturbance = make_disturbance(disturbance_spec)
         home = Kinematics(machine).home_pose().tolist()
         pose = declare(self, 'initial_pose', home, 'initial pose (alpha [rad], beta [rad], '
                        'zp [m]); default: home', read_only=True)
@@ -142,6 +151,12 @@ class PlantSimulator(Node):
         self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
         self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.update_values)
+        # what this plant runs, as built (the recorder writes it into the bag's metadata)
+        self.diagnostics.values.update({
+            'machine_json': json.dumps(machine.as_parameters(), default=list),
+            'disturbance_json': json.dumps(disturbance_spec, default=list),
+            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
+            'rate_hz': repr(self.rate_hz), 'mode': self.mode})
         subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop)
         subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
