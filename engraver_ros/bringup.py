@@ -83,6 +83,16 @@ def _realtime_loop(priority: int) -> Any:
 #: Niceness added to the background nodes.
 BACKGROUND_NICE = 15
 
+#: Fast DDS transports of the graph (unless the user sets them): UDP on loopback, not
+#: shared memory. Fast DDS's shared-memory watchdog marks the port of a process that does
+#: not take its messages for about a second (stopped, or starved of CPU on a loaded
+#: machine) as broken, and the writers' traffic to it can stall for good: a recorder
+#: stopped for 3 s never got the plant's last 198 states (a UDP socket just drops what
+#: overflows, and reliable resends repair it). Measured no slower here: lockstep 0.78-0.99x
+#: against 0.73-0.80x real time for the 7 s paper run, in alternating runs.
+TRANSPORT_ENV = 'FASTDDS_BUILTIN_TRANSPORTS'
+DEFAULT_TRANSPORT = 'UDPv4'
+
 #: ROS domains bringup picks from when ROS_DOMAIN_ID is not set: above the test helpers'
 #: range (1..200), within what Fast DDS's default port mapping allows (<= 232).
 AUTO_DOMAINS = range(201, 233)
@@ -417,6 +427,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     # Fast DDS's asynchronous publication adds a thread hop per message: in lockstep the
     # loop is latency-bound, so publish synchronously unless the user chose otherwise.
     env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
+    env.setdefault(TRANSPORT_ENV, DEFAULT_TRANSPORT)
     # a graph of its own: a domain no other bringup here holds, discovery on this host
     domain = DomainLock.acquire(env)
     env['ROS_DOMAIN_ID'] = str(domain.domain)

@@ -61,6 +61,7 @@ def isolated_env(domain: int) -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')  # as bringup and scripts/env.sh
     env.pop('ROS_LOCALHOST_ONLY', None)
     return env
 
