@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import itertools
+import os
+
+# Fast DDS over UDP on loopback in this process too, as bringup and scripts/env.sh set it
+# for the nodes (shared memory can stall for good towards a process that pauses a second);
+# read when the first participant is made, so before any test imports rclpy.
+os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 
 import numpy as np
 import pytest

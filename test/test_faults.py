@@ -215,10 +215,13 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
         assert spin_until(ex, lambda: watch.sim_time_s >= 0.05, timeout_s=90.0)
         pids = node_pids(str(scenario))
         assert len(pids) == 6, pids
-        # the reference chain and the controller, one after the other (each halts the
-        # plant), then the sensors and the recorder together (the plant runs on)
-        for group in (('controller',), ('inverse_kinematics',), ('trajectory_generator',),
-                      ('sensor_node', 'bag_recorder')):
+        # the controller, then the inverse kinematics (each halts the plant, at once or
+        # when the references run out), then the trajectory generator with the sensors
+        # and the recorder (the plant runs on for the references it has, the sensors and
+        # the recorder fall behind): a group alone after the plant's end would not be
+        # mid-run
+        for group in (('controller',), ('inverse_kinematics',),
+                      ('trajectory_generator', 'sensor_node', 'bag_recorder')):
             assert not watch.finished
             for name in group:
                 stopped_at[name] = watch.sim_time_s
@@ -271,23 +274,15 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
                                     env=env, cwd=REPO) for name, cmd in commands.items()}
     try:
         with watching(domain) as (_, ex, watch):
-            commands_seen: list[float] = []
-            watch.node.create_subscription(JointState, 'rod_forces/command',
-                                           lambda _: commands_seen.append(time.monotonic()),
-                                           DATA_QOS)
             assert spin_until(ex, lambda: watch.sim_time_s >= 0.3, timeout_s=90.0)
             procs['controller'].send_signal(signal.SIGKILL)
             procs['controller'].wait()
             wait(ex, 1.0)
             killed_at = watch.sim_time_s
-            restarted = time.monotonic()
             procs['controller'] = subprocess.Popen(
                 commands['controller'], stdout=logs['controller'], stderr=subprocess.STDOUT,
                 env=env, cwd=REPO)
             assert spin_until(ex, lambda: watch.finished, timeout_s=120.0)
-            resumed = min(t for t in commands_seen if t > restarted)
-            print(f'controller restarted at sim {killed_at:.3f} s: first command '
-                  f'{resumed - restarted:.2f} s after its start (process start-up included)')
             wait(ex, 2.0)  # the recorder catches up
         for name in [n for n in commands if n != 'bag_recorder']:
             procs[name].send_signal(signal.SIGINT)

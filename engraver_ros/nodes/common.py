@@ -758,6 +758,11 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
 
         while not stop.requested and rclpy.ok():
             spin(serve_deadline(node, idle_s=STOP_POLL_S))
+        # a node that works off a backlog (the recorder, the sensors) drains it first, so
+        # that what it publishes meanwhile is covered by the acknowledgement wait below
+        drain = getattr(node, 'drain', None)
+        if stop.requested and callable(drain) and rclpy.ok():
+            drain(spin)
         final = getattr(node, 'diagnostics', None)
         if isinstance(final, Diagnostics) and rclpy.ok():
             # the final counters, for the recorder (it is stopped last); no spin after it:
@@ -771,9 +776,6 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
                 node.get_logger().info(f'not every reader acknowledged {", ".join(late)} '
                                        f'within {ACK_WAIT_S:g} s (readers that stopped at '
                                        'the same time never do)')
-        drain = getattr(node, 'drain', None)
-        if stop.requested and callable(drain) and rclpy.ok():
-            drain(spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

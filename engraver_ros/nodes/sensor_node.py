@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
@@ -44,6 +45,10 @@ __all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
 #: Noise streams of the rod force channels (rod_1..rod_3); the displacement axes follow.
 FORCE_STREAMS = (0, 1, 2)
 DISPLACEMENT_STREAMS = (3, 4, 5)
+
+#: Drain after a stop signal: quiet time that ends it, and its longest time [s, wall].
+DRAIN_QUIET_S = 0.5
+DRAIN_LIMIT_S = 10.0
 
 #: Cap on references buffered ahead of the plant (the oldest go first beyond it).
 MAX_BUFFERED_REFERENCES = 100_000
@@ -91,6 +96,7 @@ class SensorNode(Node):
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
                                                common.DATA_QOS)
 
+        self._inputs = 0  # messages received (the drain watches it)
         window_s = common.declare_stamp_window(self)
         self._joint_gate = common.StampGate('joint_states', self.rate_hz, window_s)
         self._state_gate = common.StampGate('tip/state', self.rate_hz, window_s)
@@ -165,6 +171,7 @@ class SensorNode(Node):
         return common.step_of(stamp, self.rate_hz) % self.decimation == 0
 
     def _on_joint_states(self, msg: Any) -> None:
+        self._inputs += 1
         stamp = common.stamp_ns(msg.header.stamp)
         try:  # every field is checked, though only the efforts are measured
             common.read_joint_values(msg.name, msg.position, 'joint_states.position')
@@ -190,6 +197,7 @@ class SensorNode(Node):
             self._status('OK', 'measuring')
 
     def _on_tip_state(self, msg: Any) -> None:
+        self._inputs += 1
         stamp = common.stamp_ns(msg.header.stamp)
         p = msg.point
         point = (float(p.x), float(p.y), float(p.z))
@@ -222,6 +230,7 @@ class SensorNode(Node):
         self._publish_displacement(stamp, point, reference)
 
     def _on_tip_reference(self, msg: Any) -> None:
+        self._inputs += 1
         stamp = common.stamp_ns(msg.header.stamp)
         try:
             reference = _reference_point(msg.joint_names, msg.points)
@@ -262,6 +271,30 @@ class SensorNode(Node):
             log.info(message)
         else:
             log.warning(message)
+
+    def drain(self, spin: Callable[[float], None], quiet_s: float = DRAIN_QUIET_S,
+              limit_s: float = DRAIN_LIMIT_S) -> int:
+        """After a stop signal (run_node): measure what is still queued, until no input has
+        come for ``quiet_s`` [s] (at most ``limit_s``). A sensor node behind the plant
+        (niced, or stalled) would otherwise stop with readings never published.
+
+        Returns:
+            The inputs taken while draining.
+        """
+        start = time.monotonic()
+        first = last = self._inputs
+        quiet_since = start
+        while time.monotonic() - start < limit_s:
+            spin(0.05)
+            now = time.monotonic()
+            if self._inputs != last:
+                last, quiet_since = self._inputs, now
+            elif now - quiet_since >= quiet_s:
+                break
+        else:
+            self.get_logger().warning(f'stopped after draining {limit_s:g} s with input '
+                                      'still coming')
+        return last - first
 
     # -- output ------------------------------------------------------------------------------
 
