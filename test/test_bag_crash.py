@@ -265,12 +265,17 @@ def test_stop_signal_drains_the_backlog(tmp_path: Path, signum: int) -> None:
                                       and commands.get_subscription_count() >= 1,
                                       timeout_s=20.0), 'the recorder did not subscribe'
             time.sleep(0.5)
+            # the recorder is stopped while the burst goes out, so that the signal finds it
+            # behind, whatever the machine's speed (with the burst read before the signal,
+            # nothing would be left to drain)
+            proc.send_signal(signal.SIGSTOP)
             msg = common.joint_state(0)
             for k in range(burst):
                 common.joint_state(k * NS_PER_MS, [0.1] * 3, [0.0] * 3, [float(k)] * 3, msg=msg)
                 states.publish(msg)
                 commands.publish(msg)
-            proc.send_signal(signum)  # the recorder is still reading the burst
+            proc.send_signal(signum)
+            proc.send_signal(signal.SIGCONT)
             if signum == signal.SIGINT:
                 time.sleep(0.3)
                 proc.send_signal(signal.SIGINT)  # a second Ctrl-C while it finalizes
