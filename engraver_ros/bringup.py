@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 import yaml
 
+from .analysis.faults import LEVEL_NAMES
 from .bagfile import BagError, bag_name, read_summary
 from .core import ConfigError
 from .core.parameter_files import RunFiles, resolve_run_files
@@ -179,8 +180,6 @@ class BringupResult:
     real_time_factor: float = 0.0
     #: the ROS domain the graph ran on
     domain_id: int = 0
-    #: every node's last status: name -> (level, message, {counter: value})
-    statuses: dict[str, tuple[str, str, dict[str, int]]] = field(default_factory=dict)
 
 
 #: Parameters bringup sets on the command line of the nodes (after the files, so they
@@ -534,7 +533,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                          summary=metrics, log_dir=log_dir, cpu_s=cpu,
                          cpu_steps=steps - first_step,
                          real_time_factor=monitor.real_time_factor,
-                         domain_id=domain.domain, statuses=dict(monitor.statuses))
+                         domain_id=domain.domain)
 
 
 def _as_list(value: Any) -> list[Any]:
@@ -583,8 +582,8 @@ class _Monitor:
         self.recorded_total = 0
         self.finished = False
         self.failure = ''
-        #: every node's last status: name -> (level, message, counters)
-        self.statuses: dict[str, tuple[str, str, dict[str, int]]] = {}
+        #: every node's last status: name -> (level, message)
+        self.statuses: dict[str, tuple[str, str]] = {}
         #: wall time [s, time.monotonic()] of each node's last status
         self.heard: dict[str, float] = {}
         # the plant's status (2 Hz) carries its sim time: no 1 kHz /clock reader here
@@ -593,13 +592,10 @@ class _Monitor:
     def _on_diag(self, msg: Any) -> None:
         for status in msg.status:
             node = status.hardware_id
-            counters = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
-            from .analysis.faults import LEVEL_NAMES
-
             level = LEVEL_NAMES.get(int.from_bytes(status.level, 'little')
-                                     if isinstance(status.level, bytes) else int(status.level),
-                                     'UNKNOWN')
-            self.statuses[node] = (level, status.message, counters)
+                                    if isinstance(status.level, bytes) else int(status.level),
+                                    'UNKNOWN')
+            self.statuses[node] = (level, status.message)
             self.heard[node] = time.monotonic()
             if status.message.startswith('failed:') and not self.failure:
                 # a node that cannot go on without substituting a value ends the run
@@ -630,7 +626,7 @@ class _Monitor:
             if node not in self.statuses:
                 lines.append(f'  {node}: never heard on /diagnostics')
                 continue
-            level, message, _ = self.statuses[node]
+            level, message = self.statuses[node]
             age = now - self.heard[node]
             silent = f' (silent for {age:.1f} s: not responding)' if age > 3.0 else ''
             lines.append(f'  {node}: {level} {message}{silent}')

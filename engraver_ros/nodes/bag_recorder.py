@@ -31,10 +31,8 @@ import engraver_ros
 from .. import bagfile
 from . import common
 
-__all__ = ['REFERENCE_TOPICS', 'SYSTEM_TOPICS', 'BagRecorder', 'main']
+__all__ = ['SYSTEM_TOPICS', 'BagRecorder', 'main']
 
-#: Topics produced ahead of the plant and kept for late joiners (transient local).
-REFERENCE_TOPICS = frozenset({'tip/reference', 'joint_reference'})
 
 #: ROS system topics, read with the default QoS at depth 1000 (as rosbag2 does).
 SYSTEM_TOPICS = frozenset({'/diagnostics', '/parameter_events', '/rosout'})
@@ -64,8 +62,6 @@ REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'
 
 def topic_qos(topic: str) -> QoSProfile | int:
     """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth)."""
-    if topic in REFERENCE_TOPICS:
-        return common.READER_QOS
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
     if topic in USER_TOPICS:
