@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -36,7 +37,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.analysis import last_status, run_metrics
-from engraver_ros.bringup import node_commands
+from engraver_ros.bagfile import read_messages
+from engraver_ros.bringup import NODES, node_commands
 from engraver_ros.core import (
     TipSample,
     load_controller_config,
@@ -44,7 +46,14 @@ from engraver_ros.core import (
     load_scenario,
     simulate,
 )
-from engraver_ros.nodes.common import DATA_QOS, REFERENCE_QOS, joint_state, stamp_ns, step_stamp
+from engraver_ros.nodes.common import (
+    DATA_QOS,
+    REFERENCE_QOS,
+    joint_state,
+    stamp_ns,
+    step_of,
+    step_stamp,
+)
 from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
 from engraver_ros.paths import config_file
 
@@ -122,6 +131,11 @@ def finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
     result['faults'] = {node: nonzero for node, counters in result['faults'].items()
                         if (nonzero := {k: v for k, v in counters.items() if v})}
     return result
+
+
+def command_stamps(bag: Path) -> list[tuple[int, Any]]:
+    """(stamp [ns], message) of every rod_forces/command in the bag."""
+    return [(stamp_ns(m.header.stamp), m) for _, m in read_messages(bag, 'rod_forces/command')]
 
 
 def node_pids(marker: str) -> dict[str, int]:
@@ -284,12 +298,10 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
                 env=env, cwd=REPO)
             assert spin_until(ex, lambda: watch.finished, timeout_s=120.0)
             wait(ex, 2.0)  # the recorder catches up
-        for name in [n for n in commands if n != 'bag_recorder']:
+        # one at a time, as bringup does: the plant first, the recorder last
+        for name in reversed(NODES):
             procs[name].send_signal(signal.SIGINT)
-        for name in [n for n in commands if n != 'bag_recorder']:
-            assert procs[name].wait(timeout=30) == 0, name
-        procs['bag_recorder'].send_signal(signal.SIGINT)
-        assert procs['bag_recorder'].wait(timeout=60) == 0
+            assert procs[name].wait(timeout=60) == 0, name
     finally:
         for proc in procs.values():
             if proc.poll() is None:
@@ -299,24 +311,36 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
     assert killed_at < DURATION_S
     joined = float(last_status(tmp_path / 'restarted', 'controller')['first_command_after_s'])
     print(f'the restarted controller answered {joined:.3f} s after it was up')
-    # every step answered, the references untouched. Extra commands, never applied: the
-    # joining controller may answer an older state of the plant's history first (its
-    # reader gets the history as a burst; the plant drops it as stale, counted), and the
-    # killed one's last command may have reached the recorder but not the plant (a
-    # duplicate stamp in the bag)
+    # Every step answered (one state each, its applied force in joint_states.effort), the
+    # references untouched.
     got = digests(tmp_path / 'restarted')
     for topic in DATA_TOPICS:
         if topic != '/rod_forces/command':
             assert got[topic].split(':')[1] == clean['digests'][topic].split(':')[1], topic
     for topic in ('/clock', '/tip/reference', '/joint_reference'):
         assert got[topic] == clean['digests'][topic], topic
+    # The commands: from the step the plant waited at (the kill) on, every one is in the
+    # bag and applied. Before it, the killed controller's commands that the recorder had
+    # not received yet went with its process (a SIGKILLed writer cannot resend): the plant
+    # applied them (joint_states.effort shows it), the bag lacks them. Extra commands,
+    # never applied: the joining controller may answer an older state of the plant's
+    # history first (the plant drops it as stale, counted), and the killed one's last
+    # command may have reached the recorder but not the plant (a duplicate stamp).
+    waited = re.search(r'waiting for rod_forces/command stamped t = ([0-9.]+) s',
+                       (tmp_path / 'plant_simulator.log').read_text())
+    assert waited, 'the plant did not report the wait for the restarted controller'
+    resume = round(float(waited.group(1)) * 1000)
+    stamps = [stamp for stamp, _ in command_stamps(tmp_path / 'restarted')]
+    missing = sorted(set(range(STEPS)) - {step_of(s, 1000.0) for s in stamps})
+    assert all(k < resume for k in missing), missing[-5:]
     metrics = run_metrics(tmp_path / 'restarted')
     account = metrics['commands']
-    assert account['applied'] + account['unverified'] == STEPS
-    assert account['states_without_applied_command'] == 0
-    extra = int(got['/rod_forces/command'].split(':')[1]) - STEPS
+    assert account['applied'] + account['unverified'] == STEPS - len(missing)
+    extra = len(stamps) - (STEPS - len(missing))
     assert extra == account['not_applied']
     assert metrics['faults']['plant_simulator'].get('dropped_stale_command', 0) <= extra
+    print(f'{len(missing)} commands of the killed controller never reached the recorder; '
+          f'{extra} extra commands never applied')
     # The new controller warm-starts its model's forward kinematics (Newton, residual
     # < 1e-13 m in rod length) from home instead of from the last pose: its commands may
     # differ from the uninterrupted run's by that residual times the law's stiffness,
