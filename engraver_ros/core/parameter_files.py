@@ -36,6 +36,7 @@ from .params import (
     ConfigError,
     MachineParams,
     RosYamlLoader,
+    read_parameter_text,
 )
 from .scenario import ControllerConfig, Scenario, load_controller_config, load_scenario
 
@@ -214,10 +215,7 @@ def read_parameter_file(path: str | Path) -> ParameterFile:
             The message starts with the file (and line) and names the key.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
+    text = read_parameter_text(path)
     try:
         root = yaml.compose(text, Loader=RosYamlLoader)
     except yaml.YAMLError as err:

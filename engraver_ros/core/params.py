@@ -18,6 +18,7 @@ __all__ = [
     'MachineParams',
     'check_machine_complete',
     'load_machine_params',
+    'read_parameter_text',
     'read_ros_parameters',
 ]
 
@@ -294,6 +295,18 @@ def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
     return flat
 
 
+def read_parameter_text(path: Path) -> str:
+    """The text of a parameter file.
+
+    Raises:
+        ConfigError: the file cannot be read (the message names it and why).
+    """
+    try:
+        return path.read_text(encoding='utf-8')
+    except OSError as err:
+        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
+
+
 def read_ros_parameters(path: str | Path, node_name: str | None = None) -> dict[str, Any]:
     """Read a ROS 2 parameter file into one flat ``{dotted.name: value}`` mapping.
 
@@ -308,10 +321,7 @@ def read_ros_parameters(path: str | Path, node_name: str | None = None) -> dict[
         ConfigError: the file is missing, is not YAML, or has no ``ros__parameters``.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
+    text = read_parameter_text(path)
     try:
         doc = yaml.load(text, Loader=RosYamlLoader)
     except yaml.YAMLError as err:
