@@ -114,3 +114,29 @@ def circle_scenario(name: str, duration_s: float, seed: int = 4) -> str:
         hold_s: 0.1
         seed: {seed}
 """
+
+
+def run_file_text(output_dir: Path, bag_name: str, scenario: str) -> str:
+    """The recorder's run parameters for a graph started by hand (as bringup writes them)."""
+    return f"""/**:
+  ros__parameters:
+    output_dir: {output_dir}
+    bag_name: {bag_name}
+    run:
+      law: computed_torque
+      scenario: {scenario}
+"""
+
+
+def stop_in_order(procs: dict[str, Any], timeout_s: float = 60.0) -> dict[str, int]:
+    """Stop a graph started by hand as bringup does: one node at a time, the plant first
+    and the recorder last (SIGINT, then wait); return each node's exit code."""
+    import signal
+
+    from engraver_ros.bringup import NODES
+
+    codes = {}
+    for name in reversed(NODES):
+        procs[name].send_signal(signal.SIGINT)
+        codes[name] = procs[name].wait(timeout=timeout_s)
+    return codes

@@ -32,7 +32,15 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
-from rosutil import circle_scenario, isolated_env, ros_context, spin_until, unique_domain
+from rosutil import (
+    circle_scenario,
+    isolated_env,
+    ros_context,
+    run_file_text,
+    spin_until,
+    stop_in_order,
+    unique_domain,
+)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -273,14 +281,7 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
     env = isolated_env(domain)
     scenario = write_scenario(tmp_path)
     run_file = tmp_path / 'run.yaml'
-    run_file.write_text(f"""/**:
-  ros__parameters:
-    output_dir: {tmp_path}
-    bag_name: restarted
-    run:
-      law: computed_torque
-      scenario: fault_test
-""")
+    run_file.write_text(run_file_text(tmp_path, 'restarted', 'fault_test'))
     files = [config_file('machine.yaml'), config_file('computed_torque.yaml'), scenario]
     commands = node_commands(files, run_file, None, 1000.0, 'lockstep', None)
     logs = {name: open(tmp_path / f'{name}.log', 'wb') for name in commands}
@@ -298,10 +299,7 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
                 env=env, cwd=REPO)
             assert spin_until(ex, lambda: watch.finished, timeout_s=120.0)
             wait(ex, 2.0)  # the recorder catches up
-        # one at a time, as bringup does: the plant first, the recorder last
-        for name in reversed(NODES):
-            procs[name].send_signal(signal.SIGINT)
-            assert procs[name].wait(timeout=60) == 0, name
+        assert stop_in_order(procs) == dict.fromkeys(NODES, 0)
     finally:
         for proc in procs.values():
             if proc.poll() is None:

@@ -145,12 +145,11 @@ def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
     run.law and a stale run.scenario): the bag's custom_data holds the machine, the
     disturbance and its seed, the law and gains the nodes reported; the stale scenario
     is named in run_parameters_disagree."""
-    import signal
     import time
 
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
-    from rosutil import ros_context, spin_until
+    from rosutil import ros_context, spin_until, stop_in_order
     from ruamel.yaml import YAML
 
     from engraver_ros.core import load_controller_config
@@ -190,11 +189,7 @@ def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
             end = time.monotonic() + 1.0  # the recorder catches up
             spin_until(executor, lambda: time.monotonic() > end, timeout_s=2.0)
             node.destroy_node()
-        # downstream readers last, as bringup stops them; the recorder at the end
-        for name in ('plant_simulator', 'trajectory_generator', 'inverse_kinematics',
-                     'controller', 'sensor_node', 'bag_recorder'):
-            procs[name].send_signal(signal.SIGINT)
-            assert procs[name].wait(timeout=60) == 0, name
+        assert stop_in_order(procs) == dict.fromkeys(procs, 0)
     finally:
         for proc in procs.values():
             if proc.poll() is None:

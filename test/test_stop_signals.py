@@ -153,14 +153,7 @@ def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode
 
     domain = rosutil.unique_domain()
     run = tmp_path / 'run.yaml'
-    run.write_text(f"""/**:
-  ros__parameters:
-    output_dir: {tmp_path}
-    bag_name: bag
-    run:
-      law: computed_torque
-      scenario: stop_test
-""")
+    run.write_text(rosutil.run_file_text(tmp_path, 'bag', 'stop_test'))
     scenario = tmp_path / 'stop_test.yaml'
     scenario.write_text(SCENARIO)
     files = [config_file('machine.yaml'), config_file('computed_torque.yaml'), scenario]
