@@ -101,7 +101,6 @@ class SensorNode(Node):
         self._joint_gate = common.StampGate('joint_states', self.rate_hz, window_s)
         self._state_gate = common.StampGate('tip/state', self.rate_hz, window_s)
         self._reference_gate = common.StampGate('tip/reference', self.rate_hz, window_s)
-        self._last_state = -1
         self._references: dict[int, Point] = {}
         #: output states whose reference has not come yet, by stamp (oldest first)
         self._pending: dict[int, Point] = {}
@@ -209,7 +208,6 @@ class SensorNode(Node):
             self.diagnostics.drop('bad_tip_state', err)
             return
         self._state_gate.accept(stamp)
-        self._last_state = stamp
         refs = self._references
         while refs:
             first = next(iter(refs))
@@ -239,7 +237,7 @@ class SensorNode(Node):
             self.diagnostics.drop('bad_tip_reference', err)
             return
         self._reference_gate.accept(stamp)
-        if stamp <= self._last_state:
+        if stamp <= self._state_gate.last:  # its state has come already
             point = self._pending.pop(stamp, None)
             if point is not None:
                 # states are answered in stamp order: references come in stamp order
