@@ -501,7 +501,6 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     finally:
         # the plant first (sim time stops), then upstream to the recorder's producers
         _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
-        monitor.spin(0.3)  # the nodes' final counters, published as they stopped
         _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():
