@@ -1,0 +1,1 @@
+"""The NC layer: RS-274/NGC part programs -> canonical moves -> a planned tip motion."""
