@@ -38,3 +38,11 @@
       end_stop_stiffness_n_m: 2000000.0 # [N/m] rod end stop beyond the stroke; choice
       end_stop_damping_n_s_m: 20000.0 # [N s/m] rod end stop damping; choice
       home_zp_m: 0.35              # [m] home pose (alpha = beta = 0, tip at z = -0.5 m); choice
+      # --- NC limits: what the part-program planner may ask (docs/nc.md) -----------------
+      path_velocity_max_m_s: 0.25  # [m/s] rapid (G0) speed and the cap on any feed; choice
+      path_acceleration_max_m_s2: 2.0 # [m/s^2] tip acceleration, tangential and normal; choice
+      path_jerk_max_m_s3: 50.0     # [m/s^3] S-curve jerk along the path; choice
+      path_tolerance_m: 0.00005    # [m] G64 without P: corner blend tolerance (0.05 mm); choice
+      rod_velocity_max_m_s: 0.2    # [m/s] rod rate limit, each rod (paper circle: 0.063); choice
+      rod_acceleration_max_m_s2: 2.0 # [m/s^2] rod acceleration limit (paper circle: 0.060); choice
+      tool_length_offsets_m: [0.0, 0.01, 0.025] # [m] tool table: G43 H n adds entry n along +Z; choice

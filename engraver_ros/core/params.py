@@ -40,6 +40,15 @@ def _vec3(value: Any, name: str) -> tuple[float, float, float]:
     return items[0], items[1], items[2]
 
 
+def _floats(value: Any, name: str) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
+        raise ValueError(f'{name} must be a list of numbers, got {value!r}')
+    items = tuple(value)
+    if not items or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
+        raise ValueError(f'{name} must be a non-empty list of numbers, got {value!r}')
+    return tuple(float(v) for v in items)
+
+
 @dataclass(frozen=True)
 class MachineParams:
     """Geometry, masses and limits of the 3-DOF parallel working head (SI units).
@@ -115,8 +124,25 @@ class MachineParams:
     home_zp_m: float = 0.35
     """Extension of the home pose (alpha = beta = 0) [m] (choice)."""
 
-    # Not a field (no annotation): the names whose values are 3-vectors.
+    # NC limits: what the part-program planner may ask of the machine.
+    path_velocity_max_m_s: float = 0.25
+    """Largest tip speed: the rapid (G0) speed and the cap on any feed [m/s] (choice)."""
+    path_acceleration_max_m_s2: float = 2.0
+    """Largest tip acceleration, tangential and normal together [m/s^2] (choice)."""
+    path_jerk_max_m_s3: float = 50.0
+    """Largest rate of the tip's tangential acceleration (the S-curve's jerk) [m/s^3] (choice)."""
+    path_tolerance_m: float = 5.0e-5
+    """G64 without P: largest deviation of a corner blend from the programmed path [m] (choice)."""
+    rod_velocity_max_m_s: float = 0.2
+    """Largest rod rate the planner may command, each rod [m/s] (choice)."""
+    rod_acceleration_max_m_s2: float = 2.0
+    """Largest rod acceleration the planner may command, each rod [m/s^2] (choice)."""
+    tool_length_offsets_m: tuple[float, ...] = (0.0, 0.01, 0.025)
+    """Tool table: G43 H n offsets the controlled point by entry n (1-based) along +Z [m] (choice)."""
+
+    # Not fields (no annotation): the names whose values are 3-vectors, and lists.
     _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')
+    _lists = ('tool_length_offsets_m',)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -125,6 +151,9 @@ class MachineParams:
                 vec = _vec3(value, f.name)
                 object.__setattr__(self, f.name, vec)
                 values: tuple[Any, ...] = vec
+            elif f.name in self._lists:
+                values = _floats(value, f.name)
+                object.__setattr__(self, f.name, values)
             else:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ValueError(f'{f.name} must be a number, got {value!r}')
@@ -136,7 +165,9 @@ class MachineParams:
 
     def _validate(self) -> None:
         positive = ('r1_m', 'r2_m', 'platform_mass_kg', 'rod_length_min_m', 'zp_min_m',
-                    'tilt_max_rad', 'rod_force_max_n', 'external_force_max_n')
+                    'tilt_max_rad', 'rod_force_max_n', 'external_force_max_n',
+                    'path_velocity_max_m_s', 'path_acceleration_max_m_s2',
+                    'path_jerk_max_m_s3', 'rod_velocity_max_m_s', 'rod_acceleration_max_m_s2')
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
@@ -144,7 +175,7 @@ class MachineParams:
                         'cylinder_com_m', 'cylinder_inertia_kg_m2', 'piston_mass_kg',
                         'piston_com_m', 'piston_inertia_kg_m2', 'chain_mass_kg', 'chain_com_m',
                         'payload_mass_kg', 'gravity_m_s2', 'end_stop_stiffness_n_m',
-                        'end_stop_damping_n_s_m')
+                        'end_stop_damping_n_s_m', 'path_tolerance_m')
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
