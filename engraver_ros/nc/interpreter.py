@@ -1,0 +1,608 @@
+"""RS-274/NGC text -> canonical moves, as LinuxCNC reads it; reading stops at M2/M30."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from engraver_ros.nc.lexer import ProgramError, Word, lex_line
+from engraver_ros.nc.moves import (
+    ArcFeed,
+    Dwell,
+    Move,
+    PathMode,
+    Program,
+    Source,
+    SpindleChange,
+    StraightFeed,
+    ToolChange,
+    Traverse,
+)
+
+__all__ = [
+    'ARC_RADIUS_TOLERANCE_MM',
+    'DEFAULT_CONFIG',
+    'ZERO_LENGTH_M',
+    'InterpreterConfig',
+    'ProgramError',
+    'load_program',
+    'parse_program',
+]
+
+Vec3 = tuple[float, float, float]
+
+#: Largest difference between an arc's start and end radii (and how far an R arc's chord
+#: may exceed 2|R|), LinuxCNC's; in mm whatever the program's units.
+ARC_RADIUS_TOLERANCE_MM = 0.028
+#: Moves shorter than this (and in-plane arc chords, for full circles) count as none [m].
+ZERO_LENGTH_M = 1e-12
+
+_MM_M = 0.001
+_INCH_M = 0.0254
+_TWO_PI = 2.0 * math.pi
+_RPM_RAD_S = _TWO_PI / 60.0
+_AXIS_INDEX = {'X': 0, 'Y': 1, 'Z': 2}
+_MACHINE_AXES = 'XYZABCUVW'
+
+# Modal groups (LinuxCNC's numbers) of the supported G codes, keyed by ten times the code.
+_G_GROUP = {
+    0: 1, 10: 1, 20: 1, 30: 1, 800: 1,  # motion
+    40: 0,  # non-modal: dwell
+    170: 2, 180: 2, 190: 2,  # plane
+    200: 6, 210: 6,  # units
+    400: 7,  # cutter radius compensation off (the only state there is)
+    430: 8, 490: 8,  # tool length offset
+    540: 12,  # coordinate system
+    610: 13, 611: 13, 640: 13,  # path control
+    900: 3, 910: 3,  # distance mode
+    901: 4, 911: 4,  # arc centre distance mode
+    930: 5, 940: 5,  # feed rate mode
+}
+_G_GROUP_NAMES = {
+    0: 'non-modal', 1: 'motion', 2: 'plane', 3: 'distance mode', 4: 'arc distance mode',
+    5: 'feed rate mode', 6: 'units', 7: 'cutter radius compensation', 8: 'tool length offset',
+    12: 'coordinate system', 13: 'path control',
+}
+_M_GROUP = {2: 4, 30: 4, 3: 7, 4: 7, 5: 7}
+_M_GROUP_NAMES = {4: 'stopping', 7: 'spindle'}
+_SPINDLE = {3: 'cw', 4: 'ccw', 5: 'off'}
+# Plane -> (first, second, normal) axis indices, right-handed: first x second = normal.
+_PLANES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
+_PLANE_NAMES = {170: 'XY', 180: 'XZ', 190: 'YZ'}
+
+
+def _g_name(code: int) -> str:
+    return f'G{code // 10}.{code % 10}' if code % 10 else f'G{code // 10}'
+
+
+def _g_unsupported(code: int) -> str:
+    if 550 <= code <= 593:
+        return 'unsupported: only the G54 work coordinate system is supported'
+    if code in (410, 411, 420, 421):
+        return 'unsupported: cutter radius compensation'
+    if code in (431, 432):
+        return 'unsupported: only G43 H (tool table offsets) is supported'
+    if code in (100, 280, 281, 300, 301, 530, 920, 921, 922, 923):
+        return 'unsupported: no G10/G28/G30/G53/G92 coordinate changes'
+    if 730 <= code <= 890:
+        return 'unsupported: canned cycles'
+    return 'unsupported G code'
+
+
+def _m_unsupported(code: int) -> str:
+    if code in (98, 99):
+        return 'unsupported: subroutines'
+    if code in (0, 1, 60):
+        return 'unsupported: program stops (M0/M1/M60)'
+    if code == 6:
+        return 'unsupported: tool changes'
+    if code in (7, 8, 9):
+        return 'unsupported: this machine has no coolant'
+    return 'unsupported M code'
+
+
+def _finite3(name: str, value: tuple[float, ...]) -> None:
+    if len(value) != 3 or not all(math.isfinite(v) for v in value):
+        raise ValueError(f'{name} must be three finite numbers, got {value!r}')
+
+
+@dataclass(frozen=True)
+class InterpreterConfig:
+    """The machine and set-up a program is read against (SI units)."""
+
+    start_m: Vec3 = (0.0, 0.0, -0.5)
+    """The controlled point before the program (base_link) [m]."""
+    work_offset_m: Vec3 = (0.0, 0.0, -0.5)
+    """G54: program zero in base_link [m]."""
+    tool_offsets_m: tuple[float, ...] = ()
+    """Tool table: G43 H n applies tool_offsets_m[n - 1] along +Z [m]."""
+    tolerance_m: float = 5e-5
+    """G64 without P: the path tolerance [m]."""
+    axes: str = 'XYZ'
+    """The machine's axis letters; other axis words are errors."""
+
+    def __post_init__(self) -> None:
+        _finite3('start_m', self.start_m)
+        _finite3('work_offset_m', self.work_offset_m)
+        if not all(math.isfinite(v) for v in self.tool_offsets_m):
+            raise ValueError(f'tool_offsets_m must be finite, got {self.tool_offsets_m!r}')
+        if not (math.isfinite(self.tolerance_m) and self.tolerance_m >= 0.0):
+            raise ValueError(f'tolerance_m must be finite and >= 0, got {self.tolerance_m!r}')
+        if (not self.axes or any(a not in _MACHINE_AXES for a in self.axes)
+                or len(set(self.axes)) != len(self.axes)):
+            raise ValueError(f'axes must be distinct letters of {_MACHINE_AXES}, got {self.axes!r}')
+
+
+DEFAULT_CONFIG = InterpreterConfig()
+
+
+class _Interpreter:
+    """The modal state while a program is read, and the moves so far."""
+
+    def __init__(self, config: InterpreterConfig, file: str) -> None:
+        self.config = config
+        self.file = file
+        self.line = 0
+        self.raw = ''
+        self.moves: list[Move] = []
+        self.stats = {'lines': 0, 'blocks': 0, 'motion_blocks': 0, 'comments': 0,
+                      'deleted_blocks': 0, 'zero_length_moves': 0, 'moves': 0}
+        # Modal state: G17 G21 G90 G91.1 G94 G54 G49 G64, no motion mode, spindle off.
+        self.motion: int | None = None
+        self.plane = 170
+        self.unit_m = _MM_M
+        self.incremental = False
+        self.arc_incremental = True
+        self.inverse_time = False
+        self.feed_m_s: float | None = None
+        self.direction = 'off'
+        self.speed_rad_s = 0.0
+        self.tool = 0
+        self.tool_offset_m = 0.0
+        self.path = PathMode('G64', config.tolerance_m)
+        work = config.work_offset_m
+        self.base: Vec3 = config.start_m
+        # The program position [m]: base_link = position + work offset + (0, 0, tool offset).
+        self.position = [s - w for s, w in zip(config.start_m, work, strict=True)]
+
+    def fail(self, word: Word | None, reason: str) -> ProgramError:
+        """An error at ``word`` (or at the block's first character) of the current line."""
+        if word is None:
+            column = len(self.raw) - len(self.raw.lstrip()) + 1
+            return ProgramError(self.file, self.line, column, '', reason)
+        return ProgramError(self.file, self.line, word.column, word.text, reason)
+
+    def to_base(self, position: list[float]) -> Vec3:
+        work = self.config.work_offset_m
+        return (position[0] + work[0], position[1] + work[1],
+                position[2] + work[2] + self.tool_offset_m)
+
+    def run(self, text: str) -> Program:
+        """Reads the whole program; the first error raises."""
+        lines = text.split('\n')
+        if lines[0].startswith('\ufeff'):
+            lines[0] = lines[0][1:]
+        opened = False
+        seen = False  # a non-blank line has been read
+        blocks_seen = False
+        last_content = 1
+        end_line = 0
+        for number, raw in enumerate(lines, 1):
+            if raw.endswith('\r'):
+                raw = raw[:-1]
+            stripped = raw.strip()
+            if not stripped:
+                continue
+            last_content = number
+            if stripped == '%':
+                if not seen:
+                    seen = opened = True
+                    continue
+                if not opened:
+                    raise ProgramError(self.file, number, raw.index('%') + 1, '',
+                                       "a '%' line closes a program only if one opens it")
+                if not blocks_seen:
+                    raise ProgramError(self.file, number, 1, '', 'empty program')
+                end_line = number
+                break
+            seen = blocks_seen = True
+            self.line = number
+            self.raw = raw
+            lexed = lex_line(raw, self.file, number)
+            if lexed.block_delete:  # the block delete switch is on: lexed, not run
+                self.stats['deleted_blocks'] += 1
+                continue
+            self.stats['blocks'] += 1
+            self.stats['comments'] += lexed.comments
+            if self.block(lexed.words):
+                end_line = number
+                break
+        else:
+            if not blocks_seen:
+                raise ProgramError(self.file, 1, 1, '', 'empty program')
+            reason = 'program has no M2/M30' + (" and no closing '%'" if opened else '')
+            raise ProgramError(self.file, last_content, 1, '', reason)
+        self.stats['lines'] = end_line
+        self.stats['moves'] = len(self.moves)
+        return Program(self.file, text, tuple(self.moves), self.config.start_m,
+                       self.config.work_offset_m, end_line, dict(self.stats))
+
+    def block(self, words: tuple[Word, ...]) -> bool:
+        """Runs one block in LinuxCNC's order of execution; True at M2/M30."""
+        gcodes: dict[int, tuple[int, Word]] = {}
+        mcodes: dict[int, tuple[int, Word]] = {}
+        args: dict[str, Word] = {}
+        number: int | None = None
+        for index, word in enumerate(words):
+            letter = word.letter
+            if letter == 'G':
+                code = round(word.value * 10.0)
+                if abs(word.value * 10.0 - code) > 1e-6:
+                    raise self.fail(word, 'bad G code (at most one decimal)')
+                group = _G_GROUP.get(code)
+                if group is None:
+                    raise self.fail(word, _g_unsupported(code))
+                if group in gcodes:
+                    other = gcodes[group][1].text
+                    raise self.fail(word, f'{other} and {word.text} are both in modal group '
+                                          f'{group} ({_G_GROUP_NAMES[group]})')
+                gcodes[group] = (code, word)
+            elif letter == 'M':
+                code = round(word.value)
+                if code != word.value:
+                    raise self.fail(word, 'bad M code (not an integer)')
+                group = _M_GROUP.get(code, -1)
+                if group < 0:
+                    raise self.fail(word, _m_unsupported(code))
+                if group in mcodes:
+                    other = mcodes[group][1].text
+                    raise self.fail(word, f'{other} and {word.text} are both in modal group '
+                                          f'{group} ({_M_GROUP_NAMES[group]})')
+                mcodes[group] = (code, word)
+            elif letter == 'N':
+                if index:
+                    raise self.fail(word, 'the N word must begin the block')
+                if word.value < 0 or word.value != int(word.value):
+                    raise self.fail(word, 'a line number is a non-negative integer')
+                number = int(word.value)
+            else:
+                if letter in _MACHINE_AXES and (letter not in 'XYZ'
+                                                or letter not in self.config.axes):
+                    if letter not in self.config.axes:
+                        raise self.fail(word, f'this machine has no {letter} axis '
+                                              f'(axes {self.config.axes})')
+                    name = 'A/B' if letter in 'AB' else letter
+                    raise self.fail(word, f"{name} moves are not supported by this machine's "
+                                          'kinematics yet')
+                if letter not in 'FHIJKPRSXYZ':
+                    raise self.fail(word, _letter_unsupported(letter))
+                if letter in args:
+                    raise self.fail(word, f'a second {letter} word in the block')
+                args[letter] = word
+        source = Source(self.file, self.line, self.raw, number)
+        return self.execute(gcodes, mcodes, args, source)
+
+    def execute(self, gcodes: dict[int, tuple[int, Word]], mcodes: dict[int, tuple[int, Word]],
+                args: dict[str, Word], source: Source) -> bool:
+        """Checks the words' use, then runs them in order; True at M2/M30."""
+        axis = [args[letter] for letter in 'XYZ' if letter in args]
+        motion = gcodes.get(1)
+        motion_word: Word | None = motion[1] if motion else None
+        move: int | None = None  # the motion the block makes
+        if motion is not None:
+            if motion[0] == 800:
+                if axis:
+                    raise self.fail(axis[0], f'{axis[0].letter} word with G80 (no motion mode)')
+            elif axis or motion[0] in (20, 30):
+                move = motion[0]
+        elif axis:
+            if self.motion is None:
+                raise self.fail(axis[0], f'{axis[0].letter} word with no motion mode in force '
+                                         '(G0, G1, G2 or G3)')
+            move = self.motion
+        is_arc = move in (20, 30)
+        if not is_arc:
+            for letter in 'IJKR':
+                if letter in args:
+                    raise self.fail(args[letter], f'{letter} word with no G2 or G3 to use it')
+        p_word = args.get('P')
+        path_entry = gcodes.get(13)
+        g64 = path_entry is not None and path_entry[0] == 640
+        if p_word is not None:
+            users = [name for name, uses in (('G4', 0 in gcodes), ('G2/G3', is_arc), ('G64', g64))
+                     if uses]
+            if not users:
+                raise self.fail(p_word, 'P word with no G4, G2/G3 or G64 to use it')
+            if len(users) > 1:
+                raise self.fail(p_word, f'P word wanted by both {users[0]} and {users[1]}')
+        h_word = args.get('H')
+        tool_entry = gcodes.get(8)
+        if h_word is not None and (tool_entry is None or tool_entry[0] != 430):
+            raise self.fail(h_word, 'H word with no G43 to use it')
+
+        # 2. feed rate mode; leaving G93 leaves no feed rate in force (F needed again).
+        entry = gcodes.get(5)
+        if entry is not None:
+            inverse = entry[0] == 930
+            if self.inverse_time and not inverse:
+                self.feed_m_s = None
+            self.inverse_time = inverse
+        # 3. feed rate, in the units in force before this block's G20/G21 (step 12).
+        f_word = args.get('F')
+        inverse_f: float | None = None
+        if f_word is not None:
+            if f_word.value <= 0.0:
+                raise self.fail(f_word, 'the feed rate must be > 0')
+            if self.inverse_time:
+                inverse_f = f_word.value
+            else:
+                self.feed_m_s = f_word.value * self.unit_m / 60.0
+        # 4. spindle speed; 7. spindle on/off.
+        s_word = args.get('S')
+        if s_word is not None:
+            if s_word.value < 0.0:
+                raise self.fail(s_word, 'the spindle speed must be >= 0')
+            self.speed_rad_s = s_word.value * _RPM_RAD_S
+        entry = mcodes.get(7)
+        if entry is not None:
+            self.direction = _SPINDLE[entry[0]]
+        if s_word is not None or entry is not None:
+            self.moves.append(SpindleChange(self.direction, self.speed_rad_s, source))
+        # 10. dwell.
+        entry = gcodes.get(0)
+        if entry is not None:
+            if p_word is None:
+                raise self.fail(entry[1], 'G4 needs a P word: the dwell time [s]')
+            if p_word.value < 0.0:
+                raise self.fail(p_word, 'the dwell time must be >= 0')
+            self.moves.append(Dwell(self.base, p_word.value, source))
+        # 11. plane; 12. units (13. G40: nothing to cancel).
+        entry = gcodes.get(2)
+        if entry is not None:
+            self.plane = entry[0]
+        entry = gcodes.get(6)
+        if entry is not None:
+            self.unit_m = _INCH_M if entry[0] == 200 else _MM_M
+        # 14. tool length offset: the tip stays where it is, the program position moves.
+        if tool_entry is not None:
+            if tool_entry[0] == 430:
+                tool, offset_m = self.tool_from_table(tool_entry[1], h_word)
+            else:
+                tool, offset_m = 0, 0.0
+            self.position[2] += self.tool_offset_m - offset_m
+            self.tool, self.tool_offset_m = tool, offset_m
+            self.moves.append(ToolChange(tool, offset_m, source))
+        # 16. path control (G64 P in this block's units); 17. distance modes.
+        if path_entry is not None:
+            if g64:
+                tolerance_m = self.config.tolerance_m
+                if p_word is not None:
+                    if p_word.value < 0.0:
+                        raise self.fail(p_word, 'the G64 tolerance must be >= 0')
+                    tolerance_m = p_word.value * self.unit_m
+                self.path = PathMode('G64', tolerance_m)
+            else:
+                self.path = PathMode(_g_name(path_entry[0]), 0.0)
+        entry = gcodes.get(3)
+        if entry is not None:
+            self.incremental = entry[0] == 910
+        entry = gcodes.get(4)
+        if entry is not None:
+            self.arc_incremental = entry[0] == 911
+        # 20. motion.
+        if motion is not None:
+            self.motion = None if motion[0] == 800 else motion[0]
+        if move is not None:
+            self.motion_block(move, motion_word or axis[0], axis, args, inverse_f, source)
+        # 21. stop: the spindle stops with the program.
+        entry = mcodes.get(4)
+        if entry is not None:
+            if self.direction != 'off':
+                self.direction = 'off'
+                self.moves.append(SpindleChange('off', self.speed_rad_s, source))
+            return True
+        return False
+
+    def tool_from_table(self, g43: Word, h_word: Word | None) -> tuple[int, float]:
+        """G43 H n: the tool number and its length offset [m]."""
+        table = self.config.tool_offsets_m
+        if h_word is None:
+            raise self.fail(g43, 'G43 needs an H word: the tool table entry')
+        tool = int(h_word.value)
+        if tool != h_word.value or not 1 <= tool <= len(table):
+            entries = f'H1..H{len(table)}' if table else 'none: the tool table is empty'
+            raise self.fail(h_word, f'not in the tool table (entries {entries})')
+        return tool, table[tool - 1]
+
+    def feed(self, word: Word, inverse_f: float | None) -> tuple[float | None, float | None]:
+        """(feed [m/s], duration [s]) of a feed move: one of them set."""
+        if self.inverse_time:
+            if inverse_f is None:
+                raise self.fail(word, 'G93 (inverse time) needs an F word on every feed block')
+            return None, 60.0 / inverse_f
+        if self.feed_m_s is None:
+            raise self.fail(word, 'no feed rate in force: program F before a G1, G2 or G3')
+        return self.feed_m_s, None
+
+    def motion_block(self, move: int, word: Word, axis: list[Word], args: dict[str, Word],
+                     inverse_f: float | None, source: Source) -> None:
+        """G0, G1, G2 or G3 to the block's axis words."""
+        target = list(self.position)
+        for axis_word in axis:
+            index = _AXIS_INDEX[axis_word.letter]
+            value_m = axis_word.value * self.unit_m
+            target[index] = target[index] + value_m if self.incremental else value_m
+        if axis:
+            self.stats['motion_blocks'] += 1
+        feed_m_s, duration_s = (None, None) if move == 0 else self.feed(word, inverse_f)
+        if move in (20, 30):
+            self.arc(move, word, axis, args, target, feed_m_s, duration_s, source)
+            self.position = target
+            return
+        end = self.to_base(target)
+        self.position = target
+        if math.dist(end, self.base) <= ZERO_LENGTH_M:
+            self.stats['zero_length_moves'] += 1
+            return
+        if move == 0:
+            self.moves.append(Traverse(self.base, end, self.path, source))
+        else:
+            self.moves.append(StraightFeed(self.base, end, feed_m_s, duration_s, self.path, source))
+        self.base = end
+
+    def arc(self, move: int, word: Word, axis: list[Word], args: dict[str, Word],
+            target: list[float], feed_m_s: float | None, duration_s: float | None,
+            source: Source) -> None:
+        """G2/G3 from the current position to ``target`` (program position [m])."""
+        first, second, normal_axis = _PLANES[self.plane]
+        plane = _PLANE_NAMES[self.plane]
+        name = 'G2' if move == 20 else 'G3'
+        clockwise = move == 20
+        letters = 'XYZ'[first] + 'XYZ'[second]
+        if not any(w.letter in letters for w in axis):
+            raise self.fail(word, f'{name} in the {plane} plane needs an {letters[0]} '
+                                  f'or {letters[1]} word')
+        offsets = 'IJK'[first] + 'IJK'[second]
+        wrong = 'IJK'[normal_axis]
+        if wrong in args:
+            raise self.fail(args[wrong], f'{wrong} word with an arc in the {plane} plane '
+                                         f'(its centre takes {offsets[0]} and {offsets[1]})')
+        start = self.position
+        r_word = args.get('R')
+        given = [args[letter] for letter in offsets if letter in args]
+        if r_word is not None:
+            if given:
+                raise self.fail(r_word, 'an arc takes R or I/J/K, not both')
+            centre = self.r_centre(r_word, clockwise, first, second, target)
+        elif given:
+            if not self.arc_incremental and len(given) < 2:
+                raise self.fail(word, f'G90.1 (absolute arc centre) needs both {offsets[0]} '
+                                      f'and {offsets[1]}')
+            centre = list(start)
+            for offset_word in given:
+                index = 'IJK'.index(offset_word.letter)
+                value_m = offset_word.value * self.unit_m
+                centre[index] = start[index] + value_m if self.arc_incremental else value_m
+        else:
+            raise self.fail(word, f'{name} needs a centre: {offsets[0]}/{offsets[1]} or R')
+        centre[normal_axis] = start[normal_axis]
+        sa, sb = start[first] - centre[first], start[second] - centre[second]
+        ea, eb = target[first] - centre[first], target[second] - centre[second]
+        radius_m = math.hypot(sa, sb)
+        if radius_m <= ZERO_LENGTH_M:
+            raise self.fail(word, 'zero radius: the centre is the start point')
+        end_radius_m = math.hypot(ea, eb)
+        if abs(end_radius_m - radius_m) / _MM_M > ARC_RADIUS_TOLERANCE_MM:
+            raise self.fail(word, f'radius to the end ({end_radius_m / _MM_M:.4f} mm) differs '
+                                  f'from radius to the start ({radius_m / _MM_M:.4f} mm) by more '
+                                  f'than {ARC_RADIUS_TOLERANCE_MM} mm')
+        chord_m = math.hypot(target[first] - start[first], target[second] - start[second])
+        if chord_m <= ZERO_LENGTH_M:
+            angle_rad = _TWO_PI
+        else:
+            cross = sa * eb - sb * ea
+            angle_rad = math.atan2(-cross if clockwise else cross, sa * ea + sb * eb)
+            if angle_rad <= 0.0:
+                angle_rad += _TWO_PI
+        p_word = args.get('P')
+        if p_word is not None:
+            turns = int(p_word.value)
+            if turns != p_word.value or turns < 1:
+                raise self.fail(p_word, 'the number of turns P must be a positive integer')
+            angle_rad += _TWO_PI * (turns - 1)
+        normal = [0.0, 0.0, 0.0]
+        normal[normal_axis] = -1.0 if clockwise else 1.0
+        centre_m = list(self.to_base(centre))
+        centre_m[normal_axis] = self.base[normal_axis]  # exactly in the start's plane
+        end = self.to_base(target)
+        self.moves.append(ArcFeed(self.base, end, (centre_m[0], centre_m[1], centre_m[2]),
+                                  (normal[0], normal[1], normal[2]), angle_rad, radius_m,
+                                  feed_m_s, duration_s, self.path, source))
+        self.base = end
+
+    def r_centre(self, r_word: Word, clockwise: bool, first: int, second: int,
+                 target: list[float]) -> list[float]:
+        """An R arc's centre (program position [m]), LinuxCNC's: R > 0 the arc <= 180 deg."""
+        start = self.position
+        radius_m = abs(r_word.value) * self.unit_m
+        if radius_m <= ZERO_LENGTH_M:
+            raise self.fail(r_word, 'zero radius')
+        da, db = target[first] - start[first], target[second] - start[second]
+        chord_m = math.hypot(da, db)
+        if chord_m <= ZERO_LENGTH_M:
+            raise self.fail(r_word, 'an R arc cannot be a full circle (the end is the start): '
+                                    'use I/J/K')
+        if (chord_m - 2.0 * radius_m) / _MM_M > ARC_RADIUS_TOLERANCE_MM:
+            raise self.fail(r_word, f'radius too small to reach the end: the chord is '
+                                    f'{chord_m / _MM_M:.4f} mm, '
+                                    f'2|R| {2.0 * radius_m / _MM_M:.4f} mm')
+        half_m = 0.5 * chord_m
+        rise_m = math.sqrt(max(radius_m * radius_m - half_m * half_m, 0.0))
+        # The centre to the left of the chord (seen along the plane's normal) for a
+        # counterclockwise arc of R > 0 and for a clockwise one of R < 0.
+        side = 1.0 if (not clockwise) == (r_word.value > 0.0) else -1.0
+        centre = list(start)
+        centre[first] = start[first] + 0.5 * da - side * rise_m * db / chord_m
+        centre[second] = start[second] + 0.5 * db + side * rise_m * da / chord_m
+        return centre
+
+
+def _letter_unsupported(letter: str) -> str:
+    if letter == 'D':
+        return 'unsupported: cutter radius compensation (D)'
+    if letter == 'T':
+        return 'unsupported: tool selection (T); tool length offsets come from G43 H'
+    if letter in 'LQ':
+        return f'unsupported: {letter} words (canned cycles, G10)'
+    return f'{letter} is not an RS-274/NGC word'
+
+
+def parse_program(text: str, config: InterpreterConfig = DEFAULT_CONFIG,
+                  file: str = '<string>') -> Program:
+    """Reads an RS-274/NGC program into canonical moves (base_link, m, m/s, rad, s).
+
+    LinuxCNC's semantics and order of execution within a block. The program ends at the
+    first M2/M30 (lines after it are not read, as LinuxCNC does) or, for a program opened
+    by a '%' line, at the closing '%' line; without either it is an error. Block delete is
+    on: a block starting with '/' is checked for syntax only and skipped. Columns count
+    characters (a tab is one).
+
+    Args:
+        text: The program.
+        config: The machine: start point, G54 offset, tool table, G64 tolerance, axes.
+        file: The name errors and sources give.
+
+    Returns:
+        The checked program, every move with its source line.
+
+    Raises:
+        ProgramError: The first error in the program (nothing is returned then).
+    """
+    return _Interpreter(config, file).run(text)
+
+
+def load_program(path: str | Path, config: InterpreterConfig = DEFAULT_CONFIG) -> Program:
+    """Reads an RS-274/NGC program file (UTF-8) into canonical moves; see parse_program.
+
+    Args:
+        path: The program file; its name is the file errors and sources give.
+        config: The machine.
+
+    Returns:
+        The checked program.
+
+    Raises:
+        ProgramError: The file cannot be read (line 0) or the program has an error.
+    """
+    name = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise ProgramError(name, 0, 0, '', f'cannot read the program: {err.strerror or err}') \
+            from err
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ProgramError(name, 0, 0, '', f'not UTF-8 text (byte {err.start})') from err
+    return parse_program(text, config, name)
