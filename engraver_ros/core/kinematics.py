@@ -135,6 +135,50 @@ class Kinematics:
         assert pacc is not None  # same matrix as for the rate
         return (a, b, z), rate, pacc
 
+    # -- many tips at once (the planner's checks) -------------------------------------------
+
+    def poses_of_tips(self, tips: Any) -> FloatArray:
+        """Poses (alpha, beta, zp) of the (N, 3) tip positions ``tips`` [m] (no checks).
+
+        The same closed form as :meth:`tip_to_pose`, on arrays; a tip that is not below
+        the static platform, beyond the tool length, gives NaN.
+        """
+        t = np.asarray(tips, dtype=float)
+        dist = np.sqrt(np.sum(t * t, axis=1))
+        with np.errstate(invalid='ignore', divide='ignore'):
+            u = -t / dist[:, None]
+            out = np.column_stack((np.arctan2(-u[:, 1], u[:, 2]),
+                                   np.arcsin(np.clip(u[:, 0], -1.0, 1.0)),
+                                   dist - self.params.tool_length_m))
+        out[(u[:, 2] <= 0.0) | (out[:, 2] <= 0.0)] = np.nan
+        return out
+
+    def rod_lengths_of_poses(self, poses: Any) -> FloatArray:
+        """Rod lengths (N, 3) [m] of the (N, 3) poses, as :meth:`rod_lengths` on arrays."""
+        x = np.asarray(poses, dtype=float)
+        sa, ca, sb, cb = np.sin(x[:, 0]), np.cos(x[:, 0]), np.sin(x[:, 1]), np.cos(x[:, 1])
+        z = x[:, 2]
+        out = np.empty_like(x)
+        for i, (bx, by, px, py) in enumerate(self.kernel.joints):
+            wy = px * sa * sb + py * ca + z * sa * cb
+            wz = py * sa - px * ca * sb - z * ca * cb
+            dx, dy = px * cb - z * sb - bx, wy - by
+            out[:, i] = np.sqrt(dx * dx + dy * dy + wz * wz)
+        return out
+
+    def workspace_violations(self, poses: Any) -> FloatArray:
+        """(N,) booleans: the pose is outside the workspace (or NaN), as :meth:`check_pose`."""
+        x = np.asarray(poses, dtype=float)
+        p, eps = self.params, BOUNDARY_TOLERANCE
+        with np.errstate(invalid='ignore'):
+            lengths = self.rod_lengths_of_poses(x)
+            bad = ~np.all(np.isfinite(x), axis=1)
+            bad |= (np.abs(x[:, 0]) > p.tilt_max_rad + eps) | (np.abs(x[:, 1]) > p.tilt_max_rad + eps)
+            bad |= (x[:, 2] < p.zp_min_m - eps) | (x[:, 2] > p.zp_max_m + eps)
+            bad |= np.any((lengths < p.rod_length_min_m - eps)
+                          | (lengths > p.rod_length_max_m + eps), axis=1)
+        return bad
+
     # -- pose <-> rod lengths ---------------------------------------------------------------
 
     def rod_lengths(self, pose: Any, check: bool = False) -> FloatArray:

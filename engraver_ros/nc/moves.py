@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import Union
 
 __all__ = [
+    'PATH_MODES',
     'ArcFeed',
     'Dwell',
     'Move',
-    'PATH_MODES',
     'PathMode',
     'Program',
     'Source',
@@ -125,7 +124,7 @@ class ToolChange:
     source: Source
 
 
-Move = Union[Traverse, StraightFeed, ArcFeed, Dwell, SpindleChange, ToolChange]
+Move = Traverse | StraightFeed | ArcFeed | Dwell | SpindleChange | ToolChange
 
 
 @dataclass(frozen=True)
