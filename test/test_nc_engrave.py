@@ -20,6 +20,8 @@ from engraver_ros.nc.engrave import (
     text_polylines_mm,
     text_program,
 )
+from engraver_ros.nc.interpreter import parse_program
+from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
 
 PROGRAMS = Path(__file__).resolve().parent.parent / 'config' / 'programs'
 SHIPPED = ('paper_circle.ngc', 'rounded_rectangle.ngc', 'engraving_text.ngc')
@@ -279,7 +281,7 @@ def test_long_program_is_long_and_inside() -> None:
     (dict(lines_min=0), 'lines_min'),
     (dict(lines_min=12.5), 'lines_min'),
     (dict(lines_min=True), 'lines_min'),
-    (dict(lines_min=100_000), 'lines_min'),
+    (dict(lines_min=30_000), 'lines_min'),  # 44 rows of 3 mm text fit: 27,031 lines
     (dict(lines_min=1000, height_mm=0.0), 'height_mm'),
     (dict(lines_min=1000, height_mm=12.0), 'height_mm'),
 ])
@@ -382,3 +384,27 @@ def test_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert main([]) == 2
     assert main(['--long', '400', '-o', str(tmp_path / 'long.ngc')]) == 0
     assert len((tmp_path / 'long.ngc').read_text(encoding='utf-8').splitlines()) >= 400
+
+
+@pytest.mark.parametrize('name', [*SHIPPED, 'long_program()'])
+def test_programs_parse(name: str) -> None:
+    text = (long_program() if name == 'long_program()'
+            else (PROGRAMS / name).read_text(encoding='utf-8'))
+    program = parse_program(text, file=name)
+    assert program.moves
+    # The work origin is base_link (0, 0, -0.5 m): every move within the stated bounds.
+    for move in program.moves:
+        if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
+            continue
+        x, y, z = move.end_m
+        assert math.hypot(x, y) <= RADIUS_MM * 1e-3 + 1e-12
+        assert -0.5 - 0.002 - 1e-12 <= z <= -0.5 + 0.010 + 1e-12
+    arcs = [m for m in program.moves if isinstance(m, ArcFeed)]
+    if name == 'paper_circle.ngc':
+        assert len(arcs) == 1 and arcs[0].radius_m == pytest.approx(0.1)
+        assert arcs[0].center_m == pytest.approx((0.0, 0.0, -0.5))
+        assert arcs[0].feed_m_s == pytest.approx(2 * math.pi * 0.1 / 7, abs=1e-9)
+    elif name == 'rounded_rectangle.ngc':
+        assert len(arcs) == 8 and all(a.radius_m == pytest.approx(0.012) for a in arcs)
+    else:
+        assert not arcs
