@@ -346,8 +346,7 @@ def text_program(text: str, *, height_mm: float = 12.0,
 
 
 def long_program(lines_min: int = 10000, *, height_mm: float = 3.0) -> str:
-    """A long engraving program for planning benchmarks: rows of text, at least ``lines_min``
-    lines.
+    """A long engraving program for planning benchmarks: at least ``lines_min`` lines.
 
     Rows of LONG_ROWS (cycled) at ``height_mm`` cap height, LONG_ROW_PITCH cap heights apart,
     the block centred on X0 Y0, engraved as text_program does (depth 0.3 mm, safe Z 3 mm,
@@ -394,10 +393,11 @@ def long_program(lines_min: int = 10000, *, height_mm: float = 3.0) -> str:
     if not fits(rows(1)):
         raise ValueError(f'height_mm={height_mm!r}: even one row reaches beyond the'
                          f' {WORK_RADIUS_MM:g} mm work radius')
+
     def line_count(count: int) -> int:
         return program(rows(count)).count('\n')
 
-    # Rows are alike in length: estimate from one row, then step to the fewest rows.
+    # Rows are alike in length: estimate from the second row, then step to the fewest.
     per_row = max(1, line_count(2) - line_count(1))
     count = max(1, math.ceil((lines_min - line_count(1)) / per_row) + 1)
     while count > 1 and line_count(count - 1) >= lines_min:
@@ -415,8 +415,7 @@ def long_program(lines_min: int = 10000, *, height_mm: float = 3.0) -> str:
                          f' text, more than fit within the {WORK_RADIUS_MM:g} mm work radius'
                          f' (at most {most} rows, {line_count(most)} lines); ask for fewer'
                          ' lines or a smaller height_mm')
-    text = program(block)
-    return text
+    return program(block)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
