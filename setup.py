@@ -57,6 +57,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE}/config/programs', sorted(glob('config/programs/*.ngc'))),
         (f'lib/{PACKAGE}', launchers()),
     ],
     install_requires=['setuptools'],

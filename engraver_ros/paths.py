@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ['config_dir', 'config_file']
+__all__ = ['config_dir', 'config_file', 'program_file']
 
 PACKAGE = 'engraver_ros'
 
@@ -52,3 +52,20 @@ def config_file(name: str) -> Path:
     if with_ext.is_file():
         return with_ext
     raise FileNotFoundError(f'no such parameter file: {name} (nor {candidate})')
+
+
+def program_file(name: str) -> Path:
+    """A part program: ``name`` when it is a file, else ``config/programs/<name>`` (with
+    ``.ngc`` added when it has no suffix).
+
+    Raises:
+        FileNotFoundError: neither exists (the message names both).
+    """
+    given = Path(name)
+    if given.is_file():
+        return given
+    folder = config_dir() / 'programs'
+    for candidate in (folder / name, folder / f'{name}.ngc'):
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f'no such program: {name} (nor {folder / name})')
