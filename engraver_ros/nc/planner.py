@@ -22,6 +22,7 @@ old one has there, so the change is smooth and every limit still holds.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -44,6 +45,9 @@ FEED_SCALE_RANGE = (0.1, 2.0)
 ROD_MARGIN = 0.98
 #: Junction speeds stay this far below the S-curve's reach (round-off room for ruckig).
 REACH_MARGIN = 0.999
+#: A segment shorter than this [m] is crossed at one speed (its two junction speeds are
+#: made equal): the S-curve has no room to change speed there.
+CRUISE_LENGTH_M = 1.0e-4
 #: Sample spacing along a primitive for its rod bounds and the workspace check [m, rad].
 SAMPLE_STEP_M = 0.002
 SAMPLE_STEP_RAD = 0.05
@@ -330,12 +334,18 @@ class PlannedPath(Trajectory):
             caps[first] = v_first
         for j in range(n - 1, first, -1):
             sj = self.segments[j]
-            caps[j] = min(caps[j], REACH_MARGIN * reachable_speed(
-                caps[j + 1], sj.prim.length, sj.acc, sj.jerk))
+            if sj.prim.length < CRUISE_LENGTH_M:
+                caps[j] = min(caps[j], caps[j + 1])
+            else:
+                caps[j] = min(caps[j], REACH_MARGIN * reachable_speed(
+                    caps[j + 1], sj.prim.length, sj.acc, sj.jerk))
         for j in range(first, n):
             sj = self.segments[j]
-            caps[j + 1] = min(caps[j + 1], REACH_MARGIN * reachable_speed(
-                caps[j], sj.prim.length, sj.acc, sj.jerk))
+            if sj.prim.length < CRUISE_LENGTH_M and j > first:
+                caps[j + 1] = min(caps[j + 1], caps[j])
+            else:
+                caps[j + 1] = min(caps[j + 1], REACH_MARGIN * reachable_speed(
+                    caps[j], sj.prim.length, sj.acc, sj.jerk))
         return caps
 
     def _limits(self, k: int, v: float = 0.0) -> Limits:
@@ -364,6 +374,12 @@ class PlannedPath(Trajectory):
                 t = self._rest(t, j, self._rests[j])
             seg = self.segments[j]
             s0, v0, a0 = (s, v, a) if j == k else (0.0, speeds[j], 0.0)
+            if a0 == 0.0 and v0 > 0.0 and v0 == speeds[j + 1] and (
+                    seg.prim.length < CRUISE_LENGTH_M):
+                duration = (seg.prim.length - s0) / v0
+                self._pieces.append(Profile(t, duration, j, s0, None, cruise=v0))
+                t += duration
+                continue
             traj = transit_profile(self._limits(j), s0, v0, a0, seg.prim.length,
                                    speeds[j + 1])
             if traj is None:
@@ -494,7 +510,7 @@ class PlannedPath(Trajectory):
         t = max(t, 0.0)
         i = self._piece_at(t)
         p = self._pieces[i]
-        if p.trajectory is None:
+        if p.trajectory is None and not p.cruise:
             if math.isinf(p.duration):  # resting in a hold
                 if not self.held:
                     self._pieces[i] = Profile(p.t0, t - p.t0, p.primitive, p.s0, None)
@@ -510,7 +526,7 @@ class PlannedPath(Trajectory):
                 self._replan(i + 1, t_end, p.primitive, p.s0, 0.0, 0.0)
             return
         k, s, v, a = self.path_state(t)
-        self._pieces[i] = Profile(p.t0, t - p.t0, p.primitive, p.s0, p.trajectory)
+        self._pieces[i] = dataclasses.replace(p, duration=t - p.t0)
         if self.held:
             self._stop(i + 1, t, k, s, v, a)
         else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 __all__ = ['Limits', 'PlanError', 'Profile', 'change_distance', 'reachable_speed', 'stop_profile',
            'transit_profile']
@@ -66,10 +66,15 @@ class Profile:
     primitive: int
     s0: float
     trajectory: Trajectory | None
+    cruise: float = 0.0
+    """Without a trajectory: the constant speed from ``s0`` [m/s] (0: a rest)."""
 
     def at(self, t: float) -> tuple[float, float, float]:
         """Position along the primitive [m], speed [m/s], acceleration [m/s^2] at time t."""
         if self.trajectory is None:
+            if self.cruise:
+                tau = min(max(t - self.t0, 0.0), self.duration)
+                return self.s0 + self.cruise * tau, self.cruise, 0.0
             return self.s0, 0.0, 0.0
         tau = min(max(t - self.t0, 0.0), self.duration)
         p, v, a = self.trajectory.at_time(tau)
@@ -105,7 +110,7 @@ def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1:
     traj = Trajectory(1)
     try:
         result = _OTG.calculate(inp, traj)
-    except RuntimeError:
+    except RuckigError:
         return None
     if result not in (Result.Working, Result.Finished):
         return None
