@@ -464,6 +464,21 @@ class PlannedPath(Trajectory):
         p, d1, d2 = self.segments[k].prim.eval(s)
         return p, d1 * v, d1 * a + d2 * (v * v)
 
+    def resting(self, t: float) -> bool:
+        """Whether the tip rests at time t in a piece without motion (a dwell or a hold)."""
+        if not self._pieces or t >= self.duration_s:
+            return False
+        p = self._pieces[self._piece_at(t)]
+        return p.trajectory is None and not p.cruise and t >= p.t0
+
+    def dwelling(self, t: float) -> bool:
+        """Whether time t lies in a dwell (G4) of the program."""
+        if not self._pieces or t >= self.duration_s:
+            return False
+        p = self._pieces[self._piece_at(t)]
+        return (p.trajectory is None and not p.cruise and math.isfinite(p.duration)
+                and p.t0 <= t)
+
     def line_at(self, t: float) -> int:
         """The program line being executed at time t (0 before any motion)."""
         k, _, _, _ = self.path_state(t)

@@ -1,0 +1,118 @@
+"""A part program as a run's trajectory: read, interpret, plan; the run's end and status."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ..core.kinematics import Kinematics
+from ..core.params import MachineParams
+from ..core.validate import positive, vec3
+from ..paths import program_file
+from .interpreter import InterpreterConfig, ProgramError, load_program
+from .moves import Program
+from .planner import PlanError, PlannedPath, plan_program
+
+__all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'NcStatus',
+           'ProgramRun', 'load_program_run']
+
+#: scenario.trajectory.* keys of ``type: program``.
+PROGRAM_KEYS = ('file', 'work_offset_m', 'settle_s')
+#: G54 by default: program zero on the head's axis at the paper's working depth [m].
+DEFAULT_WORK_OFFSET_M = (0.0, 0.0, -0.5)
+#: Time the run goes on at the program's last point after its motion ends [s].
+DEFAULT_SETTLE_S = 0.5
+
+#: States of nc/status: moving, dwelling (G4), held (feed hold), done (the motion has
+#: ended and the machine settles), finished (the run's end: the plant stops there).
+STATES = ('running', 'dwell', 'held', 'done', 'finished')
+
+
+@dataclass(frozen=True)
+class NcStatus:
+    """What the program is doing at one sample time."""
+
+    line: int
+    """The program line being executed (0 before the first move)."""
+    state: str
+    text: str
+    """That line's text."""
+    feed_scale: float
+
+
+class ProgramRun:
+    """A planned program, plus the settling time that ends the run after it."""
+
+    def __init__(self, program: Program, path: PlannedPath, settle_s: float) -> None:
+        self.program = program
+        self.path = path
+        self.settle_s = settle_s
+        self._texts = {m.source.line: m.source.text for m in program.moves}
+
+    @property
+    def end_s(self) -> float:
+        """Sim time of the run's end [s]: the motion's end plus the settling time (inf
+        while held)."""
+        return self.path.duration_s + self.settle_s
+
+    def status(self, t: float) -> NcStatus:
+        """The program's status at time ``t`` [s]."""
+        path = self.path
+        scale = path.feed_scale
+        if t >= self.end_s:
+            return NcStatus(self.program.end_line, 'finished', '', scale)
+        if t >= path.duration_s:
+            return NcStatus(self.program.end_line, 'done', '', scale)
+        line = path.line_at(t)
+        _, _, v, _ = path.path_state(t)
+        if path.held and v == 0.0 and path.resting(t):
+            state = 'held'
+        elif path.dwelling(t):
+            state = 'dwell'
+        else:
+            state = 'running'
+        return NcStatus(line, state, self._texts.get(line, ''), scale)
+
+
+def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float
+                     ) -> ProgramRun:
+    """Read, interpret and plan the program of a ``type: program`` trajectory.
+
+    Args:
+        spec: ``file`` (a path, or a name in config/programs), ``work_offset_m`` (G54:
+            program zero in base_link [m]) and ``settle_s`` [s].
+        machine: the machine (its limits, tool table and home pose: the program starts
+            with the tip at home).
+        rate_hz: the control rate [Hz] (the planner's period).
+
+    Raises:
+        ValueError: an unknown key or a bad value (named); ProgramError (the file, line
+            and column) or PlanError (the file and line): the program is wrong.
+    """
+    unknown = sorted(set(spec) - set(PROGRAM_KEYS) - {'type'})
+    if unknown:
+        raise ValueError(f'trajectory.{unknown[0]}: not a key of a program trajectory '
+                         f'(keys: {", ".join(PROGRAM_KEYS)})')
+    name = spec.get('file', '')
+    if not isinstance(name, str) or not name:
+        raise ValueError('trajectory.file: a program trajectory needs a program file')
+    offset = vec3(spec.get('work_offset_m', DEFAULT_WORK_OFFSET_M), 'trajectory.work_offset_m')
+    settle = positive(spec.get('settle_s', DEFAULT_SETTLE_S), 'trajectory.settle_s',
+                      allow_zero=True)
+    try:
+        path = program_file(name)
+    except FileNotFoundError as err:
+        raise ProgramError(name, 0, 0, '', str(err)) from err
+    kin = Kinematics(machine)
+    start = kin.pose_to_tip(kin.home_pose())
+    config = InterpreterConfig(start_m=tuple(float(x) for x in start),  # type: ignore[arg-type]
+                               work_offset_m=tuple(float(x) for x in offset),  # type: ignore[arg-type]
+                               tool_offsets_m=machine.tool_length_offsets_m,
+                               tolerance_m=machine.path_tolerance_m)
+    program = load_program(path, config)
+    planned = plan_program(program, machine, 1.0 / positive(rate_hz, 'rate_hz'))
+    if not math.isfinite(planned.duration_s):
+        raise PlanError(f'{path}: the planned motion has no end')
+    return ProgramRun(program, planned, settle)
