@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from typing import NamedTuple, NoReturn
 
 __all__ = ['LexedLine', 'ProgramError', 'Word', 'lex_line']
 
@@ -34,8 +34,7 @@ class ProgramError(ValueError):
         return type(self), (self.file, self.line, self.column, self.word, self.reason)
 
 
-@dataclass(frozen=True, slots=True)
-class Word:
+class Word(NamedTuple):
     """One word of a block: a letter and its number."""
 
     letter: str
@@ -47,8 +46,7 @@ class Word:
     """1-based column of the letter in the line."""
 
 
-@dataclass(frozen=True, slots=True)
-class LexedLine:
+class LexedLine(NamedTuple):
     """A line split into its words (comments removed)."""
 
     words: tuple[Word, ...]
@@ -58,8 +56,14 @@ class LexedLine:
     """The line starts with '/'."""
 
 
-# A letter and a number: optional sign, digits with an optional point, or a point and digits.
-_WORD_RE = re.compile(r'([A-Z])([+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+))')
+# A letter and a number (optional sign, digits with an optional point, or a point and digits),
+# whitespace allowed anywhere in between, as LinuxCNC ignores it outside comments.
+# A token: blanks, then a word, a letter and its number (optional sign, digits with an optional
+# point, or a point and digits; blanks allowed inside, as LinuxCNC ignores them outside
+# comments), or any other character (an error). Matched against the upper-cased text.
+_TOKEN_RE = re.compile(
+    r'[ \t]*(?:([A-Z])[ \t]*([+-]?[ \t]*(?:[0-9](?:[ \t]*[0-9])*(?:[ \t]*\.(?:[ \t]*[0-9])*)?'
+    r'|\.(?:[ \t]*[0-9])+))|(\S))')
 _COMMENT_START_RE = re.compile(r'[(;]')
 
 
@@ -108,8 +112,8 @@ def _bad_character(char: str) -> str:
 def lex_line(raw: str, file: str, line: int) -> LexedLine:
     """Splits one program line into words.
 
-    Whitespace outside comments is ignored, also inside numbers (``X 1 0`` is ``X10``), as
-    LinuxCNC does; a comment separates words. Letters are upper-cased.
+    Spaces and tabs outside comments are ignored, also inside numbers (``X 1 0`` is ``X10``),
+    as LinuxCNC does; a comment separates words. Letters are upper-cased.
 
     Args:
         raw: The line, without its line end.
@@ -133,38 +137,42 @@ def lex_line(raw: str, file: str, line: int) -> LexedLine:
         segments[0] = (first_offset + cut, first_text[cut:])
     words: list[Word] = []
     for offset, text in segments:
-        compact = ''.join(text.split())
-        if not compact:
-            continue
-        if len(compact) == len(text):
-            columns: list[int] | None = None
-        else:
-            columns = [k for k, char in enumerate(text) if not char.isspace()]
-        if not compact.isascii():
-            index = next(k for k, char in enumerate(compact) if not char.isascii())
-            column = offset + (index if columns is None else columns[index]) + 1
-            raise _error(file, line, column, '', _bad_character(compact[index]))
-        upper = compact.upper()
-        pos = 0
-        end = len(upper)
-        while pos < end:
-            column = offset + (pos if columns is None else columns[pos]) + 1
-            char = upper[pos]
-            if char == 'O':
+        if not text.isascii():
+            index = next(k for k, char in enumerate(text) if not char.isascii())
+            raise _error(file, line, offset + index + 1, '', _bad_character(text[index]))
+        upper = text.upper()
+        last_end = -1
+        for match in _TOKEN_RE.finditer(upper):
+            letter = match[1]
+            if letter is None:
+                _raise_at(upper, match.start(3), last_end, offset, file, line, words)
+            column = offset + match.start(1) + 1
+            if letter == 'O':
                 raise _error(file, line, column, 'O',
                              'O-words (subroutines and control flow) are not supported')
-            match = _WORD_RE.match(upper, pos)
-            if match is None:
-                if not 'A' <= char <= 'Z':
-                    raise _error(file, line, column, '', _bad_character(char))
-                after = upper[pos + 1:pos + 2]
-                if after in ('#', '['):
-                    column = offset + (pos + 1 if columns is None else columns[pos + 1]) + 1
-                    raise _error(file, line, column, '', _bad_character(after))
-                raise _error(file, line, column, char, f'bad number after {char}')
-            stop = match.end()
-            if stop < end and upper[stop] == '.':
-                raise _error(file, line, column, upper[pos:stop + 1], 'bad number')
-            words.append(Word(match[1], float(match[2]), match[0], column))
-            pos = stop
+            number = match[2]
+            if ' ' in number or '\t' in number:
+                number = ''.join(number.split())
+            words.append(Word(letter, float(number), letter + number, column))
+            last_end = match.end()
     return LexedLine(tuple(words), comments, block_delete)
+
+
+def _raise_at(upper: str, index: int, last_end: int, offset: int, file: str, line: int,
+              words: list[Word]) -> NoReturn:
+    """Raises the error at ``upper[index]``, where no word starts."""
+    char = upper[index]
+    column = offset + index + 1
+    if char in '.0123456789' and index == last_end and words:
+        word = words[-1]
+        raise _error(file, line, word.column, word.text + char, 'bad number')
+    if 'A' <= char <= 'Z':
+        if char == 'O':
+            raise _error(file, line, column, 'O',
+                         'O-words (subroutines and control flow) are not supported')
+        after = upper[index + 1:].lstrip(' \t')
+        if after[:1] in ('#', '['):
+            raise _error(file, line, offset + len(upper) - len(after) + 1, '',
+                         _bad_character(after[0]))
+        raise _error(file, line, column, char, f'bad number after {char}')
+    raise _error(file, line, column, '', _bad_character(char))
