@@ -166,11 +166,8 @@ class _Interpreter:
         # The program position [m]: base_link = position + work offset + (0, 0, tool offset).
         self.position = [s - w for s, w in zip(config.start_m, work, strict=True)]
 
-    def fail(self, word: Word | None, reason: str) -> ProgramError:
-        """An error at ``word`` (or at the block's first character) of the current line."""
-        if word is None:
-            column = len(self.raw) - len(self.raw.lstrip()) + 1
-            return ProgramError(self.file, self.line, column, '', reason)
+    def fail(self, word: Word, reason: str) -> ProgramError:
+        """An error at ``word`` of the current line."""
         return ProgramError(self.file, self.line, word.column, word.text, reason)
 
     def to_base(self, position: list[float]) -> Vec3:
