@@ -26,7 +26,7 @@ from .core.sensors import decimation
 from .paths import config_file
 
 __all__ = ['BRINGUP_SETS', 'NODES', 'BringupError', 'BringupResult', 'bringup',
-           'check_sensor_rate', 'node_commands']
+           'check_sensor_rate', 'node_commands', 'run_duration_s']
 
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
@@ -197,6 +197,22 @@ BRINGUP_SETS: dict[str, str] = {
 }
 
 
+def run_duration_s(run: RunFiles, rate_hz: float) -> float:
+    """The run's length [s]: the scenario's, or for a program with 0 its planned end (the
+    program is read and planned here, so a bad one fails before any node starts).
+
+    Raises:
+        ValueError: the program is wrong (ProgramError, PlanError: file and line).
+    """
+    scen = run.scenario
+    if not scen.is_program:
+        return scen.duration_s
+    from .nc.run import load_program_run
+
+    planned = load_program_run(scen.trajectory, run.machine, rate_hz)
+    return scen.duration_s if scen.duration_s > 0 else planned.end_s
+
+
 def check_sensor_rate(run: RunFiles, rate_hz: float) -> None:
     """Refuse a ``sensors.rate_hz`` of the files that does not divide ``rate_hz``.
 
@@ -364,7 +380,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             progress: TextIO | None = sys.stderr,
             extra: dict[str, list[str]] | None = None,
             check_counts: bool | None = None,
-            rt_priority: int = DEFAULT_RT_PRIORITY) -> BringupResult:
+            rt_priority: int = DEFAULT_RT_PRIORITY,
+            program: str | None = None) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -389,6 +406,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         rt_priority: realtime only: SCHED_FIFO priority (1-99) of the plant and the
             controller where the system permits it (0: normal scheduling); a note goes to
             ``progress`` when it is not permitted.
+        program: a part program (a path, or a name in config/programs) to run instead of
+            the scenario's trajectory: the scenario file defaults to program.yaml, and the
+            run ends with the program (its planned end plus the settling time).
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
@@ -397,13 +417,30 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     """
     if not 0 <= rt_priority <= 99:
         raise ValueError(f'rt_priority must be 0..99, got {rt_priority}')
-    resolved = resolve_run_files(params_files or [], find=config_file, machine=machine,
-                                 scenario=scenario, law=law, command='bringup',
-                                 set_by=BRINGUP_SETS)
-    config, scen = resolved.controller, resolved.scenario
-    check_sensor_rate(resolved, rate_hz)
+    files_given = list(params_files or [])
+    program_file_: Path | None = None
+    if program is not None:
+        from .nc.run import PROGRAM_SCENARIO, program_parameters
+
+        with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
+                                         delete=False) as tmp:
+            yaml.safe_dump(program_parameters(program), tmp)
+            program_file_ = Path(tmp.name)
+        files_given.append(str(program_file_))
+        scenario = scenario or PROGRAM_SCENARIO
+    try:
+        resolved = resolve_run_files(files_given, find=config_file, machine=machine,
+                                     scenario=scenario, law=law, command='bringup',
+                                     set_by=BRINGUP_SETS)
+        config, scen = resolved.controller, resolved.scenario
+        check_sensor_rate(resolved, rate_hz)
+        duration_s = run_duration_s(resolved, rate_hz)
+    except BaseException:
+        if program_file_ is not None:
+            program_file_.unlink(missing_ok=True)
+        raise
     active_law = law or config.law
-    steps = round(scen.duration_s * rate_hz)
+    steps = round(duration_s * rate_hz)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     bag = name or bag_name(active_law, scen.name, datetime.now(UTC))
@@ -444,7 +481,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     cpu_start: dict[str, float] = {}
     first_step = 0
     cpu_end: dict[str, float] = {}
-    limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * scen.duration_s
+    limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * duration_s
     stops = _StopSignals()
     try:
         for node in NODES:
@@ -469,19 +506,19 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             if not cpu_start and monitor.plant_steps > 0:
                 cpu_start, first_step = _cpu_s(procs), monitor.plant_steps
             if progress is not None:
-                _progress(progress, monitor.sim_time_s, scen.duration_s)
+                _progress(progress, monitor.sim_time_s, duration_s)
             if monitor.finished:
                 break
             if time.monotonic() - t0 > limit:
                 raise BringupError(f'the run did not finish within {limit:.0f} s (sim time '
-                                   f'{monitor.sim_time_s:.3f} s of {scen.duration_s} s); '
+                                   f'{monitor.sim_time_s:.3f} s of {duration_s:g} s); '
                                    f'logs in {log_dir}')
         if monitor.failure:
             raise BringupError(f'{monitor.failure}\n{monitor.describe()}\n'
                                f'  the bag holds the run up to there; logs in {log_dir}')
         wall = time.monotonic() - t0
         if progress is not None and progress.isatty():
-            _progress(progress, scen.duration_s, scen.duration_s)
+            _progress(progress, duration_s, duration_s)
             progress.write('\n')
         # the background nodes (sensors, recorder) may be behind: wait until the recorder
         # has written every state and then has had nothing new for a second
@@ -508,6 +545,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         monitor.close()
         domain.release()
         run_file.unlink(missing_ok=True)
+        if program_file_ is not None:
+            program_file_.unlink(missing_ok=True)
     if stops.signum is not None:
         raise stops.error(bag_path, monitor.sim_time_s, log_dir)
     read_summary(bag_path)

@@ -5,14 +5,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
+from pathlib import Path
+
+import yaml
 
 from . import __version__
 from .core import (
     LAW_NAMES,
     ConfigError,
     PlantDivergedError,
+    Trajectory,
     WorkspaceError,
     simulate,
 )
@@ -22,30 +27,58 @@ from .paths import config_file
 __all__ = ['main']
 
 
+def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Path | None]:
+    """The parameter files and scenario of a run, with ``--program``'s file (a temporary
+    parameter file: the caller removes it)."""
+    if not getattr(args, 'program', None):
+        return list(args.params_file), args.scenario, None
+    from .nc.run import PROGRAM_SCENARIO, program_parameters
+
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
+                                     delete=False) as tmp:
+        yaml.safe_dump(program_parameters(args.program), tmp)
+    return ([*args.params_file, tmp.name], args.scenario or PROGRAM_SCENARIO,
+            Path(tmp.name))
+
+
 def _simulate(args: argparse.Namespace) -> int:
-    run = resolve_run_files(args.params_file, find=config_file, machine=args.machine,
-                            scenario=args.scenario, law=args.law, command='simulate',
-                            set_by={'rate_hz': '--rate-hz', 'substeps': '--substeps'})
+    files, scenario_file, tmp = _program_files(args)
+    try:
+        run = resolve_run_files(files, find=config_file, machine=args.machine,
+                                scenario=scenario_file, law=args.law, command='simulate',
+                                set_by={'rate_hz': '--rate-hz', 'substeps': '--substeps'})
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
     machine, config, scenario = run.machine, run.controller, run.scenario
     machine_file = ', '.join(str(f) for f in run.machine_files)
     law_files = run.controller_files
     law = config.make_law(machine, args.law)
-    kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
-    trajectory = scenario.make_trajectory(start_m=kin_tip)
+    duration_s = scenario.duration_s
+    trajectory: Trajectory
+    if scenario.is_program:
+        from .nc.run import load_program_run
+
+        program = load_program_run(scenario.trajectory, machine, args.rate_hz)
+        trajectory = program.path
+        duration_s = duration_s or program.end_s
+    else:
+        kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
+        trajectory = scenario.make_trajectory(start_m=kin_tip)
     disturbance = scenario.make_disturbance(seed=args.seed)
     print(f'engraver {__version__}: core loop (no ROS graph), lockstep at {args.rate_hz:g} Hz')
     print(f'  machine   {machine_file}')
     print(f'  law       {law.describe()}  ({", ".join(str(f) for f in law_files)})')
-    print(f'  scenario  {scenario.name}: {scenario.duration_s:g} s, '
+    print(f'  scenario  {scenario.name}: {duration_s:g} s, '
           f'{trajectory.kind}, disturbance {disturbance.kind}')
     t0 = time.perf_counter()
-    result = simulate(machine, law, trajectory, scenario.duration_s, rate_hz=args.rate_hz,
+    result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
                       disturbance=disturbance, substeps=args.substeps)
     wall = time.perf_counter() - t0
     summary = result.summary(settle_s=args.settle_s)
     summary_all = result.summary()
     print(f'  ran {len(result.time_s)} steps in {wall:.2f} s wall '
-          f'({scenario.duration_s / wall:.2f}x real time)')
+          f'({duration_s / wall:.2f}x real time)')
     print(f'  tip error, whole run:      RMS {summary_all["tip_error_rms_m"] * 1e3:9.3f} mm, '
           f'max {summary_all["tip_error_max_m"] * 1e3:9.3f} mm')
     print(f'  tip error after {args.settle_s:g} s:     RMS {summary["tip_error_rms_m"] * 1e3:9.3f}'
@@ -68,7 +101,7 @@ def _bringup(args: argparse.Namespace) -> int:
                          seed=args.seed, output_dir=args.output_dir, storage=args.storage,
                          name=args.name, timeout_s=args.timeout_s,
                          progress=None if args.quiet else sys.stderr,
-                         rt_priority=args.rt_priority)
+                         rt_priority=args.rt_priority, program=args.program)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -191,6 +224,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', help='scenario file (default paper_simulation.yaml, '
                         'unless a --params-file holds scenario.* keys)')
     parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    parser.add_argument('--program', metavar='PROGRAM.ngc',
+                        help='run this part program (a path, or a name in config/programs) '
+                             'instead of the scenario\'s trajectory; the scenario file '
+                             'defaults to program.yaml, and the run ends with the program')
 
 
 def _parser() -> argparse.ArgumentParser:

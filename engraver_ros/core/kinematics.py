@@ -173,7 +173,7 @@ class Kinematics:
         with np.errstate(invalid='ignore'):
             lengths = self.rod_lengths_of_poses(x)
             bad = ~np.all(np.isfinite(x), axis=1)
-            bad |= (np.abs(x[:, 0]) > p.tilt_max_rad + eps) | (np.abs(x[:, 1]) > p.tilt_max_rad + eps)
+            bad |= np.any(np.abs(x[:, :2]) > p.tilt_max_rad + eps, axis=1)
             bad |= (x[:, 2] < p.zp_min_m - eps) | (x[:, 2] > p.zp_max_m + eps)
             bad |= np.any((lengths < p.rod_length_min_m - eps)
                           | (lengths > p.rod_length_max_m + eps), axis=1)

@@ -69,7 +69,8 @@ _DISTURBANCE = ('type', 'min_n', 'max_n', 'hold_s', 'seed', 'direction', 'magnit
                 'offset_n')
 
 _TRAJECTORY = ('type', 'radius_m', 'period_s', 'center_m', 'phase_rad', 'start_m', 'end_m',
-               'feed_m_s', 'accel_m_s2', 'start_time_s', 'point_m', 'ramp_s')
+               'feed_m_s', 'accel_m_s2', 'start_time_s', 'point_m', 'ramp_s', 'file',
+               'work_offset_m', 'settle_s')
 
 
 def _node(*names: Iterable[str] | str) -> frozenset[str]:
@@ -91,9 +92,11 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                              'initial_pose', 'wait_for_subscribers',
                              'wait_for_command_subscribers', 'wait_for_reference',
                              'start_delay_s', 'command_timeout_s', 'external_wrench_hold_s',
-                             'late_after_s', 'liveness_timeout_s', 'stamp_window_s'),
+                             'late_after_s', 'liveness_timeout_s', 'stamp_window_s',
+                             [f'scenario.trajectory.{k}' for k in _TRAJECTORY]),
     'trajectory_generator': _node(MACHINE_PARAMETERS, 'lead_steps', 'scenario.duration_s',
                                   'batch_period_s', 'scenario.name', 'stamp_window_s',
+                                  'feed_override', 'feed_hold',
                                   [f'scenario.trajectory.{k}' for k in _TRAJECTORY]),
     'inverse_kinematics': _node(MACHINE_PARAMETERS, 'unreachable', 'stamp_window_s'),
     'sensor_node': _node('sensors.rate_hz', 'sensors.seed', 'stamp_window_s',
@@ -116,7 +119,8 @@ OWNED_NAMESPACES: dict[str, tuple[str, ...]] = {
                         'wait_for_subscribers', 'wait_for_command_subscribers',
                         'wait_for_reference', 'start_delay_s', 'command_timeout_s',
                         'external_wrench_hold_s', 'late_after_s', 'liveness_timeout_s'),
-    'trajectory_generator': ('scenario.trajectory.', 'lead_steps', 'batch_period_s'),
+    'trajectory_generator': ('scenario.trajectory.', 'lead_steps', 'batch_period_s',
+                             'feed_override', 'feed_hold'),
     'inverse_kinematics': ('unreachable',),
     'sensor_node': ('sensors.',),
     'bag_recorder': ('run.', 'output_dir', 'storage', 'bag_name', 'topics', 'flush_period_s'),

@@ -138,7 +138,7 @@ class MachineParams:
     rod_acceleration_max_m_s2: float = 2.0
     """Largest rod acceleration the planner may command, each rod [m/s^2] (choice)."""
     tool_length_offsets_m: tuple[float, ...] = (0.0, 0.01, 0.025)
-    """Tool table: G43 H n offsets the controlled point by entry n (1-based) along +Z [m] (choice)."""
+    """Tool table: G43 H n moves the controlled point by entry n (1-based) along +Z [m] (choice)."""
 
     # Not fields (no annotation): the names whose values are 3-vectors, and lists.
     _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')

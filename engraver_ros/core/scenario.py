@@ -82,8 +82,21 @@ class Scenario:
     trajectory: dict[str, Any] = field(default_factory=dict)
     disturbance: dict[str, Any] = field(default_factory=lambda: {'type': 'none'})
 
+    @property
+    def is_program(self) -> bool:
+        """Whether the trajectory is a part program (``type: program``)."""
+        return self.trajectory.get('type') == 'program'
+
     def make_trajectory(self, start_m: Any = None) -> Trajectory:
-        """The scenario's trajectory (``start_m``: tip at t = 0, for a ramp-in) [m]."""
+        """The scenario's trajectory (``start_m``: tip at t = 0, for a ramp-in) [m].
+
+        Raises:
+            ValueError: a bad trajectory, or a program (it needs the machine to be
+                planned: ``engraver_ros.nc.run.load_program_run``).
+        """
+        if self.is_program:
+            raise ValueError('trajectory: a program trajectory is planned for a machine '
+                             '(engraver_ros.nc.run.load_program_run), not made here')
         return make_trajectory(self.trajectory, start_m=start_m)
 
     def make_disturbance(self, seed: int | None = None) -> Disturbance:
@@ -110,24 +123,45 @@ def load_scenario(*paths: str | Path) -> Scenario:
     tree = subtree(flat, 'scenario')
     if not tree:
         raise ConfigError(f'{path}: no scenario.* parameters')
+    program = dict(tree.get('trajectory', {})).get('type') == 'program'
     try:
-        duration = float(tree.get('duration_s', math.nan))
+        duration = float(tree.get('duration_s', 0.0 if program else math.nan))
     except (TypeError, ValueError):
         duration = math.nan
-    if not (math.isfinite(duration) and duration > 0.0):
-        raise ConfigError(f'{path}: scenario.duration_s must be a positive number of seconds')
+    if program and duration == 0.0:
+        pass  # the program's planned end
+    elif not (math.isfinite(duration) and duration > 0.0):
+        raise ConfigError(f'{path}: scenario.duration_s must be a positive number of seconds'
+                          + (' (or 0: the program\'s end)' if program else ''))
     unknown = sorted(set(tree) - {'name', 'duration_s', 'trajectory', 'disturbance'})
     if unknown:
         raise ConfigError(f'{path}: unknown parameter scenario.{unknown[0]}')
     scenario = Scenario(name=str(tree.get('name', Path(paths[-1]).stem)), duration_s=duration,
                         trajectory=dict(tree.get('trajectory', {})),
                         disturbance=dict(tree.get('disturbance', {'type': 'none'})))
-    try:  # validate now, so a bad file fails before anything runs
-        scenario.make_trajectory(start_m=(0.0, 0.0, -1.0))
+    try:  # validate now, so a bad file fails before anything runs (a program is planned
+        # by the command that runs it, with its machine)
+        if scenario.is_program:
+            _check_program_spec(scenario.trajectory)
+        else:
+            scenario.make_trajectory(start_m=(0.0, 0.0, -1.0))
         scenario.make_disturbance()
     except ValueError as err:
         raise ConfigError(f'{path}: scenario.{err}') from err
     return scenario
+
+
+#: The keys of a ``type: program`` trajectory (engraver_ros.nc.run reads them).
+PROGRAM_TRAJECTORY_KEYS = ('type', 'file', 'work_offset_m', 'settle_s')
+
+
+def _check_program_spec(spec: Mapping[str, Any]) -> None:
+    unknown = sorted(set(spec) - set(PROGRAM_TRAJECTORY_KEYS))
+    if unknown:
+        raise ValueError(f'trajectory.{unknown[0]}: not a key of a program trajectory '
+                         f'(keys: {", ".join(PROGRAM_TRAJECTORY_KEYS[1:])})')
+    if not isinstance(spec.get('file'), str) or not spec.get('file'):
+        raise ValueError('trajectory.file: a program trajectory needs a program file')
 
 
 @dataclass(frozen=True)

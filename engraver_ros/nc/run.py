@@ -15,8 +15,8 @@ from .interpreter import InterpreterConfig, ProgramError, load_program
 from .moves import Program
 from .planner import PlanError, PlannedPath, plan_program
 
-__all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'NcStatus',
-           'ProgramRun', 'load_program_run']
+__all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'PROGRAM_SCENARIO',
+           'NcStatus', 'ProgramRun', 'load_program_run', 'program_parameters']
 
 #: scenario.trajectory.* keys of ``type: program``.
 PROGRAM_KEYS = ('file', 'work_offset_m', 'settle_s')
@@ -25,9 +25,13 @@ DEFAULT_WORK_OFFSET_M = (0.0, 0.0, -0.5)
 #: Time the run goes on at the program's last point after its motion ends [s].
 DEFAULT_SETTLE_S = 0.5
 
+#: The scenario file a program run starts from (`engraver bringup --program`).
+PROGRAM_SCENARIO = 'program.yaml'
+
 #: States of nc/status: moving, dwelling (G4), held (feed hold), done (the motion has
-#: ended and the machine settles), finished (the run's end: the plant stops there).
-STATES = ('running', 'dwell', 'held', 'done', 'finished')
+#: ended and the machine settles), finished (the run's end: the plant stops there),
+#: unfinished (the run's end came before the program's: a feed override or hold).
+STATES = ('running', 'dwell', 'held', 'done', 'finished', 'unfinished')
 
 
 @dataclass(frozen=True)
@@ -102,7 +106,7 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
     settle = positive(spec.get('settle_s', DEFAULT_SETTLE_S), 'trajectory.settle_s',
                       allow_zero=True)
     try:
-        path = program_file(name)
+        path = program_file(name).resolve()
     except FileNotFoundError as err:
         raise ProgramError(name, 0, 0, '', str(err)) from err
     kin = Kinematics(machine)
@@ -116,3 +120,18 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
     if not math.isfinite(planned.duration_s):
         raise PlanError(f'{path}: the planned motion has no end')
     return ProgramRun(program, planned, settle)
+
+
+def program_parameters(program: str) -> dict[str, Any]:
+    """The parameter-file content that runs ``program`` (a path, or a name in
+    config/programs): ``scenario.name`` and ``scenario.trajectory`` type and file.
+
+    Raises:
+        ProgramError: the program file does not exist (line 0).
+    """
+    try:
+        path = program_file(program).resolve()
+    except FileNotFoundError as err:
+        raise ProgramError(program, 0, 0, '', str(err)) from err
+    return {'/**': {'ros__parameters': {'scenario': {
+        'name': path.stem, 'trajectory': {'type': 'program', 'file': str(path)}}}}}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import struct
 import sys
@@ -196,6 +197,7 @@ class BagRecorder(Node):
         }
         #: first report of each REPORTING_NODES node of this namespace: its values
         self._reports: dict[str, dict[str, str]] = {}
+        self._program_seen = False
         prefix = self.get_namespace().rstrip('/')
         self._report_names = {f'engraver_ros: {prefix}/{node}': node
                               for node in REPORTING_NODES}
@@ -230,6 +232,8 @@ class BagRecorder(Node):
             self._data_received += 1
         elif topic == '/diagnostics' and len(self._reports) < len(REPORTING_NODES):
             self._on_diagnostics(raw)
+        if topic == 'nc/status' and not self._program_seen:
+            self._on_program(raw)
         if self._sim_time:
             if topic == '/clock':
                 self._on_clock(raw)
@@ -247,6 +251,44 @@ class BagRecorder(Node):
             return
         self.diagnostics.count(f'messages {name}')
         self.diagnostics.stamp = stamp
+
+    def _on_program(self, raw: bytes) -> None:
+        """The first nc/status names the program: its file, digest and (read from the
+        file, when its digest matches) its text go into the bag's custom_data."""
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.serialization import deserialize_message
+
+        try:
+            msg = deserialize_message(raw, DiagnosticArray)
+            status = msg.status[0]
+            values = {kv.key: kv.value for kv in status.values}
+            file, digest = status.hardware_id, values['sha256']
+        except (IndexError, KeyError, RuntimeError, ValueError) as err:
+            self.diagnostics.drop('nc/status', common.BadMessage(f'nc/status: {err}',
+                                                                 'undecodable'))
+            return
+        self._program_seen = True
+        custom = {'program': file, 'program_sha256': digest}
+        try:
+            text = Path(file).read_text(encoding='utf-8')
+        except (OSError, UnicodeDecodeError) as err:
+            custom['program_text_missing'] = f'cannot read {file}: {err}'
+        else:
+            if hashlib.sha256(text.encode('utf-8')).hexdigest() == digest:
+                custom['program_text'] = text
+            else:
+                custom['program_text_missing'] = (f'{file} has changed since the run '
+                                                  'planned it (sha256 differs)')
+        if 'program_text_missing' in custom:
+            self.diagnostics.set('WARN', f'program text not recorded: '
+                                 f'{custom["program_text_missing"]}')
+        try:
+            for key, value in custom.items():
+                self.writer.set_custom_data(key, value)
+            self.writer.write_provisional()
+        except bagfile.BagError as err:
+            self.diagnostics.set('ERROR', str(err))
+            self.diagnostics.count('write_errors')
 
     def _on_clock(self, raw: bytes) -> None:
         """Advance the recorder's sim time to a /clock the gate accepts (others counted)."""

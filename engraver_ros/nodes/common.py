@@ -100,6 +100,7 @@ TOPIC_TYPES: dict[str, str] = {
     'sensors/rod_2/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_3/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/tip_displacement': 'geometry_msgs/msg/Vector3Stamped',
+    'nc/status': 'diagnostic_msgs/msg/DiagnosticArray',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
     '/rosout': 'rcl_interfaces/msg/Log',

@@ -6,6 +6,7 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Transform, Twist, WrenchStamped
 from trajectory_msgs.msg import (
     JointTrajectory,
@@ -21,6 +22,7 @@ from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp
 __all__ = [
     'TIP_JOINT',
     'joint_reference_msg',
+    'nc_status_msg',
     'point_msg',
     'read_joint_reference',
     'read_tip_reference',
@@ -38,6 +40,28 @@ WRENCH_FRAMES = ('', 'tool_tip', 'base_link')
 def _vec(v: Any) -> Vec:
     """(x, y, z) of a Vector3 or Point as floats."""
     return (float(v.x), float(v.y), float(v.z))
+
+
+#: nc/status levels: held is a warning (the program waits for a resume).
+_NC_LEVELS = {'held': DiagnosticStatus.WARN}
+
+
+def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: float,
+                  program: str, sha256: str) -> DiagnosticArray:
+    """nc/status: the program line being executed from sample ``stamp`` [ns] on.
+
+    One status named ``nc``: message = the line's text, hardware_id = the program file,
+    values line, state (running, dwell, held, done, finished), feed_scale [-], sha256.
+    """
+    msg = DiagnosticArray()
+    set_stamp(msg.header, stamp)
+    status = DiagnosticStatus(level=_NC_LEVELS.get(state, DiagnosticStatus.OK), name='nc',
+                              message=text, hardware_id=program)
+    status.values = [KeyValue(key='line', value=str(line)), KeyValue(key='state', value=state),
+                     KeyValue(key='feed_scale', value=repr(float(feed_scale))),
+                     KeyValue(key='sha256', value=sha256)]
+    msg.status = [status]
+    return msg
 
 
 def tip_reference_msg(stamp: int, sample: TipSample,

@@ -43,6 +43,7 @@ from .common import (
     to_time,
 )
 from .messages import point_msg, read_wrench, wrench_msg
+from .trajectory_generator import run_length_s
 
 __all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
            'declare_disturbance_spec', 'main']
@@ -102,8 +103,8 @@ class PlantSimulator(Node):
         substeps = declare(self, 'substeps', 1, 'RK4 substeps per period', read_only=True,
                            low=1, high=1000)
         self.duration_s = declare(self, 'scenario.duration_s', 0.0,
-                                  'run length [s] (0: run until stopped)', read_only=True,
-                                  low=0.0)
+                                  'run length [s] (0: a program trajectory\'s planned end; '
+                                  'else run until stopped)', read_only=True, low=0.0)
         scenario_name = declare(self, 'scenario.name', 'unnamed', 'scenario name',
                                 read_only=True)
         disturbance_spec = declare_disturbance_spec(self)
@@ -144,6 +145,8 @@ class PlantSimulator(Node):
         self.external_force_max_n = machine.external_force_max_n
         self.plant = Plant(machine, 1.0 / self.rate_hz, substeps=substeps, pose=pose)
         self.kinematics = Kinematics(machine)
+        # 0 s with a program trajectory: the program's planned end (as the generator's)
+        self.duration_s = run_length_s(self, float(self.duration_s), machine, self.rate_hz)
         self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
 
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)

@@ -2,14 +2,26 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core import Kinematics, Trajectory, make_trajectory
+from ..core import Kinematics, MachineParams, Trajectory, make_trajectory
+from ..nc.planner import FEED_SCALE_RANGE
+from ..nc.run import (
+    DEFAULT_SETTLE_S,
+    DEFAULT_WORK_OFFSET_M,
+    PROGRAM_KEYS,
+    ProgramRun,
+    load_program_run,
+)
 from .common import (
     READER_QOS,
     REFERENCE_QOS,
@@ -28,13 +40,14 @@ from .common import (
     step_stamp,
     subscribe_decoded,
 )
-from .messages import tip_reference_msg
+from .messages import nc_status_msg, tip_reference_msg
 
-__all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory', 'main']
+__all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory',
+           'declare_trajectory_spec', 'main', 'run_length_s']
 
 #: scenario.trajectory.* parameters: name -> (default, description). Defaults as the core's.
 TRAJECTORY_PARAMETERS: dict[str, tuple[Any, str]] = {
-    'type': ('circle', 'trajectory type: circle, line or hold'),
+    'type': ('circle', 'trajectory type: circle, line, hold or program'),
     'radius_m': (0.1, 'circle radius [m]'),
     'period_s': (7.0, 'circle period T [s]'),
     'center_m': ([0.0, 0.0, -0.5], 'circle centre in base_link [m]'),
@@ -46,25 +59,58 @@ TRAJECTORY_PARAMETERS: dict[str, tuple[Any, str]] = {
     'start_time_s': (0.0, 'line start time [s]'),
     'point_m': ([0.0, 0.0, -0.5], 'hold point in base_link [m]'),
     'ramp_s': (0.0, 'blend in from the home tip over this time [s] (0: no blend)'),
+    'file': ('', 'program: the part program (a path, or a name in config/programs)'),
+    'work_offset_m': (list(DEFAULT_WORK_OFFSET_M),
+                      'program: G54 work offset, program zero in base_link [m]'),
+    'settle_s': (DEFAULT_SETTLE_S, 'program: the run goes on this long after the motion [s]'),
 }
 
 _ARGS = {'circle': ('radius_m', 'period_s', 'center_m', 'phase_rad'),
          'line': ('start_m', 'end_m', 'feed_m_s', 'accel_m_s2', 'start_time_s'),
-         'hold': ('point_m',)}
+         'hold': ('point_m',),
+         'program': PROGRAM_KEYS}
 
 
-def declare_trajectory(node: Node, start_m: Any) -> Trajectory:
+def declare_trajectory_spec(node: Node) -> dict[str, Any]:
+    """Declare ``scenario.trajectory.*`` (read-only) and return the type's arguments."""
+    return declare_typed_section(node, 'scenario.trajectory', TRAJECTORY_PARAMETERS, _ARGS,
+                                 extra=('ramp_s',))
+
+
+def declare_trajectory(node: Node, machine: MachineParams, rate_hz: float
+                       ) -> Trajectory | ProgramRun:
     """Declare ``scenario.trajectory.*`` (read-only) and build the trajectory.
 
-    Args:
-        start_m: the machine's tip at t = 0 [m] (for ``ramp_s``).
+    ``type: program`` reads, interprets and plans the part program (a ProgramRun); the
+    other types are the core's trajectories (``ramp_s`` blends in from the home tip).
 
     Raises:
-        ValueError: the values do not make a trajectory (the message names the argument).
+        ValueError: the values do not make a trajectory (the message names the argument),
+            or the program is wrong (ProgramError, PlanError: its file and line).
     """
-    spec = declare_typed_section(node, 'scenario.trajectory', TRAJECTORY_PARAMETERS, _ARGS,
-                                 extra=('ramp_s',))
-    return make_trajectory(spec, start_m=start_m)
+    spec = declare_trajectory_spec(node)
+    if spec['type'] == 'program':
+        if spec.pop('ramp_s'):
+            raise ValueError('scenario.trajectory.ramp_s: a program starts from the home '
+                             'tip itself (its first move); ramp_s must be 0')
+        return load_program_run(spec, machine, rate_hz)
+    kin = Kinematics(machine)
+    return make_trajectory(spec, start_m=kin.pose_to_tip(kin.home_pose()))
+
+
+def run_length_s(node: Node, duration_s: float, machine: MachineParams, rate_hz: float
+                 ) -> float:
+    """The run's length [s]: ``scenario.duration_s``, or with 0 and a program trajectory
+    the program's planned motion plus its settling time (0 otherwise: no end).
+
+    Declares ``scenario.trajectory.*`` (the plant's case: it plans the program only to
+    know where the run ends, as the trajectory generator does).
+    """
+    spec = declare_trajectory_spec(node)
+    if duration_s > 0.0 or spec['type'] != 'program':
+        return duration_s
+    spec.pop('ramp_s', None)
+    return load_program_run(spec, machine, rate_hz).end_s
 
 
 class TrajectoryGenerator(Node):
@@ -89,13 +135,33 @@ class TrajectoryGenerator(Node):
             self, 'batch_period_s', 0.01, 'realtime: wall period of the reference batches [s]',
             read_only=True, low=1e-4, high=1.0))
         declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
-        kin = Kinematics(machine)
-        self.trajectory = declare_trajectory(self, kin.pose_to_tip(kin.home_pose()))
-        self.last_step = (round(self.duration_s * self.rate_hz) if self.duration_s > 0
-                          else None)
+        made = declare_trajectory(self, machine, self.rate_hz)
+        self.program: ProgramRun | None = made if isinstance(made, ProgramRun) else None
+        self.trajectory: Trajectory = made.path if isinstance(made, ProgramRun) else made
+        # a program's run ends at its planned end (0 s in the scenario); a feed override
+        # or hold later does not move it: the graph's length is fixed before it starts
+        run_s = self.duration_s if self.duration_s > 0 or self.program is None \
+            else self.program.end_s
+        self.last_step = round(run_s * self.rate_hz) if run_s > 0 else None
+        self.feed_override = float(declare(
+            self, 'feed_override', 1.0, 'program: feed override [-] (0.1 to 2.0), applied '
+            'from the next unpublished reference on', low=FEED_SCALE_RANGE[0],
+            high=FEED_SCALE_RANGE[1]))
+        self.feed_hold = bool(declare(
+            self, 'feed_hold', False, 'program: true stops the motion (feed hold) within '
+            'the limits from the next unpublished reference on; false resumes'))
+        if self.program is not None and self.feed_override != 1.0:
+            self.program.path.set_feed_scale(0.0, self.feed_override)
+        if self.program is not None and self.feed_hold:
+            self.program.path.hold(0.0)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
 
         self.publisher = self.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
                                                REFERENCE_QOS)
+        self.status_publisher = self.create_publisher(DiagnosticArray, 'nc/status',
+                                                      REFERENCE_QOS)
+        self._status_key: tuple[Any, ...] | None = None
         self.diagnostics = Diagnostics(self)
         # realtime: only the first live /clock matters (volatile: no old samples)
         self.clock_sub = subscribe_decoded(
@@ -116,11 +182,62 @@ class TrajectoryGenerator(Node):
             step = min(step, self.last_step)
         while self.next_step <= step:
             stamp = step_stamp(self.next_step, self.rate_hz)
-            sample = self.trajectory.sample(self.next_step / self.rate_hz)
+            t = self.next_step / self.rate_hz
+            if self.program is not None:
+                self._publish_status(stamp, t)
+            sample = self.trajectory.sample(t)
             self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
             self.publisher.publish(self._msg)
             self.next_step += 1
         self.diagnostics.values['published'] = str(self.next_step)
+
+    def _publish_status(self, stamp: int, t: float) -> None:
+        """nc/status when the line, the state or the feed scale changes (and at the end)."""
+        assert self.program is not None
+        status = self.program.status(t)
+        if self.next_step == self.last_step:
+            # the run's last reference: it ends here whether the program has or not
+            state = 'finished' if status.state in ('done', 'finished') else 'unfinished'
+            status = dataclasses.replace(status, state=state)
+            if state == 'unfinished':
+                self.diagnostics.set('WARN', f'the run ends at t = {t:.3f} s before the '
+                                     f'program: at line {status.line} ({status.state})')
+        key = (status.line, status.state, status.feed_scale)
+        if key == self._status_key:
+            return
+        self._status_key = key
+        program = self.program.program
+        self.status_publisher.publish(nc_status_msg(stamp, status.line, status.state,
+                                                    status.text, status.feed_scale,
+                                                    program.file, program.sha256))
+        self.diagnostics.values['line'] = str(status.line)
+        self.diagnostics.values['state'] = status.state
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a feed override or hold without a program (range checks: common.declare)."""
+        for p in params:
+            if p.name in ('feed_override', 'feed_hold') and self.program is None:
+                return SetParametersResult(successful=False, reason=(
+                    f'{p.name} needs a program trajectory (scenario.trajectory.type: '
+                    f'program); this one is {self.trajectory.kind}'))
+        return SetParametersResult(successful=True)
+
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply an accepted override or hold from the next unpublished reference on."""
+        if self.program is None:
+            return
+        t = self.next_step / self.rate_hz
+        path = self.program.path
+        for p in params:
+            if p.name == 'feed_override':
+                self.feed_override = float(p.value)
+                path.set_feed_scale(t, self.feed_override)
+            elif p.name == 'feed_hold':
+                self.feed_hold = bool(p.value)
+                if self.feed_hold:
+                    path.hold(t)
+                else:
+                    path.resume(t)
 
     def on_clock(self, msg: Any) -> None:
         """Keep ``lead_steps`` references ahead of sim time (realtime: the first /clock)."""
