@@ -203,6 +203,24 @@ def _bag_repair(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .nc.report import run_plan
+
+    offset = None if args.work_offset_mm is None else [x * 1e-3 for x in args.work_offset_mm]
+    png = f'{Path(args.program).stem}_plan.png' if args.png is None else args.png
+    try:
+        result = run_plan(args.program, machine_file=args.machine, work_offset_m=offset,
+                          rate_hz=args.rate_hz, json_path=args.json or None,
+                          png_path=png or None)
+    except (OSError, ValueError) as err:  # ProgramError, PlanError, ConfigError: ValueError
+        print(f'engraver: error: {" ".join(str(err).splitlines())}', file=sys.stderr)
+        return 2
+    print(result.text)
+    return 0
+
+
 def _analysis_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``analyze`` and ``compare`` share."""
     parser.add_argument('--settle-s', type=float,
@@ -304,6 +322,21 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--out', metavar='DIR',
                      help='write the repaired bag to DIR (a new folder) instead of in place')
     rep.set_defaults(func=_bag_repair)
+    plan = sub.add_parser(
+        'plan', help="a part program's plan: peaks against the limits, deviation, figure",
+        description='Read, interpret and plan an NC program for the machine (no run), print '
+                    'what it asks of the machine (path and rod peaks against the limits, the '
+                    'largest deviation from the programmed path and its line), and draw the '
+                    'programmed and planned paths. Exit code 2 for a bad or missing program.')
+    plan.add_argument('program', help='the .ngc file (or a name in config/programs)')
+    plan.add_argument('--json', metavar='FILE', help='also write the report as JSON')
+    plan.add_argument('--png', metavar='FILE',
+                      help="the figure (default <program stem>_plan.png here; '' for none)")
+    plan.add_argument('--machine', metavar='FILE', help='machine file (default machine.yaml)')
+    plan.add_argument('--work-offset-mm', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
+                      help='G54: program zero in base_link [mm] (default 0 0 -500)')
+    plan.add_argument('--rate-hz', type=float, default=1000.0, help='control rate [Hz]')
+    plan.set_defaults(func=_plan)
     return parser
 
 
