@@ -12,7 +12,7 @@ from ..core.params import MachineParams
 from ..core.validate import positive, vec3
 from ..paths import program_file
 from .interpreter import InterpreterConfig, ProgramError, load_program
-from .moves import Program
+from .moves import Dwell, Program
 from .planner import PlanError, PlannedPath, plan_program
 
 __all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'PROGRAM_SCENARIO',
@@ -54,6 +54,7 @@ class ProgramRun:
         self.path = path
         self.settle_s = settle_s
         self._texts = {m.source.line: m.source.text for m in program.moves}
+        self._dwells = [i for i, m in enumerate(program.moves) if isinstance(m, Dwell)]
 
     @property
     def end_s(self) -> float:
@@ -75,9 +76,24 @@ class ProgramRun:
             state = 'held'
         elif path.dwelling(t):
             state = 'dwell'
+            line = self._dwell_line(t)
         else:
             state = 'running'
         return NcStatus(line, state, self._texts.get(line, ''), scale)
+
+
+    def _dwell_line(self, t: float) -> int:
+        """The line of the dwell the tip rests in at time t: the last one before the
+        segment it rests at the start of (or the first after the one it ends)."""
+        k, s, _, _ = self.path.path_state(t)
+        move = self.path.segments[k].move
+        if s == 0.0:
+            before = [i for i in self._dwells if i < move]
+            index = before[-1] if before else self._dwells[0]
+        else:
+            after = [i for i in self._dwells if i > move]
+            index = after[0] if after else self._dwells[-1]
+        return self.program.moves[index].source.line
 
 
 def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float

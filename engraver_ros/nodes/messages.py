@@ -47,11 +47,13 @@ _NC_LEVELS = {'held': DiagnosticStatus.WARN}
 
 
 def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: float,
-                  program: str, sha256: str) -> DiagnosticArray:
+                  program: str, sha256: str, end_step: int | None) -> DiagnosticArray:
     """nc/status: the program line being executed from sample ``stamp`` [ns] on.
 
     One status named ``nc``: message = the line's text, hardware_id = the program file,
-    values line, state (running, dwell, held, done, finished), feed_scale [-], sha256.
+    values line, state (running, dwell, held, done, finished, unfinished), feed_scale
+    [-], sha256, end_step (the run's last step as known when the references up to
+    ``stamp`` were made; ``none`` while held).
     """
     msg = DiagnosticArray()
     set_stamp(msg.header, stamp)
@@ -59,7 +61,9 @@ def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: floa
                               message=text, hardware_id=program)
     status.values = [KeyValue(key='line', value=str(line)), KeyValue(key='state', value=state),
                      KeyValue(key='feed_scale', value=repr(float(feed_scale))),
-                     KeyValue(key='sha256', value=sha256)]
+                     KeyValue(key='sha256', value=sha256),
+                     KeyValue(key='end_step', value='none' if end_step is None
+                              else str(end_step))]
     msg.status = [status]
     return msg
 

@@ -24,8 +24,10 @@ from ..core import (
 )
 from ..core.kernel import Vec
 from ..core.stats import LoopStats
+from ..nc.run import load_program_run
 from .common import (
     DATA_QOS,
+    READER_QOS,
     BadMessage,
     Diagnostics,
     control_qos,
@@ -38,12 +40,13 @@ from .common import (
     read_joint_values,
     run_node,
     stamp_ns,
+    step_of,
     step_stamp,
     subscribe_decoded,
     to_time,
 )
 from .messages import point_msg, read_wrench, wrench_msg
-from .trajectory_generator import run_length_s
+from .trajectory_generator import declare_trajectory_spec
 
 __all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
            'declare_disturbance_spec', 'main']
@@ -145,9 +148,18 @@ class PlantSimulator(Node):
         self.external_force_max_n = machine.external_force_max_n
         self.plant = Plant(machine, 1.0 / self.rate_hz, substeps=substeps, pose=pose)
         self.kinematics = Kinematics(machine)
-        # 0 s with a program trajectory: the program's planned end (as the generator's)
-        self.duration_s = run_length_s(self, float(self.duration_s), machine, self.rate_hz)
+        # 0 s with a program trajectory: the run ends with the program, where nc/status
+        # says (a feed override or hold moves it); until the first, where it is planned
+        spec = declare_trajectory_spec(self)
+        self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
+        if self.follows_program:
+            spec.pop('ramp_s', None)
+            self.duration_s = load_program_run(spec, machine, self.rate_hz).end_s
         self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
+        #: program runs: the newest nc/status's step (the end is known up to it), and
+        #: whether the plant waits at a step for it (lockstep)
+        self.status_through = -1
+        self.waiting_status = False
 
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
@@ -162,6 +174,9 @@ class PlantSimulator(Node):
             'rate_hz': repr(self.rate_hz), 'mode': self.mode})
         subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop)
+        if self.follows_program:
+            subscribe_decoded(self, 'nc/status', self.on_nc_status, READER_QOS,
+                              self.diagnostics.drop)
         subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
                           QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
                           self.diagnostics.drop)
@@ -283,13 +298,52 @@ class PlantSimulator(Node):
         except PlantDivergedError as err:
             self.finish('ERROR', f'failed: {err}')
             return
+        if self.follows_program and not self._program_goes_on():
+            return
         if self.total_steps is not None and self.plant.steps >= self.total_steps:
-            wall = time.monotonic() - self.started_wall
-            self.finish('OK', f'finished: {self.plant.steps} steps, '
-                        f'{self.plant.time_s:.3f} s of sim time in {wall:.3f} s of wall time '
-                        f'({self.plant.time_s / wall:.2f}x real time)')
+            self._finish_run()
             return
         self.publish_state(time.monotonic() if sampled_wall is None else sampled_wall)
+
+    def _finish_run(self) -> None:
+        wall = time.monotonic() - self.started_wall
+        self.finish('OK', f'finished: {self.plant.steps} steps, '
+                    f'{self.plant.time_s:.3f} s of sim time in {wall:.3f} s of wall time '
+                    f'({self.plant.time_s / wall:.2f}x real time)')
+
+    def _program_goes_on(self) -> bool:
+        """Program runs, lockstep: the state of this step is published only once an
+        nc/status of this step or later says whether the run ends here (the end moves
+        with a feed override or hold); until then the plant waits, as for a command."""
+        if self.mode == 'lockstep' and self.status_through < self.plant.steps:
+            if not self.waiting_status:
+                self.waiting_status, self.waiting_since = True, time.monotonic()
+                self.late_counted = False
+            return False
+        self.waiting_status = False
+        return True
+
+    def on_nc_status(self, msg: Any) -> None:
+        """A program's status: the run's end (its last step) as known up to its stamp."""
+        try:
+            values = {kv.key: kv.value for kv in msg.status[0].values}
+            end = values['end_step']
+            stamp = stamp_ns(msg.header.stamp)
+            end_step = None if end == 'none' else int(end)
+        except (IndexError, KeyError, ValueError) as err:
+            self.diagnostics.drop('bad_nc_status', BadMessage(f'nc/status: {err!r}',
+                                                              'undecodable'))
+            return
+        step = step_of(stamp, self.rate_hz)
+        if step <= self.status_through:
+            return
+        self.status_through = step
+        self.total_steps = end_step
+        if self.waiting_status and self.running and self._program_goes_on():
+            if self.total_steps is not None and self.plant.steps >= self.total_steps:
+                self._finish_run()
+            else:
+                self.publish_state(time.monotonic())
 
     def on_command(self, msg: Any) -> None:
         """A rod force command: in lockstep, the one stamped like the current state advances
@@ -395,6 +449,17 @@ class PlantSimulator(Node):
             return
         waited = time.monotonic() - self.waiting_since
         t = self.plant.time_s
+        if self.waiting_status:
+            what = f'nc/status of the step t = {t:.4f} s (does the program end here?)'
+            if waited > self.late_after_s and not self.late_counted:
+                self.late_counted = True
+                self.diagnostics.count('late_statuses')
+                self.diagnostics.set('WARN', f'waiting for {what} for more than '
+                                     f'{self.late_after_s:g} s')
+            if self.liveness_timeout_s > 0 and waited > self.liveness_timeout_s:
+                self.finish('ERROR', f'failed: no {what} within the liveness deadline of '
+                            f'{self.liveness_timeout_s:g} s (wall); sim time stopped there')
+            return
         if waited > self.late_after_s and not self.late_counted:
             self.late_counted = True
             self.diagnostics.count('late_commands')

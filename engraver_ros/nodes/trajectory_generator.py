@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from typing import Any
@@ -43,7 +44,7 @@ from .common import (
 from .messages import nc_status_msg, tip_reference_msg
 
 __all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory',
-           'declare_trajectory_spec', 'main', 'run_length_s']
+           'declare_trajectory_spec', 'main']
 
 #: scenario.trajectory.* parameters: name -> (default, description). Defaults as the core's.
 TRAJECTORY_PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -98,21 +99,6 @@ def declare_trajectory(node: Node, machine: MachineParams, rate_hz: float
     return make_trajectory(spec, start_m=kin.pose_to_tip(kin.home_pose()))
 
 
-def run_length_s(node: Node, duration_s: float, machine: MachineParams, rate_hz: float
-                 ) -> float:
-    """The run's length [s]: ``scenario.duration_s``, or with 0 and a program trajectory
-    the program's planned motion plus its settling time (0 otherwise: no end).
-
-    Declares ``scenario.trajectory.*`` (the plant's case: it plans the program only to
-    know where the run ends, as the trajectory generator does).
-    """
-    spec = declare_trajectory_spec(node)
-    if duration_s > 0.0 or spec['type'] != 'program':
-        return duration_s
-    spec.pop('ramp_s', None)
-    return load_program_run(spec, machine, rate_hz).end_s
-
-
 class TrajectoryGenerator(Node):
     """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant.
 
@@ -138,11 +124,12 @@ class TrajectoryGenerator(Node):
         made = declare_trajectory(self, machine, self.rate_hz)
         self.program: ProgramRun | None = made if isinstance(made, ProgramRun) else None
         self.trajectory: Trajectory = made.path if isinstance(made, ProgramRun) else made
-        # a program's run ends at its planned end (0 s in the scenario); a feed override
-        # or hold later does not move it: the graph's length is fixed before it starts
-        run_s = self.duration_s if self.duration_s > 0 or self.program is None \
-            else self.program.end_s
-        self.last_step = round(run_s * self.rate_hz) if run_s > 0 else None
+        # a program's run (0 s in the scenario) ends with the program: a feed override or
+        # hold moves its end, and every nc/status says where it is (the plant follows)
+        self.follows_program = self.program is not None and self.duration_s == 0.0
+        self.last_step = round(self.duration_s * self.rate_hz) if self.duration_s > 0 \
+            else None
+        self._update_end()
         self.feed_override = float(declare(
             self, 'feed_override', 1.0, 'program: feed override [-] (0.1 to 2.0), applied '
             'from the next unpublished reference on', low=FEED_SCALE_RANGE[0],
@@ -154,14 +141,14 @@ class TrajectoryGenerator(Node):
             self.program.path.set_feed_scale(0.0, self.feed_override)
         if self.program is not None and self.feed_hold:
             self.program.path.hold(0.0)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.add_post_set_parameters_callback(self.on_parameters_set)
+        self._update_end()
 
         self.publisher = self.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
                                                REFERENCE_QOS)
         self.status_publisher = self.create_publisher(DiagnosticArray, 'nc/status',
                                                       REFERENCE_QOS)
         self._status_key: tuple[Any, ...] | None = None
+        self._status_stamp = -1
         self.diagnostics = Diagnostics(self)
         # realtime: only the first live /clock matters (volatile: no old samples)
         self.clock_sub = subscribe_decoded(
@@ -172,14 +159,29 @@ class TrajectoryGenerator(Node):
         self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
         self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
         self.next_step = 0
+        # run-time parameters (feed_override, feed_hold): once every parameter is declared
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         self.publish_until(self.lead_steps)
         self.diagnostics.set('OK', f'{self.trajectory.kind} reference, {self.lead_steps} '
                              'steps ahead')
 
+    def _update_end(self) -> None:
+        """A program run's last step: the program's end now (None while held)."""
+        if self.follows_program:
+            assert self.program is not None
+            end = self.program.end_s
+            self.last_step = round(end * self.rate_hz) if math.isfinite(end) else None
+
     def publish_until(self, step: int) -> None:
-        """Publish the references of every step up to ``step`` not yet published."""
+        """Publish the references of every step up to ``step`` not yet published.
+
+        With a program, nc/status goes out when the line, state, feed scale or end changes,
+        and once more for the last step published (so the plant knows the end up to it).
+        """
         if self.last_step is not None:
             step = min(step, self.last_step)
+        published = False
         while self.next_step <= step:
             stamp = step_stamp(self.next_step, self.rate_hz)
             t = self.next_step / self.rate_hz
@@ -189,10 +191,16 @@ class TrajectoryGenerator(Node):
             self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
             self.publisher.publish(self._msg)
             self.next_step += 1
+            published = True
+        if published and self.program is not None:
+            last = self.next_step - 1
+            self._publish_status(step_stamp(last, self.rate_hz), last / self.rate_hz,
+                                 through=True)
         self.diagnostics.values['published'] = str(self.next_step)
 
-    def _publish_status(self, stamp: int, t: float) -> None:
-        """nc/status when the line, the state or the feed scale changes (and at the end)."""
+    def _publish_status(self, stamp: int, t: float, through: bool = False) -> None:
+        """nc/status on a change of line, state, feed scale or end; ``through``: also
+        unchanged, unless this stamp has one already (the batch's last step)."""
         assert self.program is not None
         status = self.program.status(t)
         if self.next_step == self.last_step:
@@ -202,14 +210,15 @@ class TrajectoryGenerator(Node):
             if state == 'unfinished':
                 self.diagnostics.set('WARN', f'the run ends at t = {t:.3f} s before the '
                                      f'program: at line {status.line} ({status.state})')
-        key = (status.line, status.state, status.feed_scale)
-        if key == self._status_key:
+        key = (status.line, status.state, status.feed_scale, self.last_step)
+        if (key == self._status_key and not through) or stamp == self._status_stamp:
             return
-        self._status_key = key
+        self._status_key, self._status_stamp = key, stamp
         program = self.program.program
         self.status_publisher.publish(nc_status_msg(stamp, status.line, status.state,
                                                     status.text, status.feed_scale,
-                                                    program.file, program.sha256))
+                                                    program.file, program.sha256,
+                                                    self.last_step))
         self.diagnostics.values['line'] = str(status.line)
         self.diagnostics.values['state'] = status.state
 
@@ -238,6 +247,7 @@ class TrajectoryGenerator(Node):
                     path.hold(t)
                 else:
                     path.resume(t)
+        self._update_end()
 
     def on_clock(self, msg: Any) -> None:
         """Keep ``lead_steps`` references ahead of sim time (realtime: the first /clock)."""

@@ -1,0 +1,208 @@
+"""Part programs through the node graph: bit for bit the core loop, nc/status, feed override."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.parameter import Parameter
+from rosbags.highlevel import AnyReader
+from rosutil import isolated_env, machine_overrides, ros_context, spin_until, unique_domain
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from engraver_ros.core import load_controller_config, load_machine_params, simulate
+from engraver_ros.nc.run import load_program_run
+from engraver_ros.nodes.common import READER_QOS, stamp_ns
+from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
+from engraver_ros.paths import config_file
+
+REPO = Path(__file__).resolve().parent.parent
+RATE_HZ = 1000.0
+
+#: A short program: a rapid, a line, a dwell, a quarter arc and a line back (about 2 s).
+PROGRAM = """%
+(test program: mm, work origin on the head axis at the paper's depth)
+G17 G21 G90 G94 G64 P0.01
+G0 X10 Y0
+G1 X30 Y0 F3000
+G4 P0.2
+G3 X30 Y20 I0 J10
+G1 X10 Y20
+M2
+%
+"""
+
+
+def run_bringup(folder: Path, program: Path, name: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program', str(program),
+         '--params-file', 'computed_torque.yaml', '--output-dir', str(folder), '--name', name,
+         '--quiet', '--json', '--timeout-s', '240'],
+        capture_output=True, text=True, env=isolated_env(unique_domain()), cwd=REPO,
+        timeout=300)
+
+
+def messages(bag: Path, topic: str) -> list[Any]:
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        out = [reader.deserialize(raw, c.msgtype)
+               for c, _, raw in reader.messages(connections=connections)]
+    return sorted(out, key=lambda m: stamp_ns(m.header.stamp))
+
+
+@pytest.fixture(scope='module')
+def program_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    folder = tmp_path_factory.mktemp('nc_graph')
+    program = folder / 'square_arc.ngc'
+    program.write_text(PROGRAM)
+    done = run_bringup(folder, program, 'program')
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout[done.stdout.index('{'):])
+    return {'bag': folder / 'program', 'program': program, 'result': result}
+
+
+def test_a_program_through_the_graph_equals_the_core_loop_bit_for_bit(
+        program_run: dict[str, Any]) -> None:
+    machine = load_machine_params(config_file('machine.yaml'))
+    law = load_controller_config(config_file('computed_torque.yaml')).make_law(machine)
+    planned = load_program_run({'type': 'program', 'file': str(program_run['program'])},
+                               machine, RATE_HZ)
+    steps = round(planned.end_s * RATE_HZ)
+    core = simulate(machine, law, planned.path, steps / RATE_HZ, rate_hz=RATE_HZ)
+    states = messages(program_run['bag'], '/joint_states')
+    commands = messages(program_run['bag'], '/rod_forces/command')
+    # the run ends with the program: its planned motion plus the settling time
+    assert len(states) == len(commands) == steps
+    np.testing.assert_array_equal(np.array([m.position for m in states]), core.rod_lengths)
+    np.testing.assert_array_equal(np.array([m.velocity for m in states]), core.rod_rates)
+    np.testing.assert_array_equal(np.array([m.effort for m in commands]), core.rod_forces)
+    refs = messages(program_run['bag'], '/tip/reference')
+    tips = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y,
+                      p.transforms[0].translation.z] for m in refs for p in m.points])
+    np.testing.assert_array_equal(tips[:steps], core.tip_reference)
+    assert program_run['result']['warnings'] == []
+
+
+def test_nc_status_ties_the_samples_to_the_program_lines(program_run: dict[str, Any]) -> None:
+    text = program_run['program'].read_text()
+    statuses = messages(program_run['bag'], '/nc/status')
+    values = [{kv.key: kv.value for kv in m.status[0].values} for m in statuses]
+    stamps = [stamp_ns(m.header.stamp) for m in statuses]
+    assert stamps == sorted(set(stamps))  # one status a step at most, in order
+    # the changes (a status repeats the last one at the end of each batch of references)
+    changes = [(int(v['line']), v['state'], m.status[0].message)
+               for i, (m, v) in enumerate(zip(statuses, values, strict=True))
+               if i == 0 or (v['line'], v['state']) != (values[i - 1]['line'],
+                                                        values[i - 1]['state'])]
+    # every line in order: G0 on line 4, G1 5, the dwell 6, G3 7, G1 8, then the end
+    assert changes == [(4, 'running', 'G0 X10 Y0'), (5, 'running', 'G1 X30 Y0 F3000'),
+                       (6, 'dwell', 'G4 P0.2'), (7, 'running', 'G3 X30 Y20 I0 J10'),
+                       (8, 'running', 'G1 X10 Y20'), (9, 'done', ''), (9, 'finished', '')]
+    steps = len(messages(program_run['bag'], '/joint_states'))
+    assert stamps[-1] == round(steps * 1e9 / RATE_HZ)
+    assert {v['end_step'] for v in values} == {str(steps)}
+    import hashlib
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    assert {v['sha256'] for v in values} == {digest}
+    meta = yaml.safe_load((program_run['bag'] / 'metadata.yaml').read_text())
+    custom = meta['rosbag2_bagfile_information']['custom_data']
+    assert custom['program_sha256'] == digest
+    assert custom['program_text'] == text
+    assert custom['program'] == str(program_run['program'].resolve())
+
+
+@pytest.mark.parametrize('body, where', [
+    ('G17 G21\nG1 X10 F100\nG5 X1\nM2\n', 'bad.ngc:3:1: G5'),
+    ('G17 G21\nG1 X10 F100\nG1 X400 F100\nM2\n', 'bad.ngc:3'),
+])
+def test_a_bad_program_exits_2_before_any_node_starts(tmp_path: Path, body: str,
+                                                      where: str) -> None:
+    program = tmp_path / 'bad.ngc'
+    program.write_text(body)
+    done = run_bringup(tmp_path, program, 'bad')
+    assert done.returncode == 2, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith('engraver: error: '), done.stderr
+    assert where in lines[0]
+    assert not (tmp_path / 'bad').exists()  # nothing ran
+
+
+def generator(ctx: Any, program: Path, **extra: Any) -> TrajectoryGenerator:
+    overrides = [*machine_overrides(), Parameter('scenario.trajectory.type', value='program'),
+                 Parameter('scenario.trajectory.file', value=str(program)),
+                 Parameter('lead_steps', value=100)]
+    overrides += [Parameter(k, value=v) for k, v in extra.items()]
+    return TrajectoryGenerator(context=ctx, parameter_overrides=overrides)
+
+
+def test_feed_override_and_hold_apply_from_the_next_reference(tmp_path: Path) -> None:
+    program = tmp_path / 'p.ngc'
+    program.write_text(PROGRAM)
+    with ros_context() as (ctx, ex):
+        node = generator(ctx, program)
+        ex.add_node(node)
+        refs: dict[int, Any] = {}
+        statuses: list[Any] = []
+        reader = node.create_subscription(
+            MultiDOFJointTrajectory, 'tip/reference',
+            lambda m: refs.__setitem__(stamp_ns(m.header.stamp), m.points[0]), READER_QOS)
+        node.create_subscription(DiagnosticArray, 'nc/status', statuses.append, READER_QOS)
+        assert spin_until(ex, lambda: len(refs) == 101, timeout_s=20.0)
+        # out of range, and not a number of the range: refused with the reason
+        for bad in (0.05, 2.5):
+            result = node.set_parameters_atomically([Parameter('feed_override', value=bad)])
+            assert not result.successful and 'feed_override' in result.reason
+        planned = load_program_run({'type': 'program', 'file': str(program)},
+                                   node_machine(), RATE_HZ).path
+        result = node.set_parameters_atomically([Parameter('feed_override', value=0.5)])
+        assert result.successful, result.reason
+        planned.set_feed_scale(0.101, 0.5)
+        node.publish_until(1500)
+        assert spin_until(ex, lambda: len(refs) == 1501, timeout_s=20.0)
+        for k in (100, 101, 700, 1500):
+            expected = planned.sample(k / RATE_HZ).position
+            got = refs[round(k * 1e9 / RATE_HZ)].transforms[0].translation
+            assert [got.x, got.y, got.z] == list(expected), k
+        # the end moved with the override: the planned end at 50 % from t = 0.101 s
+        ends = {kv.value for m in statuses for kv in m.status[0].values
+                if kv.key == 'end_step'}
+        assert str(round((planned.duration_s + 0.5) * RATE_HZ)) in ends
+        result = node.set_parameters_atomically([Parameter('feed_hold', value=True)])
+        assert result.successful, result.reason
+        node.publish_until(2500)
+        assert spin_until(ex, lambda: len(refs) == 2501, timeout_s=20.0)
+        last = [refs[round(k * 1e9 / RATE_HZ)] for k in (2400, 2500)]
+        assert last[0].transforms[0].translation == last[1].transforms[0].translation
+        assert last[1].velocities[0].linear.x == last[1].velocities[0].linear.y == 0.0
+        assert spin_until(ex, lambda: any(
+            kv.value == 'held' for m in statuses for kv in m.status[0].values), timeout_s=5.0)
+        # held: no end until it resumes
+        assert statuses[-1].status[0].values[-1].value == 'none'
+        result = node.set_parameters_atomically([Parameter('feed_hold', value=False)])
+        assert result.successful, result.reason
+        node.publish_until(100000)
+        assert spin_until(ex, lambda: any(
+            kv.value == 'finished' for m in statuses for kv in m.status[0].values),
+            timeout_s=30.0)
+        node.destroy_subscription(reader)
+        node.destroy_node()
+
+
+def node_machine() -> Any:
+    return load_machine_params(config_file('machine.yaml'))
+
+
+def test_feed_override_needs_a_program() -> None:
+    with ros_context() as (ctx, ex):
+        node = TrajectoryGenerator(context=ctx, parameter_overrides=machine_overrides())
+        result = node.set_parameters_atomically([Parameter('feed_override', value=0.5)])
+        assert not result.successful
+        assert 'needs a program trajectory' in result.reason
+        node.destroy_node()
