@@ -57,7 +57,10 @@ RUNTIME: dict[str, dict[str, Any]] = {
         'controller.force_limit_n': 5000.0,
         'use_sim_time': True,
     },
-    **{name: {'use_sim_time': True} for name in NODES if name != 'controller'},
+    # a program's feed override and hold (the test's generator runs a program)
+    'trajectory_generator': {'feed_override': 0.5, 'feed_hold': True, 'use_sim_time': True},
+    **{name: {'use_sim_time': True} for name in NODES
+       if name not in ('controller', 'trajectory_generator')},
 }
 
 
@@ -82,6 +85,9 @@ def make(name: str, ctx: Any, tmp_path: Path, extra: list[Parameter] | None = No
     overrides = [*(machine_overrides() if name in NEEDS_MACHINE else []), *(extra or [])]
     if name == 'bag_recorder':
         overrides.append(Parameter('output_dir', value=str(tmp_path)))
+    if name == 'trajectory_generator':
+        overrides += [Parameter('scenario.trajectory.type', value='program'),
+                      Parameter('scenario.trajectory.file', value='paper_circle.ngc')]
     return NODES[name](context=ctx, parameter_overrides=overrides)
 
 
