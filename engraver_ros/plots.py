@@ -59,7 +59,8 @@ def _label(ax: Any, xlabel: str, ylabel: str, title: str) -> None:
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc='best')
 
 
 def _shade(ax: Any, spans: Sequence[tuple[float, float]], time_s: np.ndarray) -> None:
@@ -139,6 +140,46 @@ def plot_tip_path(run: RunData, path: str | Path, *, title: str = '') -> Path:
     ax.set_aspect('equal', adjustable='datalim')
     _label(ax, 'x [mm]', 'y [mm]',
            f'Tool tip path, plan view: {title}' if title else 'Tool tip path, plan view')
+    return _save(fig, path)
+
+
+def plot_contour_error(run: RunData, contour: Any, path: str | Path, *,
+                       title: str = '') -> Path:
+    """A program run's contour error: the programmed path (thin) and the true tip's path
+    coloured by its distance from it, in plan view (x-y [mm] of base_link), over that
+    distance against time [mm].
+
+    Args:
+        run: The run.
+        contour: Its :class:`~engraver_ros.analysis.contour.ContourError`.
+        path: PNG file to write.
+        title: Law and scenario, appended to the figure's title.
+    """
+    from matplotlib.collections import LineCollection
+
+    fig, (top, bottom) = _figure(rows=2)
+    fig.get_layout_engine().set(hspace=0.08)
+    bottom.remove()
+    top.remove()
+    grid = fig.add_gridspec(3, 1)
+    ax = fig.add_subplot(grid[:2, 0])
+    ax_t = fig.add_subplot(grid[2, 0])
+    for prim in contour.programmed:
+        s = np.linspace(0.0, prim.length, max(2, int(prim.length / 5e-4) + 1))
+        p = prim.eval_many(s)[0] * 1e3
+        ax.plot(p[:, 0], p[:, 1], color='0.6', lw=0.8,
+                label='programmed path' if prim is contour.programmed[0] else None)
+    tip = run.tip * 1e3
+    err = contour.distance_m * 1e3
+    segs = np.stack([tip[:-1, :2], tip[1:, :2]], axis=1)
+    lc = LineCollection(segs, array=err[1:], cmap='viridis', lw=1.6)
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, label='contour error [mm]')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.autoscale_view()
+    _label(ax, 'x [mm]', 'y [mm]', f'Contour error: {title}' if title else 'Contour error')
+    ax_t.plot(contour.time_s, err, color='tab:red', lw=1.0)
+    _label(ax_t, 't [s]', 'error [mm]', '')
     return _save(fig, path)
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .faults import run_faults
+from .contour import contour_metrics
 from .series import AXES, NS_PER_S, RunData, load_run
 
 __all__ = ['DEFAULT_BAND_M', 'DEFAULT_SETTLE_S', 'DISTURBANCE_THRESHOLD_N', 'PLANT_TIMING_KEYS',
@@ -262,6 +263,9 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
       states without an applied command); ``faults`` (node -> fault counter -> last
       value, see :mod:`.faults`), ``faults_total``, ``node_status`` (node -> last level
       and message) and ``warnings`` (one ``WARNING:`` line each; none for a clean run).
+    - ``contour`` (None without a part program in the bag): the true tip's distance from
+      the programmed path (:mod:`.contour`), max and RMS, whole run and settled, where the
+      largest is, and per program line.
 
     Args:
         run: The run, as load_run() reads it.
@@ -324,5 +328,6 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
         'rod_forces': rod_forces,
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
+        'contour': contour_metrics(run, settle),
         **run_faults(run),
     }

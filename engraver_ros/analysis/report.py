@@ -78,6 +78,16 @@ def format_metrics(metrics: dict[str, Any]) -> str:
         rec = d['recovery_time_s']
         lines.append(f'  recovery (error norm within {d["recovery_level_m"] * 1e3:.3f} mm '
                      f'after the push): {"never" if rec is None else f"{rec:.3f} s"}')
+    c = m.get('contour')
+    if c is not None:
+        lines += ['', f'contour error (true tip to the programmed path of {c["program"]}): '
+                  f'max {c["max_m"] * 1e3:.4f} mm at {c["max_time_s"]:.3f} s (line '
+                  f'{c["max_line"]}), RMS {c["rms_m"] * 1e3:.4f} mm; after {m["settle_s"]:g} '
+                  f's: max {_num(c["settled_max_m"], 1e3, ".4f")} mm, RMS '
+                  f'{_num(c["settled_rms_m"], 1e3, ".4f")} mm']
+        worst = sorted(c['per_line'].items(), key=lambda kv: -kv[1]['max_m'])[:5]
+        lines.append('  worst lines: ' + ', '.join(
+            f'{line}: {v["max_m"] * 1e3:.4f} mm' for line, v in worst))
     tm = m['timing']
     lines += ['', f'loop timing (stamps): period mean {_num(tm["period_mean_s"], 1e3)} ms, '
               f'jitter {_num(tm["period_jitter_s"], 1e3, ".4f")} ms, min '
@@ -159,7 +169,9 @@ def analyze_bag(bag: str | Path, *, settle_s: float | None = None,
     bag stays a clean rosbag2 folder): ``metrics.json`` (analyze_run()'s metrics, SI
     units), ``tip_error.png`` (error x, y, z against time [mm]), ``rod_forces.png``
     (F1..F3 against time [N]), ``tip_path.png`` (tip path and reference in plan view
-    x-y [mm]); 1000 x 600 px each.
+    x-y [mm]); with a part program ``contour_error.png`` (the programmed path and the true
+    tip's path coloured by its distance from it, and that distance against time [mm]);
+    1000 x 600 px each.
 
     Args:
         bag: Folder of the bag.
@@ -190,6 +202,13 @@ def analyze_bag(bag: str | Path, *, settle_s: float | None = None,
         files.append(plots.plot_rod_forces(run, out / 'rod_forces.png', title=title,
                                            spans=spans))
         files.append(plots.plot_tip_path(run, out / 'tip_path.png', title=title))
+        if metrics.get('contour') is not None:
+            from .contour import contour_error
+
+            contour = contour_error(run)
+            assert contour is not None
+            files.append(plots.plot_contour_error(run, contour, out / 'contour_error.png',
+                                                  title=title))
     return AnalysisResult(metrics=metrics, out_dir=out, files=files, run=run)
 
 

@@ -263,12 +263,13 @@ class BagRecorder(Node):
             status = msg.status[0]
             values = {kv.key: kv.value for kv in status.values}
             file, digest = status.hardware_id, values['sha256']
+            offset = values['work_offset_m']
         except (IndexError, KeyError, RuntimeError, ValueError) as err:
             self.diagnostics.drop('nc/status', common.BadMessage(f'nc/status: {err}',
                                                                  'undecodable'))
             return
         self._program_seen = True
-        custom = {'program': file, 'program_sha256': digest}
+        custom = {'program': file, 'program_sha256': digest, 'work_offset_m': offset}
         try:
             text = Path(file).read_text(encoding='utf-8')
         except (OSError, UnicodeDecodeError) as err:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -47,13 +48,14 @@ _NC_LEVELS = {'held': DiagnosticStatus.WARN}
 
 
 def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: float,
-                  program: str, sha256: str, end_step: int | None) -> DiagnosticArray:
+                  program: str, sha256: str, end_step: int | None,
+                  work_offset_m: tuple[float, float, float]) -> DiagnosticArray:
     """nc/status: the program line being executed from sample ``stamp`` [ns] on.
 
     One status named ``nc``: message = the line's text, hardware_id = the program file,
     values line, state (running, dwell, held, done, finished, unfinished), feed_scale
     [-], sha256, end_step (the run's last step as known when the references up to
-    ``stamp`` were made; ``none`` while held).
+    ``stamp`` were made; ``none`` while held), work_offset_m (G54 in base_link [m], JSON).
     """
     msg = DiagnosticArray()
     set_stamp(msg.header, stamp)
@@ -63,7 +65,9 @@ def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: floa
                      KeyValue(key='feed_scale', value=repr(float(feed_scale))),
                      KeyValue(key='sha256', value=sha256),
                      KeyValue(key='end_step', value='none' if end_step is None
-                              else str(end_step))]
+                              else str(end_step)),
+                     KeyValue(key='work_offset_m',
+                              value=json.dumps([float(x) for x in work_offset_m]))]
     msg.status = [status]
     return msg
 

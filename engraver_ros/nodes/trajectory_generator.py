@@ -218,7 +218,7 @@ class TrajectoryGenerator(Node):
         self.status_publisher.publish(nc_status_msg(stamp, status.line, status.state,
                                                     status.text, status.feed_scale,
                                                     program.file, program.sha256,
-                                                    self.last_step))
+                                                    self.last_step, program.work_offset_m))
         self.diagnostics.values['line'] = str(status.line)
         self.diagnostics.values['state'] = status.state
 
