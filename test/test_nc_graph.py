@@ -184,7 +184,7 @@ def test_feed_override_and_hold_apply_from_the_next_reference(tmp_path: Path) ->
         assert spin_until(ex, lambda: any(
             kv.value == 'held' for m in statuses for kv in m.status[0].values), timeout_s=5.0)
         # held: no end until it resumes
-        assert statuses[-1].status[0].values[-1].value == 'none'
+        assert {kv.key: kv.value for kv in statuses[-1].status[0].values}['end_step'] == 'none'
         result = node.set_parameters_atomically([Parameter('feed_hold', value=False)])
         assert result.successful, result.reason
         node.publish_until(100000)
@@ -206,3 +206,64 @@ def test_feed_override_needs_a_program() -> None:
         assert not result.successful
         assert 'needs a program trajectory' in result.reason
         node.destroy_node()
+
+
+def test_analyze_reports_the_contour_error_of_a_program_run(program_run: dict[str, Any],
+                                                            tmp_path: Path) -> None:
+    from engraver_ros.analysis import analyze_bag
+
+    result = analyze_bag(program_run['bag'], out_dir=tmp_path)
+    contour = result.metrics['contour']
+    assert contour is not None and (tmp_path / 'contour_error.png').is_file()
+    # closed forms: the true tips against the programmed segments and the half circle
+    tips = np.array([[m.point.x, m.point.y, m.point.z]
+                     for m in messages(program_run['bag'], '/tip/state')])
+    xy, dz = tips[:, :2], tips[:, 2] + 0.5
+
+    def to_segment(a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
+        a_, d = np.array(a), np.array(b) - np.array(a)
+        u = np.clip((xy - a_) @ d / (d @ d), 0.0, 1.0)
+        return np.hypot(np.linalg.norm(xy - (a_ + u[:, None] * d), axis=1), dz)
+
+    rel = xy - [0.03, 0.01]
+    on_arc = rel[:, 0] >= 0.0  # the half circle x >= 30 mm about (30, 10) mm, r = 10 mm
+    arc = np.where(on_arc, np.hypot(np.hypot(rel[:, 0], rel[:, 1]) - 0.01, dz), np.inf)
+    ends = np.minimum(np.hypot(np.linalg.norm(xy - [0.03, 0.0], axis=1), dz),
+                      np.hypot(np.linalg.norm(xy - [0.03, 0.02], axis=1), dz))
+    brute = np.min([to_segment((0.0, 0.0), (0.01, 0.0)), to_segment((0.01, 0.0), (0.03, 0.0)),
+                    arc, ends, to_segment((0.03, 0.02), (0.01, 0.02))], axis=0)
+    assert contour['max_m'] == pytest.approx(float(np.max(brute)), abs=1e-12)
+    assert contour['rms_m'] == pytest.approx(float(np.sqrt(np.mean(brute ** 2))), abs=1e-12)
+    assert set(contour['per_line']) == {'4', '5', '6', '7', '8', '9'}
+    assert sum(v['samples'] for v in contour['per_line'].values()) == len(tips)
+
+
+def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> None:
+    """config/programs/paper_circle.ngc through the graph: its G2 block's references lie on
+    the built-in circle (r = 0.1 m about (0, 0, -0.5) m) and cruise at its speed."""
+    done = run_bringup(tmp_path, REPO / 'config' / 'programs' / 'paper_circle.ngc', 'circle')
+    assert done.returncode == 0, done.stderr
+    bag = tmp_path / 'circle'
+    statuses = messages(bag, '/nc/status')
+    start = next(stamp_ns(m.header.stamp) for m in statuses
+                 if m.status[0].message.startswith('G2'))
+    end = next(stamp_ns(m.header.stamp) for m in statuses
+               if any(kv.value == 'done' for kv in m.status[0].values))
+    refs = [m for m in messages(bag, '/tip/reference')
+            if start <= stamp_ns(m.header.stamp) < end]
+    p = np.array([[m.points[0].transforms[0].translation.x,
+                   m.points[0].transforms[0].translation.y,
+                   m.points[0].transforms[0].translation.z] for m in refs])
+    v = np.array([[m.points[0].velocities[0].linear.x, m.points[0].velocities[0].linear.y]
+                  for m in refs])
+    radius = np.hypot(p[:, 0], p[:, 1])
+    assert np.max(np.abs(radius - 0.1)) < 1e-12 and np.max(np.abs(p[:, 2] + 0.5)) < 1e-12
+    speed = np.linalg.norm(v, axis=1)
+    circle_speed = 2.0 * np.pi * 0.1 / 7.0
+    assert np.max(speed) == pytest.approx(circle_speed, rel=1e-6)
+    # clockwise from (0, 0.1), as x = r sin(2 pi t / T), y = r cos(2 pi t / T)
+    assert p[0] == pytest.approx([0.0, 0.1, -0.5], abs=1e-5)  # its first sample
+    turn = np.unwrap(np.arctan2(p[:, 0], p[:, 1]))
+    assert np.all(np.diff(turn) >= 0.0) and turn[-1] == pytest.approx(2 * np.pi, abs=1e-9)
+    # the G2 block at the circle's speed takes one period plus its S-curve start and stop
+    assert 7.0 < (end - start) * 1e-9 < 7.2
