@@ -553,6 +553,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     from .analysis import run_metrics
 
     metrics = run_metrics(bag_path)
+    if scen.is_program and scen.duration_s == 0.0:
+        steps = _program_end_step(bag_path)
     # the bag is complete: one state per plant step (messages the nodes would refuse, as
     # injected ones, are counted apart by the analysis), and in lockstep the command the
     # plant applied at every step
@@ -572,6 +574,27 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                          cpu_steps=steps - first_step,
                          real_time_factor=monitor.real_time_factor,
                          domain_id=domain.domain)
+
+
+def _program_end_step(bag_path: Path) -> int:
+    """A program run's length in steps: the end its last nc/status gives (a feed override
+    or hold moves it from the planned one).
+
+    Raises:
+        BringupError: the bag has no nc/status, or the last one is not the finish.
+    """
+    from .bagfile import read_messages
+
+    statuses = read_messages(bag_path, 'nc/status')
+    if not statuses:
+        raise BringupError(f'{bag_path}: no nc/status: the program run has no end')
+    newest = max(statuses, key=lambda m: (m[1].header.stamp.sec, m[1].header.stamp.nanosec))
+    last = newest[1].status[0]
+    values = {kv.key: kv.value for kv in last.values}
+    if values.get('state') != 'finished':
+        raise BringupError(f'{bag_path}: the last nc/status is {values.get("state")!r} at '
+                           f'line {values.get("line")}, not the program\'s finish')
+    return int(values['end_step'])
 
 
 def _as_list(value: Any) -> list[Any]:
