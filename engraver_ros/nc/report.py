@@ -40,6 +40,14 @@ __all__ = [
 
 #: An arc whose rise and drift are both below this [m] is a plane circle (closed form).
 PLANAR_EPS_M = 1.0e-12
+#: An arc whose in-plane drift over its angle exceeds this share of its radius (never one
+#: of the interpreter's: its arcs drift by at most 0.028 mm) is also searched in windows
+#: of FALLBACK_WINDOW_RAD.
+LARGE_DRIFT = 1.0e-3
+FALLBACK_WINDOW_RAD = 0.05
+#: A planned segment whose middle is further than this from the programmed path [m] is a
+#: corner blend.
+BLEND_OFF_PATH_M = 1.0e-9
 #: Iterations of the safeguarded Newton solve on a helix's angle (it stops sooner).
 _NEWTON_ITERATIONS = 60
 
@@ -179,7 +187,8 @@ def _helix_distance(g: _Geometry, prim: np.ndarray, x: FloatArray) -> FloatArray
     k| <= arccos(-h^2 / (r rho)) around each turn's angle of the point, and concave
     between them, so a minimum on [0, angle] is an end or the one stationary point of a
     window. Each window's is found by a safeguarded Newton iteration on f' (the exact f,
-    drift included; the drift is at most the interpreter's arc-radius tolerance).
+    drift included; the interpreter's drift is at most its arc-radius tolerance, and a
+    larger one, see LARGE_DRIFT, is also searched in short windows).
     """
     d1, d2, dn = _arc_local(g, prim, x)
     r, ang = g.radius[prim], g.angle[prim]
@@ -200,18 +209,26 @@ def _helix_distance(g: _Geometry, prim: np.ndarray, x: FloatArray) -> FloatArray
         return np.sqrt(q1 * q1 + q2 * q2 + q3 * q3)  # type: ignore[no-any-return]
 
     best = np.minimum(dist(np.zeros_like(ang)), dist(ang))
+    windows: list[tuple[FloatArray, FloatArray]] = []
     turns = int(np.ceil(float(ang.max()) / (2.0 * math.pi))) if ang.size else 0
     for k in range(-1, turns + 1):
         centre = theta + 2.0 * math.pi * k
-        lo = np.maximum(centre - half, 0.0)
-        hi = np.minimum(centre + half, ang)
+        windows.append((np.maximum(centre - half, 0.0), np.minimum(centre + half, ang)))
+    # a drift beyond what the interpreter makes: the turn windows are no longer exactly
+    # where f is convex, so the angle is also searched in short windows
+    wild = np.hypot(w1, w2) * ang > LARGE_DRIFT * r
+    if np.any(wild):
+        pieces = int(np.ceil(float(ang[wild].max()) / FALLBACK_WINDOW_RAD))
+        for j in range(pieces):
+            lo = np.where(wild, j * FALLBACK_WINDOW_RAD, np.inf)
+            windows.append((lo, np.minimum(lo + FALLBACK_WINDOW_RAD, ang)))
+    for lo, hi in windows:
         ok = lo < hi
         if not np.any(ok):
             continue
-        lo, hi = lo[ok], hi[ok]
         idx = np.flatnonzero(ok)
         sel = (r[idx], ang[idx], w1[idx], w2[idx], w3[idx], d1[idx], d2[idx], dn[idx])
-        phi = _window_minimum(lo, hi, sel)
+        phi = _window_minimum(lo[ok], hi[ok], sel)
         rr, _, ww1, ww2, ww3, dd1, dd2, ddn = sel
         q1 = rr * np.cos(phi) + phi * ww1 - dd1
         q2 = rr * np.sin(phi) + phi * ww2 - dd2
@@ -515,6 +532,19 @@ def _peak(values: FloatArray, limit: float, samples: PlanSamples, unit: str
             'time_s': float(samples.time_s[i]), 'line': int(samples.line[i])}
 
 
+def _segment_counts(run: ProgramRun, programmed: list[Primitive]) -> dict[str, int]:
+    """The planner's segments: lines, arcs and corner blends. A blend is told by its
+    middle, off the programmed path (the trimmed lines and arcs lie on it)."""
+    segs = run.path.segments
+    if not segs:
+        return {'total': 0, 'lines': 0, 'arcs': 0, 'blends': 0}
+    mids = np.array([sg.prim.eval(0.5 * sg.prim.length)[0] for sg in segs])
+    off = path_distance(mids, programmed) > BLEND_OFF_PATH_M
+    arc = np.array([isinstance(sg.prim, Arc) for sg in segs])
+    return {'total': len(segs), 'lines': int(np.sum(~arc & ~off)),
+            'arcs': int(np.sum(arc & ~off)), 'blends': int(np.sum(off))}
+
+
 def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
                 samples: PlanSamples | None = None) -> dict[str, Any]:
     """What the planned program asks of the machine, sampled at the control period.
@@ -535,10 +565,7 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
     prog, path = run.program, run.path
     moves = {name: sum(isinstance(m, cls) for m in prog.moves) for cls, name in _KINDS}
     moves['total'] = len(prog.moves)
-    arcs = [sg for sg in path.segments if isinstance(sg.prim, Arc)]
-    blends = sum(not isinstance(prog.moves[sg.move], ArcFeed) for sg in arcs)
-    segments = {'total': len(path.segments), 'lines': len(path.segments) - len(arcs),
-                'arcs': len(arcs) - blends, 'blends': blends}
+    segments = _segment_counts(run, smp.programmed)
     lengths: dict[str, float] = {'traverse': 0.0, 'feed': 0.0}
     for prim in smp.programmed:
         rapid = isinstance(prog.moves[prim.move], Traverse)
