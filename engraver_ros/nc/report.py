@@ -62,14 +62,11 @@ def programmed_path(program: Program) -> list[Primitive]:
     """
     out: list[Primitive] = []
     for index, move in enumerate(program.moves):
-        start = np.array(move.start_m, dtype=float) if hasattr(move, 'start_m') else None
         if isinstance(move, ArcFeed):
-            assert start is not None
-            out.append(Arc.make(start, np.array(move.end_m), np.array(move.center_m),
-                                np.array(move.normal), move.angle_rad, index))
+            out.append(Arc.make(move.start_m, move.end_m, move.center_m, move.normal,
+                                move.angle_rad, index))
         elif isinstance(move, (Traverse, StraightFeed)):
-            assert start is not None
-            line = Line.between(start, np.array(move.end_m), index)
+            line = Line.between(move.start_m, move.end_m, index)
             if line is not None:
                 out.append(line)
     return out
