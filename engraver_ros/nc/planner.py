@@ -4,37 +4,57 @@ The whole program is planned before it runs (so the look-ahead spans every segme
 more than LinuxCNC's 50), in four steps:
 
 1. geometry: every move becomes a primitive (a line or a helical arc, kept as an arc);
-   under G64 a corner between two lines becomes a circular blend within the path
-   tolerance; other corners keep their point and pass at the corner speed below;
+   under G64 a corner becomes a circular blend tangent to both curves, within the path
+   tolerance (:func:`~engraver_ros.nc.geometry.blend_corner`: two lines in closed form;
+   a line and an arc or two arcs when they lie in one plane, the blend's radius by
+   bisection on its measured deviation); other corners (G61, G61.1, a helix or a curve
+   leaving the other's plane, no room) keep their point and pass at the corner speed
+   below (0 under G61.1);
 2. limits: per primitive, the largest speed, acceleration and jerk of the path
    parameter that keep the tip within the path limits and every rod within its rate and
-   acceleration limits (through the IK, sampled along the primitive, with a margin);
+   acceleration limits (through the IK, at samples along the primitive, with a margin;
+   all primitives at once, vectorised); the same samples check the workspace: the first
+   block whose path leaves it is named;
 3. junction speeds: backward and forward passes with the S-curve's reach (a primitive
    starts and ends at rest in acceleration);
-4. profiles: per primitive, ruckig's time-optimal jerk-limited motion between its
-   junction speeds.
+4. profiles: per primitive, the time-optimal jerk-limited motion between its junction
+   speeds, in closed form (:class:`~engraver_ros.nc.profile.SCurve`).
 
 The motion can be re-timed while it runs (feed override, feed hold and resume) from any
 sample time on: the new motion starts from the state (position, speed, acceleration) the
-old one has there, so the change is smooth and every limit still holds.
+old one has there (ruckig, from that state to the segment's end), so the change is
+smooth and every limit still holds. A hold stops as soon as the limits allow (within the
+segment when it can, otherwise at the least speed at each junction on), then rests on
+the path until the resume.
+
+Corner speed of a kept corner: the velocity's direction jumps there, by at most what the
+acceleration limits (tip and rods) give in one control period.
 """
 
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
-from ..core.trajectory import Trajectory
-from ..core.validate import FloatArray
-from .geometry import Arc, Line, Primitive, corner_fillet, deflection_rad
+from ..core.trajectory import TipSample, Trajectory
+from ..core.validate import FloatArray, finite_float
+from .geometry import Arc, Line, Primitive, blend_corner, eval_arcs, eval_lines
 from .moves import ArcFeed, Dwell, Program, Source, StraightFeed, Traverse
-from .profile import Limits, PlanError, Profile, reachable_speed, stop_profile, transit_profile
+from .profile import (
+    Limits,
+    PlanError,
+    Profile,
+    SCurve,
+    change_distance,
+    least_speed,
+    reachable_speed,
+    stop_profile,
+    transit_profile,
+)
 
 __all__ = ['FEED_SCALE_RANGE', 'PlanError', 'PlannedPath', 'plan_program']
 
@@ -43,8 +63,9 @@ FEED_SCALE_RANGE = (0.1, 2.0)
 #: Share of each rod limit the planner plans to: the bounds are sampled along each
 #: primitive, the margin covers what lies between the samples.
 ROD_MARGIN = 0.98
-#: Junction speeds stay this far below the S-curve's reach (round-off room for ruckig).
-REACH_MARGIN = 0.999
+#: Share of the S-curve's reach a junction speed may use (of the change of speed: round-
+#: off room for the closed form).
+REACH_SHARE = 1.0 - 1e-6
 #: A segment shorter than this [m] is crossed at one speed (its two junction speeds are
 #: made equal): the S-curve has no room to change speed there.
 CRUISE_LENGTH_M = 1.0e-4
@@ -58,42 +79,29 @@ FD_STEP_M = 1.0e-4
 _TANGENTIAL_SHARES = (1.0, 0.7, 0.5, 0.3, 0.15)
 
 
-@dataclass(frozen=True)
 class _Segment:
     """A primitive with its bounds: what the passes and the profiles need."""
 
-    prim: Primitive
-    move: int
-    feed: float
-    """The programmed speed cap [m/s] (inf for a rapid: only the hard limits apply)."""
-    hard: float
-    """The speed cap of the limits [m/s]."""
-    acc: float
-    jerk: float
+    __slots__ = ('acc', 'feed', 'hard', 'jerk', 'length', 'move', 'prim')
+
+    def __init__(self, prim: Primitive, move: int, feed: float, hard: float, acc: float,
+                 jerk: float) -> None:
+        self.prim = prim
+        self.move = move
+        self.feed = feed
+        """The programmed speed cap [m/s] (inf for a rapid: only the hard limits apply)."""
+        self.hard = hard
+        """The speed cap of the limits [m/s]."""
+        self.acc = acc
+        self.jerk = jerk
+        self.length = prim.length
+
+    def __repr__(self) -> str:
+        return (f'_Segment(move={self.move}, feed={self.feed!r}, hard={self.hard!r}, '
+                f'acc={self.acc!r}, jerk={self.jerk!r}, prim={self.prim!r})')
 
 
-def _rod_bounds(kin: Kinematics, p: FloatArray, d1: FloatArray, d2: FloatArray
-                ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """|dq/ds|, |d2q/ds2| of the rods at each sample, and the poses there.
-
-    Finite differences along the second-order Taylor curve p + e p' + e^2/2 p'' (the
-    first and second derivatives of q along it are q' and q'').
-    """
-    h = FD_STEP_M
-    plus = p + h * d1 + 0.5 * h * h * d2
-    minus = p - h * d1 + 0.5 * h * h * d2
-    poses = kin.poses_of_tips(p)
-    q0 = kin.rod_lengths_of_poses(poses)
-    qp = kin.rod_lengths_of_poses(kin.poses_of_tips(plus))
-    qm = kin.rod_lengths_of_poses(kin.poses_of_tips(minus))
-    return np.abs(qp - qm) / (2.0 * h), np.abs(qp - 2.0 * q0 + qm) / (h * h), poses
-
-
-def _sample_points(prim: Primitive) -> FloatArray:
-    n = math.ceil(prim.length / SAMPLE_STEP_M)
-    if isinstance(prim, Arc):
-        n = max(n, math.ceil(prim.angle / SAMPLE_STEP_RAD))
-    return np.linspace(0.0, prim.length, max(n, 4) + 1)
+_Raw = tuple[Primitive | None, int, float, str, float]  # prim, move, feed, mode, tolerance
 
 
 class PlannedPath(Trajectory):
@@ -119,38 +127,56 @@ class PlannedPath(Trajectory):
         self._rests: dict[int, float] = {}  # junction index -> dwell [s] there
         self._stops: set[int] = set()       # junctions with a stop (exact stop, G61.1)
         self._corner_caps: dict[int, float] = {}
-        self._build()
         self._pieces: list[Profile] = []
         self._t0s: list[float] = []
-        if self.segments:
-            self._replan(0, 0.0, 0, 0.0, 0.0, 0.0, rest_first=True)
+        self._last = 0  # the piece sampled last (samples come in order)
+        self._seed = 0.0  # re-timing: an end speed of the current segment known reachable
+        self._start = tuple(float(x) for x in program.start_m)
+        self.duration_s = 0.0
+        self._build()
+        n = len(self.segments)
+        self._speeds = [0.0] * (n + 1)
+        self._static_caps = [0.0] * (n + 1)  # junction caps without the feeds
+        self._feed_caps = [0.0] * (n + 1)    # the lesser programmed feed of both sides
+        self._stop_at = [True] * (n + 1)
+        for j in range(1, n):
+            a, b = self.segments[j - 1], self.segments[j]
+            self._stop_at[j] = j in self._stops
+            self._static_caps[j] = min(a.hard, b.hard, self._corner_caps.get(j, math.inf))
+            self._feed_caps[j] = min(a.feed, b.feed)
+        if n:
+            self._junction_speeds(0, 0.0)
+            self._finish(self._follow(0.0, 0))
         else:
-            self._finish(sum(self._rests.values()))
+            t = 0.0
+            for rest in self._rests.values():
+                self._pieces.append(Profile(t, rest, -1, 0.0, kind='dwell', junction=0))
+                t += rest
+            self._finish(t)
 
     # -- geometry and bounds -------------------------------------------------------------
 
     def _build(self) -> None:
         moves = self.program.moves
-        m = self.machine
-        raw: list[tuple[Primitive, int, float, str, float]] = []  # prim, move, feed, mode, tol
-        position = np.array(self.program.start_m, dtype=float)
+        raw: list[_Raw] = []
+        position = self._start
         for index, move in enumerate(moves):
             if isinstance(move, Dwell):
-                raw.append((None, index, move.duration_s, 'dwell', 0.0))  # type: ignore[arg-type]
+                raw.append((None, index, move.duration_s, 'dwell', 0.0))
                 continue
             if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
                 continue
-            start = np.array(move.start_m, dtype=float)
-            if float(np.linalg.norm(start - position)) > 1e-9:
-                raise PlanError(f'{_where(move.source)}: move starts at {start.tolist()} m, '
-                                f'not where the previous one ended ({position.tolist()} m)')
+            start = move.start_m
+            if math.dist(start, position) > 1e-9:
+                raise PlanError(f'{_where(move.source)}: move starts at {list(start)} m, '
+                                f'not where the previous one ended ({list(position)} m)')
             prim: Primitive | None
             if isinstance(move, ArcFeed):
-                prim = Arc.make(start, np.array(move.end_m), np.array(move.center_m),
-                                np.array(move.normal), move.angle_rad, index)
+                prim = Arc.make(start, move.end_m, move.center_m, move.normal,
+                                move.angle_rad, index)
             else:
-                prim = Line.between(start, np.array(move.end_m), index)
-            position = np.array(move.end_m, dtype=float)
+                prim = Line.between(start, move.end_m, index)
+            position = move.end_m
             if prim is None:
                 continue
             if isinstance(move, Traverse):
@@ -160,102 +186,168 @@ class PlannedPath(Trajectory):
             else:
                 assert move.feed_m_s is not None
                 feed = move.feed_m_s
-            tol = move.path.tolerance_m if move.path.mode == 'G64' else 0.0
-            raw.append((prim, index, feed, move.path.mode, tol))
-        prims = self._blend(raw)
-        self._bound(prims, m)
+            path = move.path
+            tol = path.tolerance_m if path.mode == 'G64' else 0.0
+            raw.append((prim, index, feed, path.mode, tol))
+        self._bound(self._blend(raw))
 
-    def _blend(self, raw: list[tuple[Primitive, int, float, str, float]]
-               ) -> list[tuple[Primitive | None, int, float, str]]:
-        """Trim line corners under G64 into fillets; mark stops, dwells and corner caps."""
-        out: list[tuple[Primitive | None, int, float, str]] = []
-        trims = [[0.0, 0.0] for _ in raw]  # (start, end) trim of each line [m]
-        fillets: dict[int, Arc] = {}
+    def _blend(self, raw: list[_Raw]) -> list[tuple[Primitive | None, int, float, str]]:
+        """Trim corners under G64 into blends; the primitives in order, dwells as None."""
+        trims = [[0.0, 0.0] for _ in raw]  # (start, end) trim of each primitive [m]
+        blends: dict[int, Arc] = {}
         for i in range(len(raw) - 1):
-            a, b = raw[i], raw[i + 1]
-            if a[0] is None or b[0] is None or a[3] != 'G64' or a[4] <= 0.0:
+            pa, move, _, mode, tol = raw[i]
+            pb = raw[i + 1][0]
+            if pa is None or pb is None or mode != 'G64' or tol <= 0.0:
                 continue
-            if not (isinstance(a[0], Line) and isinstance(b[0], Line)):
+            got = blend_corner(pa, pb, tol, 0.5 * pa.length, 0.5 * pb.length)
+            if got is None:
                 continue
-            ta, tb = np.array(a[0].direction), np.array(b[0].direction)
-            cap = 0.5 * min(a[0].length, b[0].length)
-            fillet = corner_fillet(a[0].end, ta, tb, a[4], cap)
-            if fillet is None:
-                continue
-            tangent, arc = fillet
-            trims[i][1], trims[i + 1][0] = tangent, tangent
-            fillets[i] = Arc(**{**arc.__dict__, 'move': a[1]})
+            trim_a, trim_b, arc = got
+            trims[i][1], trims[i + 1][0] = trim_a, trim_b
+            arc.move = move
+            blends[i] = arc
+        out: list[tuple[Primitive | None, int, float, str]] = []
         for i, (prim, move, feed, mode, _tol) in enumerate(raw):
             if prim is None:
                 out.append((None, move, feed, 'dwell'))
                 continue
-            if isinstance(prim, Line) and (trims[i][0] or trims[i][1]):
-                u = np.array(prim.direction)
-                s0, s1 = trims[i][0], prim.length - trims[i][1]
-                start = np.array(prim.start_m) + s0 * u
-                line = Line.between(start, np.array(prim.start_m) + s1 * u, move)
-                if line is not None and line.length > 1e-7:
-                    out.append((line, move, feed, mode))
+            t0, t1 = trims[i]
+            if t0 or t1:
+                part = prim.sub(t0, prim.length - t1)
+                if part is not None and part.length > 1e-7:
+                    out.append((part, move, feed, mode))
             else:
                 out.append((prim, move, feed, mode))
-            if i in fillets:
-                nxt_feed = raw[i + 1][2]
-                out.append((fillets[i], move, min(feed, nxt_feed), 'blend'))
+            if i in blends:
+                out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend'))
         return out
 
-    def _bound(self, prims: list[tuple[Primitive | None, int, float, str]],
-               m: MachineParams) -> None:
-        motion = [(p, mv, f, mode) for p, mv, f, mode in prims if p is not None]
+    def _bound(self, prims: list[tuple[Primitive | None, int, float, str]]) -> None:
+        """Each primitive's speed, acceleration and jerk bounds; the workspace check."""
+        m = self.machine
+        motion = [(p, mv, f) for p, mv, f, _ in prims if p is not None]
         if not motion:
             self._layout(prims, [])
             return
-        samples = [_sample_points(p) for p, _, _, _ in motion]
-        counts = np.array([len(s) for s in samples])
-        offsets = np.concatenate(([0], np.cumsum(counts)[:-1]))
-        pts, d1s, d2s = [], [], []
-        for (prim, _, _, _), s in zip(motion, samples, strict=True):
-            p, d1, d2 = prim.eval_many(s)
-            pts.append(p)
-            d1s.append(d1)
-            d2s.append(d2)
-        p_all, d1_all, d2_all = np.vstack(pts), np.vstack(d1s), np.vstack(d2s)
-        dq, ddq, poses = _rod_bounds(self.kin, p_all, d1_all, d2_all)
-        bad = self.kin.workspace_violations(poses)
-        if np.any(bad):
-            first = int(np.argmax(bad))
-            k = int(np.searchsorted(offsets, first, side='right') - 1)
+        count = len(motion)
+        # samples: lines and long arcs along their length (direction derivatives), short
+        # planar arcs (the blends) at their middle (bounds over every direction of their
+        # plane)
+        line_ix, line_n, arc_ix, arc_n, small_ix = [], [], [], [], []
+        for k, (prim, _, _) in enumerate(motion):
+            if isinstance(prim, Line):
+                line_ix.append(k)
+                line_n.append(max(math.ceil(prim.length / SAMPLE_STEP_M), 1))
+            elif isinstance(prim, Arc) and prim.length <= SAMPLE_STEP_M and prim.planar:
+                small_ix.append(k)
+            else:
+                assert isinstance(prim, Arc)
+                arc_ix.append(k)
+                arc_n.append(max(math.ceil(prim.length / SAMPLE_STEP_M),
+                                 math.ceil(prim.angle / SAMPLE_STEP_RAD), 4))
+        g1 = np.zeros((count, 3))
+        g2 = np.zeros((count, 3))
+        first_bad = np.full(count, -1, dtype=np.int64)  # a sample outside, per primitive
+        tips: dict[int, FloatArray] = {}
+        if line_ix:
+            lines = [motion[k][0] for k in line_ix]
+            idx, s = _sample_params(np.array([p.length for p in lines]), np.array(line_n))
+            p, d1, d2 = eval_lines(np.array([p.start_m for p in lines]),  # type: ignore[attr-defined]
+                                   np.array([p.direction for p in lines]), idx, s)  # type: ignore[attr-defined]
+            self._sampled_bounds(np.array(line_ix), idx, p, d1, d2, g1, g2, first_bad, tips)
+        if arc_ix:
+            arcs = [motion[k][0] for k in arc_ix]
+            idx, s = _sample_params(np.array([p.length for p in arcs]), np.array(arc_n))
+            p, d1, d2 = eval_arcs(arcs, idx, s)  # type: ignore[arg-type]
+            self._sampled_bounds(np.array(arc_ix), idx, p, d1, d2, g1, g2, first_bad, tips)
+        if small_ix:
+            self._planar_bounds([motion[k][0] for k in small_ix], np.array(small_ix), g1, g2,  # type: ignore[misc]
+                                first_bad, tips)
+        bad = np.flatnonzero(first_bad >= 0)
+        if len(bad):
+            k = int(bad[0])
             move = self.program.moves[motion[k][1]]
-            tip = p_all[first]
-            why = self._why_outside(tip)
+            tip = tips[k]
             raise PlanError(f'{_where(move.source)}: the path leaves the workspace at '
-                            f'{[round(float(x), 6) for x in tip]} m in base_link ({why})')
-        dq_max = np.maximum.reduceat(dq, offsets, axis=0)
-        ddq_max = np.maximum.reduceat(ddq, offsets, axis=0)
-        v_rod, a_rod = m.rod_velocity_max_m_s * ROD_MARGIN, m.rod_acceleration_max_m_s2 * ROD_MARGIN
-        segs: list[_Segment] = []
-        for k, (prim, move, feed, _mode) in enumerate(motion):
-            speed, curv = prim.speed_max, prim.curvature_max
-            g1, g2 = dq_max[k], ddq_max[k]
-            with np.errstate(divide='ignore'):
-                v_caps = min(m.path_velocity_max_m_s / speed, float(np.min(v_rod / g1)))
-                a_full = min(m.path_acceleration_max_m_s2 / speed, float(np.min(a_rod / g1)))
-            best: tuple[float, float] | None = None
-            for share in _TANGENTIAL_SHARES:
-                acc = share * a_full
-                room = [((m.path_acceleration_max_m_s2 - speed * acc) / curv) if curv > 0
-                        else math.inf]
-                for j in range(3):
-                    room.append((a_rod - g1[j] * acc) / g2[j] if g2[j] > 0 else math.inf)
-                v_acc = math.sqrt(max(min(room), 0.0))
-                v = min(v_caps, v_acc)
-                if best is None or v > best[0] * 1.0001:
-                    best = (v, acc)
-                if v_acc >= min(v_caps, feed):
-                    break
-            assert best is not None
-            hard, acc = best
-            segs.append(_Segment(prim, move, feed, hard, acc, m.path_jerk_max_m_s3 / speed))
+                            f'{[round(float(x), 6) for x in tip]} m in base_link '
+                            f'({self._why_outside(tip)})')
+        speed = np.array([p.speed_max for p, _, _ in motion])
+        curv = np.array([p.curvature_max for p, _, _ in motion])
+        feed = np.array([f for _, _, f in motion])
+        hard, acc = _speed_bounds(m, speed, curv, g1, g2, feed)
+        jerk = m.path_jerk_max_m_s3 / speed
+        segs = [_Segment(prim, mv, f, h, a, j) for (prim, mv, f), h, a, j
+                in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), strict=True)]
         self._layout(prims, segs)
+
+    def _sampled_bounds(self, which: FloatArray, idx: FloatArray, p: FloatArray,
+                        d1: FloatArray, d2: FloatArray, g1: FloatArray, g2: FloatArray,
+                        first_bad: FloatArray, tips: dict[int, FloatArray]) -> None:
+        """|dq/ds|, |d2q/ds2| of the rods at samples p (derivatives d1, d2 along the path)
+        maximised per primitive into g1, g2 (rows ``which``); the workspace at each sample.
+
+        Finite differences along the second-order Taylor curve p + e p' + e^2/2 p'' (the
+        first and second derivatives of q along it are q' and q'').
+        """
+        kin = self.kin
+        h = FD_STEP_M
+        n = len(p)
+        pts = np.concatenate((p, p + h * d1 + 0.5 * h * h * d2, p - h * d1 + 0.5 * h * h * d2))
+        poses = kin.poses_of_tips(pts)
+        q = kin.rod_lengths_of_poses(poses)
+        q0, qp, qm = q[:n], q[n:2 * n], q[2 * n:]
+        dq = np.abs(qp - qm) / (2.0 * h)
+        ddq = np.abs(qp - 2.0 * q0 + qm) / (h * h)
+        starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+        g1[which] = np.maximum.reduceat(dq, starts, axis=0)
+        g2[which] = np.maximum.reduceat(ddq, starts, axis=0)
+        self._check_workspace(which, idx, p, poses[:n], first_bad, tips)
+
+    def _planar_bounds(self, arcs: list[Arc], which: FloatArray, g1: FloatArray,
+                       g2: FloatArray, first_bad: FloatArray, tips: dict[int, FloatArray]
+                       ) -> None:
+        """Bounds of short planar arcs from the rods' first and second derivatives in the
+        arc's plane at its middle: |q'| <= |grad q in the plane|, |q''| <= the largest
+        |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|."""
+        kin = self.kin
+        h = FD_STEP_M
+        mid = np.array([a.point(0.5 * a.length) for a in arcs])
+        ea = np.array([a.e1 for a in arcs])
+        eb = np.array([a.e2 for a in arcs])
+        r2 = 1.0 / math.sqrt(2.0)
+        offsets = [np.zeros_like(ea), h * ea, -h * ea, h * eb, -h * eb,
+                   h * r2 * (ea + eb), -h * r2 * (ea + eb), h * r2 * (ea - eb),
+                   -h * r2 * (ea - eb)]
+        n = len(arcs)
+        pts = np.concatenate([mid + o for o in offsets])
+        poses = kin.poses_of_tips(pts)
+        q = kin.rod_lengths_of_poses(poses).reshape(9, n, 3)
+        q0 = q[0]
+        ja = (q[1] - q[2]) / (2.0 * h)
+        jb = (q[3] - q[4]) / (2.0 * h)
+        haa = (q[1] - 2.0 * q0 + q[2]) / (h * h)
+        hbb = (q[3] - 2.0 * q0 + q[4]) / (h * h)
+        # second derivative along (ea + eb)/sqrt2 and (ea - eb)/sqrt2: (haa + hbb)/2 +- hab
+        hab = ((q[5] - 2.0 * q0 + q[6]) - (q[7] - 2.0 * q0 + q[8])) / (2.0 * h * h)
+        grad = np.hypot(ja, jb)
+        spectral = np.abs(0.5 * (haa + hbb)) + np.hypot(0.5 * (haa - hbb), hab)
+        curv = np.array([a.curvature_max for a in arcs])[:, None]
+        g1[which] = grad
+        g2[which] = spectral + curv * grad
+        self._check_workspace(which, np.arange(n), mid, poses[:n], first_bad, tips)
+
+    def _check_workspace(self, which: FloatArray, idx: FloatArray, p: FloatArray,
+                         poses: FloatArray, first_bad: FloatArray,
+                         tips: dict[int, FloatArray]) -> None:
+        bad = self.kin.workspace_violations(poses)
+        if not np.any(bad):
+            return
+        for i in np.flatnonzero(bad):
+            k = int(which[idx[i]])
+            if first_bad[k] < 0:
+                first_bad[k] = i
+                tips[k] = p[i]
 
     def _why_outside(self, tip: FloatArray) -> str:
         try:
@@ -279,163 +371,151 @@ class PlannedPath(Trajectory):
                 continue
             if prev_mode == 'G61.1':
                 self._stops.add(k)
-            if prev_prim is not None and k > 0:
-                phi = deflection_rad(prev_prim.tangent(prev_prim.length), prim.tangent(0.0))
-                if phi > 1e-9:
-                    self._corner_caps[k] = self._corner_speed(phi, k)
+            elif prev_prim is not None and k > 0:
+                t_in, t_out = prev_prim.tangent(prev_prim.length), prim.tangent(0.0)
+                c = t_in[0] * t_out[0] + t_in[1] * t_out[1] + t_in[2] * t_out[2]
+                if c < 1.0 - 1e-15:
+                    phi = math.acos(max(-1.0, c))
+                    if phi > 1e-9:
+                        self._corner_caps[k] = self._corner_speed(phi, k)
             prev_prim, prev_mode = prim, mode
             k += 1
         self._stops.add(0)
         self._stops.add(len(segs))
 
     def _corner_speed(self, phi: float, k: int) -> float:
-        """Speed [m/s] at a corner that keeps its point: the velocity's jump there is at
-        most what the acceleration limits give in one control period (tip and rods)."""
+        """Speed [m/s] at a corner that keeps its point.
+
+        The velocity's direction jumps there, by 2 v sin(phi / 2). Within one control
+        period dt that jump and the acceleration next to the corner (at most J dt
+        tangentially, a junction being at rest in acceleration, plus v^2 kappa across)
+        change the velocity by at most A dt: the velocity then changes between two
+        samples no more than the acceleration limit allows anywhere else. The rods' rate
+        jumps too: by at most their acceleration limit (with the same share) times dt.
+        """
         m = self.machine
         a, b = self.segments[k - 1], self.segments[k]
-        tip = a.prim.end
+        dt = self.period_s
+        acc = m.path_acceleration_max_m_s2
+        share = max(1.0 - m.path_jerk_max_m_s3 * dt / acc, 0.0)
+        chord = 2.0 * math.sin(0.5 * phi)
+        cap = share * acc * dt / chord
+        kappa = max(a.prim.curvature_max, b.prim.curvature_max)
+        cap = max(share * acc - cap * cap * kappa, 0.0) * dt / chord
+        tip = np.array(a.prim.end)
         # the rods' rate per unit tip speed on each side of the corner
-        d_in = a.prim.eval(a.prim.length)[1]
-        d_out = b.prim.eval(0.0)[1]
+        d_in = np.array(a.prim.at(a.prim.length)[1])
+        d_out = np.array(b.prim.at(0.0)[1])
         h = FD_STEP_M
-        q_in = self.kin.rod_lengths_of_poses(self.kin.poses_of_tips(
-            np.array([tip - h * d_in, tip])))
-        q_out = self.kin.rod_lengths_of_poses(self.kin.poses_of_tips(
-            np.array([tip, tip + h * d_out])))
-        jump = np.abs((q_out[1] - q_out[0]) - (q_in[1] - q_in[0])) / h
-        cap = m.path_acceleration_max_m_s2 * self.period_s / (2.0 * math.sin(0.5 * phi))
+        q = self.kin.rod_lengths_of_poses(self.kin.poses_of_tips(
+            np.array([tip - h * d_in, tip, tip + h * d_out])))
+        jump = np.abs((q[2] - q[1]) - (q[1] - q[0])) / h
         if np.any(jump > 0):
-            cap = min(cap, float(np.min(m.rod_acceleration_max_m_s2 * ROD_MARGIN
-                                        * self.period_s / np.maximum(jump, 1e-300))))
+            cap = min(cap, float(np.min(m.rod_acceleration_max_m_s2 * ROD_MARGIN * share
+                                        * dt / np.maximum(jump, 1e-300))))
         return cap
 
     # -- junction speeds and profiles ----------------------------------------------------
 
     def _speed_cap(self, k: int) -> float:
         seg = self.segments[k]
-        if math.isinf(seg.feed):
+        if seg.feed == math.inf:
             return seg.hard
         return min(seg.hard, seg.feed * self.feed_scale)
 
     def _junction_speeds(self, first: int, v_first: float | None = None) -> list[float]:
-        """Junction speeds [m/s] from junction ``first`` to the end (the earlier ones 0).
+        """Junction speeds [m/s] from junction ``first`` to the end into ``_speeds``.
 
         ``v_first`` fixes the speed at ``first`` (the state the motion is in); None gives
-        it its cap. When held every junction is a stop.
+        it its cap and the constraint of the segment after it.
         """
-        n = len(self.segments)
-        caps = [0.0] * (n + 1)
-        for j in range(max(first, 1), n):
-            if j in self._stops or self.held:
-                continue
-            c = min(self._speed_cap(j - 1), self._speed_cap(j))
-            caps[j] = min(c, self._corner_caps.get(j, math.inf))
+        segs = self.segments
+        n = len(segs)
+        caps = self._speeds
+        scale = self.feed_scale
+        static, feeds, stop = self._static_caps, self._feed_caps, self._stop_at
+        for j in range(first, n + 1):
+            if stop[j]:
+                caps[j] = 0.0
+            else:
+                f = feeds[j] * scale
+                c = static[j]
+                caps[j] = f if f < c else c
         if v_first is not None:
             caps[first] = v_first
-        for j in range(n - 1, first, -1):
-            sj = self.segments[j]
-            if sj.prim.length < CRUISE_LENGTH_M:
-                caps[j] = min(caps[j], caps[j + 1])
+        lo = first if v_first is None else first + 1
+        share = REACH_SHARE
+        cruise = CRUISE_LENGTH_M
+        for j in range(n - 1, lo - 1, -1):
+            sj = segs[j]
+            nxt = caps[j + 1]
+            if caps[j] <= nxt:
+                continue
+            if sj.length < cruise:
+                caps[j] = nxt
             else:
-                caps[j] = min(caps[j], REACH_MARGIN * reachable_speed(
-                    caps[j + 1], sj.prim.length, sj.acc, sj.jerk))
+                r = nxt + share * (reachable_speed(nxt, sj.length, sj.acc, sj.jerk) - nxt)
+                if r < caps[j]:
+                    caps[j] = r
         for j in range(first, n):
-            sj = self.segments[j]
-            if sj.prim.length < CRUISE_LENGTH_M and j > first:
-                caps[j + 1] = min(caps[j + 1], caps[j])
+            sj = segs[j]
+            cur = caps[j]
+            if caps[j + 1] <= cur:
+                continue
+            if sj.length < cruise:
+                caps[j + 1] = cur
             else:
-                caps[j + 1] = min(caps[j + 1], REACH_MARGIN * reachable_speed(
-                    caps[j], sj.prim.length, sj.acc, sj.jerk))
+                r = cur + share * (reachable_speed(cur, sj.length, sj.acc, sj.jerk) - cur)
+                if r < caps[j + 1]:
+                    caps[j + 1] = r
         return caps
 
-    def _limits(self, k: int, v: float = 0.0) -> Limits:
-        """Segment k's bounds; a speed above its cap (after a lower override) is allowed
-        as the start of a braking motion."""
-        seg = self.segments[k]
-        return Limits(max(self._speed_cap(k), 0.0), seg.acc, seg.jerk)
-
-    def _replan(self, piece: int, t: float, k: int, s: float, v: float, a: float,
-                rest_first: bool = False) -> None:
-        """Replace the pieces from index ``piece`` by the motion from time ``t`` at
-        position ``s`` of segment ``k``, speed ``v``, acceleration ``a``.
-
-        Each segment goes to its end speed from the passes; when the state it starts in
-        cannot reach that speed in time (after an override or a hold), it ends at the
-        least speed it can, and the later speeds follow from there. When held, the motion
-        rests at the first junction it reaches at rest.
-        """
-        del self._pieces[piece:]
-        n = len(self.segments)
-        if rest_first and k in self._rests:
-            t = self._rest(t, k, self._rests[k])
-        speeds = self._junction_speeds(k + 1)
-        for j in range(k, n):
-            if j > k and j in self._rests and not self.held:
-                t = self._rest(t, j, self._rests[j])
-            seg = self.segments[j]
-            s0, v0, a0 = (s, v, a) if j == k else (0.0, speeds[j], 0.0)
-            if a0 == 0.0 and v0 > 0.0 and v0 == speeds[j + 1] and (
-                    seg.prim.length < CRUISE_LENGTH_M):
-                duration = (seg.prim.length - s0) / v0
-                self._pieces.append(Profile(t, duration, j, s0, None, cruise=v0))
+    def _follow(self, t: float, first: int) -> float:
+        """Pieces of segments ``first`` on from rest in acceleration at the junction
+        speeds; returns the end time. Dwells wait at their junctions."""
+        segs = self.segments
+        n = len(segs)
+        speeds = self._speeds
+        rests = self._rests
+        pieces = self._pieces
+        scale = self.feed_scale
+        cruise_len = CRUISE_LENGTH_M
+        for j in range(first, n):
+            if j in rests:
+                pieces.append(Profile(t, rests[j], j, 0.0, kind='dwell', junction=j))
+                t += rests[j]
+            seg = segs[j]
+            v0, v1 = speeds[j], speeds[j + 1]
+            length = seg.length
+            if v0 == v1 and v0 > 0.0 and length < cruise_len:
+                duration = length / v0
+                pieces.append(Profile(t, duration, j, 0.0, cruise=v0, kind='cruise'))
                 t += duration
                 continue
-            traj = transit_profile(self._limits(j), s0, v0, a0, seg.prim.length,
-                                   speeds[j + 1])
-            if traj is None:
-                traj, v_end = self._least_end(j, s0, v0, a0, speeds[j + 1])
-                if j + 1 < n and v_end > self.segments[j + 1].hard:
+            if change_distance(v0, v1, seg.acc, seg.jerk) > length:
+                # only after a speed fixed by a re-timing: the end speed it can reach
+                v1 = (least_speed(v0, length, seg.acc, seg.jerk) if v1 < v0
+                      else reachable_speed(v0, length, seg.acc, seg.jerk))
+                if v1 > v0:
+                    v1 = v0 + REACH_SHARE * (v1 - v0)
+                if v1 > 0.0 and self._stop_at[j + 1]:
                     raise PlanError(f'{_where(self._source(j))}: cannot re-time the motion '
-                                    f'here within the limits ({v_end:.6g} m/s at the end)')
-                speeds = speeds[:j + 1] + self._junction_speeds(j + 1, v_end)[j + 1:]
-            t = self._append(t, j, traj)
-            if self.held and speeds[j + 1] == 0.0:
-                self._pieces.append(Profile(t, math.inf, j, seg.prim.length, None))
-                self._finish(math.inf)
-                return
-        if n in self._rests:
-            t = self._rest(t, n, self._rests[n])
-        self._finish(t)
-
-    def _least_end(self, k: int, s: float, v: float, a: float, v_end: float
-                   ) -> tuple[object, float]:
-        """The least end speed of segment ``k`` reachable from (s, v, a), and its motion."""
-        seg = self.segments[k]
-        limits = Limits(max(self._speed_cap(k), v, seg.hard), seg.acc, seg.jerk)
-        hi = max(v_end, v, 1e-6)
-        traj = None
-        for _ in range(60):
-            traj = transit_profile(limits, s, v, a, seg.prim.length, hi)
-            if traj is not None:
-                break
-            hi *= 1.25
-        if traj is None:
-            raise PlanError(f'{_where(self._source(k))}: cannot re-time the motion here')
-        lo = v_end
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            trial = transit_profile(limits, s, v, a, seg.prim.length, mid)
-            if trial is None:
-                lo = mid
-            else:
-                hi, traj = mid, trial
-        return traj, hi
-
-    def _append(self, t: float, k: int, traj: object) -> float:
-        duration = float(traj.duration)  # type: ignore[attr-defined]
-        self._pieces.append(Profile(t, duration, k, 0.0, traj))  # type: ignore[arg-type]
-        return t + duration
-
-    def _rest(self, t: float, k: int, duration: float) -> float:
-        """A rest of ``duration`` at junction k (before segment k; k = n: the end)."""
-        n = len(self.segments)
-        prim, s = (k, 0.0) if k < n else (n - 1, self.segments[-1].prim.length)
-        self._pieces.append(Profile(t, duration, prim, s, None))
-        return t + duration
+                                    f'here within the limits ({v1:.6g} m/s at a stop)')
+                self._junction_speeds(j + 1, v1)
+            cap = seg.hard if seg.feed == math.inf else min(seg.hard, seg.feed * scale)
+            curve = SCurve(length, v0, v1, max(cap, v1), seg.acc, seg.jerk)
+            pieces.append(Profile(t, curve.duration, j, 0.0, curve))
+            t += curve.duration
+        if n in rests:
+            pieces.append(Profile(t, rests[n], n - 1, segs[-1].length, kind='dwell',
+                                  junction=n))
+            t += rests[n]
+        return t
 
     def _finish(self, t: float) -> None:
         self.duration_s = t
         self._t0s = [p.t0 for p in self._pieces]
+        self._last = 0
 
     def _source(self, k: int) -> Source:
         return self.program.moves[self.segments[k].move].source  # type: ignore[union-attr]
@@ -443,41 +523,63 @@ class PlannedPath(Trajectory):
     # -- sampling ------------------------------------------------------------------------
 
     def _piece_at(self, t: float) -> int:
-        return max(bisect.bisect_right(self._t0s, t) - 1, 0)
+        t0s = self._t0s
+        i = self._last
+        if i + 1 < len(t0s) and t0s[i] <= t < t0s[i + 1]:
+            return i
+        if i + 2 < len(t0s) and t0s[i + 1] <= t < t0s[i + 2]:
+            self._last = i + 1
+            return i + 1
+        i = bisect.bisect_right(t0s, t) - 1
+        if i < 0:
+            i = 0
+        self._last = i
+        return i
 
     def path_state(self, t: float) -> tuple[int, float, float, float]:
         """Segment index, position along it [m], speed [m/s], acceleration [m/s^2] at t."""
-        if not self._pieces:
+        if not self.segments:
             return -1, 0.0, 0.0, 0.0
+        if t >= self.duration_s:
+            return len(self.segments) - 1, self.segments[-1].length, 0.0, 0.0
         piece = self._pieces[self._piece_at(t)]
-        if t >= self.duration_s and math.isfinite(self.duration_s):
-            last = self._pieces[-1]
-            seg = self.segments[last.primitive] if self.segments else None
-            return last.primitive, (seg.prim.length if seg else 0.0), 0.0, 0.0
         s, v, a = piece.at(t)
         return piece.primitive, s, v, a
 
-    def _eval(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def sample(self, t: float) -> TipSample:
+        ts = t if type(t) is float and math.isfinite(t) else finite_float(t, 't')
+        p, v, a = self._eval_tuple(ts if ts > 0.0 else 0.0)
+        if ts < 0.0:
+            return TipSample(ts, np.array(p), np.zeros(3), np.zeros(3))
+        return TipSample(ts, np.array(p), np.array(v), np.array(a))
+
+    def _eval_tuple(self, t: float) -> tuple[tuple[float, float, float], ...]:
         k, s, v, a = self.path_state(t)
         if k < 0:
-            return np.array(self.program.start_m, dtype=float), np.zeros(3), np.zeros(3)
-        p, d1, d2 = self.segments[k].prim.eval(s)
-        return p, d1 * v, d1 * a + d2 * (v * v)
+            return self._start, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        p, d1, d2 = self.segments[k].prim.at(s)
+        vv = v * v
+        return (p, (d1[0] * v, d1[1] * v, d1[2] * v),
+                (d1[0] * a + d2[0] * vv, d1[1] * a + d2[1] * vv, d1[2] * a + d2[2] * vv))
+
+    def _eval(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        p, v, a = self._eval_tuple(t)
+        return np.array(p), np.array(v), np.array(a)
+
+    def _piece_or_none(self, t: float) -> Profile | None:
+        if not self._pieces or t >= self.duration_s or t < 0.0:
+            return None
+        return self._pieces[self._piece_at(t)]
 
     def resting(self, t: float) -> bool:
         """Whether the tip rests at time t in a piece without motion (a dwell or a hold)."""
-        if not self._pieces or t >= self.duration_s:
-            return False
-        p = self._pieces[self._piece_at(t)]
-        return p.trajectory is None and not p.cruise and t >= p.t0
+        p = self._piece_or_none(t)
+        return p is not None and p.kind in ('dwell', 'hold') and t >= p.t0
 
     def dwelling(self, t: float) -> bool:
         """Whether time t lies in a dwell (G4) of the program."""
-        if not self._pieces or t >= self.duration_s:
-            return False
-        p = self._pieces[self._piece_at(t)]
-        return (p.trajectory is None and not p.cruise and math.isfinite(p.duration)
-                and p.t0 <= t)
+        p = self._piece_or_none(t)
+        return p is not None and p.kind == 'dwell' and p.t0 <= t
 
     def line_at(self, t: float) -> int:
         """The program line being executed at time t (0 before any motion)."""
@@ -525,42 +627,191 @@ class PlannedPath(Trajectory):
         t = max(t, 0.0)
         i = self._piece_at(t)
         p = self._pieces[i]
-        if p.trajectory is None and not p.cruise:
-            if math.isinf(p.duration):  # resting in a hold
-                if not self.held:
-                    self._pieces[i] = Profile(p.t0, t - p.t0, p.primitive, p.s0, None)
-                    self._replan(i + 1, t, p.primitive, p.s0, 0.0, 0.0)
-                return
+        if p.kind == 'hold':
+            if not self.held:  # resume: the rest ends at t
+                self._pieces[i] = p.truncated(t)
+                self._replan(i + 1, t, p.primitive, p.s0, 0.0, 0.0)
+            return
+        if p.kind == 'dwell':
             # a dwell runs to its end; what follows is re-planned (or held) from there
             t_end = p.t0 + p.duration
-            if self.held:
-                del self._pieces[i + 1:]
-                self._pieces.append(Profile(t_end, math.inf, p.primitive, p.s0, None))
+            del self._pieces[i + 1:]
+            if p.junction >= len(self.segments):
+                self._finish(t_end)
+            elif self.held:
+                self._pieces.append(Profile(t_end, math.inf, p.primitive, p.s0, kind='hold'))
                 self._finish(math.inf)
             else:
                 self._replan(i + 1, t_end, p.primitive, p.s0, 0.0, 0.0)
             return
-        k, s, v, a = self.path_state(t)
-        self._pieces[i] = dataclasses.replace(p, duration=t - p.t0)
-        if self.held:
-            self._stop(i + 1, t, k, s, v, a)
-        else:
-            self._replan(i + 1, t, k, s, v, a)
+        s, v, a = p.at(t)
+        # an end speed of this segment the state is known to reach: the old motion's
+        # (0 when it stopped before the segment's end)
+        end_s, end_v, _ = p.at(p.t0 + p.duration)
+        self._seed = end_v if end_s >= self.segments[p.primitive].length - 1e-12 else 0.0
+        if t > p.t0:
+            self._pieces[i] = p.truncated(t)
+            i += 1
+        self._replan(i, t, p.primitive, s, v, a)
 
-    def _stop(self, piece: int, t: float, k: int, s: float, v: float, a: float) -> None:
-        """The quickest stop from (s, v, a) on segment k, then an open-ended rest; a stop
-        that would run past the segment's end stops at the next junctions instead."""
-        seg = self.segments[k]
-        traj = stop_profile(Limits(max(self._speed_cap(k), v), seg.acc, seg.jerk), s, v, a)
-        end = traj.position_extrema[0].max
-        if end > seg.prim.length:
-            self._replan(piece, t, k, s, v, a)
-            return
+    def _replan(self, piece: int, t: float, k: int, s: float, v: float, a: float) -> None:
+        """Replace the pieces from index ``piece`` by the motion from time ``t`` at
+        position ``s`` of segment ``k``, speed ``v``, acceleration ``a``."""
         del self._pieces[piece:]
-        t1 = t + float(traj.duration)
-        self._pieces.append(Profile(t, float(traj.duration), k, 0.0, traj))
-        self._pieces.append(Profile(t1, math.inf, k, end, None))
-        self._finish(math.inf)
+        if self.held:
+            self._finish(self._stop(t, k, s, v, a))
+            return
+        target = self._junction_speeds(k + 1)[k + 1]
+        t, v_end = self._current(t, k, s, v, a, target)
+        if v_end != target:
+            if v_end > 0.0 and self._stop_at[k + 1]:
+                raise PlanError(f'{_where(self._source(k))}: cannot re-time the motion here '
+                                f'within the limits ({v_end:.6g} m/s at a stop)')
+            self._junction_speeds(k + 1, v_end)
+        self._finish(self._follow(t, k + 1))
+
+    def _current(self, t: float, k: int, s: float, v: float, a: float, target: float
+                 ) -> tuple[float, float]:
+        """The motion from (s, v, a) to the end of segment k at ``target`` (or, when that
+        cannot be reached, the nearest end speed that can); returns (end time, end speed)."""
+        seg = self.segments[k]
+        rest = seg.length - s
+        if rest <= 0.0:
+            return t, v
+        cap = self._speed_cap(k)
+        if a == 0.0 and (rest >= CRUISE_LENGTH_M or v == 0.0):
+            # from rest in acceleration: the closed form, with the reachable end speeds
+            lo = least_speed(v, rest, seg.acc, seg.jerk)
+            hi = v + REACH_SHARE * (reachable_speed(v, rest, seg.acc, seg.jerk) - v)
+            v_end = min(max(target, lo), hi)
+            curve = SCurve(rest, v, v_end, max(cap, v_end), seg.acc, seg.jerk, s0=s)
+            self._pieces.append(Profile(t, curve.duration, k, s, curve))
+            return t + curve.duration, v_end
+        limits = Limits(max(cap, v), seg.acc, seg.jerk)
+        traj = transit_profile(limits, s, v, a, seg.length, target)
+        v_end = target
+        if traj is None:
+            traj, v_end = self._nearest_end(k, s, v, a, target)
+        self._pieces.append(Profile(t, traj.duration, k, s, traj))  # type: ignore[arg-type]
+        return t + traj.duration, v_end  # type: ignore[attr-defined]
+
+    def _nearest_end(self, k: int, s: float, v: float, a: float, target: float
+                     ) -> tuple[object, float]:
+        """The reachable end speed of segment ``k`` from (s, v, a) nearest to ``target``
+        (the speeds that can be reached form an interval), and its motion."""
+        seg = self.segments[k]
+        limits = Limits(max(self._speed_cap(k), v, seg.hard), seg.acc, seg.jerk)
+
+        def trial(x: float) -> object | None:
+            return transit_profile(limits, s, v, a, seg.length, x)
+
+        # a reachable speed: the old motion's end speed, else a scan of the range
+        seed = trial(self._seed)
+        if seed is not None:
+            found = [(self._seed, seed)]
+        else:
+            grid = [limits.velocity * i / 64.0 for i in range(65)]
+            found = [(x, tr) for x in grid if (tr := trial(x)) is not None]
+        if not found:
+            raise PlanError(f'{_where(self._source(k))}: cannot re-time the motion here')
+        x_ok, traj = min(found, key=lambda f: abs(f[0] - target))
+        lo, hi = (x_ok, target) if target > x_ok else (target, x_ok)
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            got = trial(mid)
+            if got is not None:
+                x_ok, traj = mid, got
+                if target > mid:
+                    lo = mid
+                else:
+                    hi = mid
+            elif target > x_ok:
+                hi = mid
+            else:
+                lo = mid
+            if hi - lo <= 1e-12 * max(hi, 1e-9):
+                break
+        return traj, x_ok
+
+    def _stop(self, t: float, k: int, s: float, v: float, a: float) -> float:
+        """Held: the quickest stop from (s, v, a) on segment k, then an open-ended rest;
+        a stop that would run past the segment's end slows to the least speed at each
+        junction on until one segment has room to stop. Returns the end time (inf)."""
+        segs = self.segments
+        n = len(segs)
+        seg = segs[k]
+        if v > 0.0 or a != 0.0:
+            traj = stop_profile(Limits(max(self._speed_cap(k), v), seg.acc, seg.jerk), s, v, a)
+            if traj.end <= seg.length:
+                self._pieces.append(Profile(t, traj.duration, k, s, traj))
+                t += traj.duration
+                s = traj.end
+                v = 0.0
+            else:
+                t, v = self._current(t, k, s, v, a, 0.0)
+                s = seg.length
+        while v > 0.0:
+            if k + 1 >= n:  # pragma: no cover - the end junction is a stop
+                break
+            k += 1
+            seg = segs[k]
+            stop = change_distance(0.0, v, seg.acc, seg.jerk)
+            if stop <= seg.length:
+                curve = SCurve(stop, v, 0.0, v, seg.acc, seg.jerk)
+                s = stop
+                v_end = 0.0
+            else:
+                v_end = least_speed(v, seg.length, seg.acc, seg.jerk)
+                curve = SCurve(seg.length, v, v_end, v, seg.acc, seg.jerk)
+                s = seg.length
+            self._pieces.append(Profile(t, curve.duration, k, 0.0, curve))
+            t += curve.duration
+            v = v_end
+        self._pieces.append(Profile(t, math.inf, k, s, kind='hold'))
+        return math.inf
+
+
+def _sample_params(lengths: FloatArray, intervals: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(primitive index, parameter) of every sample: intervals + 1 per primitive, evenly
+    spaced over its length, ends included."""
+    counts = intervals + 1
+    idx = np.repeat(np.arange(len(lengths)), counts)
+    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    local = np.arange(int(counts.sum())) - first[idx]
+    return idx, lengths[idx] * local / intervals[idx]
+
+
+def _speed_bounds(m: MachineParams, speed: FloatArray, curv: FloatArray, g1: FloatArray,
+                  g2: FloatArray, feed: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each primitive's speed cap and tangential acceleration bound [m/s, m/s^2].
+
+    Speed: |p'| v <= path speed, |q'| v <= rod rate. Acceleration of the path parameter
+    a: |p'| |a| + |p''| v^2 <= path acceleration and |q'| |a| + |q''| v^2 <= rod
+    acceleration, the tangential share of the bound taken from _TANGENTIAL_SHARES (the
+    largest that leaves the speed at its cap or the feed).
+    """
+    v_rod = m.rod_velocity_max_m_s * ROD_MARGIN
+    a_rod = m.rod_acceleration_max_m_s2 * ROD_MARGIN
+    with np.errstate(divide='ignore', invalid='ignore'):
+        v_caps = np.minimum(m.path_velocity_max_m_s / speed, np.min(v_rod / g1, axis=1))
+        a_full = np.minimum(m.path_acceleration_max_m_s2 / speed, np.min(a_rod / g1, axis=1))
+        best_v = np.full(len(speed), -1.0)
+        best_a = np.zeros(len(speed))
+        done = np.zeros(len(speed), dtype=bool)
+        want = np.minimum(v_caps, feed)
+        for share in _TANGENTIAL_SHARES:
+            acc = share * a_full
+            room = np.where(curv > 0, (m.path_acceleration_max_m_s2 - speed * acc) / curv,
+                            np.inf)
+            rod_room = np.where(g2 > 0, (a_rod - g1 * acc[:, None]) / g2, np.inf)
+            room = np.minimum(room, np.min(rod_room, axis=1))
+            v_acc = np.sqrt(np.maximum(room, 0.0))
+            v = np.minimum(v_caps, v_acc)
+            better = ~done & ((best_v < 0) | (v > best_v * 1.0001))
+            best_v = np.where(better, v, best_v)
+            best_a = np.where(better, acc, best_a)
+            done |= v_acc >= want
+    return best_v, best_a
 
 
 def _where(source: Source) -> str:

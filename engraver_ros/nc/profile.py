@@ -1,14 +1,24 @@
-"""Jerk-limited 1-D motion along the path: S-curve reach bounds and ruckig profiles."""
+"""Jerk-limited 1-D motion along the path: S-curve reach bounds, closed-form S-curves
+between junctions, ruckig profiles from any state (re-timing), and the pieces of a plan.
+
+Between two junctions the motion starts and ends at rest in acceleration, so its
+time-optimal jerk-limited profile has a closed form (:class:`SCurve`): a ramp from the
+start speed to a peak speed, a cruise at the peak, a ramp down to the end speed, each
+ramp of jerk +-J with (for a change of at least A^2/J) a middle phase at acceleration
++-A. Ruckig (time-optimal, any start state) is used where the motion starts with an
+acceleration: re-timing from a sample time (feed override, hold, resume).
+"""
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
-__all__ = ['Limits', 'PlanError', 'Profile', 'change_distance', 'reachable_speed', 'stop_profile',
-           'transit_profile']
+__all__ = ['Limits', 'PlanError', 'Profile', 'SCurve', 'change_distance', 'least_speed',
+           'reachable_speed', 'stop_profile', 'transit_profile']
 
 
 class PlanError(ValueError):
@@ -22,6 +32,15 @@ class Limits:
     velocity: float
     acceleration: float
     jerk: float
+
+
+def ramp_time(dv: float, acc: float, jerk: float) -> float:
+    """Duration [s] of the quickest S-curve changing the speed by ``dv`` (either sign),
+    at rest in acceleration at both ends."""
+    dv = abs(dv)
+    if dv * jerk >= acc * acc:
+        return dv / acc + acc / jerk
+    return 2.0 * math.sqrt(dv / jerk)
 
 
 def change_distance(v0: float, v1: float, acc: float, jerk: float) -> float:
@@ -41,9 +60,11 @@ def reachable_speed(v0: float, distance: float, acc: float, jerk: float) -> floa
     if distance <= 0.0:
         return v0
     # short change: J w^3 + 2 v0 w - d = 0 with w = sqrt(dv / J), one positive root
+    # (Cardano, then a Newton step against the cancellation when v0 dominates)
     p, q = 2.0 * v0 / jerk, distance / jerk
-    disc = math.sqrt(q * q / 4.0 + p ** 3 / 27.0)
-    w = math.cbrt(q / 2.0 + disc) + math.cbrt(q / 2.0 - disc)
+    disc = math.sqrt(0.25 * q * q + p * p * p / 27.0)
+    w = math.cbrt(0.5 * q + disc) - math.cbrt(disc - 0.5 * q)
+    w -= (w * (w * w + p) - q) / (3.0 * w * w + p)
     v1 = v0 + jerk * w * w
     if (v1 - v0) * jerk <= acc * acc:
         return v1
@@ -53,39 +74,254 @@ def reachable_speed(v0: float, distance: float, acc: float, jerk: float) -> floa
     return 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
 
 
-@dataclass(frozen=True)
-class Profile:
-    """A piece of the motion: ``trajectory`` from path position ``s0`` [m] at time ``t0`` [s].
+def least_speed(v0: float, distance: float, acc: float, jerk: float) -> float:
+    """Least speed [m/s] an S-curve slows down to from ``v0`` within ``distance`` [m]."""
+    if change_distance(0.0, v0, acc, jerk) <= distance:
+        return 0.0
+    lo, hi = 0.0, v0  # change_distance(lo, v0) > distance >= change_distance(hi, v0)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if change_distance(mid, v0, acc, jerk) > distance:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * v0:
+            break
+    return hi
 
-    ``trajectory`` (ruckig, one degree of freedom) gives the position along the piece's
-    primitive from its own start; None is a rest of ``duration`` at ``s0`` (a dwell, a hold).
+
+def _ramp_phases(va: float, vb: float, acc: float, jerk: float) -> list[tuple[float, float]]:
+    """(duration, jerk) phases of the quickest S-curve from va to vb."""
+    dv = vb - va
+    if dv == 0.0:
+        return []
+    sign = 1.0 if dv > 0.0 else -1.0
+    dv = abs(dv)
+    if dv * jerk >= acc * acc:
+        tj = acc / jerk
+        return [(tj, sign * jerk), (dv / acc - tj, 0.0), (tj, -sign * jerk)]
+    tj = math.sqrt(dv / jerk)
+    return [(tj, sign * jerk), (tj, -sign * jerk)]
+
+
+class SCurve:
+    """The time-optimal jerk-limited motion over ``length`` [m] from speed v0 to v1, at
+    rest in acceleration at both ends, within speed ``vmax``, acceleration ``acc`` and
+    jerk ``jerk``; positions from ``s0``.
+
+    The peak speed vp is vmax when the two ramps (v0 -> vmax -> v1) fit, with a cruise
+    at vmax between them; otherwise the vp (between max(v0, v1) and vmax) whose ramps
+    cover the length exactly (Newton's method, bracketed). From above vmax (after a lower
+    feed override) it brakes to vmax first and cruises there. The phases are made when
+    the motion is first sampled.
+
+    Raises:
+        PlanError: v0 to v1 needs more than ``length``.
     """
 
-    t0: float
-    duration: float
-    primitive: int
-    s0: float
-    trajectory: Trajectory | None
-    cruise: float = 0.0
-    """Without a trajectory: the constant speed from ``s0`` [m/s] (0: a rest)."""
+    __slots__ = ('_phases', '_starts', 'acc', 'cruise_s', 'duration', 'jerk', 'length',
+                 'peak', 's0', 'v0', 'v1')
 
-    def at(self, t: float) -> tuple[float, float, float]:
-        """Position along the primitive [m], speed [m/s], acceleration [m/s^2] at time t."""
-        if self.trajectory is None:
-            if self.cruise:
-                tau = min(max(t - self.t0, 0.0), self.duration)
-                return self.s0 + self.cruise * tau, self.cruise, 0.0
-            return self.s0, 0.0, 0.0
-        tau = min(max(t - self.t0, 0.0), self.duration)
+    def __init__(self, length: float, v0: float, v1: float, vmax: float, acc: float,
+                 jerk: float, s0: float = 0.0) -> None:
+        self.length, self.v0, self.v1, self.acc, self.jerk, self.s0 = (
+            length, v0, v1, acc, jerk, s0)
+        self._phases: list[tuple[float, float, float, float, float]] | None = None
+        self._starts: list[float] = []
+        if v0 > vmax and v0 > v1:
+            self._brake(max(vmax, v1))
+            return
+        lo = v0 if v0 > v1 else v1
+        if vmax < lo:
+            vmax = lo
+        full = change_distance(v0, vmax, acc, jerk) + change_distance(vmax, v1, acc, jerk)
+        if full <= length:
+            vp = vmax
+            cruise = (length - full) / vmax if vmax > 0.0 else 0.0
+        else:
+            base = change_distance(v0, v1, acc, jerk)
+            if base > length * (1.0 + 1e-12) + 1e-15:
+                raise PlanError(f'no S-curve from {v0!r} to {v1!r} m/s within {length!r} m')
+            vp = self._peak(lo, vmax)
+            cruise = 0.0
+        self.peak = vp
+        self.cruise_s = cruise
+        self.duration = (ramp_time(vp - v0, acc, jerk) + cruise
+                         + ramp_time(vp - v1, acc, jerk))
+
+    def _brake(self, vmax: float) -> None:
+        """From above the speed limit: down to vmax, a cruise there, on to v1 (vmax >= v1);
+        without the room, to the least cruise speed that leaves it."""
+        v0, length = self.v0, self.length
+        base = change_distance(v0, self.v1, self.acc, self.jerk)
+        if base > length * (1.0 + 1e-12) + 1e-15:
+            raise PlanError(f'no S-curve from {v0!r} to {self.v1!r} m/s within {length!r} m')
+        vp = vmax
+        if self._distance(vp) > length:
+            lo, hi = vmax, v0  # too long at lo, fits at hi
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                if self._distance(mid) > length:
+                    lo = mid
+                else:
+                    hi = mid
+                if hi - lo <= 1e-15 * v0:
+                    break
+            vp = hi
+        self.peak = vp
+        self.cruise_s = max(length - self._distance(vp), 0.0) / vp
+        self.duration = (ramp_time(v0 - vp, self.acc, self.jerk) + self.cruise_s
+                         + ramp_time(vp - self.v1, self.acc, self.jerk))
+
+    def _distance(self, vp: float) -> float:
+        a, j = self.acc, self.jerk
+        return change_distance(self.v0, vp, a, j) + change_distance(vp, self.v1, a, j)
+
+    def _peak(self, lo: float, hi: float) -> float:
+        """The peak speed in [lo, hi] whose ramps cover the length (f(lo) <= L < f(hi))."""
+        a, j, length = self.acc, self.jerk, self.length
+        x = hi
+        for _ in range(100):
+            f = self._distance(x) - length
+            if f > 0.0:
+                hi = x
+            else:
+                lo = x
+            if abs(f) <= 1e-14 * length or hi - lo <= 4e-16 * hi:
+                return x
+            # derivative of each ramp's distance with respect to the peak
+            g = 0.0
+            for v in (self.v0, self.v1):
+                dv = x - v
+                if dv * j >= a * a:
+                    g += 0.5 * (dv / a + a / j) + 0.5 * (v + x) / a
+                elif dv > 0.0:
+                    w = math.sqrt(dv / j)
+                    g += w + (v + x) / (2.0 * j * w)
+                else:
+                    g = math.inf
+            step = x - f / g if g > 0.0 and math.isfinite(g) else 0.5 * (lo + hi)
+            x = step if lo < step < hi else 0.5 * (lo + hi)
+        return lo
+
+    def _build(self) -> list[tuple[float, float, float, float, float]]:
+        """(start time, s, v, a, jerk) of each phase."""
+        out = []
+        t, s, v, a = 0.0, self.s0, self.v0, 0.0
+        phases = _ramp_phases(self.v0, self.peak, self.acc, self.jerk)
+        if self.cruise_s > 0.0:
+            phases.append((self.cruise_s, 0.0))
+        phases += _ramp_phases(self.peak, self.v1, self.acc, self.jerk)
+        for duration, j in phases:
+            if duration <= 0.0:
+                continue
+            out.append((t, s, v, a, j))
+            tau = duration
+            s += tau * (v + tau * (0.5 * a + tau * j / 6.0))
+            v += tau * (a + 0.5 * j * tau)
+            a += j * tau
+            t += duration
+        self._starts = [p[0] for p in out]
+        self._phases = out
+        return out
+
+    def at(self, tau: float) -> tuple[float, float, float]:
+        """Position along the primitive [m], speed [m/s], acceleration [m/s^2] at time
+        ``tau`` from the motion's start."""
+        if tau >= self.duration:
+            return self.s0 + self.length, self.v1, 0.0
+        if tau <= 0.0:
+            return self.s0, self.v0, 0.0
+        phases = self._phases if self._phases is not None else self._build()
+        if not phases:
+            return self.s0 + self.length, self.v1, 0.0
+        i = bisect.bisect_right(self._starts, tau) - 1
+        t0, s, v, a, j = phases[i if i >= 0 else 0]
+        x = tau - t0
+        return (s + x * (v + x * (0.5 * a + x * j / 6.0)), v + x * (a + 0.5 * j * x),
+                a + j * x)
+
+
+class _Ruckig:
+    """A ruckig trajectory (one degree of freedom) with the SCurve's ``at``/``duration``."""
+
+    __slots__ = ('duration', 'trajectory')
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        self.trajectory = trajectory
+        self.duration = float(trajectory.duration)
+
+    def at(self, tau: float) -> tuple[float, float, float]:
+        tau = min(max(tau, 0.0), self.duration)
         p, v, a = self.trajectory.at_time(tau)
         return p[0], v[0], a[0]
 
+    @property
+    def end(self) -> float:
+        """The largest position the motion reaches [m]."""
+        return float(self.trajectory.position_extrema[0].max)
+
+
+class Profile:
+    """A piece of the motion from time ``t0`` [s] for ``duration`` [s] on segment
+    ``primitive``: ``motion`` (an :class:`SCurve` or a ruckig motion, positions along the
+    segment), or without one a cruise at speed ``cruise`` from ``s0`` or a rest at ``s0``.
+
+    ``kind``: 'move', 'cruise', 'dwell' (G4), 'hold' (a feed hold's rest, open-ended until
+    a resume) or 'rest'.
+    """
+
+    __slots__ = ('cruise', 'duration', 'junction', 'kind', 'motion', 'primitive', 's0', 't0')
+
+    def __init__(self, t0: float, duration: float, primitive: int, s0: float,
+                 motion: SCurve | _Ruckig | None = None, cruise: float = 0.0,
+                 kind: str = 'move', junction: int = -1) -> None:
+        self.t0 = t0
+        self.duration = duration
+        self.primitive = primitive
+        self.s0 = s0
+        self.motion = motion
+        self.cruise = cruise
+        self.kind = kind
+        self.junction = junction
+        """For a dwell: the junction it waits at."""
+
+    def __repr__(self) -> str:
+        return (f'Profile(t0={self.t0!r}, duration={self.duration!r}, kind={self.kind!r}, '
+                f'primitive={self.primitive}, s0={self.s0!r}, cruise={self.cruise!r})')
+
+    @property
+    def moving(self) -> bool:
+        """A piece with motion (a profile or a cruise)."""
+        return self.kind in ('move', 'cruise')
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """Position along the primitive [m], speed [m/s], acceleration [m/s^2] at time t."""
+        m = self.motion
+        if m is not None:
+            return m.at(t - self.t0)
+        if self.cruise:
+            tau = t - self.t0
+            if tau < 0.0:
+                tau = 0.0
+            elif tau > self.duration:
+                tau = self.duration
+            return self.s0 + self.cruise * tau, self.cruise, 0.0
+        return self.s0, 0.0, 0.0
+
+    def truncated(self, t: float) -> Profile:
+        """This piece ending at time ``t``."""
+        return Profile(self.t0, t - self.t0, self.primitive, self.s0, self.motion,
+                       self.cruise, self.kind, self.junction)
+
 
 _OTG = Ruckig(1)
+_INPUT = InputParameter(1)
 
 
 def _input(limits: Limits, s: float, v: float, a: float) -> InputParameter:
-    inp = InputParameter(1)
+    inp = _INPUT
+    inp.control_interface = ControlInterface.Position
     inp.current_position = [s]
     inp.current_velocity = [v]
     inp.current_acceleration = [a]
@@ -97,11 +333,11 @@ def _input(limits: Limits, s: float, v: float, a: float) -> InputParameter:
 
 
 def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1: float
-                    ) -> Trajectory | None:
+                    ) -> _Ruckig | None:
     """Time-optimal jerk-limited motion from (s, v, a) to (s1, v1, 0), never backwards.
 
     Returns:
-        The trajectory, or None when no such motion exists (the end comes too soon).
+        The motion, or None when no such motion exists (the end comes too soon).
     """
     inp = _input(limits, s, v, a)
     inp.target_position = [s1]
@@ -117,10 +353,10 @@ def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1:
     lo, hi = traj.position_extrema[0].min, traj.position_extrema[0].max
     if hi > s1 + 1e-9 or lo < s - 1e-9:
         return None
-    return traj
+    return _Ruckig(traj)
 
 
-def stop_profile(limits: Limits, s: float, v: float, a: float) -> Trajectory:
+def stop_profile(limits: Limits, s: float, v: float, a: float) -> _Ruckig:
     """The quickest jerk-limited stop from (s, v, a): speed and acceleration 0 at its end."""
     inp = _input(limits, s, v, a)
     inp.control_interface = ControlInterface.Velocity
@@ -128,4 +364,5 @@ def stop_profile(limits: Limits, s: float, v: float, a: float) -> Trajectory:
     inp.target_acceleration = [0.0]
     traj = Trajectory(1)
     _OTG.calculate(inp, traj)
-    return traj
+    inp.control_interface = ControlInterface.Position
+    return _Ruckig(traj)
