@@ -262,8 +262,72 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     circle_speed = 2.0 * np.pi * 0.1 / 7.0
     assert np.max(speed) == pytest.approx(circle_speed, rel=1e-6)
     # clockwise from (0, 0.1), as x = r sin(2 pi t / T), y = r cos(2 pi t / T)
-    assert p[0] == pytest.approx([0.0, 0.1, -0.5], abs=1e-5)  # its first sample
+    # its first sample: the corner from the G0 is blended within the G64 tolerance
+    assert p[0] == pytest.approx([0.0, 0.1, -0.5], abs=2e-4)
     turn = np.unwrap(np.arctan2(p[:, 0], p[:, 1]))
-    assert np.all(np.diff(turn) >= 0.0) and turn[-1] == pytest.approx(2 * np.pi, abs=1e-9)
+    # one whole turn, the last sample within a period of its end (where it stops)
+    assert np.all(np.diff(turn) >= 0.0) and turn[-1] == pytest.approx(2 * np.pi, abs=1e-6)
     # the G2 block at the circle's speed takes one period plus its S-curve start and stop
     assert 7.0 < (end - start) * 1e-9 < 7.2
+
+
+def set_remote(node: Any, ex: Any, target: str, name: str, value: Any) -> None:
+    """Set a parameter of another process's node through its set_parameters service."""
+    from rcl_interfaces.srv import SetParameters
+
+    client = node.create_client(SetParameters, f'/{target}/set_parameters')
+    assert spin_until(ex, client.service_is_ready, timeout_s=30.0)
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    assert spin_until(ex, future.done, timeout_s=30.0)
+    result = future.result()
+    assert result is not None and result.results[0].successful, result
+    node.destroy_client(client)
+
+
+def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -> None:
+    """Through bringup: 50 % feed from about 0.3 s, a hold of about 1 s of wall time, then
+    a resume: the run goes on until the program's end, wherever that moved."""
+    program = tmp_path / 'p.ngc'
+    program.write_text(PROGRAM)
+    domain = unique_domain()
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program', str(program),
+         '--params-file', 'computed_torque.yaml', '--output-dir', str(tmp_path), '--name',
+         'retimed', '--quiet', '--json', '--timeout-s', '240'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=isolated_env(domain),
+        cwd=REPO)
+    from rosgraph_msgs.msg import Clock
+
+    with ros_context(domain) as (ctx, ex):
+        from rclpy.node import Node
+
+        node = Node('test_client', context=ctx)
+        ex.add_node(node)
+        now = [0.0]
+        node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(
+            0, m.clock.sec + m.clock.nanosec * 1e-9), READER_QOS)
+        assert spin_until(ex, lambda: now[0] >= 0.3, timeout_s=120.0)
+        set_remote(node, ex, 'trajectory_generator', 'feed_override', 0.5)
+        assert spin_until(ex, lambda: now[0] >= 1.0, timeout_s=60.0)
+        set_remote(node, ex, 'trajectory_generator', 'feed_hold', True)
+        spin_until(ex, lambda: False, timeout_s=1.0)
+        set_remote(node, ex, 'trajectory_generator', 'feed_hold', False)
+        node.destroy_node()
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    bag = tmp_path / 'retimed'
+    statuses = messages(bag, '/nc/status')
+    values = [{kv.key: kv.value for kv in m.status[0].values} for m in statuses]
+    states = messages(bag, '/joint_states')
+    # the run ended where the last status said, with the program finished
+    assert values[-1]['state'] == 'finished'
+    assert int(values[-1]['end_step']) == len(states)
+    assert {'0.5'} <= {v['feed_scale'] for v in values}
+    assert any(v['state'] == 'held' for v in values)
+    planned = load_program_run({'type': 'program', 'file': str(program)}, node_machine(),
+                               RATE_HZ)
+    assert len(states) > round(planned.end_s * RATE_HZ) + 500  # slower, and it waited
+    stamps = [stamp_ns(m.header.stamp) for m in states]
+    assert stamps == [round(k * 1e9 / RATE_HZ) for k in range(len(states))]
+    assert json.loads(out[out.index('{'):])['warnings'] == []
