@@ -27,6 +27,9 @@ MACHINE = MachineParams()
 #: The same machine with rods that never bind: only the path limits shape the motion.
 FREE_RODS = dataclasses.replace(MACHINE, rod_velocity_max_m_s=10.0,
                                 rod_acceleration_max_m_s2=100.0)
+#: Rods that bind before the path limits do (the random programs use both machines).
+TIGHT_RODS = dataclasses.replace(MACHINE, rod_velocity_max_m_s=0.04,
+                                 rod_acceleration_max_m_s2=0.5)
 KIN = Kinematics(MACHINE)
 WORK_OFFSET = (0.0, 0.0, -0.5)
 DT = 1.0e-3
@@ -428,14 +431,14 @@ SETTINGS = settings(max_examples=25, deadline=None, derandomize=True,
 
 
 @SETTINGS
-@given(programs())
-def test_random_programs_stay_within_every_limit_and_the_tolerance(text):
-    prog, path = plan(text)
+@given(programs(), st.sampled_from([MACHINE, TIGHT_RODS]))
+def test_random_programs_stay_within_every_limit_and_the_tolerance(text, machine):
+    prog, path = plan(text, machine)
     s = sample_all(path)
-    assert_within_limits(s)
+    assert_within_limits(s, machine)
     dev = path_deviation(prog, s)
     assert float(np.max(dev)) <= 1e-9, (float(np.max(dev)), s.t[int(np.argmax(dev))])
-    assert_continuous(s, MACHINE)
+    assert_continuous(s, machine)
     assert np.linalg.norm(s.p[-1] - end_point(prog)) < 1e-12
     assert np.all(s.v[-1] == 0.0)
 
@@ -487,13 +490,14 @@ def events(draw, duration: float):
 
 
 @SETTINGS
-@given(programs(max_blocks=4), st.data())
-def test_override_and_hold_at_random_times_keep_the_limits_and_continuity(text, data):
-    prog, path = plan(text)
+@given(programs(max_blocks=4), st.sampled_from([MACHINE, TIGHT_RODS]), st.data())
+def test_override_and_hold_at_random_times_keep_the_limits_and_continuity(text, machine,
+                                                                          data):
+    prog, path = plan(text, machine)
     evs = data.draw(events(path.duration_s))
     s = run_with_events(path, evs)
-    assert_within_limits(s)
-    assert_continuous(s, MACHINE)
+    assert_within_limits(s, machine)
+    assert_continuous(s, machine)
     dev = path_deviation(prog, s)
     assert float(np.max(dev)) <= 1e-9, (float(np.max(dev)), s.t[int(np.argmax(dev))])
     assert math.isfinite(path.duration_s)

@@ -115,6 +115,14 @@ class Primitive:
         """Unit tangent at ``s``."""
         return _unit(self.at(s)[1])
 
+    def tangent_start(self) -> Vec3:
+        """Unit tangent at the start."""
+        return self.tangent(0.0)
+
+    def tangent_end(self) -> Vec3:
+        """Unit tangent at the end."""
+        return self.tangent(self.length)
+
     @property
     def speed_max(self) -> float:
         """Largest |p'| over the primitive (1 for lines and circles)."""
@@ -164,6 +172,12 @@ class Line(Primitive):
         return (a[0] + s * u[0], a[1] + s * u[1], a[2] + s * u[2])
 
     def tangent(self, s: float) -> Vec3:
+        return self.direction
+
+    def tangent_start(self) -> Vec3:
+        return self.direction
+
+    def tangent_end(self) -> Vec3:
         return self.direction
 
     def eval_many(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -259,6 +273,13 @@ class Arc(Primitive):
         k = self._k
         return self.radius * k * k
 
+    def tangent_start(self) -> Vec3:
+        k, lin, e2 = self._k * self.radius, self._lin, self.e2
+        return _unit((k * e2[0] + lin[0], k * e2[1] + lin[1], k * e2[2] + lin[2]))
+
+    def tangent_end(self) -> Vec3:
+        return _unit(self.at(self.length)[1])
+
     @property
     def planar(self) -> bool:
         """No rise and no drift to speak of: a circular arc in its plane."""
@@ -319,10 +340,12 @@ def corner_fillet(corner: Sequence[float], t_in: Sequence[float], t_out: Sequenc
     Returns:
         (tangent length [m], the arc), or None when the corner is straight or reverses.
     """
-    ti, to = _vec(t_in), _vec(t_out)
-    cr = _cross(ti, to)
-    s = _norm(cr)
-    phi = math.atan2(s, max(-1.0, min(1.0, _dot(ti, to))))
+    tx, ty, tz = t_in[0], t_in[1], t_in[2]
+    ox, oy, oz = t_out[0], t_out[1], t_out[2]
+    nx, ny, nz = ty * oz - tz * oy, tz * ox - tx * oz, tx * oy - ty * ox
+    s = math.sqrt(nx * nx + ny * ny + nz * nz)
+    c = tx * ox + ty * oy + tz * oz
+    phi = math.atan2(s, c if c < 1.0 else 1.0)
     if phi < 1e-12 or phi > math.pi - 1e-9 or tolerance_m <= 0.0 or s <= 0.0:
         return None
     half = 0.5 * phi
@@ -333,13 +356,12 @@ def corner_fillet(corner: Sequence[float], t_in: Sequence[float], t_out: Sequenc
         radius = tangent / math.tan(half)
     if tangent < MIN_LENGTH_M:
         return None
-    c = _vec(corner)
-    a = _axpy(-tangent, ti, c)
-    normal = (cr[0] / s, cr[1] / s, cr[2] / s)
-    e2 = ti  # the arc starts along the incoming line
-    e1 = _scale(_cross(normal, ti), -1.0)  # from the centre to the arc's start
-    center = _axpy(-radius, e1, a)
-    return tangent, Arc(radius * phi, -1, center, e1, e2, normal, radius, phi)
+    nx, ny, nz = nx / s, ny / s, nz / s
+    # the arc starts along the incoming line (e2); e1 from the centre to its start
+    e1 = (ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx)  # t_in x n
+    ax, ay, az = corner[0] - tangent * tx, corner[1] - tangent * ty, corner[2] - tangent * tz
+    center = (ax - radius * e1[0], ay - radius * e1[1], az - radius * e1[2])
+    return tangent, Arc(radius * phi, -1, center, e1, (tx, ty, tz), (nx, ny, nz), radius, phi)
 
 
 # -- blends of corners with arcs ---------------------------------------------------------
@@ -505,7 +527,7 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
             return None
         return fillet[0], fillet[0], fillet[1]
     corner = a.end
-    ta, tb = a.tangent(a.length), b.tangent(0.0)
+    ta, tb = a.tangent_end(), b.tangent_start()
     cr = _cross(ta, tb)
     s = _norm(cr)
     phi = math.atan2(s, max(-1.0, min(1.0, _dot(ta, tb))))
@@ -600,6 +622,6 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
     e1 = _unit(_sub(start, center))
     r_end = _unit(_sub(end, center))
     sweep = math.atan2(_dot(_cross(e1, r_end), normal), _dot(e1, r_end))
-    if sweep <= 0.0:
+    if sweep <= 0.0 or rho * sweep < MIN_LENGTH_M or _norm(_sub(start, center)) < 1e3 * MIN_LENGTH_M:
         return None
     return trim_a, trim_b, Arc.make(start, end, center, normal, sweep, -1)

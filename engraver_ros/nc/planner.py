@@ -34,7 +34,10 @@ acceleration limits (tip and rods) give in one control period.
 from __future__ import annotations
 
 import bisect
+import contextlib
+import gc
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -42,7 +45,7 @@ from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
 from ..core.trajectory import TipSample, Trajectory
 from ..core.validate import FloatArray, finite_float
-from .geometry import Arc, Line, Primitive, blend_corner, eval_arcs, eval_lines
+from .geometry import Arc, Line, Primitive, blend_corner, corner_fillet, eval_arcs, eval_lines
 from .moves import ArcFeed, Dwell, Program, Source, StraightFeed, Traverse
 from .profile import (
     Limits,
@@ -50,6 +53,7 @@ from .profile import (
     Profile,
     SCurve,
     change_distance,
+    scurves,
     least_speed,
     reachable_speed,
     stop_profile,
@@ -102,6 +106,7 @@ class _Segment:
 
 
 _Raw = tuple[Primitive | None, int, float, str, float]  # prim, move, feed, mode, tolerance
+_Prim = tuple[Primitive | None, int, float, str, bool]  # prim, move, feed, mode, tangent in
 
 
 class PlannedPath(Trajectory):
@@ -133,17 +138,26 @@ class PlannedPath(Trajectory):
         self._seed = 0.0  # re-timing: an end speed of the current segment known reachable
         self._start = tuple(float(x) for x in program.start_m)
         self.duration_s = 0.0
+        with _no_gc():
+            self._plan()
+
+    def _plan(self) -> None:
         self._build()
         n = len(self.segments)
         self._speeds = [0.0] * (n + 1)
-        self._static_caps = [0.0] * (n + 1)  # junction caps without the feeds
-        self._feed_caps = [0.0] * (n + 1)    # the lesser programmed feed of both sides
+        # per junction: the cap without the feeds, the lesser feed of both sides, a stop
+        self._static_caps = [0.0] * (n + 1)
+        self._feed_caps = [0.0] * (n + 1)
         self._stop_at = [True] * (n + 1)
-        for j in range(1, n):
-            a, b = self.segments[j - 1], self.segments[j]
-            self._stop_at[j] = j in self._stops
-            self._static_caps[j] = min(a.hard, b.hard, self._corner_caps.get(j, math.inf))
-            self._feed_caps[j] = min(a.feed, b.feed)
+        if n > 1:
+            hard, feed = self._arr_hard, self._arr_feed
+            self._static_caps[1:n] = np.minimum(hard[:-1], hard[1:]).tolist()
+            self._feed_caps[1:n] = np.minimum(feed[:-1], feed[1:]).tolist()
+            self._stop_at[1:n] = [False] * (n - 1)
+            for j, cap in self._corner_caps.items():
+                self._static_caps[j] = min(self._static_caps[j], cap)
+            for j in self._stops:
+                self._stop_at[j] = True
         if n:
             self._junction_speeds(0, 0.0)
             self._finish(self._follow(0.0, 0))
@@ -161,13 +175,14 @@ class PlannedPath(Trajectory):
         raw: list[_Raw] = []
         position = self._start
         for index, move in enumerate(moves):
-            if isinstance(move, Dwell):
-                raw.append((None, index, move.duration_s, 'dwell', 0.0))
+            kind = type(move)
+            if kind is Dwell:
+                raw.append((None, index, move.duration_s, 'dwell', 0.0))  # type: ignore[union-attr]
                 continue
-            if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
+            if kind is not Traverse and kind is not StraightFeed and kind is not ArcFeed:
                 continue
-            start = move.start_m
-            if math.dist(start, position) > 1e-9:
+            start = move.start_m  # type: ignore[union-attr]
+            if start != position and math.dist(start, position) > 1e-9:
                 raise PlanError(f'{_where(move.source)}: move starts at {list(start)} m, '
                                 f'not where the previous one ended ({list(position)} m)')
             prim: Primitive | None
@@ -179,7 +194,7 @@ class PlannedPath(Trajectory):
             position = move.end_m
             if prim is None:
                 continue
-            if isinstance(move, Traverse):
+            if kind is Traverse:
                 feed = math.inf
             elif move.duration_s is not None:
                 feed = prim.length / move.duration_s
@@ -191,8 +206,9 @@ class PlannedPath(Trajectory):
             raw.append((prim, index, feed, path.mode, tol))
         self._bound(self._blend(raw))
 
-    def _blend(self, raw: list[_Raw]) -> list[tuple[Primitive | None, int, float, str]]:
-        """Trim corners under G64 into blends; the primitives in order, dwells as None."""
+    def _blend(self, raw: list[_Raw]) -> list[_Prim]:
+        """Trim corners under G64 into blends; the primitives in order, dwells as None,
+        each with whether it starts tangent to the one before by construction."""
         trims = [[0.0, 0.0] for _ in raw]  # (start, end) trim of each primitive [m]
         blends: dict[int, Arc] = {}
         for i in range(len(raw) - 1):
@@ -200,33 +216,47 @@ class PlannedPath(Trajectory):
             pb = raw[i + 1][0]
             if pa is None or pb is None or mode != 'G64' or tol <= 0.0:
                 continue
-            got = blend_corner(pa, pb, tol, 0.5 * pa.length, 0.5 * pb.length)
-            if got is None:
-                continue
-            trim_a, trim_b, arc = got
+            if type(pa) is Line and type(pb) is Line:
+                la, lb = pa.length, pb.length
+                fillet = corner_fillet(pa.point(la), pa.direction, pb.direction, tol,
+                                       0.5 * (la if la < lb else lb))
+                if fillet is None:
+                    continue
+                trim_a = trim_b = fillet[0]
+                arc = fillet[1]
+            else:
+                got = blend_corner(pa, pb, tol, 0.5 * pa.length, 0.5 * pb.length)
+                if got is None:
+                    continue
+                trim_a, trim_b, arc = got
             trims[i][1], trims[i + 1][0] = trim_a, trim_b
             arc.move = move
             blends[i] = arc
-        out: list[tuple[Primitive | None, int, float, str]] = []
+        out: list[_Prim] = []
+        after_blend = False
         for i, (prim, move, feed, mode, _tol) in enumerate(raw):
             if prim is None:
-                out.append((None, move, feed, 'dwell'))
+                out.append((None, move, feed, 'dwell', False))
+                after_blend = False
                 continue
             t0, t1 = trims[i]
             if t0 or t1:
                 part = prim.sub(t0, prim.length - t1)
                 if part is not None and part.length > 1e-7:
-                    out.append((part, move, feed, mode))
+                    out.append((part, move, feed, mode, after_blend))
+                    after_blend = False
             else:
-                out.append((prim, move, feed, mode))
+                out.append((prim, move, feed, mode, after_blend))
+                after_blend = False
             if i in blends:
-                out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend'))
+                out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend', True))
+                after_blend = True
         return out
 
-    def _bound(self, prims: list[tuple[Primitive | None, int, float, str]]) -> None:
+    def _bound(self, prims: list[_Prim]) -> None:
         """Each primitive's speed, acceleration and jerk bounds; the workspace check."""
         m = self.machine
-        motion = [(p, mv, f) for p, mv, f, _ in prims if p is not None]
+        motion = [(p, mv, f) for p, mv, f, _, _ in prims if p is not None]
         if not motion:
             self._layout(prims, [])
             return
@@ -234,33 +264,47 @@ class PlannedPath(Trajectory):
         # samples: lines and long arcs along their length (direction derivatives), short
         # planar arcs (the blends) at their middle (bounds over every direction of their
         # plane)
-        line_ix, line_n, arc_ix, arc_n, small_ix = [], [], [], [], []
+        line_ix: list[int] = []
+        arc_ix: list[int] = []
+        arc_n: list[int] = []
+        small_ix: list[int] = []
+        lengths = [p.length for p, _, _ in motion]
+        speed = np.ones(count)
+        curv = np.zeros(count)
+        step, step_rad = SAMPLE_STEP_M, SAMPLE_STEP_RAD
         for k, (prim, _, _) in enumerate(motion):
-            if isinstance(prim, Line):
+            if type(prim) is Line:
                 line_ix.append(k)
-                line_n.append(max(math.ceil(prim.length / SAMPLE_STEP_M), 1))
-            elif isinstance(prim, Arc) and prim.length <= SAMPLE_STEP_M and prim.planar:
+                continue
+            assert isinstance(prim, Arc)
+            speed[k] = prim.speed_max
+            curv[k] = prim.curvature_max
+            if prim.length <= step and prim.planar:
                 small_ix.append(k)
             else:
-                assert isinstance(prim, Arc)
                 arc_ix.append(k)
-                arc_n.append(max(math.ceil(prim.length / SAMPLE_STEP_M),
-                                 math.ceil(prim.angle / SAMPLE_STEP_RAD), 4))
+                arc_n.append(max(math.ceil(prim.length / step), math.ceil(prim.angle / step_rad),
+                                 4))
+        length_arr = np.array(lengths)
         g1 = np.zeros((count, 3))
         g2 = np.zeros((count, 3))
         first_bad = np.full(count, -1, dtype=np.int64)  # a sample outside, per primitive
         tips: dict[int, FloatArray] = {}
         if line_ix:
             lines = [motion[k][0] for k in line_ix]
-            idx, s = _sample_params(np.array([p.length for p in lines]), np.array(line_n))
+            which = np.array(line_ix)
+            line_len = length_arr[which]
+            idx, s = _sample_params(line_len, np.maximum(np.ceil(line_len / step), 1.0)
+                                    .astype(np.int64))
             p, d1, d2 = eval_lines(np.array([p.start_m for p in lines]),  # type: ignore[attr-defined]
                                    np.array([p.direction for p in lines]), idx, s)  # type: ignore[attr-defined]
-            self._sampled_bounds(np.array(line_ix), idx, p, d1, d2, g1, g2, first_bad, tips)
+            self._sampled_bounds(which, idx, p, d1, d2, g1, g2, first_bad, tips)
         if arc_ix:
             arcs = [motion[k][0] for k in arc_ix]
-            idx, s = _sample_params(np.array([p.length for p in arcs]), np.array(arc_n))
+            which = np.array(arc_ix)
+            idx, s = _sample_params(length_arr[which], np.array(arc_n))
             p, d1, d2 = eval_arcs(arcs, idx, s)  # type: ignore[arg-type]
-            self._sampled_bounds(np.array(arc_ix), idx, p, d1, d2, g1, g2, first_bad, tips)
+            self._sampled_bounds(which, idx, p, d1, d2, g1, g2, first_bad, tips)
         if small_ix:
             self._planar_bounds([motion[k][0] for k in small_ix], np.array(small_ix), g1, g2,  # type: ignore[misc]
                                 first_bad, tips)
@@ -272,13 +316,13 @@ class PlannedPath(Trajectory):
             raise PlanError(f'{_where(move.source)}: the path leaves the workspace at '
                             f'{[round(float(x), 6) for x in tip]} m in base_link '
                             f'({self._why_outside(tip)})')
-        speed = np.array([p.speed_max for p, _, _ in motion])
-        curv = np.array([p.curvature_max for p, _, _ in motion])
         feed = np.array([f for _, _, f in motion])
         hard, acc = _speed_bounds(m, speed, curv, g1, g2, feed)
         jerk = m.path_jerk_max_m_s3 / speed
         segs = [_Segment(prim, mv, f, h, a, j) for (prim, mv, f), h, a, j
                 in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), strict=True)]
+        self._arr_len = length_arr
+        self._arr_acc, self._arr_jerk, self._arr_hard, self._arr_feed = acc, jerk, hard, feed
         self._layout(prims, segs)
 
     def _sampled_bounds(self, which: FloatArray, idx: FloatArray, p: FloatArray,
@@ -312,14 +356,14 @@ class PlannedPath(Trajectory):
         |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|."""
         kin = self.kin
         h = FD_STEP_M
-        mid = np.array([a.point(0.5 * a.length) for a in arcs])
+        n = len(arcs)
         ea = np.array([a.e1 for a in arcs])
         eb = np.array([a.e2 for a in arcs])
+        mid = eval_arcs(arcs, np.arange(n), 0.5 * np.array([a.length for a in arcs]))[0]
         r2 = 1.0 / math.sqrt(2.0)
         offsets = [np.zeros_like(ea), h * ea, -h * ea, h * eb, -h * eb,
                    h * r2 * (ea + eb), -h * r2 * (ea + eb), h * r2 * (ea - eb),
                    -h * r2 * (ea - eb)]
-        n = len(arcs)
         pts = np.concatenate([mid + o for o in offsets])
         poses = kin.poses_of_tips(pts)
         q = kin.rod_lengths_of_poses(poses).reshape(9, n, 3)
@@ -356,14 +400,13 @@ class PlannedPath(Trajectory):
             return str(err)
         return 'between two samples'  # pragma: no cover - the samples found it
 
-    def _layout(self, prims: list[tuple[Primitive | None, int, float, str]],
-                segs: list[_Segment]) -> None:
+    def _layout(self, prims: list[_Prim], segs: list[_Segment]) -> None:
         """Order the segments; junction j is before segment j (j = len: the end)."""
         self.segments = segs
         k = 0
         prev_mode = ''
         prev_prim: Primitive | None = None
-        for prim, _move, feed, mode in prims:
+        for prim, _move, feed, mode, smooth in prims:
             if prim is None:
                 self._rests[k] = self._rests.get(k, 0.0) + feed
                 self._stops.add(k)
@@ -371,8 +414,8 @@ class PlannedPath(Trajectory):
                 continue
             if prev_mode == 'G61.1':
                 self._stops.add(k)
-            elif prev_prim is not None and k > 0:
-                t_in, t_out = prev_prim.tangent(prev_prim.length), prim.tangent(0.0)
+            elif prev_prim is not None and not smooth:
+                t_in, t_out = prev_prim.tangent_end(), prim.tangent_start()
                 c = t_in[0] * t_out[0] + t_in[1] * t_out[1] + t_in[2] * t_out[2]
                 if c < 1.0 - 1e-15:
                     phi = math.acos(max(-1.0, c))
@@ -472,45 +515,94 @@ class PlannedPath(Trajectory):
 
     def _follow(self, t: float, first: int) -> float:
         """Pieces of segments ``first`` on from rest in acceleration at the junction
-        speeds; returns the end time. Dwells wait at their junctions."""
-        segs = self.segments
-        n = len(segs)
-        speeds = self._speeds
+        speeds; returns the end time. Dwells wait at their junctions.
+
+        The S-curves of a run of feasible segments are solved at once (arrays); a
+        segment whose speeds cannot be joined (only after a speed fixed by a re-timing)
+        gets the end speed it can reach, and the speeds after it follow from there.
+        """
+        n = len(self.segments)
+        j = first
+        while j < n:
+            t, bad = self._follow_run(t, j)
+            if bad is None:
+                break
+            t = self._follow_one(t, bad)
+            j = bad + 1
         rests = self._rests
-        pieces = self._pieces
-        scale = self.feed_scale
-        cruise_len = CRUISE_LENGTH_M
-        for j in range(first, n):
-            if j in rests:
-                pieces.append(Profile(t, rests[j], j, 0.0, kind='dwell', junction=j))
-                t += rests[j]
-            seg = segs[j]
-            v0, v1 = speeds[j], speeds[j + 1]
-            length = seg.length
-            if v0 == v1 and v0 > 0.0 and length < cruise_len:
-                duration = length / v0
-                pieces.append(Profile(t, duration, j, 0.0, cruise=v0, kind='cruise'))
-                t += duration
-                continue
-            if change_distance(v0, v1, seg.acc, seg.jerk) > length:
-                # only after a speed fixed by a re-timing: the end speed it can reach
-                v1 = (least_speed(v0, length, seg.acc, seg.jerk) if v1 < v0
-                      else reachable_speed(v0, length, seg.acc, seg.jerk))
-                if v1 > v0:
-                    v1 = v0 + REACH_SHARE * (v1 - v0)
-                if v1 > 0.0 and self._stop_at[j + 1]:
-                    raise PlanError(f'{_where(self._source(j))}: cannot re-time the motion '
-                                    f'here within the limits ({v1:.6g} m/s at a stop)')
-                self._junction_speeds(j + 1, v1)
-            cap = seg.hard if seg.feed == math.inf else min(seg.hard, seg.feed * scale)
-            curve = SCurve(length, v0, v1, max(cap, v1), seg.acc, seg.jerk)
-            pieces.append(Profile(t, curve.duration, j, 0.0, curve))
-            t += curve.duration
         if n in rests:
-            pieces.append(Profile(t, rests[n], n - 1, segs[-1].length, kind='dwell',
-                                  junction=n))
+            self._pieces.append(Profile(t, rests[n], n - 1, self.segments[-1].length,
+                                        kind='dwell', junction=n))
             t += rests[n]
         return t
+
+    def _follow_run(self, t: float, a: int) -> tuple[float, int | None]:
+        """Pieces from segment ``a`` on up to the first that needs :meth:`_follow_one`
+        (returned, None: to the end)."""
+        speeds = np.array(self._speeds[a:])
+        v0, v1 = speeds[:-1], speeds[1:]
+        length, acc, jerk = self._arr_len[a:], self._arr_acc[a:], self._arr_jerk[a:]
+        cap = np.minimum(self._arr_hard[a:], self._arr_feed[a:] * self.feed_scale)
+        cruise = (v0 == v1) & (v0 > 0.0) & (length < CRUISE_LENGTH_M)
+        vmax = np.maximum(cap, v1)
+        peak, coast, duration, infeasible = scurves(length, v0, np.minimum(v1, vmax), vmax,
+                                                    acc, jerk)
+        bad = np.flatnonzero((infeasible | (v0 > vmax)) & ~cruise)
+        count = int(bad[0]) if len(bad) else len(v0)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            duration = np.where(cruise, length / v0, duration)[:count]
+        dwell = np.zeros(count)
+        for jj, rest in self._rests.items():
+            if a <= jj < a + count:
+                dwell[jj - a] = rest
+        ends = t + np.cumsum(dwell + duration)
+        starts = (ends - duration).tolist()
+        pieces = self._pieces
+        lens, accs, jerks = length.tolist(), acc.tolist(), jerk.tolist()
+        v0l, v1l, pkl, col, dul = (v0.tolist(), v1.tolist(), peak.tolist(), coast.tolist(),
+                                   duration.tolist())
+        crl, dwl = cruise.tolist(), dwell.tolist()
+        known = SCurve.known
+        for i in range(count):
+            j = a + i
+            if dwl[i]:
+                pieces.append(Profile(starts[i] - dwl[i], dwl[i], j, 0.0, kind='dwell',
+                                      junction=j))
+            if crl[i]:
+                pieces.append(Profile(starts[i], dul[i], j, 0.0, cruise=v0l[i], kind='cruise'))
+            else:
+                pieces.append(Profile(starts[i], dul[i], j, 0.0,
+                                      known(lens[i], v0l[i], v1l[i], accs[i], jerks[i],
+                                            pkl[i], col[i], dul[i])))
+        t_end = float(ends[-1]) if count else t
+        return t_end, (a + count if count < len(v0) else None)
+
+    def _follow_one(self, t: float, j: int) -> float:
+        """The piece of segment ``j`` (its dwell first) when its speeds cannot be joined
+        as they are, or it starts above its speed cap."""
+        rests = self._rests
+        if j in rests:
+            self._pieces.append(Profile(t, rests[j], j, 0.0, kind='dwell', junction=j))
+            t += rests[j]
+        seg = self.segments[j]
+        v0, v1 = self._speeds[j], self._speeds[j + 1]
+        length = seg.length
+        if v0 == v1 and v0 > 0.0 and length < CRUISE_LENGTH_M:  # pragma: no cover
+            self._pieces.append(Profile(t, length / v0, j, 0.0, cruise=v0, kind='cruise'))
+            return t + length / v0
+        if change_distance(v0, v1, seg.acc, seg.jerk) > length:
+            # only after a speed fixed by a re-timing: the end speed it can reach
+            v1 = (least_speed(v0, length, seg.acc, seg.jerk) if v1 < v0
+                  else reachable_speed(v0, length, seg.acc, seg.jerk))
+            if v1 > v0:
+                v1 = v0 + REACH_SHARE * (v1 - v0)
+            if v1 > 0.0 and self._stop_at[j + 1]:
+                raise PlanError(f'{_where(self._source(j))}: cannot re-time the motion '
+                                f'here within the limits ({v1:.6g} m/s at a stop)')
+            self._junction_speeds(j + 1, v1)
+        curve = SCurve(length, v0, v1, max(self._speed_cap(j), v1), seg.acc, seg.jerk)
+        self._pieces.append(Profile(t, curve.duration, j, 0.0, curve))
+        return t + curve.duration
 
     def _finish(self, t: float) -> None:
         self.duration_s = t
@@ -624,6 +716,10 @@ class PlannedPath(Trajectory):
         """Re-plan from time ``t`` on, from the state the motion has there."""
         if not self.segments or t >= self.duration_s:
             return
+        with _no_gc():
+            self._retime_at(t)
+
+    def _retime_at(self, t: float) -> None:
         t = max(t, 0.0)
         i = self._piece_at(t)
         p = self._pieces[i]
@@ -648,7 +744,7 @@ class PlannedPath(Trajectory):
         # an end speed of this segment the state is known to reach: the old motion's
         # (0 when it stopped before the segment's end)
         end_s, end_v, _ = p.at(p.t0 + p.duration)
-        self._seed = end_v if end_s >= self.segments[p.primitive].length - 1e-12 else 0.0
+        self._seed = end_v if end_s >= self.segments[p.primitive].length - 1e-9 else 0.0
         if t > p.t0:
             self._pieces[i] = p.truncated(t)
             i += 1
@@ -705,11 +801,15 @@ class PlannedPath(Trajectory):
         def trial(x: float) -> object | None:
             return transit_profile(limits, s, v, a, seg.length, x)
 
-        # a reachable speed: the old motion's end speed, else a scan of the range
-        seed = trial(self._seed)
-        if seed is not None:
-            found = [(self._seed, seed)]
-        else:
+        # a reachable speed: the old motion's end speed, the speed now, a stop, else a
+        # scan of the range
+        found = []
+        for x in (self._seed, v, 0.0):
+            tr = trial(x)
+            if tr is not None:
+                found.append((x, tr))
+                break
+        if not found:
             grid = [limits.velocity * i / 64.0 for i in range(65)]
             found = [(x, tr) for x in grid if (tr := trial(x)) is not None]
         if not found:
@@ -769,6 +869,19 @@ class PlannedPath(Trajectory):
             v = v_end
         self._pieces.append(Profile(t, math.inf, k, s, kind='hold'))
         return math.inf
+
+
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """The cyclic garbage collector paused: planning makes ~10 objects per block, none
+    in cycles, and the collector's passes over them cost up to a third of the time."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _sample_params(lengths: FloatArray, intervals: FloatArray) -> tuple[FloatArray, FloatArray]:

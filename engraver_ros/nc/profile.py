@@ -15,10 +15,14 @@ import bisect
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 __all__ = ['Limits', 'PlanError', 'Profile', 'SCurve', 'change_distance', 'least_speed',
-           'reachable_speed', 'stop_profile', 'transit_profile']
+           'reachable_speed', 'scurves', 'stop_profile', 'transit_profile']
+
+FloatArray = NDArray[np.float64]
 
 
 class PlanError(ValueError):
@@ -149,6 +153,18 @@ class SCurve:
         self.duration = (ramp_time(vp - v0, acc, jerk) + cruise
                          + ramp_time(vp - v1, acc, jerk))
 
+    @classmethod
+    def known(cls, length: float, v0: float, v1: float, acc: float, jerk: float,
+              peak: float, cruise_s: float, duration: float) -> SCurve:
+        """The motion with its peak speed and cruise time already solved for
+        (:func:`scurves`)."""
+        c = cls.__new__(cls)
+        c.length, c.v0, c.v1, c.acc, c.jerk, c.s0 = length, v0, v1, acc, jerk, 0.0
+        c.peak, c.cruise_s, c.duration = peak, cruise_s, duration
+        c._phases = None
+        c._starts = []
+        return c
+
     def _brake(self, vmax: float) -> None:
         """From above the speed limit: down to vmax, a cruise there, on to v1 (vmax >= v1);
         without the room, to the least cruise speed that leaves it."""
@@ -178,31 +194,42 @@ class SCurve:
         return change_distance(self.v0, vp, a, j) + change_distance(vp, self.v1, a, j)
 
     def _peak(self, lo: float, hi: float) -> float:
-        """The peak speed in [lo, hi] whose ramps cover the length (f(lo) <= L < f(hi))."""
+        """The peak speed in [lo, hi] whose ramps cover the length (f(lo) <= L < f(hi)).
+
+        Newton's method on y = sqrt(vp - lo), where the distance is smooth (its slope in
+        vp is infinite at lo), bracketed by bisection.
+        """
         a, j, length = self.acc, self.jerk, self.length
-        x = hi
+        c = a * a / j
+        sj = math.sqrt(j)
+        ends = (self.v0, self.v1)
+        y_lo, y_hi = 0.0, math.sqrt(hi - lo)
+        y = 0.5 * y_hi
         for _ in range(100):
-            f = self._distance(x) - length
-            if f > 0.0:
-                hi = x
-            else:
-                lo = x
-            if abs(f) <= 1e-14 * length or hi - lo <= 4e-16 * hi:
-                return x
-            # derivative of each ramp's distance with respect to the peak
+            x = lo + y * y
+            f = -length
             g = 0.0
-            for v in (self.v0, self.v1):
+            for v in ends:
                 dv = x - v
-                if dv * j >= a * a:
-                    g += 0.5 * (dv / a + a / j) + 0.5 * (v + x) / a
+                if dv >= c:
+                    ramp = dv / a + a / j
+                    f += 0.5 * (v + x) * ramp
+                    g += (0.5 * ramp + 0.5 * (v + x) / a) * 2.0 * y
                 elif dv > 0.0:
                     w = math.sqrt(dv / j)
-                    g += w + (v + x) / (2.0 * j * w)
-                else:
-                    g = math.inf
-            step = x - f / g if g > 0.0 and math.isfinite(g) else 0.5 * (lo + hi)
-            x = step if lo < step < hi else 0.5 * (lo + hi)
-        return lo
+                    f += (v + x) * w
+                    g += 2.0 * y * w + (v + x) * y / (sj * math.sqrt(dv))
+                elif v == lo:
+                    g += (v + x) / sj
+            if f > 0.0:
+                y_hi = y
+            else:
+                y_lo = y
+            if abs(f) <= 1e-14 * length or y_hi - y_lo <= 1e-16 * (y_hi + 1e-300):
+                return x
+            step = y - f / g if g > 0.0 else -1.0
+            y = step if y_lo < step < y_hi else 0.5 * (y_lo + y_hi)
+        return lo + y_lo * y_lo
 
     def _build(self) -> list[tuple[float, float, float, float, float]]:
         """(start time, s, v, a, jerk) of each phase."""
@@ -242,19 +269,95 @@ class SCurve:
                 a + j * x)
 
 
+def _np_change_distance(v0: FloatArray, v1: FloatArray, acc: FloatArray, jerk: FloatArray
+                        ) -> FloatArray:
+    return 0.5 * (v0 + v1) * _np_ramp_time(v1 - v0, acc, jerk)
+
+
+def _np_ramp_time(dv: FloatArray, acc: FloatArray, jerk: FloatArray) -> FloatArray:
+    dv = np.abs(dv)
+    return np.where(dv * jerk >= acc * acc, dv / acc + acc / jerk,
+                    2.0 * np.sqrt(dv / jerk))
+
+
+def scurves(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArray,
+            acc: FloatArray, jerk: FloatArray
+            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:class:`SCurve`'s peak speed, cruise time and duration for many motions at once
+    (vmax >= v0, v1), and which of them are infeasible (v0 to v1 needs more than the
+    length: their figures are meaningless)."""
+    full = (_np_change_distance(v0, vmax, acc, jerk)
+            + _np_change_distance(vmax, v1, acc, jerk))
+    fits = full <= length
+    infeasible = _np_change_distance(v0, v1, acc, jerk) > length * (1.0 + 1e-12) + 1e-15
+    peak = vmax.copy()
+    with np.errstate(divide='ignore', invalid='ignore'):
+        cruise = np.where(fits & (vmax > 0.0), (length - full) / vmax, 0.0)
+    todo = np.flatnonzero(~fits & ~infeasible)
+    if len(todo):
+        peak[todo] = _np_peaks(length[todo], v0[todo], v1[todo], vmax[todo], acc[todo],
+                               jerk[todo])
+    duration = (_np_ramp_time(peak - v0, acc, jerk) + cruise
+                + _np_ramp_time(peak - v1, acc, jerk))
+    return peak, cruise, duration, infeasible
+
+
+def _np_peaks(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArray,
+              acc: FloatArray, jerk: FloatArray) -> FloatArray:
+    """SCurve._peak on arrays (Newton on y = sqrt(vp - max(v0, v1)), bracketed)."""
+    lo = np.maximum(v0, v1)
+    c = acc * acc / jerk
+    sj = np.sqrt(jerk)
+    y_lo = np.zeros_like(lo)
+    y_hi = np.sqrt(vmax - lo)
+    y = 0.5 * y_hi
+    out = np.empty_like(lo)
+    live = np.ones(len(lo), dtype=bool)
+    for _ in range(100):
+        x = lo + y * y
+        f = -length.copy()
+        g = np.zeros_like(x)
+        for v in (v0, v1):
+            dv = x - v
+            long = dv >= c
+            ramp = dv / acc + acc / jerk
+            with np.errstate(divide='ignore', invalid='ignore'):
+                w = np.sqrt(np.maximum(dv, 0.0) / jerk)
+                short_g = np.where(dv > 0.0, 2.0 * y * w + (v + x) * y
+                                   / (sj * np.sqrt(np.maximum(dv, 0.0))),
+                                   np.where(v == lo, (v + x) / sj, 0.0))
+            f += np.where(long, 0.5 * (v + x) * ramp, (v + x) * w)
+            g += np.where(long, (0.5 * ramp + 0.5 * (v + x) / acc) * 2.0 * y, short_g)
+        above = f > 0.0
+        y_hi = np.where(above, y, y_hi)
+        y_lo = np.where(above, y_lo, y)
+        done = live & ((np.abs(f) <= 1e-14 * length) | (y_hi - y_lo <= 1e-16 * y_hi))
+        out[done] = x[done]
+        live &= ~done
+        if not live.any():
+            return out
+        with np.errstate(divide='ignore', invalid='ignore'):
+            step = np.where(g > 0.0, y - f / g, -1.0)
+        y = np.where((y_lo < step) & (step < y_hi), step, 0.5 * (y_lo + y_hi))
+    out[live] = (lo + y_lo * y_lo)[live]
+    return out
+
+
 class _Ruckig:
     """A ruckig trajectory (one degree of freedom) with the SCurve's ``at``/``duration``."""
 
-    __slots__ = ('duration', 'trajectory')
+    __slots__ = ('duration', 'limit', 'trajectory')
 
-    def __init__(self, trajectory: Trajectory) -> None:
+    def __init__(self, trajectory: Trajectory, limit: float = math.inf) -> None:
         self.trajectory = trajectory
         self.duration = float(trajectory.duration)
+        self.limit = limit
+        """The segment's end [m]: ruckig's round-off beyond it is cut off."""
 
     def at(self, tau: float) -> tuple[float, float, float]:
         tau = min(max(tau, 0.0), self.duration)
         p, v, a = self.trajectory.at_time(tau)
-        return p[0], v[0], a[0]
+        return min(p[0], self.limit), v[0], a[0]
 
     @property
     def end(self) -> float:
@@ -315,6 +418,10 @@ class Profile:
                        self.cruise, self.kind, self.junction)
 
 
+#: How far ruckig's motion may pass its target (or start backwards) [m]: its round-off
+#: on short motions (seen: 1.0e-9 m over 1.6 um); the positions are cut off at the target.
+TRANSIT_ROUND_OFF_M = 1.0e-8
+
 _OTG = Ruckig(1)
 _INPUT = InputParameter(1)
 
@@ -351,9 +458,9 @@ def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1:
     if result not in (Result.Working, Result.Finished):
         return None
     lo, hi = traj.position_extrema[0].min, traj.position_extrema[0].max
-    if hi > s1 + 1e-9 or lo < s - 1e-9:
+    if hi > s1 + TRANSIT_ROUND_OFF_M or lo < s - TRANSIT_ROUND_OFF_M:
         return None
-    return _Ruckig(traj)
+    return _Ruckig(traj, s1)
 
 
 def stop_profile(limits: Limits, s: float, v: float, a: float) -> _Ruckig:
