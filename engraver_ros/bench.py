@@ -33,6 +33,48 @@ def _best_us(fn: Callable[[], object], calls: int, repeats: int = 5) -> float:
     return best * 1e6
 
 
+def planning_figures(repeats: int = 3, samples: int = 5000) -> dict[str, float]:
+    """The NC planner on long_program() (10,000+ lines): planning throughput in moves
+    (the interpreter's canonical moves, one per motion block) per second, the median of
+    ``repeats`` plans with their range, and the cost of one PlannedPath.sample at the
+    control rate (successive 1 ms steps, as the trajectory generator asks; best of 5)."""
+    import statistics
+
+    from .nc.engrave import long_program
+    from .nc.interpreter import InterpreterConfig, parse_program
+    from .nc.planner import plan_program
+    from .nc.run import DEFAULT_WORK_OFFSET_M
+
+    params = MachineParams()
+    kin = Kinematics(params)
+    start = tuple(float(x) for x in kin.pose_to_tip(kin.home_pose()))
+    config = InterpreterConfig(start_m=start, work_offset_m=DEFAULT_WORK_OFFSET_M,  # type: ignore[arg-type]
+                               tool_offsets_m=params.tool_length_offsets_m,
+                               tolerance_m=params.path_tolerance_m)
+    program = parse_program(long_program(), config, 'long_program.ngc')
+    blocks = len(program.moves)
+    rates = []
+    path = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        path = plan_program(program, params)
+        rates.append(blocks / (time.perf_counter() - t0))
+    assert path is not None
+    first = 0.5 * path.duration_s
+    best = float('inf')
+    for r in range(5):
+        times = [first + (r * samples + k) * 1e-3 for k in range(samples)]
+        t0 = time.perf_counter()
+        for t in times:
+            path.sample(t)
+        best = min(best, (time.perf_counter() - t0) / samples)
+    return {'planning_moves': float(blocks),
+            'planning_blocks_per_s': statistics.median(rates),
+            'planning_blocks_per_s_min': min(rates),
+            'planning_blocks_per_s_max': max(rates),
+            'plan_sample_us': best * 1e6}
+
+
 def run_benchmark(quick: bool = False) -> dict[str, float]:
     """Time the core's hot paths and return the figures (microseconds, steps/s)."""
     params = MachineParams()
@@ -68,6 +110,7 @@ def run_benchmark(quick: bool = False) -> dict[str, float]:
     for name in LAW_NAMES:
         figures[f'law_{name}_us'] = _best_us(partial(config.make_law(params, name).command,
                                                      ref, state), n)
+    figures.update(planning_figures(samples=1000 if quick else 5000))
     return figures
 
 
@@ -78,6 +121,11 @@ def print_benchmark(figures: dict[str, float]) -> None:
         'plant_step_us': 'plant step, RK4, dt = 1 ms [us/step]',
         'plant_steps_per_s': 'plant steps per second, one core [1/s]',
         'inverse_kinematics_us': 'tip reference -> rod reference (IK) [us]',
+        'planning_moves': 'NC planning: long_program() moves [-]',
+        'planning_blocks_per_s': 'NC planning throughput, median of 3 [blocks/s]',
+        'planning_blocks_per_s_min': 'NC planning throughput, slowest of 3 [blocks/s]',
+        'planning_blocks_per_s_max': 'NC planning throughput, fastest of 3 [blocks/s]',
+        'plan_sample_us': 'planned program sample(t), 1 kHz steps [us]',
     }
     for key, value in figures.items():
         label = labels.get(key, f'law {key[4:-3]} command [us]' if key.startswith('law_') else key)
@@ -85,6 +133,10 @@ def print_benchmark(figures: dict[str, float]) -> None:
     target = 10000.0
     verdict = 'meets' if figures['plant_steps_per_s'] >= target else 'MISSES'
     print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')
+    if 'planning_blocks_per_s' in figures:
+        plan_target = 20000.0
+        verdict = 'meets' if figures['planning_blocks_per_s'] >= plan_target else 'MISSES'
+        print(f'target: >= {plan_target:.0f} planned blocks/s (median): {verdict}')
 
 
 #: SCHED_FIFO priority of the benchmark's extra realtime run at the first rate.
