@@ -282,19 +282,87 @@ def test_g64_corner_blend_stays_within_the_tolerance_and_cuts_the_corner():
     assert_within_limits(s)
 
 
+def line_change_time(path, line: int) -> float:
+    """The time the executed line becomes ``line`` (bisection on line_at)."""
+    lo, hi = 0.0, path.duration_s
+    while hi - lo > 1e-9:
+        mid = 0.5 * (lo + hi)
+        if path.line_at(mid) >= line:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@pytest.mark.parametrize(('text', 'blended'), [
+    # a line into a G3 arc (a right turn), the arc on into a tangent line
+    ('G64 P0.05\nG1 X20 F3000\nG3 X30 Y10 I10 J0\nG1 X10 Y10\nM2\n', [True, False]),
+    # a line into a G2 arc, the G2 arc into another (left turns)
+    ('G64 P0.05\nG1 X10 F3000\nG2 X20 Y0 I5 J0\nG2 X25 Y-5 I0 J-5\nM2\n', [True, True]),
+    # G18: a line into an arc in the XZ plane and the arc into a line
+    ('G18 G64 P0.05\nG1 X10 F3000\nG2 X20 Z0 I5 K0\nG1 X30\nM2\n', [True, True]),
+], ids=['line-arc', 'arc-arc', 'g18'])
+def test_g64_corners_with_arcs_are_blended_within_the_tolerance(text, blended):
+    prog, path = plan(text)
+    s = sample_all(path)
+    moves = motion_moves(prog)
+    assert_within_limits(s)
+    assert_continuous(s, MACHINE)
+    assert float(np.max(path_deviation(prog, s))) <= 1e-9
+    tol = moves[0].path.tolerance_m
+    for (first, second), cut in zip(zip(moves, moves[1:]), blended, strict=True):
+        corner = np.array(first.end_m)
+        near = np.linalg.norm(s.p - corner, axis=1) < 1e-3
+        dist = np.minimum(move_distance(s.p[near], first), move_distance(s.p[near], second))
+        speed = np.linalg.norm(s.v[near], axis=1)
+        if cut:  # cut within the tolerance, not stopped at (a kept corner: ~1 mm/s)
+            assert float(np.max(dist)) > 0.5 * tol
+            assert float(np.min(np.linalg.norm(s.p - corner, axis=1))) > 1e-5
+            assert float(np.min(speed)) > 0.005
+        else:  # tangent: on the programmed path through the joint, at speed
+            assert float(np.max(dist)) <= 1e-9
+            assert float(np.min(speed)) > 0.005
+
+
+def test_corners_of_a_helix_keep_their_point():
+    # a line into a helix and the helix into a line: not in one plane, not blended
+    prog, path = plan('G64 P0.05\nG1 X10 F3000\nG3 X20 Y0 Z2 I5 J0\nG1 X30\nM2\n')
+    s = sample_all(path)
+    for move in motion_moves(prog)[:2]:
+        corner = np.array(move.end_m)
+        d = np.linalg.norm(s.p - corner, axis=1)
+        k = int(np.argmin(d))
+        assert d[k] <= np.linalg.norm(s.v[k]) * DT + 1e-12
+    assert float(np.max(path_deviation(prog, s))) <= 1e-9
+    assert_within_limits(s)
+    assert_continuous(s, MACHINE)
+
+
+def test_look_ahead_spans_more_than_fifty_blocks():
+    # 400 collinear 0.5 mm blocks at F6000: each block changes the speed a little (it
+    # starts and ends at rest in acceleration), so reaching F and stopping at the end
+    # takes about a hundred blocks each way; a 50-block look-ahead could not reach F
+    blocks = ['G0 X-100', 'G1 X-99.5 F6000'] + [f'G1 X{-100 + 0.5 * k:.1f}'
+                                                 for k in range(2, 401)]
+    prog, path = plan('\n'.join(blocks) + '\nM2\n')
+    s = sample_all(path)
+    chain = s.line >= 2
+    speed = np.linalg.norm(s.v[chain], axis=1)
+    assert float(np.max(speed)) == pytest.approx(0.1, abs=1e-12)
+    top = np.flatnonzero(speed >= 0.1 - 1e-12)
+    lines = s.line[chain]
+    assert lines[-1] - lines[top[-1]] > 50  # the stop begins more than 50 blocks early
+    assert lines[top[0]] - 2 > 50
+    assert_within_limits(s)
+    assert_continuous(s, MACHINE, acceleration=True)
+
+
 def test_g61_1_stops_at_every_block_end():
     prog, path = plan('G61.1\nG1 X10 F6000\nG1 X20\nG1 X20 Y10\nG0 X0 Y0\nM2\n')
     moves = motion_moves(prog)
     for first, second in zip(moves, moves[1:]):
-        # the time the block changes (bisection on the executed line)
-        lo, hi = 0.0, path.duration_s
-        while hi - lo > 1e-9:
-            mid = 0.5 * (lo + hi)
-            if path.line_at(mid) >= second.source.line:
-                hi = mid
-            else:
-                lo = mid
-        for t in (lo, hi):
+        hi = line_change_time(path, second.source.line)
+        for t in (hi - 1e-9, hi):
             smp = path.sample(t)
             assert np.linalg.norm(smp.velocity) < 1e-6
             assert np.linalg.norm(smp.position - np.array(first.end_m)) < 1e-9
@@ -426,7 +494,7 @@ def programs(draw, max_blocks: int = 6) -> str:
     return '\n'.join(lines) + '\n'
 
 
-SETTINGS = settings(max_examples=25, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=80, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
@@ -513,7 +581,7 @@ def test_override_and_hold_at_random_times_keep_the_limits_and_continuity(text, 
 STRAIGHT = 'G1 X10 F6000\nG1 X30 F15000\nG1 X35 F1500\nG1 X80 F12000\nG0 X-40\nM2\n'
 
 
-@settings(max_examples=20, deadline=None, derandomize=True)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.data())
 def test_override_and_hold_on_a_straight_path_keep_the_acceleration_continuous(data):
     _, path = plan(STRAIGHT)

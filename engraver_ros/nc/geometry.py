@@ -22,6 +22,10 @@ Vec3 = tuple[float, float, float]
 
 #: Below this length [m] a primitive is dropped (it is a point).
 MIN_LENGTH_M = 1.0e-9
+#: Corners that turn less than this [rad] are not blended (the path nearly goes straight
+#: on: a blend's centre would lie far away, its points lost to round-off); they pass at
+#: the planner's corner speed.
+MIN_BLEND_RAD = 1.0e-7
 #: Samples along a candidate blend when its deviation from the programmed curves is
 #: measured (blends that involve an arc), and the share of the tolerance it may use (the
 #: rest covers the deviation between the samples).
@@ -346,7 +350,7 @@ def corner_fillet(corner: Sequence[float], t_in: Sequence[float], t_out: Sequenc
     s = math.sqrt(nx * nx + ny * ny + nz * nz)
     c = tx * ox + ty * oy + tz * oz
     phi = math.atan2(s, c if c < 1.0 else 1.0)
-    if phi < 1e-12 or phi > math.pi - 1e-9 or tolerance_m <= 0.0 or s <= 0.0:
+    if phi < MIN_BLEND_RAD or phi > math.pi - 1e-9 or tolerance_m <= 0.0 or s <= 0.0:
         return None
     half = 0.5 * phi
     radius = tolerance_m / (1.0 - math.cos(half))
@@ -531,7 +535,7 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
     cr = _cross(ta, tb)
     s = _norm(cr)
     phi = math.atan2(s, max(-1.0, min(1.0, _dot(ta, tb))))
-    if phi < 1e-9 or phi > math.pi - 1e-6:
+    if phi < MIN_BLEND_RAD or phi > math.pi - 1e-6:
         return None
     n = _plane_of(a, b)
     if n is None:
