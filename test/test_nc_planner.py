@@ -10,6 +10,7 @@ check, and re-timing (feed override, hold, resume) at random times.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -310,7 +311,7 @@ def test_g64_corners_with_arcs_are_blended_within_the_tolerance(text, blended):
     assert_continuous(s, MACHINE)
     assert float(np.max(path_deviation(prog, s))) <= 1e-9
     tol = moves[0].path.tolerance_m
-    for (first, second), cut in zip(zip(moves, moves[1:]), blended, strict=True):
+    for (first, second), cut in zip(itertools.pairwise(moves), blended, strict=True):
         corner = np.array(first.end_m)
         near = np.linalg.norm(s.p - corner, axis=1) < 1e-3
         dist = np.minimum(move_distance(s.p[near], first), move_distance(s.p[near], second))
@@ -344,7 +345,7 @@ def test_look_ahead_spans_more_than_fifty_blocks():
     # takes about a hundred blocks each way; a 50-block look-ahead could not reach F
     blocks = ['G0 X-100', 'G1 X-99.5 F6000'] + [f'G1 X{-100 + 0.5 * k:.1f}'
                                                  for k in range(2, 401)]
-    prog, path = plan('\n'.join(blocks) + '\nM2\n')
+    _, path = plan('\n'.join(blocks) + '\nM2\n')
     s = sample_all(path)
     chain = s.line >= 2
     speed = np.linalg.norm(s.v[chain], axis=1)
@@ -360,7 +361,7 @@ def test_look_ahead_spans_more_than_fifty_blocks():
 def test_g61_1_stops_at_every_block_end():
     prog, path = plan('G61.1\nG1 X10 F6000\nG1 X20\nG1 X20 Y10\nG0 X0 Y0\nM2\n')
     moves = motion_moves(prog)
-    for first, second in zip(moves, moves[1:]):
+    for first, second in itertools.pairwise(moves):
         hi = line_change_time(path, second.source.line)
         for t in (hi - 1e-9, hi):
             smp = path.sample(t)
@@ -572,7 +573,7 @@ def test_override_and_hold_at_random_times_keep_the_limits_and_continuity(text, 
     assert np.linalg.norm(s.p[-1] - end_point(prog)) < 1e-12
     assert np.all(s.v[-1] == 0.0)
     # a hold long enough to stop in rests on the path before its resume
-    for (t_h, kind, _), (t_r, _, _) in zip(sorted(evs), sorted(evs)[1:]):
+    for (t_h, kind, _), (t_r, _, _) in itertools.pairwise(sorted(evs)):
         if kind == 'hold' and t_r - t_h >= 1.5:
             rest = (s.t > t_h) & (s.t <= t_r)
             assert np.any(np.all(s.v[rest] == 0.0, axis=1))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -298,22 +299,22 @@ class Arc(Primitive):
                         / self.length, self.move)
 
 
-def eval_lines(starts: FloatArray, dirs: FloatArray, index: FloatArray, s: FloatArray
-               ) -> tuple[FloatArray, FloatArray, FloatArray]:
+def eval_lines(starts: FloatArray, dirs: FloatArray, index: np.ndarray[Any, Any],
+               s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Lines ``index`` (rows of ``starts`` and ``dirs``) at their parameters ``s``."""
     u = dirs[index]
     return starts[index] + s[:, None] * u, u, np.zeros_like(u)
 
 
-def eval_arcs(arcs: Sequence[Arc], index: FloatArray, s: FloatArray
+def eval_arcs(arcs: Sequence[Arc], index: np.ndarray[Any, Any], s: FloatArray
               ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Arcs ``index`` (of ``arcs``) at their parameters ``s``."""
     c = np.array([a.center for a in arcs])[index]
     e1 = np.array([a.e1 for a in arcs])[index]
     e2 = np.array([a.e2 for a in arcs])[index]
-    lin = np.array([a._lin for a in arcs])[index]  # noqa: SLF001 - same module
+    lin = np.array([a._lin for a in arcs])[index]
     r = np.array([a.radius for a in arcs])[index][:, None]
-    k = np.array([a._k for a in arcs])[index][:, None]  # noqa: SLF001
+    k = np.array([a._k for a in arcs])[index][:, None]
     phi = k * s[:, None]
     cs, sn = np.cos(phi), np.sin(phi)
     u = cs * e1 + sn * e2
@@ -404,7 +405,7 @@ def _offset_meets(ca: _Curve2, cb: _Curve2, rho: float, side: float
                   ) -> tuple[float, float] | None:
     """Centre of the circle of radius ``rho`` on the turn's ``side`` of both curves,
     nearest to the corner (the origin)."""
-    curves = []
+    curves: list[tuple[str, tuple[float, float], Any]] = []
     for c in (ca, cb):
         if c.is_line:
             dx, dy = c.direction
@@ -421,10 +422,10 @@ def _offset_meets(ca: _Curve2, cb: _Curve2, rho: float, side: float
     if ka == 'line' and kb == 'line':
         return None  # lines: the closed form (corner_fillet)
     if ka == 'circle' and kb == 'circle':
-        return _circles_meet(pa, qa, pb, qb)  # type: ignore[arg-type]
+        return _circles_meet(pa, qa, pb, qb)
     if ka == 'line':
-        return _line_circle_meet(pa, qa, pb, qb)  # type: ignore[arg-type]
-    return _line_circle_meet(pb, qb, pa, qa)  # type: ignore[arg-type]
+        return _line_circle_meet(pa, qa, pb, qb)
+    return _line_circle_meet(pb, qb, pa, qa)
 
 
 def _line_circle_meet(p: tuple[float, float], d: tuple[float, float],
@@ -560,9 +561,8 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
     target = _BLEND_SHARE * tolerance_m
     ext_a, ext_b = min(a.length, 4.0 * cap_a), min(b.length, 4.0 * cap_b)
 
-    def attempt(rho: float) -> tuple[float, float, float, tuple[float, float],
-                                     tuple[float, float], tuple[float, float]] | None:
-        """(deviation, trim a, trim b, centre, foot a, foot b) of the blend of radius rho."""
+    def attempt(rho: float) -> tuple[float, float, float, tuple[float, float]] | None:
+        """(deviation, trim a, trim b, centre) of the blend of radius rho."""
         o = _offset_meets(ca, cb, rho, side)
         if o is None:
             return None
@@ -589,7 +589,7 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
             i = int(np.argmax(d))
             dev = max(dev, float(d[i]))
             lo_u, hi_u = u[max(i - 1, 0)], u[min(i + 1, len(u) - 1)]
-        return dev, trim_a, trim_b, o, fa, fb
+        return dev, trim_a, trim_b, o
 
     # the line-line fillet's radius for this deflection: a first bracket
     hi = tolerance_m / (1.0 - math.cos(0.5 * phi))
@@ -613,7 +613,7 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
             break
     if best is None:
         return None
-    rho, (_, trim_a, trim_b, o, fa, fb) = best
+    rho, (_, trim_a, trim_b, o) = best
 
     def to3(p: tuple[float, float]) -> Vec3:
         return _add(corner, _add(_scale(ex, p[0]), _scale(ey, p[1])))
@@ -626,6 +626,7 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
     e1 = _unit(_sub(start, center))
     r_end = _unit(_sub(end, center))
     sweep = math.atan2(_dot(_cross(e1, r_end), normal), _dot(e1, r_end))
-    if sweep <= 0.0 or rho * sweep < MIN_LENGTH_M or _norm(_sub(start, center)) < 1e3 * MIN_LENGTH_M:
+    if (sweep <= 0.0 or rho * sweep < MIN_LENGTH_M
+            or _norm(_sub(start, center)) < 1e3 * MIN_LENGTH_M):
         return None
     return trim_a, trim_b, Arc.make(start, end, center, normal, sweep, -1)

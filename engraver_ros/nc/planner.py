@@ -38,6 +38,7 @@ import contextlib
 import gc
 import math
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 
@@ -45,17 +46,27 @@ from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
 from ..core.trajectory import TipSample, Trajectory
 from ..core.validate import FloatArray, finite_float
-from .geometry import Arc, Line, Primitive, blend_corner, corner_fillet, eval_arcs, eval_lines
+from .geometry import (
+    Arc,
+    Line,
+    Primitive,
+    Vec3,
+    blend_corner,
+    corner_fillet,
+    eval_arcs,
+    eval_lines,
+)
 from .moves import ArcFeed, Dwell, Program, Source, StraightFeed, Traverse
 from .profile import (
     Limits,
     PlanError,
     Profile,
+    RuckigMotion,
     SCurve,
     change_distance,
-    scurves,
     least_speed,
     reachable_speed,
+    scurves,
     stop_profile,
     transit_profile,
 )
@@ -105,6 +116,7 @@ class _Segment:
                 f'acc={self.acc!r}, jerk={self.jerk!r}, prim={self.prim!r})')
 
 
+IntArray = np.ndarray[Any, np.dtype[np.int64]]
 _Raw = tuple[Primitive | None, int, float, str, float]  # prim, move, feed, mode, tolerance
 _Prim = tuple[Primitive | None, int, float, str, bool]  # prim, move, feed, mode, tangent in
 
@@ -136,7 +148,8 @@ class PlannedPath(Trajectory):
         self._t0s: list[float] = []
         self._last = 0  # the piece sampled last (samples come in order)
         self._seed = 0.0  # re-timing: an end speed of the current segment known reachable
-        self._start = tuple(float(x) for x in program.start_m)
+        start = program.start_m
+        self._start: Vec3 = (float(start[0]), float(start[1]), float(start[2]))
         self.duration_s = 0.0
         with _no_gc():
             self._plan()
@@ -175,13 +188,12 @@ class PlannedPath(Trajectory):
         raw: list[_Raw] = []
         position = self._start
         for index, move in enumerate(moves):
-            kind = type(move)
-            if kind is Dwell:
-                raw.append((None, index, move.duration_s, 'dwell', 0.0))  # type: ignore[union-attr]
+            if isinstance(move, Dwell):
+                raw.append((None, index, move.duration_s, 'dwell', 0.0))
                 continue
-            if kind is not Traverse and kind is not StraightFeed and kind is not ArcFeed:
+            if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
                 continue
-            start = move.start_m  # type: ignore[union-attr]
+            start = move.start_m
             if start != position and math.dist(start, position) > 1e-9:
                 raise PlanError(f'{_where(move.source)}: move starts at {list(start)} m, '
                                 f'not where the previous one ended ({list(position)} m)')
@@ -194,7 +206,7 @@ class PlannedPath(Trajectory):
             position = move.end_m
             if prim is None:
                 continue
-            if kind is Traverse:
+            if isinstance(move, Traverse):
                 feed = math.inf
             elif move.duration_s is not None:
                 feed = prim.length / move.duration_s
@@ -325,9 +337,9 @@ class PlannedPath(Trajectory):
         self._arr_acc, self._arr_jerk, self._arr_hard, self._arr_feed = acc, jerk, hard, feed
         self._layout(prims, segs)
 
-    def _sampled_bounds(self, which: FloatArray, idx: FloatArray, p: FloatArray,
+    def _sampled_bounds(self, which: IntArray, idx: IntArray, p: FloatArray,
                         d1: FloatArray, d2: FloatArray, g1: FloatArray, g2: FloatArray,
-                        first_bad: FloatArray, tips: dict[int, FloatArray]) -> None:
+                        first_bad: IntArray, tips: dict[int, FloatArray]) -> None:
         """|dq/ds|, |d2q/ds2| of the rods at samples p (derivatives d1, d2 along the path)
         maximised per primitive into g1, g2 (rows ``which``); the workspace at each sample.
 
@@ -348,8 +360,8 @@ class PlannedPath(Trajectory):
         g2[which] = np.maximum.reduceat(ddq, starts, axis=0)
         self._check_workspace(which, idx, p, poses[:n], first_bad, tips)
 
-    def _planar_bounds(self, arcs: list[Arc], which: FloatArray, g1: FloatArray,
-                       g2: FloatArray, first_bad: FloatArray, tips: dict[int, FloatArray]
+    def _planar_bounds(self, arcs: list[Arc], which: IntArray, g1: FloatArray,
+                       g2: FloatArray, first_bad: IntArray, tips: dict[int, FloatArray]
                        ) -> None:
         """Bounds of short planar arcs from the rods' first and second derivatives in the
         arc's plane at its middle: |q'| <= |grad q in the plane|, |q''| <= the largest
@@ -381,8 +393,8 @@ class PlannedPath(Trajectory):
         g2[which] = spectral + curv * grad
         self._check_workspace(which, np.arange(n), mid, poses[:n], first_bad, tips)
 
-    def _check_workspace(self, which: FloatArray, idx: FloatArray, p: FloatArray,
-                         poses: FloatArray, first_bad: FloatArray,
+    def _check_workspace(self, which: IntArray, idx: IntArray, p: FloatArray,
+                         poses: FloatArray, first_bad: IntArray,
                          tips: dict[int, FloatArray]) -> None:
         bad = self.kin.workspace_violations(poses)
         if not np.any(bad):
@@ -610,7 +622,7 @@ class PlannedPath(Trajectory):
         self._last = 0
 
     def _source(self, k: int) -> Source:
-        return self.program.moves[self.segments[k].move].source  # type: ignore[union-attr]
+        return self.program.moves[self.segments[k].move].source
 
     # -- sampling ------------------------------------------------------------------------
 
@@ -645,7 +657,7 @@ class PlannedPath(Trajectory):
             return TipSample(ts, np.array(p), np.zeros(3), np.zeros(3))
         return TipSample(ts, np.array(p), np.array(v), np.array(a))
 
-    def _eval_tuple(self, t: float) -> tuple[tuple[float, float, float], ...]:
+    def _eval_tuple(self, t: float) -> tuple[Vec3, Vec3, Vec3]:
         k, s, v, a = self.path_state(t)
         if k < 0:
             return self._start, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
@@ -788,17 +800,17 @@ class PlannedPath(Trajectory):
         v_end = target
         if traj is None:
             traj, v_end = self._nearest_end(k, s, v, a, target)
-        self._pieces.append(Profile(t, traj.duration, k, s, traj))  # type: ignore[arg-type]
-        return t + traj.duration, v_end  # type: ignore[attr-defined]
+        self._pieces.append(Profile(t, traj.duration, k, s, traj))
+        return t + traj.duration, v_end
 
     def _nearest_end(self, k: int, s: float, v: float, a: float, target: float
-                     ) -> tuple[object, float]:
+                     ) -> tuple[RuckigMotion, float]:
         """The reachable end speed of segment ``k`` from (s, v, a) nearest to ``target``
         (the speeds that can be reached form an interval), and its motion."""
         seg = self.segments[k]
         limits = Limits(max(self._speed_cap(k), v, seg.hard), seg.acc, seg.jerk)
 
-        def trial(x: float) -> object | None:
+        def trial(x: float) -> RuckigMotion | None:
             return transit_profile(limits, s, v, a, seg.length, x)
 
         # a reachable speed: the old motion's end speed, the speed now, a stop, else a
@@ -884,7 +896,7 @@ def _no_gc() -> Iterator[None]:
             gc.enable()
 
 
-def _sample_params(lengths: FloatArray, intervals: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _sample_params(lengths: FloatArray, intervals: IntArray) -> tuple[IntArray, FloatArray]:
     """(primitive index, parameter) of every sample: intervals + 1 per primitive, evenly
     spaced over its length, ends included."""
     counts = intervals + 1

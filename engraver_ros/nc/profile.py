@@ -14,15 +14,17 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
-__all__ = ['Limits', 'PlanError', 'Profile', 'SCurve', 'change_distance', 'least_speed',
-           'reachable_speed', 'scurves', 'stop_profile', 'transit_profile']
+__all__ = ['Limits', 'PlanError', 'Profile', 'RuckigMotion', 'SCurve', 'change_distance',
+           'least_speed', 'reachable_speed', 'scurves', 'stop_profile', 'transit_profile']
 
-FloatArray = NDArray[np.float64]
+
+
+FloatArray = np.ndarray[Any, np.dtype[np.floating[Any]]]
 
 
 class PlanError(ValueError):
@@ -282,7 +284,7 @@ def _np_ramp_time(dv: FloatArray, acc: FloatArray, jerk: FloatArray) -> FloatArr
 
 def scurves(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArray,
             acc: FloatArray, jerk: FloatArray
-            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+            ) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray[Any, Any]]:
     """:class:`SCurve`'s peak speed, cruise time and duration for many motions at once
     (vmax >= v0, v1), and which of them are infeasible (v0 to v1 needs more than the
     length: their figures are meaningless)."""
@@ -343,8 +345,9 @@ def _np_peaks(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArr
     return out
 
 
-class _Ruckig:
-    """A ruckig trajectory (one degree of freedom) with the SCurve's ``at``/``duration``."""
+class RuckigMotion:
+    """A ruckig trajectory (one degree of freedom) with the SCurve's ``at`` and
+    ``duration``."""
 
     __slots__ = ('duration', 'limit', 'trajectory')
 
@@ -377,7 +380,7 @@ class Profile:
     __slots__ = ('cruise', 'duration', 'junction', 'kind', 'motion', 'primitive', 's0', 't0')
 
     def __init__(self, t0: float, duration: float, primitive: int, s0: float,
-                 motion: SCurve | _Ruckig | None = None, cruise: float = 0.0,
+                 motion: SCurve | RuckigMotion | None = None, cruise: float = 0.0,
                  kind: str = 'move', junction: int = -1) -> None:
         self.t0 = t0
         self.duration = duration
@@ -440,7 +443,7 @@ def _input(limits: Limits, s: float, v: float, a: float) -> InputParameter:
 
 
 def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1: float
-                    ) -> _Ruckig | None:
+                    ) -> RuckigMotion | None:
     """Time-optimal jerk-limited motion from (s, v, a) to (s1, v1, 0), never backwards.
 
     Returns:
@@ -460,10 +463,10 @@ def transit_profile(limits: Limits, s: float, v: float, a: float, s1: float, v1:
     lo, hi = traj.position_extrema[0].min, traj.position_extrema[0].max
     if hi > s1 + TRANSIT_ROUND_OFF_M or lo < s - TRANSIT_ROUND_OFF_M:
         return None
-    return _Ruckig(traj, s1)
+    return RuckigMotion(traj, s1)
 
 
-def stop_profile(limits: Limits, s: float, v: float, a: float) -> _Ruckig:
+def stop_profile(limits: Limits, s: float, v: float, a: float) -> RuckigMotion:
     """The quickest jerk-limited stop from (s, v, a): speed and acceleration 0 at its end."""
     inp = _input(limits, s, v, a)
     inp.control_interface = ControlInterface.Velocity
@@ -472,4 +475,4 @@ def stop_profile(limits: Limits, s: float, v: float, a: float) -> _Ruckig:
     traj = Trajectory(1)
     _OTG.calculate(inp, traj)
     inp.control_interface = ControlInterface.Position
-    return _Ruckig(traj)
+    return RuckigMotion(traj)
