@@ -541,6 +541,9 @@ class PlannedPath(Trajectory):
                 break
             t = self._follow_one(t, bad)
             j = bad + 1
+            while j < n and not self._joinable(j):  # a run of them (braking from above)
+                t = self._follow_one(t, j)
+                j += 1
         rests = self._rests
         if n in rests:
             self._pieces.append(Profile(t, rests[n], n - 1, self.segments[-1].length,
@@ -588,6 +591,15 @@ class PlannedPath(Trajectory):
                                             pkl[i], col[i], dul[i])))
         t_end = float(ends[-1]) if count else t
         return t_end, (a + count if count < len(v0) else None)
+
+    def _joinable(self, j: int) -> bool:
+        """Whether segment j's junction speeds can be joined by :meth:`_follow_run`."""
+        seg = self.segments[j]
+        v0, v1 = self._speeds[j], self._speeds[j + 1]
+        if v0 == v1 and v0 > 0.0 and seg.length < CRUISE_LENGTH_M:
+            return True
+        return (v0 <= max(self._speed_cap(j), v1)
+                and change_distance(v0, v1, seg.acc, seg.jerk) <= seg.length)
 
     def _follow_one(self, t: float, j: int) -> float:
         """The piece of segment ``j`` (its dwell first) when its speeds cannot be joined

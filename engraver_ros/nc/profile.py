@@ -96,6 +96,11 @@ def least_speed(v0: float, distance: float, acc: float, jerk: float) -> float:
     return hi
 
 
+#: Relative precision of an S-curve's peak speed solve: of the distance its ramps cover
+#: (the end position's error, at most 1e-12 of the length) or of Newton's last step.
+_PEAK_TOL = 1.0e-12
+
+
 def _ramp_phases(va: float, vb: float, acc: float, jerk: float) -> list[tuple[float, float]]:
     """(duration, jerk) phases of the quickest S-curve from va to vb."""
     dv = vb - va
@@ -227,9 +232,14 @@ class SCurve:
                 y_hi = y
             else:
                 y_lo = y
-            if abs(f) <= 1e-14 * length or y_hi - y_lo <= 1e-16 * (y_hi + 1e-300):
-                return x
             step = y - f / g if g > 0.0 else -1.0
+            # solved: the distance to round-off, the bracket closed (in y, or in the
+            # peak speed, where the root may not be representable), or Newton at rest (in
+            # y, or in the peak speed: below its resolution)
+            if (abs(f) <= _PEAK_TOL * length or y_hi - y_lo <= 1e-16 * (y_hi + 1e-300)
+                    or abs(step - y) <= _PEAK_TOL * y or y_hi * y_hi - y_lo * y_lo <= 1e-15 * x
+                    or abs(step * step - y * y) <= 1e-16 * x):
+                return x
             y = step if y_lo < step < y_hi else 0.5 * (y_lo + y_hi)
         return lo + y_lo * y_lo
 
@@ -306,15 +316,16 @@ def scurves(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArray
 
 def _np_peaks(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArray,
               acc: FloatArray, jerk: FloatArray) -> FloatArray:
-    """SCurve._peak on arrays (Newton on y = sqrt(vp - max(v0, v1)), bracketed)."""
+    """SCurve._peak on arrays (Newton on y = sqrt(vp - max(v0, v1)), bracketed); each
+    iteration works on the motions not yet solved."""
     lo = np.maximum(v0, v1)
-    c = acc * acc / jerk
-    sj = np.sqrt(jerk)
+    out = np.empty_like(lo)
+    idx = np.arange(len(lo))
     y_lo = np.zeros_like(lo)
     y_hi = np.sqrt(vmax - lo)
     y = 0.5 * y_hi
-    out = np.empty_like(lo)
-    live = np.ones(len(lo), dtype=bool)
+    c = acc * acc / jerk
+    sj = np.sqrt(jerk)
     for _ in range(100):
         x = lo + y * y
         f = -length.copy()
@@ -333,15 +344,22 @@ def _np_peaks(length: FloatArray, v0: FloatArray, v1: FloatArray, vmax: FloatArr
         above = f > 0.0
         y_hi = np.where(above, y, y_hi)
         y_lo = np.where(above, y_lo, y)
-        done = live & ((np.abs(f) <= 1e-14 * length) | (y_hi - y_lo <= 1e-16 * y_hi))
-        out[done] = x[done]
-        live &= ~done
-        if not live.any():
-            return out
         with np.errstate(divide='ignore', invalid='ignore'):
             step = np.where(g > 0.0, y - f / g, -1.0)
+        # solved: the distance to round-off, the bracket closed, or Newton at rest
+        done = ((np.abs(f) <= _PEAK_TOL * length) | (y_hi - y_lo <= 1e-16 * y_hi)
+                | (np.abs(step - y) <= _PEAK_TOL * y)
+                | (y_hi * y_hi - y_lo * y_lo <= 1e-15 * x)
+                | (np.abs(step * step - y * y) <= 1e-16 * x))
+        out[idx[done]] = x[done]
+        live = ~done
+        if not live.any():
+            return out
         y = np.where((y_lo < step) & (step < y_hi), step, 0.5 * (y_lo + y_hi))
-    out[live] = (lo + y_lo * y_lo)[live]
+        idx, y, y_lo, y_hi = idx[live], y[live], y_lo[live], y_hi[live]
+        length, v0, v1, lo = length[live], v0[live], v1[live], lo[live]
+        acc, jerk, c, sj = acc[live], jerk[live], c[live], sj[live]
+    out[idx] = lo + y_lo * y_lo
     return out
 
 
