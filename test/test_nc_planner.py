@@ -81,7 +81,9 @@ def _collect(path, times) -> Samples:
 
 def limit_ratios(s: Samples, machine: MachineParams = MACHINE) -> dict[str, float]:
     """Peak of each quantity over its limit: path speed, path acceleration, each rod's rate
-    and acceleration, from the sampled tip motion through the exact inverse kinematics."""
+    and acceleration, from the sampled tip motion through the exact inverse kinematics
+    (Kinematics.rod_motion_from_tip_values: rod_motion_from_tip on floats, the same
+    arithmetic bit for bit, without the argument checks)."""
     kin = Kinematics(machine)
     rates, accs = [], []
     for p, v, a in zip(s.p, s.v, s.a, strict=True):

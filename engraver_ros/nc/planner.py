@@ -5,30 +5,51 @@ more than LinuxCNC's 50), in four steps:
 
 1. geometry: every move becomes a primitive (a line or a helical arc, kept as an arc);
    under G64 a corner becomes a circular blend tangent to both curves, within the path
-   tolerance (:func:`~engraver_ros.nc.geometry.blend_corner`: two lines in closed form;
-   a line and an arc or two arcs when they lie in one plane, the blend's radius by
-   bisection on its measured deviation); other corners (G61, G61.1, a helix or a curve
-   leaving the other's plane, no room) keep their point and pass at the corner speed
-   below (0 under G61.1);
+   tolerance P of the move before the corner, trimming at most half of either
+   primitive (so neighbouring blends never overlap). Two lines: the closed form, the
+   blend's middle at exactly P from both lines. A line and an arc, or two arcs, when
+   they lie in one plane (no helix): the circle of radius rho tangent to both on the
+   inside of the turn (its centre where the curves' offsets by rho meet), rho the
+   largest (bisection) whose deviation from the programmed curves stays within
+   0.999 P (measured along the blend, zoomed in on its largest value:
+   :func:`~engraver_ros.nc.geometry.blend_corner`). Other corners keep their point: G61,
+   a helix or a line leaving the arc's plane, corners that reverse or turn less than
+   1e-7 rad, corners without room; they pass at the corner speed below; under G61.1
+   every block ends at rest;
 2. limits: per primitive, the largest speed, acceleration and jerk of the path
    parameter that keep the tip within the path limits and every rod within its rate and
-   acceleration limits (through the IK, at samples along the primitive, with a margin;
-   all primitives at once, vectorised); the same samples check the workspace: the first
-   block whose path leaves it is named;
+   acceleration limits (through the IK, with a margin ROD_MARGIN; all primitives at
+   once, vectorised): lines and programmed arcs from finite differences of the rod
+   lengths along the path at samples every 2 mm (and 0.05 rad), short planar arcs (the
+   blends) from the rods' gradient and Hessian in their plane at their middle (a bound
+   over every direction of the plane); the same samples check the workspace before the
+   run, and the first block whose planned path leaves it is named (file:line);
 3. junction speeds: backward and forward passes with the S-curve's reach (a primitive
-   starts and ends at rest in acceleration);
+   starts and ends at rest in acceleration, so the reach over a primitive is a closed
+   form); a primitive shorter than CRUISE_LENGTH_M is crossed at one speed;
 4. profiles: per primitive, the time-optimal jerk-limited motion between its junction
-   speeds, in closed form (:class:`~engraver_ros.nc.profile.SCurve`).
+   speeds, in closed form (:class:`~engraver_ros.nc.profile.SCurve`, solved for all
+   primitives at once).
+
+Corner speed of a kept corner: the velocity's direction jumps there by 2 v sin(phi/2).
+The jump plus what the acceleration next to the corner adds in one control period dt
+(at most J dt tangentially, a junction being at rest in acceleration, and v^2 kappa
+across) is at most A dt, so the sampled velocity never changes between two samples by
+more than the acceleration limit allows anywhere else; the rods' rate jumps by at most
+their acceleration limit (the same share) times dt.
 
 The motion can be re-timed while it runs (feed override, feed hold and resume) from any
 sample time on: the new motion starts from the state (position, speed, acceleration) the
-old one has there (ruckig, from that state to the segment's end), so the change is
-smooth and every limit still holds. A hold stops as soon as the limits allow (within the
-segment when it can, otherwise at the least speed at each junction on), then rests on
-the path until the resume.
+old one has there (ruckig, from that state to the segment's end, or the closed form from
+rest in acceleration), so the change is smooth and every limit still holds; the
+junction speeds and profiles after it are planned again (O(remaining segments): about
+0.1 s for the 10,000-line long_program() from its start). A hold stops as soon as the
+limits allow (within the segment when it can, otherwise at the least speed at each
+junction on), then rests on the path until the resume.
 
-Corner speed of a kept corner: the velocity's direction jumps there, by at most what the
-acceleration limits (tip and rods) give in one control period.
+A limitation of step 3: every junction is at rest in acceleration, so a chain of short
+collinear segments changes speed slowly (by about J (d / 2v)^2 per segment of length d
+at speed v): 0.5 mm segments need about a hundred of them to reach F6000 from rest.
 """
 
 from __future__ import annotations
