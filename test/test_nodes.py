@@ -489,9 +489,14 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         ctrl.destroy_node()
         assert spin_until(ex, lambda: plant.braking, timeout_s=5.0)
         assert plant.diagnostics.level == 'ERROR' and 'braked' in plant.diagnostics.message
-        held_from = len(states)
-        assert spin_until(ex, lambda: len(states) >= held_from + 40, timeout_s=5.0)
-        held = states[held_from:held_from + 40]
+        # the states after the brake came on (some published before may still be queued)
+        first = step_stamp(plant.plant.steps + 1, rate)
+
+        def braked() -> list[JointState]:
+            return [m for m in states if stamp_ns(m.header.stamp) >= first][:40]
+
+        assert spin_until(ex, lambda: len(braked()) >= 40, timeout_s=5.0)
+        held = braked()
         for msg in held:  # lengths locked, at rest, the brake carries the load
             np.testing.assert_array_equal(msg.position, held[0].position)
             assert list(msg.velocity) == [0.0, 0.0, 0.0]
@@ -508,7 +513,10 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         steps = plant.plant.steps
         assert spin_until(ex, lambda: plant.plant.steps >= steps + 20, timeout_s=5.0)
         assert not plant.braking
-        assert any(e != 0.0 for e in states[-1].effort)  # commanded again
+        released = step_stamp(steps + 1, rate)
+        assert spin_until(ex, lambda: any(  # commanded again (the tap may lag the plant)
+            stamp_ns(m.header.stamp) >= released and any(e != 0.0 for e in m.effort)
+            for m in states), timeout_s=5.0)
         print(f'brake released {released_after:.3f} s after the new controller was up')
         for n in (traj, ik, again, plant, tap):
             n.destroy_node()

@@ -451,24 +451,17 @@ class PlantSimulator(Node):
         t = self.plant.time_s
         if self.waiting_status:
             what = f'nc/status of the step t = {t:.4f} s (does the program end here?)'
-            if waited > self.late_after_s and not self.late_counted:
-                self.late_counted = True
-                self.diagnostics.count('late_statuses')
-                self.diagnostics.set('WARN', f'waiting for {what} for more than '
-                                     f'{self.late_after_s:g} s')
-            if self.liveness_timeout_s > 0 and waited > self.liveness_timeout_s:
-                self.finish('ERROR', f'failed: no {what} within the liveness deadline of '
-                            f'{self.liveness_timeout_s:g} s (wall); sim time stopped there')
-            return
+            counter = 'late_statuses'
+        else:
+            what, counter = f'rod_forces/command stamped t = {t:.4f} s', 'late_commands'
         if waited > self.late_after_s and not self.late_counted:
             self.late_counted = True
-            self.diagnostics.count('late_commands')
-            self.diagnostics.set('WARN', f'waiting for rod_forces/command stamped t = {t:.4f} '
-                                 f's for more than {self.late_after_s:g} s')
+            self.diagnostics.count(counter)
+            self.diagnostics.set('WARN', f'waiting for {what} for more than '
+                                 f'{self.late_after_s:g} s')
         if self.liveness_timeout_s > 0 and waited > self.liveness_timeout_s:
-            self.finish('ERROR', f'failed: no rod_forces/command stamped t = {t:.4f} s within '
-                        f'the liveness deadline of {self.liveness_timeout_s:g} s (wall); '
-                        'sim time stopped there')
+            self.finish('ERROR', f'failed: no {what} within the liveness deadline of '
+                        f'{self.liveness_timeout_s:g} s (wall); sim time stopped there')
 
     def on_wrench(self, msg: Any) -> None:
         """A push from outside: acts for ``external_wrench_hold_s`` from the next step.
