@@ -13,17 +13,11 @@ import pytest
 from engraver_ros.cli import main
 from engraver_ros.core import Kinematics, MachineParams
 from engraver_ros.core.params import load_machine_params
+from engraver_ros.nc.distance import path_distance, programmed_path
 from engraver_ros.nc.geometry import Arc, Line, Primitive
 from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
-from engraver_ros.nc.report import (
-    format_report,
-    path_distance,
-    plan_report,
-    plot_plan,
-    programmed_path,
-    rod_motion_of_tips,
-    sample_plan,
-)
+from engraver_ros.nc.report import format_report, plan_report, plot_plan, sample_plan
+from engraver_ros.nc.rods import rod_motion_of_tips
 from engraver_ros.nc.run import ProgramRun, load_program_run
 
 REPO = Path(__file__).resolve().parent.parent

@@ -49,8 +49,8 @@ def contour_error(run: RunData) -> ContourError | None:
         raise ValueError(f'{run.path}: the bag names program {data.get("program")} but holds '
                          f'no text of it ({data.get("program_text_missing", "not recorded")})')
     from ..core import Kinematics, MachineParams
+    from ..nc.distance import path_distance, programmed_path
     from ..nc.interpreter import InterpreterConfig, parse_program
-    from ..nc.report import path_distance, programmed_path
 
     machine = MachineParams.from_mapping(json.loads(data['machine']), source=f'{run.path}')
     kin = Kinematics(machine)
