@@ -171,7 +171,7 @@ def plot_contour_error(run: RunData, contour: Any, path: str | Path, *,
                 label='programmed path' if prim is contour.programmed[0] else None)
     tip = run.tip * 1e3
     err = contour.distance_m * 1e3
-    segs = np.stack([tip[:-1, :2], tip[1:, :2]], axis=1)
+    segs = list(np.stack([tip[:-1, :2], tip[1:, :2]], axis=1))
     lc = LineCollection(segs, array=err[1:], cmap='viridis', lw=1.6)
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label='contour error [mm]')

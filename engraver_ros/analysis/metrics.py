@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from .faults import run_faults
 from .contour import contour_metrics
+from .faults import run_faults
 from .series import AXES, NS_PER_S, RunData, load_run
 
 __all__ = ['DEFAULT_BAND_M', 'DEFAULT_SETTLE_S', 'DISTURBANCE_THRESHOLD_N', 'PLANT_TIMING_KEYS',

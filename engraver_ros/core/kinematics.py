@@ -177,7 +177,7 @@ class Kinematics:
             bad |= (x[:, 2] < p.zp_min_m - eps) | (x[:, 2] > p.zp_max_m + eps)
             bad |= np.any((lengths < p.rod_length_min_m - eps)
                           | (lengths > p.rod_length_max_m + eps), axis=1)
-        return bad
+        return np.asarray(bad, dtype=bool)
 
     # -- pose <-> rod lengths ---------------------------------------------------------------
 
