@@ -1,0 +1,525 @@
+"""The planner's first steps: canonical moves -> blended primitives with their bounds,
+corner speeds, stops and rests.
+
+:func:`build_segments` makes the :class:`SegmentPlan` that
+:class:`~engraver_ros.nc.planner.PlannedPath` plans its junction speeds and profiles on
+(steps 3 and 4, in :mod:`engraver_ros.nc.planner`):
+
+1. geometry: every move becomes a primitive (a line or a helical arc, kept as an arc);
+   under G64 a corner becomes a circular blend tangent to both curves, within the path
+   tolerance P of the move before the corner, trimming at most half of either
+   primitive (so neighbouring blends never overlap). Two lines: the closed form, the
+   blend's middle at exactly P from both lines. A line and an arc, or two arcs, when
+   they lie in one plane (no helix): the circle of radius rho tangent to both on the
+   inside of the turn (its centre where the curves' offsets by rho meet), rho the
+   largest (bisection) whose deviation from the programmed curves stays within
+   0.999 P (measured along the blend, zoomed in on its largest value:
+   :func:`~engraver_ros.nc.geometry.blend_corner`). Other corners keep their point: G61,
+   a helix or a line leaving the arc's plane, corners that reverse or turn less than
+   1e-7 rad, corners without room; they pass at the corner speed below; under G61.1
+   every block ends at rest;
+2. limits: per primitive, the largest speed, acceleration and jerk of the path
+   parameter that keep the tip within the path limits and every rod within its rate and
+   acceleration limits (through the IK, with a margin ROD_MARGIN; all primitives at
+   once, vectorised): lines and programmed arcs from finite differences of the rod
+   lengths along the path at samples every 2 mm (and 0.05 rad), short planar arcs (the
+   blends) from the rods' gradient and Hessian in their plane at their middle (a bound
+   over every direction of the plane); the same samples check the workspace before the
+   run, and the first block whose planned path leaves it is named (file:line).
+
+Then the layout of the junctions (junction j is before segment j, junction len: the
+end): a dwell rests at its junction, which is a stop like the start, the end and the end
+of every G61.1 block; a corner that keeps its point caps the speed at its junction.
+
+Corner speed of a kept corner: the velocity's direction jumps there by 2 v sin(phi/2).
+The jump plus what the acceleration next to the corner adds in one control period dt
+(at most J dt tangentially, a junction being at rest in acceleration, and v^2 kappa
+across) is at most A dt, so the sampled velocity never changes between two samples by
+more than the acceleration limit allows anywhere else; the rods' rate jumps by at most
+their acceleration limit (the same share) times dt.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from collections.abc import Set as AbstractSet
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.kinematics import Kinematics
+from ..core.params import MachineParams
+from ..core.validate import FloatArray
+from .geometry import (
+    Arc,
+    Line,
+    Primitive,
+    Vec3,
+    blend_corner,
+    corner_fillet,
+    eval_arcs,
+    eval_lines,
+)
+from .moves import ArcFeed, Dwell, Program, Source, StraightFeed, Traverse
+from .profile import PlanError
+
+__all__ = [
+    'FD_STEP_M',
+    'ROD_MARGIN',
+    'SAMPLE_STEP_M',
+    'SAMPLE_STEP_RAD',
+    'Segment',
+    'SegmentPlan',
+    'build_segments',
+    'where',
+]
+
+#: Share of each rod limit the planner plans to: the bounds are sampled along each
+#: primitive, the margin covers what lies between the samples.
+ROD_MARGIN = 0.98
+#: Sample spacing along a primitive for its rod bounds and the workspace check [m, rad].
+SAMPLE_STEP_M = 0.002
+SAMPLE_STEP_RAD = 0.05
+#: Step of the finite differences that give the rods' derivatives along the path [m].
+FD_STEP_M = 1.0e-4
+#: Shares of the acceleration bound tried for the tangential part (the rest is left to
+#: the speed-squared terms of curvature and of the IK).
+_TANGENTIAL_SHARES = (1.0, 0.7, 0.5, 0.3, 0.15)
+
+
+class Segment:
+    """A primitive with its bounds: what the junction passes and the profiles need.
+
+    The bounds are of the path parameter (arc length along the primitive): ``hard`` its
+    speed, ``acc`` its acceleration, ``jerk`` its jerk, each the largest that keeps the
+    tip within the path limits and every rod within its limits (with ROD_MARGIN).
+    """
+
+    __slots__ = ('acc', 'feed', 'hard', 'jerk', 'length', 'move', 'prim')
+
+    def __init__(self, prim: Primitive, move: int, feed: float, hard: float, acc: float,
+                 jerk: float) -> None:
+        self.prim = prim
+        """The line, arc or corner blend."""
+        self.move = move
+        """Index of its move in the program's moves (a blend: the move before it)."""
+        self.feed = feed
+        """The programmed speed cap [m/s] (inf for a rapid: only the hard limits apply)."""
+        self.hard = hard
+        """The speed cap of the limits [m/s]."""
+        self.acc = acc
+        """The acceleration bound [m/s^2]."""
+        self.jerk = jerk
+        """The jerk bound [m/s^3]."""
+        self.length = prim.length
+        """The primitive's length [m]."""
+
+    def __repr__(self) -> str:
+        return (f'Segment(move={self.move}, feed={self.feed!r}, hard={self.hard!r}, '
+                f'acc={self.acc!r}, jerk={self.jerk!r}, prim={self.prim!r})')
+
+
+@dataclass(frozen=True)
+class SegmentPlan:
+    """The segments of a program and its junctions (junction j is before segment j,
+    junction ``len(segments)`` is the end); read-only for the planner."""
+
+    segments: list[Segment]
+    """The primitives in order, with their bounds."""
+    rests: Mapping[int, float]
+    """Junction -> dwell there [s] (the dwells of the program, summed per junction)."""
+    stops: AbstractSet[int]
+    """Junctions the motion stops at: the start, the end, dwells, G61.1 block ends."""
+    corner_caps: Mapping[int, float]
+    """Junction -> speed cap [m/s] of a corner that keeps its point."""
+    lengths: FloatArray
+    """Per segment: length [m], ..."""
+    acc: FloatArray
+    """... acceleration bound [m/s^2], ..."""
+    jerk: FloatArray
+    """... jerk bound [m/s^3], ..."""
+    hard: FloatArray
+    """... speed cap of the limits [m/s] ..."""
+    feed: FloatArray
+    """... and programmed feed [m/s] (inf: a rapid), as arrays (empty without motion)."""
+
+
+IntArray = np.ndarray[Any, np.dtype[np.int64]]
+_Raw = tuple[Primitive | None, int, float, str, float]  # prim, move, feed, mode, tolerance
+_Prim = tuple[Primitive | None, int, float, str, bool]  # prim, move, feed, mode, tangent in
+
+
+def build_segments(program: Program, machine: MachineParams, period_s: float = 1e-3,
+                   kin: Kinematics | None = None) -> SegmentPlan:
+    """Steps 1 and 2 of the planner for ``program`` on ``machine``: the blended
+    primitives with their bounds, checked against the workspace, and the junctions'
+    stops, rests and corner caps (the corner speed depends on the control period
+    ``period_s`` [s]). ``kin``: the machine's kinematics (made here when None).
+
+    Raises:
+        PlanError: a move does not start where the one before ended, or the path leaves
+            the workspace (named with its file and line).
+    """
+    if kin is None:
+        kin = Kinematics(machine)
+    start = program.start_m
+    prims = _blend(_raw_moves(program, (float(start[0]), float(start[1]), float(start[2]))))
+    motion = [(p, mv, f) for p, mv, f, _, _ in prims if p is not None]
+    segs: list[Segment] = []
+    empty = np.zeros(0)
+    arrays: tuple[FloatArray, ...] = (empty, empty, empty, empty, empty)
+    if motion:
+        segs, arrays = _bound(motion, program, machine, kin)
+    rests, stops, corner_caps = _layout(prims, segs, machine, kin, float(period_s))
+    lengths, acc, jerk, hard, feed = arrays
+    return SegmentPlan(segs, rests, stops, corner_caps, lengths, acc, jerk, hard, feed)
+
+
+def where(source: Source) -> str:
+    """``file:line`` of a move, for messages."""
+    return f'{source.file}:{source.line}'
+
+
+def _raw_moves(program: Program, start: Vec3) -> list[_Raw]:
+    """The motion moves as primitives (dwells as None) with their feed, path mode and
+    blend tolerance; a move that does not start where the one before ended is an error."""
+    moves = program.moves
+    raw: list[_Raw] = []
+    position = start
+    for index, move in enumerate(moves):
+        if isinstance(move, Dwell):
+            raw.append((None, index, move.duration_s, 'dwell', 0.0))
+            continue
+        if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
+            continue
+        begin = move.start_m
+        if begin != position and math.dist(begin, position) > 1e-9:
+            raise PlanError(f'{where(move.source)}: move starts at {list(begin)} m, '
+                            f'not where the previous one ended ({list(position)} m)')
+        prim: Primitive | None
+        if isinstance(move, ArcFeed):
+            prim = Arc.make(begin, move.end_m, move.center_m, move.normal,
+                            move.angle_rad, index)
+        else:
+            prim = Line.between(begin, move.end_m, index)
+        position = move.end_m
+        if prim is None:
+            continue
+        if isinstance(move, Traverse):
+            feed = math.inf
+        elif move.duration_s is not None:
+            feed = prim.length / move.duration_s
+        else:
+            assert move.feed_m_s is not None
+            feed = move.feed_m_s
+        path = move.path
+        tol = path.tolerance_m if path.mode == 'G64' else 0.0
+        raw.append((prim, index, feed, path.mode, tol))
+    return raw
+
+
+def _blend(raw: list[_Raw]) -> list[_Prim]:
+    """Trim corners under G64 into blends; the primitives in order, dwells as None,
+    each with whether it starts tangent to the one before by construction."""
+    trims = [[0.0, 0.0] for _ in raw]  # (start, end) trim of each primitive [m]
+    blends: dict[int, Arc] = {}
+    for i in range(len(raw) - 1):
+        pa, move, _, mode, tol = raw[i]
+        pb = raw[i + 1][0]
+        if pa is None or pb is None or mode != 'G64' or tol <= 0.0:
+            continue
+        if type(pa) is Line and type(pb) is Line:
+            la, lb = pa.length, pb.length
+            fillet = corner_fillet(pa.point(la), pa.direction, pb.direction, tol,
+                                   0.5 * (la if la < lb else lb))
+            if fillet is None:
+                continue
+            trim_a = trim_b = fillet[0]
+            arc = fillet[1]
+        else:
+            got = blend_corner(pa, pb, tol, 0.5 * pa.length, 0.5 * pb.length)
+            if got is None:
+                continue
+            trim_a, trim_b, arc = got
+        trims[i][1], trims[i + 1][0] = trim_a, trim_b
+        arc.move = move
+        blends[i] = arc
+    out: list[_Prim] = []
+    after_blend = False
+    for i, (prim, move, feed, mode, _tol) in enumerate(raw):
+        if prim is None:
+            out.append((None, move, feed, 'dwell', False))
+            after_blend = False
+            continue
+        t0, t1 = trims[i]
+        if t0 or t1:
+            part = prim.sub(t0, prim.length - t1)
+            if part is not None and part.length > 1e-7:
+                out.append((part, move, feed, mode, after_blend))
+                after_blend = False
+        else:
+            out.append((prim, move, feed, mode, after_blend))
+            after_blend = False
+        if i in blends:
+            out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend', True))
+            after_blend = True
+    return out
+
+
+def _bound(motion: list[tuple[Primitive, int, float]], program: Program,
+           machine: MachineParams, kin: Kinematics
+           ) -> tuple[list[Segment], tuple[FloatArray, ...]]:
+    """Each primitive's speed, acceleration and jerk bounds, as segments and as arrays
+    (lengths, acc, jerk, hard, feed); the workspace check."""
+    m = machine
+    count = len(motion)
+    # samples: lines and long arcs along their length (direction derivatives), short
+    # planar arcs (the blends) at their middle (bounds over every direction of their
+    # plane)
+    line_ix: list[int] = []
+    arc_ix: list[int] = []
+    arc_n: list[int] = []
+    small_ix: list[int] = []
+    lengths = [p.length for p, _, _ in motion]
+    speed = np.ones(count)
+    curv = np.zeros(count)
+    step, step_rad = SAMPLE_STEP_M, SAMPLE_STEP_RAD
+    for k, (prim, _, _) in enumerate(motion):
+        if type(prim) is Line:
+            line_ix.append(k)
+            continue
+        assert isinstance(prim, Arc)
+        speed[k] = prim.speed_max
+        curv[k] = prim.curvature_max
+        if prim.length <= step and prim.planar:
+            small_ix.append(k)
+        else:
+            arc_ix.append(k)
+            arc_n.append(max(math.ceil(prim.length / step), math.ceil(prim.angle / step_rad),
+                             4))
+    length_arr = np.array(lengths)
+    g1 = np.zeros((count, 3))
+    g2 = np.zeros((count, 3))
+    first_bad = np.full(count, -1, dtype=np.int64)  # a sample outside, per primitive
+    tips: dict[int, FloatArray] = {}
+    if line_ix:
+        lines = [motion[k][0] for k in line_ix]
+        which = np.array(line_ix)
+        line_len = length_arr[which]
+        idx, s = _sample_params(line_len, np.maximum(np.ceil(line_len / step), 1.0)
+                                .astype(np.int64))
+        p, d1, d2 = eval_lines(np.array([p.start_m for p in lines]),  # type: ignore[attr-defined]
+                               np.array([p.direction for p in lines]), idx, s)  # type: ignore[attr-defined]
+        _sampled_bounds(kin, which, idx, p, d1, d2, g1, g2, first_bad, tips)
+    if arc_ix:
+        arcs = [motion[k][0] for k in arc_ix]
+        which = np.array(arc_ix)
+        idx, s = _sample_params(length_arr[which], np.array(arc_n))
+        p, d1, d2 = eval_arcs(arcs, idx, s)  # type: ignore[arg-type]
+        _sampled_bounds(kin, which, idx, p, d1, d2, g1, g2, first_bad, tips)
+    if small_ix:
+        _planar_bounds(kin, [motion[k][0] for k in small_ix], np.array(small_ix), g1, g2,  # type: ignore[misc]
+                       first_bad, tips)
+    bad = np.flatnonzero(first_bad >= 0)
+    if len(bad):
+        k = int(bad[0])
+        move = program.moves[motion[k][1]]
+        tip = tips[k]
+        raise PlanError(f'{where(move.source)}: the path leaves the workspace at '
+                        f'{[round(float(x), 6) for x in tip]} m in base_link '
+                        f'({_why_outside(kin, tip)})')
+    feed = np.array([f for _, _, f in motion])
+    hard, acc = _speed_bounds(m, speed, curv, g1, g2, feed)
+    jerk = m.path_jerk_max_m_s3 / speed
+    segs = [Segment(prim, mv, f, h, a, j) for (prim, mv, f), h, a, j
+            in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), strict=True)]
+    return segs, (length_arr, acc, jerk, hard, feed)
+
+
+def _sampled_bounds(kin: Kinematics, which: IntArray, idx: IntArray, p: FloatArray,
+                    d1: FloatArray, d2: FloatArray, g1: FloatArray, g2: FloatArray,
+                    first_bad: IntArray, tips: dict[int, FloatArray]) -> None:
+    """|dq/ds|, |d2q/ds2| of the rods at samples p (derivatives d1, d2 along the path)
+    maximised per primitive into g1, g2 (rows ``which``); the workspace at each sample.
+
+    Finite differences along the second-order Taylor curve p + e p' + e^2/2 p'' (the
+    first and second derivatives of q along it are q' and q'').
+    """
+    h = FD_STEP_M
+    n = len(p)
+    pts = np.concatenate((p, p + h * d1 + 0.5 * h * h * d2, p - h * d1 + 0.5 * h * h * d2))
+    poses = kin.poses_of_tips(pts)
+    q = kin.rod_lengths_of_poses(poses)
+    q0, qp, qm = q[:n], q[n:2 * n], q[2 * n:]
+    dq = np.abs(qp - qm) / (2.0 * h)
+    ddq = np.abs(qp - 2.0 * q0 + qm) / (h * h)
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    g1[which] = np.maximum.reduceat(dq, starts, axis=0)
+    g2[which] = np.maximum.reduceat(ddq, starts, axis=0)
+    _check_workspace(kin, which, idx, p, poses[:n], first_bad, tips)
+
+
+def _planar_bounds(kin: Kinematics, arcs: list[Arc], which: IntArray, g1: FloatArray,
+                   g2: FloatArray, first_bad: IntArray, tips: dict[int, FloatArray]
+                   ) -> None:
+    """Bounds of short planar arcs from the rods' first and second derivatives in the
+    arc's plane at its middle: |q'| <= |grad q in the plane|, |q''| <= the largest
+    |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|."""
+    h = FD_STEP_M
+    n = len(arcs)
+    ea = np.array([a.e1 for a in arcs])
+    eb = np.array([a.e2 for a in arcs])
+    mid = eval_arcs(arcs, np.arange(n), 0.5 * np.array([a.length for a in arcs]))[0]
+    r2 = 1.0 / math.sqrt(2.0)
+    offsets = [np.zeros_like(ea), h * ea, -h * ea, h * eb, -h * eb,
+               h * r2 * (ea + eb), -h * r2 * (ea + eb), h * r2 * (ea - eb),
+               -h * r2 * (ea - eb)]
+    pts = np.concatenate([mid + o for o in offsets])
+    poses = kin.poses_of_tips(pts)
+    q = kin.rod_lengths_of_poses(poses).reshape(9, n, 3)
+    q0 = q[0]
+    ja = (q[1] - q[2]) / (2.0 * h)
+    jb = (q[3] - q[4]) / (2.0 * h)
+    haa = (q[1] - 2.0 * q0 + q[2]) / (h * h)
+    hbb = (q[3] - 2.0 * q0 + q[4]) / (h * h)
+    # second derivative along (ea + eb)/sqrt2 and (ea - eb)/sqrt2: (haa + hbb)/2 +- hab
+    hab = ((q[5] - 2.0 * q0 + q[6]) - (q[7] - 2.0 * q0 + q[8])) / (2.0 * h * h)
+    grad = np.hypot(ja, jb)
+    spectral = np.abs(0.5 * (haa + hbb)) + np.hypot(0.5 * (haa - hbb), hab)
+    curv = np.array([a.curvature_max for a in arcs])[:, None]
+    g1[which] = grad
+    g2[which] = spectral + curv * grad
+    _check_workspace(kin, which, np.arange(n), mid, poses[:n], first_bad, tips)
+
+
+def _check_workspace(kin: Kinematics, which: IntArray, idx: IntArray, p: FloatArray,
+                     poses: FloatArray, first_bad: IntArray,
+                     tips: dict[int, FloatArray]) -> None:
+    bad = kin.workspace_violations(poses)
+    if not np.any(bad):
+        return
+    for i in np.flatnonzero(bad):
+        k = int(which[idx[i]])
+        if first_bad[k] < 0:
+            first_bad[k] = i
+            tips[k] = p[i]
+
+
+def _why_outside(kin: Kinematics, tip: FloatArray) -> str:
+    try:
+        kin.tip_to_pose(tip)
+    except ValueError as err:
+        return str(err)
+    return 'between two samples'  # pragma: no cover - the samples found it
+
+
+def _layout(prims: list[_Prim], segs: list[Segment], machine: MachineParams,
+            kin: Kinematics, period_s: float
+            ) -> tuple[dict[int, float], set[int], dict[int, float]]:
+    """The junctions (junction j is before segment j, j = len: the end): their rests
+    (dwells) [s], their stops and the speed caps [m/s] of the corners that keep their
+    point."""
+    rests: dict[int, float] = {}
+    stops: set[int] = set()
+    corner_caps: dict[int, float] = {}
+    k = 0
+    prev_mode = ''
+    prev_prim: Primitive | None = None
+    for prim, _move, feed, mode, smooth in prims:
+        if prim is None:
+            rests[k] = rests.get(k, 0.0) + feed
+            stops.add(k)
+            prev_prim = None
+            continue
+        if prev_mode == 'G61.1':
+            stops.add(k)
+        elif prev_prim is not None and not smooth:
+            t_in, t_out = prev_prim.tangent_end(), prim.tangent_start()
+            c = t_in[0] * t_out[0] + t_in[1] * t_out[1] + t_in[2] * t_out[2]
+            if c < 1.0 - 1e-15:
+                phi = math.acos(max(-1.0, c))
+                if phi > 1e-9:
+                    corner_caps[k] = _corner_speed(machine, kin, period_s, segs[k - 1],
+                                                   segs[k], phi)
+        prev_prim, prev_mode = prim, mode
+        k += 1
+    stops.add(0)
+    stops.add(len(segs))
+    return rests, stops, corner_caps
+
+
+def _corner_speed(machine: MachineParams, kin: Kinematics, dt: float, a: Segment,
+                  b: Segment, phi: float) -> float:
+    """Speed [m/s] at a corner that keeps its point.
+
+    The velocity's direction jumps there, by 2 v sin(phi / 2). Within one control
+    period dt that jump and the acceleration next to the corner (at most J dt
+    tangentially, a junction being at rest in acceleration, plus v^2 kappa across)
+    change the velocity by at most A dt: the velocity then changes between two
+    samples no more than the acceleration limit allows anywhere else. The rods' rate
+    jumps too: by at most their acceleration limit (with the same share) times dt.
+    """
+    m = machine
+    acc = m.path_acceleration_max_m_s2
+    share = max(1.0 - m.path_jerk_max_m_s3 * dt / acc, 0.0)
+    chord = 2.0 * math.sin(0.5 * phi)
+    cap = share * acc * dt / chord
+    kappa = max(a.prim.curvature_max, b.prim.curvature_max)
+    cap = max(share * acc - cap * cap * kappa, 0.0) * dt / chord
+    tip = np.array(a.prim.end)
+    # the rods' rate per unit tip speed on each side of the corner
+    d_in = np.array(a.prim.at(a.prim.length)[1])
+    d_out = np.array(b.prim.at(0.0)[1])
+    h = FD_STEP_M
+    q = kin.rod_lengths_of_poses(kin.poses_of_tips(
+        np.array([tip - h * d_in, tip, tip + h * d_out])))
+    jump = np.abs((q[2] - q[1]) - (q[1] - q[0])) / h
+    if np.any(jump > 0):
+        cap = min(cap, float(np.min(m.rod_acceleration_max_m_s2 * ROD_MARGIN * share
+                                    * dt / np.maximum(jump, 1e-300))))
+    return cap
+
+
+def _sample_params(lengths: FloatArray, intervals: IntArray) -> tuple[IntArray, FloatArray]:
+    """(primitive index, parameter) of every sample: intervals + 1 per primitive, evenly
+    spaced over its length, ends included."""
+    counts = intervals + 1
+    idx = np.repeat(np.arange(len(lengths)), counts)
+    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    local = np.arange(int(counts.sum())) - first[idx]
+    return idx, lengths[idx] * local / intervals[idx]
+
+
+def _speed_bounds(m: MachineParams, speed: FloatArray, curv: FloatArray, g1: FloatArray,
+                  g2: FloatArray, feed: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Each primitive's speed cap and tangential acceleration bound [m/s, m/s^2].
+
+    Speed: |p'| v <= path speed, |q'| v <= rod rate. Acceleration of the path parameter
+    a: |p'| |a| + |p''| v^2 <= path acceleration and |q'| |a| + |q''| v^2 <= rod
+    acceleration, the tangential share of the bound taken from _TANGENTIAL_SHARES (the
+    largest that leaves the speed at its cap or the feed).
+    """
+    v_rod = m.rod_velocity_max_m_s * ROD_MARGIN
+    a_rod = m.rod_acceleration_max_m_s2 * ROD_MARGIN
+    with np.errstate(divide='ignore', invalid='ignore'):
+        v_caps = np.minimum(m.path_velocity_max_m_s / speed, np.min(v_rod / g1, axis=1))
+        a_full = np.minimum(m.path_acceleration_max_m_s2 / speed, np.min(a_rod / g1, axis=1))
+        best_v = np.full(len(speed), -1.0)
+        best_a = np.zeros(len(speed))
+        done = np.zeros(len(speed), dtype=bool)
+        want = np.minimum(v_caps, feed)
+        for share in _TANGENTIAL_SHARES:
+            acc = share * a_full
+            room = np.where(curv > 0, (m.path_acceleration_max_m_s2 - speed * acc) / curv,
+                            np.inf)
+            rod_room = np.where(g2 > 0, (a_rod - g1 * acc[:, None]) / g2, np.inf)
+            room = np.minimum(room, np.min(rod_room, axis=1))
+            v_acc = np.sqrt(np.maximum(room, 0.0))
+            v = np.minimum(v_caps, v_acc)
+            better = ~done & ((best_v < 0) | (v > best_v * 1.0001))
+            best_v = np.where(better, v, best_v)
+            best_a = np.where(better, acc, best_a)
+            done |= v_acc >= want
+    return best_v, best_a
