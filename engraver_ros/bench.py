@@ -51,14 +51,18 @@ def planning_figures(repeats: int = 3, samples: int = 5000) -> dict[str, float]:
     config = InterpreterConfig(start_m=start, work_offset_m=DEFAULT_WORK_OFFSET_M,  # type: ignore[arg-type]
                                tool_offsets_m=params.tool_length_offsets_m,
                                tolerance_m=params.path_tolerance_m)
-    program = parse_program(long_program(), config, 'long_program.ngc')
+    text = long_program()
+    program = parse_program(text, config, 'long_program.ngc')
     blocks = len(program.moves)
-    rates = []
+    rates, whole = [], []
     path = None
     for _ in range(repeats):
         t0 = time.perf_counter()
         path = plan_program(program, params)
         rates.append(blocks / (time.perf_counter() - t0))
+        t0 = time.perf_counter()  # the text to a plan: the interpreter too
+        plan_program(parse_program(text, config, 'long_program.ngc'), params)
+        whole.append(blocks / (time.perf_counter() - t0))
     assert path is not None
     first = 0.5 * path.duration_s
     best = float('inf')
@@ -72,6 +76,7 @@ def planning_figures(repeats: int = 3, samples: int = 5000) -> dict[str, float]:
             'planning_blocks_per_s': statistics.median(rates),
             'planning_blocks_per_s_min': min(rates),
             'planning_blocks_per_s_max': max(rates),
+            'interpret_and_plan_blocks_per_s': statistics.median(whole),
             'plan_sample_us': best * 1e6}
 
 
@@ -125,6 +130,7 @@ def print_benchmark(figures: dict[str, float]) -> None:
         'planning_blocks_per_s': 'NC planning throughput, median of 3 [blocks/s]',
         'planning_blocks_per_s_min': 'NC planning throughput, slowest of 3 [blocks/s]',
         'planning_blocks_per_s_max': 'NC planning throughput, fastest of 3 [blocks/s]',
+        'interpret_and_plan_blocks_per_s': 'NC interpret + plan, median of 3 [blocks/s]',
         'plan_sample_us': 'planned program sample(t), 1 kHz steps [us]',
     }
     for key, value in figures.items():
@@ -137,6 +143,9 @@ def print_benchmark(figures: dict[str, float]) -> None:
         plan_target = 20000.0
         verdict = 'meets' if figures['planning_blocks_per_s'] >= plan_target else 'MISSES'
         print(f'target: >= {plan_target:.0f} planned blocks/s (median): {verdict}')
+        whole = 'meets' if figures['interpret_and_plan_blocks_per_s'] >= plan_target \
+            else 'MISSES'
+        print(f'         with the interpreter too: {whole}')
 
 
 #: SCHED_FIFO priority of the benchmark's extra realtime run at the first rate.

@@ -200,7 +200,7 @@ def node_machine() -> Any:
 
 
 def test_feed_override_needs_a_program() -> None:
-    with ros_context() as (ctx, ex):
+    with ros_context() as (ctx, _):
         node = TrajectoryGenerator(context=ctx, parameter_overrides=machine_overrides())
         result = node.set_parameters_atomically([Parameter('feed_override', value=0.5)])
         assert not result.successful
