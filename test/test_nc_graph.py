@@ -40,13 +40,35 @@ M2
 """
 
 
+def bringup_command(folder: Path, program: Path, name: str, *extra: str) -> list[str]:
+    return [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program', str(program),
+            '--params-file', 'computed_torque.yaml', '--output-dir', str(folder), '--name',
+            name, '--quiet', '--json', '--timeout-s', '240', *extra]
+
+
+def start_bringup(folder: Path, program: Path, name: str, domain: int,
+                  *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(bringup_command(folder, program, name, *extra),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=isolated_env(domain), cwd=REPO)
+
+
+def clock_watch(ctx: Any, ex: Any) -> tuple[Any, list[float]]:
+    """A node on ``ctx`` whose list's item 0 follows /clock [s]."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    node = Node('test_watch', context=ctx)
+    ex.add_node(node)
+    now = [0.0]
+    node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(
+        0, m.clock.sec + m.clock.nanosec * 1e-9), READER_QOS)
+    return node, now
+
+
 def run_bringup(folder: Path, program: Path, name: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program', str(program),
-         '--params-file', 'computed_torque.yaml', '--output-dir', str(folder), '--name', name,
-         '--quiet', '--json', '--timeout-s', '240'],
-        capture_output=True, text=True, env=isolated_env(unique_domain()), cwd=REPO,
-        timeout=300)
+    return subprocess.run(bringup_command(folder, program, name), capture_output=True,
+                          text=True, env=isolated_env(unique_domain()), cwd=REPO, timeout=300)
 
 
 def messages(bag: Path, topic: str) -> list[Any]:
@@ -291,22 +313,9 @@ def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -
     program = tmp_path / 'p.ngc'
     program.write_text(PROGRAM)
     domain = unique_domain()
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program', str(program),
-         '--params-file', 'computed_torque.yaml', '--output-dir', str(tmp_path), '--name',
-         'retimed', '--quiet', '--json', '--timeout-s', '240'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=isolated_env(domain),
-        cwd=REPO)
-    from rosgraph_msgs.msg import Clock
-
+    proc = start_bringup(tmp_path, program, 'retimed', domain)
     with ros_context(domain) as (ctx, ex):
-        from rclpy.node import Node
-
-        node = Node('test_client', context=ctx)
-        ex.add_node(node)
-        now = [0.0]
-        node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(
-            0, m.clock.sec + m.clock.nanosec * 1e-9), READER_QOS)
+        node, now = clock_watch(ctx, ex)
         assert spin_until(ex, lambda: now[0] >= 0.3, timeout_s=120.0)
         set_remote(node, ex, 'trajectory_generator', 'feed_override', 0.5)
         assert spin_until(ex, lambda: now[0] >= 1.0, timeout_s=60.0)
@@ -331,3 +340,54 @@ def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -
     stamps = [stamp_ns(m.header.stamp) for m in states]
     assert stamps == [round(k * 1e9 / RATE_HZ) for k in range(len(states))]
     assert json.loads(out[out.index('{'):])['warnings'] == []
+
+
+def payload_digests(bag: Path) -> dict[str, str]:
+    """sha256 and count of each data topic's raw payloads (sorted: order-free)."""
+    import hashlib
+
+    skip = {'/diagnostics', '/parameter_events', '/rosout'}
+    raws: dict[str, list[bytes]] = {}
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic not in skip]
+        for connection, _, raw in reader.messages(connections=connections):
+            raws.setdefault(connection.topic, []).append(bytes(raw))
+    return {t: f'{hashlib.sha256(b"".join(sorted(r))).hexdigest()}:{len(r)}'
+            for t, r in sorted(raws.items())}
+
+
+def test_stopping_the_program_s_generator_mid_run_changes_nothing(
+        program_run: dict[str, Any], tmp_path: Path) -> None:
+    """SIGSTOP of the trajectory generator (the source of nc/status, which the plant
+    waits for) for 3 s of wall time mid-run: every data topic bit-identical."""
+    import os
+    import shutil
+    import signal
+
+    scenario = tmp_path / 'program_scenario.yaml'  # a path of its own marks the processes
+    shutil.copy(config_file('program.yaml'), scenario)
+    domain = unique_domain()
+    proc = start_bringup(tmp_path, program_run['program'], 'stopped', domain,
+                         '--scenario', str(scenario))
+    with ros_context(domain) as (ctx, ex):
+        node, now = clock_watch(ctx, ex)
+        assert spin_until(ex, lambda: now[0] >= 0.5, timeout_s=120.0)
+        pids = {}
+        for entry in (e for e in os.listdir('/proc') if e.isdigit()):
+            try:
+                argv = Path(f'/proc/{entry}/cmdline').read_bytes().decode().split('\0')
+            except OSError:
+                continue
+            if str(scenario) in argv and 'engraver_ros.nodes.trajectory_generator' in argv:
+                pids['trajectory_generator'] = int(entry)
+        assert len(pids) == 1, pids
+        stopped_at = now[0]
+        os.kill(pids['trajectory_generator'], signal.SIGSTOP)
+        spin_until(ex, lambda: False, timeout_s=3.0)
+        os.kill(pids['trajectory_generator'], signal.SIGCONT)
+        node.destroy_node()
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    steps = len(messages(tmp_path / 'stopped', '/joint_states'))
+    assert stopped_at < steps / RATE_HZ  # mid-run
+    assert payload_digests(tmp_path / 'stopped') == payload_digests(program_run['bag'])

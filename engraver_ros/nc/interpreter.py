@@ -170,6 +170,14 @@ class _Interpreter:
         """An error at ``word`` of the current line."""
         return ProgramError(self.file, self.line, word.column, word.text, reason)
 
+    def _claim(self, codes: dict[int, tuple[int, Word]], group: int, code: int, word: Word,
+               names: dict[int, str]) -> None:
+        """Give ``group`` of this block to ``code``; a second code of the group is an error."""
+        if group in codes:
+            raise self.fail(word, f'{codes[group][1].text} and {word.text} are both in modal '
+                                  f'group {group} ({names[group]})')
+        codes[group] = (code, word)
+
     def to_base(self, position: list[float]) -> Vec3:
         work = self.config.work_offset_m
         return (position[0] + work[0], position[1] + work[1],
@@ -240,11 +248,7 @@ class _Interpreter:
                 group = _G_GROUP.get(code)
                 if group is None:
                     raise self.fail(word, _g_unsupported(code))
-                if group in gcodes:
-                    other = gcodes[group][1].text
-                    raise self.fail(word, f'{other} and {word.text} are both in modal group '
-                                          f'{group} ({_G_GROUP_NAMES[group]})')
-                gcodes[group] = (code, word)
+                self._claim(gcodes, group, code, word, _G_GROUP_NAMES)
             elif letter == 'M':
                 code = round(word.value)
                 if code != word.value:
@@ -252,11 +256,7 @@ class _Interpreter:
                 group = _M_GROUP.get(code, -1)
                 if group < 0:
                     raise self.fail(word, _m_unsupported(code))
-                if group in mcodes:
-                    other = mcodes[group][1].text
-                    raise self.fail(word, f'{other} and {word.text} are both in modal group '
-                                          f'{group} ({_M_GROUP_NAMES[group]})')
-                mcodes[group] = (code, word)
+                self._claim(mcodes, group, code, word, _M_GROUP_NAMES)
             elif letter == 'N':
                 if index:
                     raise self.fail(word, 'the N word must begin the block')
