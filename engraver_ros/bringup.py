@@ -420,12 +420,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     files_given = list(params_files or [])
     program_file_: Path | None = None
     if program is not None:
-        from .nc.run import PROGRAM_SCENARIO, program_parameters
+        from .nc.run import PROGRAM_SCENARIO, program_parameter_file
 
-        with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
-                                         delete=False) as tmp:
-            yaml.safe_dump(program_parameters(program), tmp)
-            program_file_ = Path(tmp.name)
+        program_file_ = program_parameter_file(program)
         files_given.append(str(program_file_))
         scenario = scenario or PROGRAM_SCENARIO
     try:

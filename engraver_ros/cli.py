@@ -5,12 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-
-import yaml
 
 from . import __version__
 from .core import (
@@ -32,13 +29,10 @@ def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Pat
     parameter file: the caller removes it)."""
     if not getattr(args, 'program', None):
         return list(args.params_file), args.scenario, None
-    from .nc.run import PROGRAM_SCENARIO, program_parameters
+    from .nc.run import PROGRAM_SCENARIO, program_parameter_file
 
-    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
-                                     delete=False) as tmp:
-        yaml.safe_dump(program_parameters(args.program), tmp)
-    return ([*args.params_file, tmp.name], args.scenario or PROGRAM_SCENARIO,
-            Path(tmp.name))
+    tmp = program_parameter_file(args.program)
+    return [*args.params_file, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
 
 
 def _simulate(args: argparse.Namespace) -> int:

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
+import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+import yaml
 
 from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
@@ -16,7 +20,8 @@ from .moves import Dwell, Program
 from .planner import PlanError, PlannedPath, plan_program
 
 __all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'PROGRAM_SCENARIO',
-           'NcStatus', 'ProgramRun', 'load_program_run', 'program_parameters']
+           'NcStatus', 'ProgramRun', 'load_program_run', 'program_parameter_file',
+           'program_parameters']
 
 #: scenario.trajectory.* keys of ``type: program``.
 PROGRAM_KEYS = ('file', 'work_offset_m', 'settle_s')
@@ -136,6 +141,19 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
     if not math.isfinite(planned.duration_s):
         raise PlanError(f'{path}: the planned motion has no end')
     return ProgramRun(program, planned, settle)
+
+
+def program_parameter_file(program: str) -> Path:
+    """A temporary parameter file of :func:`program_parameters` (the caller removes it).
+
+    Raises:
+        ProgramError: the program file does not exist (line 0).
+    """
+    content = program_parameters(program)
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
+                                     delete=False) as tmp:
+        yaml.safe_dump(content, tmp)
+    return Path(tmp.name)
 
 
 def program_parameters(program: str) -> dict[str, Any]:
