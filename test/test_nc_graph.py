@@ -391,3 +391,23 @@ def test_stopping_the_program_s_generator_mid_run_changes_nothing(
     steps = len(messages(tmp_path / 'stopped', '/joint_states'))
     assert stopped_at < steps / RATE_HZ  # mid-run
     assert payload_digests(tmp_path / 'stopped') == payload_digests(program_run['bag'])
+
+
+def test_a_feed_override_in_a_file_without_a_program_is_refused() -> None:
+    with ros_context() as (ctx, _):
+        with pytest.raises(ValueError, match='feed_override and feed_hold need a program'):
+            TrajectoryGenerator(context=ctx, parameter_overrides=[
+                *machine_overrides(), Parameter('feed_override', value=0.5)])
+
+
+def test_a_feed_override_from_the_start_plans_the_program_at_that_feed(tmp_path: Path) -> None:
+    program = tmp_path / 'p.ngc'
+    program.write_text(PROGRAM)
+    with ros_context() as (ctx, _):
+        node = generator(ctx, program, feed_override=0.5)
+        planned = load_program_run({'type': 'program', 'file': str(program)},
+                                   node_machine(), RATE_HZ).path
+        planned.set_feed_scale(0.0, 0.5)
+        assert node.trajectory.duration_s == planned.duration_s
+        assert node.last_step == round((planned.duration_s + 0.5) * RATE_HZ)
+        node.destroy_node()

@@ -129,7 +129,6 @@ class TrajectoryGenerator(Node):
         self.follows_program = self.program is not None and self.duration_s == 0.0
         self.last_step = round(self.duration_s * self.rate_hz) if self.duration_s > 0 \
             else None
-        self._update_end()
         self.feed_override = float(declare(
             self, 'feed_override', 1.0, 'program: feed override [-] (0.1 to 2.0), applied '
             'from the next unpublished reference on', low=FEED_SCALE_RANGE[0],
@@ -137,6 +136,10 @@ class TrajectoryGenerator(Node):
         self.feed_hold = bool(declare(
             self, 'feed_hold', False, 'program: true stops the motion (feed hold) within '
             'the limits from the next unpublished reference on; false resumes'))
+        if self.program is None and (self.feed_override != 1.0 or self.feed_hold):
+            raise ValueError('feed_override and feed_hold need a program trajectory '
+                             f'(scenario.trajectory.type: program); this one is '
+                             f'{self.trajectory.kind}')
         if self.program is not None and self.feed_override != 1.0:
             self.program.path.set_feed_scale(0.0, self.feed_override)
         if self.program is not None and self.feed_hold:
