@@ -411,3 +411,49 @@ def test_a_feed_override_from_the_start_plans_the_program_at_that_feed(tmp_path:
         assert node.trajectory.duration_s == planned.duration_s
         assert node.last_step == round((planned.duration_s + 0.5) * RATE_HZ)
         node.destroy_node()
+
+
+def test_the_plant_takes_the_end_only_from_statuses_its_gate_accepts(tmp_path: Path) -> None:
+    from engraver_ros.nodes.messages import nc_status_msg
+    from engraver_ros.nodes.plant_simulator import PlantSimulator
+
+    program = tmp_path / 'p.ngc'
+    program.write_text(PROGRAM)
+    with ros_context() as (ctx, _):
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *machine_overrides(), Parameter('scenario.trajectory.type', value='program'),
+            Parameter('scenario.trajectory.file', value=str(program))])
+        planned = load_program_run({'type': 'program', 'file': str(program)},
+                                   node_machine(), RATE_HZ)
+        assert plant.follows_program and plant.total_steps == round(planned.end_s * RATE_HZ)
+
+        def status(step: int, end: int | None) -> Any:
+            return nc_status_msg(round(step * 1e9 / RATE_HZ), 4, 'running', '', 1.0,
+                                 str(program), 'x', end, (0.0, 0.0, -0.5))
+
+        plant.on_nc_status(status(0, 3000))
+        assert (plant.status_through, plant.total_steps) == (0, 3000)
+        for bad in (status(5000, 9000),   # 5 s ahead: beyond the 1 s window
+                    status(0, 100),       # not after the last one
+                    status(100, 50)):     # an end before its own step
+            plant.on_nc_status(bad)
+        assert (plant.status_through, plant.total_steps) == (0, 3000)
+        dropped = {k: v for k, v in plant.diagnostics.counters.items()
+                   if k.startswith('dropped_nc_status')}
+        assert dropped == {'dropped_nc_status_out_of_window': 1,
+                           'dropped_nc_status_old_stamp': 1,
+                           'dropped_nc_status_bad_nc_status': 1}, dropped
+        plant.on_nc_status(status(200, None))  # held: no end until the next status
+        assert (plant.status_through, plant.total_steps) == (200, None)
+        plant.destroy_node()
+
+
+def test_a_lead_beyond_the_status_window_is_refused_with_a_program(tmp_path: Path) -> None:
+    program = tmp_path / 'p.ngc'
+    program.write_text(PROGRAM)
+    with ros_context() as (ctx, _):
+        with pytest.raises(ValueError, match=r'lead_steps \(2000\) must be at most'):
+            TrajectoryGenerator(context=ctx, parameter_overrides=[
+                *machine_overrides(), Parameter('scenario.trajectory.type', value='program'),
+                Parameter('scenario.trajectory.file', value=str(program)),
+                Parameter('lead_steps', value=2000)])

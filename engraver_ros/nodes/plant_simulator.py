@@ -30,6 +30,7 @@ from .common import (
     READER_QOS,
     BadMessage,
     Diagnostics,
+    StampGate,
     control_qos,
     declare,
     declare_machine,
@@ -160,6 +161,8 @@ class PlantSimulator(Node):
         #: whether the plant waits at a step for it (lockstep)
         self.status_through = -1
         self.waiting_status = False
+        self.status_gate = StampGate('nc/status', self.rate_hz, self.stamp_window_s,
+                                     first_max_ns=round(self.stamp_window_s * 1e9))
 
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
@@ -335,8 +338,15 @@ class PlantSimulator(Node):
                                                               'undecodable'))
             return
         step = step_of(stamp, self.rate_hz)
-        if step <= self.status_through:
+        try:  # a stray status (another writer, a far-future stamp) must not move the end
+            self.status_gate.check(stamp)
+            if end_step is not None and end_step < step:
+                raise BadMessage(f'nc/status stamped {stamp} ns ends the run at step '
+                                 f'{end_step}, before itself', 'bad_nc_status')
+        except BadMessage as err:
+            self.diagnostics.drop('nc_status', err)
             return
+        self.status_gate.accept(stamp)
         self.status_through = step
         self.total_steps = end_step
         if self.waiting_status and self.running and self._program_goes_on():

@@ -158,7 +158,13 @@ class TrajectoryGenerator(Node):
             self, '/clock', self.on_clock,
             READER_QOS if self.mode == 'lockstep' else control_qos(self.mode),
             self.diagnostics.drop)
-        self.clock_gate = StampGate('/clock', self.rate_hz, declare_stamp_window(self))
+        window_s = declare_stamp_window(self)
+        self.clock_gate = StampGate('/clock', self.rate_hz, window_s)
+        if self.program is not None and self.lead_steps > window_s * self.rate_hz:
+            # the plant takes an nc/status at most stamp_window_s after the one before
+            raise ValueError(f'lead_steps ({self.lead_steps}) must be at most stamp_window_s '
+                             f'x rate_hz ({window_s:g} s x {self.rate_hz:g} Hz) with a program: '
+                             'nc/status comes once per batch of references')
         self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
         self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
         self.next_step = 0
