@@ -46,3 +46,25 @@
       rod_velocity_max_m_s: 0.2    # [m/s] rod rate limit, each rod (paper circle: 0.063); choice
       rod_acceleration_max_m_s2: 2.0 # [m/s^2] rod acceleration limit (paper circle: 0.060); choice
       tool_length_offsets_m: [0.0, 0.01, 0.025] # [m] tool table: G43 H n adds entry n along +Z; choice
+      # --- the gantry (5-DOF machine): X carriage on a ball screw, on the Y bridge on a rack ---
+      gantry_x_mass_kg: 40.0       # [kg] X carriage with the head's static platform (not its moving bodies); choice
+      gantry_y_mass_kg: 90.0       # [kg] Y bridge with the X rail, screw and motor (not the carriage); choice
+      gantry_x_lead_m: 0.01        # [m] X ball-screw lead (10 mm per turn); choice
+      gantry_x_motor_inertia_kg_m2: 0.0002 # [kg m^2] X motor + screw (0.79 kg reflected); choice
+      gantry_y_pinion_radius_m: 0.025 # [m] Y rack pinion pitch radius; choice
+      gantry_y_motor_inertia_kg_m2: 0.0003 # [kg m^2] Y motor + pinion at the pinion (0.48 kg reflected); choice
+      gantry_x_viscous_n_s_m: 60.0 # [N s/m] X viscous friction; choice
+      gantry_y_viscous_n_s_m: 100.0 # [N s/m] Y viscous friction; choice
+      gantry_x_coulomb_n: 15.0     # [N] X Coulomb friction; choice
+      gantry_y_coulomb_n: 30.0     # [N] Y Coulomb friction; choice
+      gantry_coulomb_velocity_m_s: 0.001 # [m/s] Coulomb friction rises as tanh(v / this); choice
+      gantry_x_force_max_n: 3000.0 # [N] X axis force limit; choice
+      gantry_y_force_max_n: 4000.0 # [N] Y axis force limit; choice
+      gantry_x_velocity_max_m_s: 0.5 # [m/s] X axis speed limit; choice
+      gantry_y_velocity_max_m_s: 0.5 # [m/s] Y axis speed limit; choice
+      gantry_x_acceleration_max_m_s2: 3.0 # [m/s^2] X acceleration the planner may command; choice
+      gantry_y_acceleration_max_m_s2: 3.0 # [m/s^2] Y acceleration the planner may command; choice
+      gantry_x_min_m: -0.25        # [m] X travel, lower end (500 mm, home 0 in the middle); choice
+      gantry_x_max_m: 0.25         # [m] X travel, upper end; choice
+      gantry_y_min_m: -0.2         # [m] Y travel, lower end (400 mm); choice
+      gantry_y_max_m: 0.2          # [m] Y travel, upper end; choice

@@ -140,6 +140,56 @@ class MachineParams:
     tool_length_offsets_m: tuple[float, ...] = (0.0, 0.01, 0.025)
     """Tool table: G43 H n moves the controlled point by entry n (1-based) along +Z [m] (choice)."""
 
+    # The gantry (the 5-DOF machine, docs/model.md "The gantry"): X carriage on a ball
+    # screw, carried by the Y bridge on a rack; both carry the head. Values of a plausible
+    # small engraving gantry (the paper gives none).
+    gantry_x_mass_kg: float = 40.0
+    """Moving mass of the X carriage, the head's static platform included, the head's
+    moving bodies not [kg] (choice)."""
+    gantry_y_mass_kg: float = 90.0
+    """Moving mass of the Y bridge (X rail, screw and motor), the carriage not [kg] (choice)."""
+    gantry_x_lead_m: float = 0.01
+    """X ball-screw lead: travel per screw turn [m] (choice, 10 mm)."""
+    gantry_x_motor_inertia_kg_m2: float = 2.0e-4
+    """X motor rotor plus screw inertia about the screw axis [kg m^2] (choice; 0.79 kg
+    reflected through the lead)."""
+    gantry_y_pinion_radius_m: float = 0.025
+    """Y rack pinion pitch radius [m] (choice)."""
+    gantry_y_motor_inertia_kg_m2: float = 3.0e-4
+    """Y motor rotor plus pinion inertia, reflected to the pinion shaft [kg m^2] (choice;
+    0.48 kg reflected through the radius)."""
+    gantry_x_viscous_n_s_m: float = 60.0
+    """X viscous friction [N s/m] (choice)."""
+    gantry_y_viscous_n_s_m: float = 100.0
+    """Y viscous friction [N s/m] (choice)."""
+    gantry_x_coulomb_n: float = 15.0
+    """X Coulomb friction [N] (choice)."""
+    gantry_y_coulomb_n: float = 30.0
+    """Y Coulomb friction [N] (choice)."""
+    gantry_coulomb_velocity_m_s: float = 1.0e-3
+    """Speed over which the Coulomb friction rises smoothly (tanh(v / this)) [m/s] (choice:
+    smooth enough for RK4 at 1 kHz)."""
+    gantry_x_force_max_n: float = 3000.0
+    """X axis force limit, either sign [N] (choice)."""
+    gantry_y_force_max_n: float = 4000.0
+    """Y axis force limit, either sign [N] (choice)."""
+    gantry_x_velocity_max_m_s: float = 0.5
+    """X axis speed limit [m/s] (choice)."""
+    gantry_y_velocity_max_m_s: float = 0.5
+    """Y axis speed limit [m/s] (choice)."""
+    gantry_x_acceleration_max_m_s2: float = 3.0
+    """X axis acceleration limit the planner may command [m/s^2] (choice)."""
+    gantry_y_acceleration_max_m_s2: float = 3.0
+    """Y axis acceleration limit the planner may command [m/s^2] (choice)."""
+    gantry_x_min_m: float = -0.25
+    """X travel, lower end (home 0 at its middle) [m] (choice: 500 mm of travel)."""
+    gantry_x_max_m: float = 0.25
+    """X travel, upper end [m] (choice)."""
+    gantry_y_min_m: float = -0.2
+    """Y travel, lower end [m] (choice: 400 mm of travel)."""
+    gantry_y_max_m: float = 0.2
+    """Y travel, upper end [m] (choice)."""
+
     # Not fields (no annotation): the names whose values are 3-vectors, and lists.
     _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')
     _lists = ('tool_length_offsets_m',)
@@ -167,7 +217,12 @@ class MachineParams:
         positive = ('r1_m', 'r2_m', 'platform_mass_kg', 'rod_length_min_m', 'zp_min_m',
                     'tilt_max_rad', 'rod_force_max_n', 'external_force_max_n',
                     'path_velocity_max_m_s', 'path_acceleration_max_m_s2',
-                    'path_jerk_max_m_s3', 'rod_velocity_max_m_s', 'rod_acceleration_max_m_s2')
+                    'path_jerk_max_m_s3', 'rod_velocity_max_m_s', 'rod_acceleration_max_m_s2',
+                    'gantry_x_mass_kg', 'gantry_y_mass_kg', 'gantry_x_lead_m',
+                    'gantry_y_pinion_radius_m', 'gantry_coulomb_velocity_m_s',
+                    'gantry_x_force_max_n', 'gantry_y_force_max_n', 'gantry_x_velocity_max_m_s',
+                    'gantry_y_velocity_max_m_s', 'gantry_x_acceleration_max_m_s2',
+                    'gantry_y_acceleration_max_m_s2')
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
@@ -175,7 +230,10 @@ class MachineParams:
                         'cylinder_com_m', 'cylinder_inertia_kg_m2', 'piston_mass_kg',
                         'piston_com_m', 'piston_inertia_kg_m2', 'chain_mass_kg', 'chain_com_m',
                         'payload_mass_kg', 'gravity_m_s2', 'end_stop_stiffness_n_m',
-                        'end_stop_damping_n_s_m', 'path_tolerance_m')
+                        'end_stop_damping_n_s_m', 'path_tolerance_m',
+                        'gantry_x_motor_inertia_kg_m2', 'gantry_y_motor_inertia_kg_m2',
+                        'gantry_x_viscous_n_s_m', 'gantry_y_viscous_n_s_m',
+                        'gantry_x_coulomb_n', 'gantry_y_coulomb_n')
         for name in non_negative:
             if getattr(self, name) < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
@@ -186,6 +244,11 @@ class MachineParams:
             if ix + iy < iz or iy + iz < ix or iz + ix < iy:
                 raise ValueError(f'{name} violates the triangle inequality of principal '
                                  f'inertia, got {(ix, iy, iz)}')
+        for axis in ('x', 'y'):
+            lo, hi = getattr(self, f'gantry_{axis}_min_m'), getattr(self, f'gantry_{axis}_max_m')
+            if not lo <= 0.0 <= hi or lo >= hi:
+                raise ValueError(f'gantry_{axis}_min_m ({lo}) < gantry_{axis}_max_m ({hi}) must '
+                                 'hold, with the home 0 between them')
         if self.r2_m >= self.r1_m:
             raise ValueError(f'r2_m ({self.r2_m}) must be smaller than r1_m ({self.r1_m})')
         if self.rod_length_min_m >= self.rod_length_max_m:
