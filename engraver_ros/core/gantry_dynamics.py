@@ -1,0 +1,367 @@
+"""Coupled Lagrangian dynamics of the 5-DOF machine: the gantry (x_g, y_g) and the head.
+
+base_link = world translated by (x_g, y_g, 0) (DESIGN.md "The 5-DOF machine"), so every
+moving body of the head has the world velocity (x_g', y_g', 0) + its base_link velocity.
+With p(x) = sum_i m_i r_i the first moment of the head's moving bodies in base_link (x the
+head's pose (alpha, beta, zp)) and m_h their mass, the kinetic energy is
+
+    T = T_head(x, x') + 1/2 m_X x_g'^2 + 1/2 m_Y y_g'^2 + (x_g', y_g') . d/dt p_xy(x),
+
+m_X = X carriage + m_h + J_X (2 pi / lead)^2, m_Y = bridge + X carriage + m_h + J_Y / r^2
+(rotational energy does not change under translation). In the coordinates
+s = (x_g, y_g, alpha, beta, zp), with P = dp_xy/dx (2x3):
+
+    M = [[diag(m_X, m_Y), P], [P^T, M_head]],
+    c = (d^2 p_xy/dt^2 at x'' = 0, c_head)       (the coupling adds no pose Coriolis term:
+                                                   d/dt dT_c/dx' - dT_c/dx = P^T g''),
+    G = (0, 0, G_head)                           (the gantry moves horizontally).
+
+Joint space q = (x_g, y_g, L1, L2, L3) maps as the head's rod space does
+(:meth:`Dynamics.rod_space`): x' = J_L^-1 L', x'' = J_L^-1 (L'' - J_L' x'), so with
+S = diag(I2, J_L^-1): M_q = S^T M S, c_q = S^T (c - M (0, J_L^-1 J_L' x')), G_q = S^T G;
+generalized forces: the axis forces [N] and the rod forces [N]. The gantry axes add
+friction F = c_v v + F_c tanh(v / v_s); the rods have none (as in the head's model). End
+stops (rods) and travel limits (gantry) are not part of these terms.
+"""
+
+from __future__ import annotations
+
+from math import cos, pi, sin, tanh
+from typing import Any
+
+import numpy as np
+
+from .dynamics import Dynamics
+from .kernel import HeadKernel, Vec, solve3, solve_spd3
+from .kinematics import WorkspaceError
+from .params import MachineParams
+from .validate import FloatArray, finite_array
+
+__all__ = ['GantryDynamics', 'HeadMoment', 'rk4_step']
+
+#: p_xy [kg m], its Jacobian rows dp_x/dx, dp_y/dx, and the bias d^2 p_xy/dt^2 at x'' = 0.
+HeadMoment = tuple[tuple[float, float], tuple[Vec, Vec], tuple[float, float]]
+
+State5 = tuple[float, float, float, float, float]
+
+
+def _vec5(value: Any, name: str) -> FloatArray:
+    return finite_array(value, name, (5,))
+
+
+class GantryDynamics:
+    """Inertia, Coriolis, gravity and friction terms of the 5-DOF machine.
+
+    Joint space (the public numpy methods): q = (x_g, y_g, L1, L2, L3) [m], rates [m/s],
+    generalized forces tau = (F_x, F_y, F_1, F_2, F_3) [N]: M(q) q'' + c(q, q') + G(q)
+    + friction(q') = tau. Pose space (the ``*_values`` methods on plain floats, the hot
+    path): s = (x_g, y_g, alpha, beta, zp) with generalized forces
+    (F_x, F_y, J_L^T (F_1, F_2, F_3)).
+    """
+
+    def __init__(self, params: MachineParams) -> None:
+        self.params = params
+        self.head = Dynamics(params)
+        self.kernel: HeadKernel = self.head.kernel
+        p = params
+        self.head_mass_kg = (p.platform_mass_kg + p.chain_mass_kg + p.payload_mass_kg
+                             + 3.0 * p.rod_mass_kg)
+        """Mass of the head's moving bodies (platform, chain, payload, rods) [kg]."""
+        self.x_reflected_mass_kg = (p.gantry_x_motor_inertia_kg_m2
+                                    * (2.0 * pi / p.gantry_x_lead_m) ** 2)
+        """X motor inertia reflected through the ball screw [kg]."""
+        self.y_reflected_mass_kg = p.gantry_y_motor_inertia_kg_m2 / p.gantry_y_pinion_radius_m ** 2
+        """Y motor inertia reflected through the pinion [kg]."""
+        self.x_mass_kg = p.gantry_x_mass_kg + self.head_mass_kg + self.x_reflected_mass_kg
+        """m_X: everything X moves, reflected inertia included [kg]."""
+        self.y_mass_kg = (p.gantry_y_mass_kg + p.gantry_x_mass_kg + self.head_mass_kg
+                          + self.y_reflected_mass_kg)
+        """m_Y: everything Y moves, reflected inertia included [kg]."""
+        self._rod_mass_kg = p.rod_mass_kg
+        self._joint_base_moment = (p.rod_mass_kg * sum(b[0] for b in self.kernel.base),
+                                   p.rod_mass_kg * sum(b[1] for b in self.kernel.base))
+        self._friction = ((p.gantry_x_viscous_n_s_m, p.gantry_x_coulomb_n),
+                          (p.gantry_y_viscous_n_s_m, p.gantry_y_coulomb_n))
+        self._vs = p.gantry_coulomb_velocity_m_s
+
+    # -- the head's first moment ------------------------------------------------------------
+
+    def head_moment_values(self, a: float, b: float, z: float, da: float, db: float,
+                           dz: float) -> HeadMoment:
+        """First moment p_xy = sum m_i r_i,xy of the head's moving bodies in base_link.
+
+        Returns:
+            (p_xy [kg m], rows of P = dp_xy/dx, bias d^2 p_xy/dt^2 at x'' = 0 [kg m/s^2]).
+            Bodies: the axis bodies at -(a_k + k zp) n (sum of moments -D(zp) n, the
+            kernel's D = d0 + d1 zp); per rod, cylinder and piston (moment
+            m_rod B_i + S_i u_i, S_i = m1 c1 + m2 (L_i - c2)).
+        """
+        k = self.kernel
+        sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
+        m2, c2, m1c1 = k.m2, k.c2, k.m1c1
+        big_d = k.d0 + k.d1 * z
+        d1 = k.d1
+        # Axis bodies: -D n, n = (sb, -sa cb, ca cb).
+        px_, py_ = -big_d * sb, big_d * sa * cb
+        # d/d(alpha, beta, zp) of -D n (x, y rows).
+        jx = [0.0, -big_d * cb, -d1 * sb]
+        jy = [big_d * ca * cb, -big_d * sa * sb, d1 * sa * cb]
+        da2, dab, db2 = da * da, da * db, db * db
+        n1x, n1y = cb * db, -ca * cb * da + sa * sb * db
+        n2x = -sb * db2
+        n2y = sa * cb * da2 + 2.0 * ca * sb * dab + sa * cb * db2
+        hx = -big_d * n2x - 2.0 * d1 * dz * n1x
+        hy = -big_d * n2y - 2.0 * d1 * dz * n1y
+        # Rods (same joint-point formulas as the kernel).
+        sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
+        e1x = -cb * db2
+        e1y = -sasb * (da2 + db2) + 2.0 * cacb * dab
+        e1z = casb * (da2 + db2) + 2.0 * sacb * dab
+        wzx, wzy, wzz = -sb, sacb, -cacb
+        nb_x = -z * (-sb * db2) - 2.0 * dz * (cb * db)
+        nb_y = -z * (sacb * (da2 + db2) + 2.0 * casb * dab) - 2.0 * dz * (sasb * db - cacb * da)
+        nb_z = z * (cacb * (da2 + db2) - 2.0 * sasb * dab) + 2.0 * dz * (sacb * da + casb * db)
+        e2y, e2z = -ca * da2, -sa * da2
+        zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
+        zsasb, zcasb = z * sasb, z * casb
+        px_ += self._joint_base_moment[0]
+        py_ += self._joint_base_moment[1]
+        for bx, by, px, py in k.joints:
+            wy = px * sasb + py * ca + zsacb
+            wz = py * sa - px * casb - zcacb
+            dx, dy = px * cb - zsb - bx, wy - by
+            way, waz = -wz, wy
+            wbx = -px * sb - zcb
+            wby = px * sacb - zsasb
+            wbz = zcasb - px * cacb
+            ln = (dx * dx + dy * dy + wz * wz) ** 0.5
+            inv = 1.0 / ln
+            ux, uy, uz = dx * inv, dy * inv, wz * inv
+            ja = uy * way + uz * waz
+            jb = ux * wbx + uy * wby + uz * wbz
+            jz = ux * wzx + uy * wzy + uz * wzz
+            vx = wbx * db + wzx * dz
+            vy = way * da + wby * db + wzy * dz
+            vz = waz * da + wbz * db + wzz * dz
+            rate = ja * da + jb * db + jz * dz
+            s = m1c1 + m2 * (ln - c2)
+            sl = s * inv
+            px_ += s * ux
+            py_ += s * uy
+            # d(S u)/dx_j = m2 L_j u + (S / L)(w_j - L_j u), w_j = d(joint point)/dx_j.
+            kq = m2 - sl
+            jx[0] += kq * ja * ux
+            jx[1] += kq * jb * ux + sl * wbx
+            jx[2] += kq * jz * ux + sl * wzx
+            jy[0] += kq * ja * uy + sl * way
+            jy[1] += kq * jb * uy + sl * wby
+            jy[2] += kq * jz * uy + sl * wzy
+            # Bias: m2 L'' u + 2 m2 L' u' + S u'', u' = (v - L' u) / L,
+            # u'' = (a0 - L'' u - 2 L' u') / L, L'' = u . a0 + (|v|^2 - L'^2) / L.
+            acx = px * e1x + nb_x
+            acy = px * e1y + py * e2y + nb_y
+            ua0 = ux * acx + uy * acy + uz * (px * e1z + py * e2z + nb_z)
+            lb = ua0 + (vx * vx + vy * vy + vz * vz - rate * rate) * inv
+            udx, udy = (vx - rate * ux) * inv, (vy - rate * uy) * inv
+            tw = 2.0 * rate * kq
+            hx += kq * lb * ux + tw * udx + sl * acx
+            hy += kq * lb * uy + tw * udy + sl * acy
+        return ((px_, py_), ((jx[0], jx[1], jx[2]), (jy[0], jy[1], jy[2])), (hx, hy))
+
+    # -- pose space, plain floats -----------------------------------------------------------
+
+    def friction_values(self, xd_m_s: float, yd_m_s: float) -> tuple[float, float]:
+        """Gantry friction forces c v + F_c tanh(v / v_s) on X and Y [N] (oppose motion)."""
+        (cx, fx), (cy, fy) = self._friction
+        vs = self._vs
+        return (cx * xd_m_s + fx * tanh(xd_m_s / vs), cy * yd_m_s + fy * tanh(yd_m_s / vs))
+
+    def accel_values(self, s: State5, sd: State5, axis_forces: tuple[float, float],
+                     rod_forces: Vec, friction: bool = True) -> State5:
+        """Forward dynamics in pose space: s'' for axis forces [N] and rod forces [N].
+
+        The 5x5 system is solved by its Schur complement on the (diagonal) gantry block.
+
+        Raises:
+            ValueError: the head's Schur complement is not positive definite.
+        """
+        a, b, z = s[2], s[3], s[4]
+        gxd, gyd, da, db, dz = sd
+        mm, c, gv, _, rows, _, _ = self.kernel.terms(a, b, z, da, db, dz)
+        _, (px, py), (hx, hy) = self.head_moment_values(a, b, z, da, db, dz)
+        qx, qy = axis_forces[0] - hx, axis_forces[1] - hy
+        if friction:
+            ffx, ffy = self.friction_values(gxd, gyd)
+            qx, qy = qx - ffx, qy - ffy
+        f1, f2, f3 = rod_forces
+        r0, r1, r2 = rows
+        q1 = r0[0] * f1 + r1[0] * f2 + r2[0] * f3 - c[0] - gv[0]
+        q2 = r0[1] * f1 + r1[1] * f2 + r2[1] * f3 - c[1] - gv[1]
+        q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2]
+        ix, iy = 1.0 / self.x_mass_kg, 1.0 / self.y_mass_kg
+        m11, m12, m13, m22, m23, m33 = mm
+        schur = (m11 - ix * px[0] * px[0] - iy * py[0] * py[0],
+                 m12 - ix * px[0] * px[1] - iy * py[0] * py[1],
+                 m13 - ix * px[0] * px[2] - iy * py[0] * py[2],
+                 m22 - ix * px[1] * px[1] - iy * py[1] * py[1],
+                 m23 - ix * px[1] * px[2] - iy * py[1] * py[2],
+                 m33 - ix * px[2] * px[2] - iy * py[2] * py[2])
+        wx, wy = ix * qx, iy * qy
+        x1, x2, x3 = solve_spd3(schur, q1 - px[0] * wx - py[0] * wy,
+                                q2 - px[1] * wx - py[1] * wy, q3 - px[2] * wx - py[2] * wy)
+        gxdd = wx - ix * (px[0] * x1 + px[1] * x2 + px[2] * x3)
+        gydd = wy - iy * (py[0] * x1 + py[1] * x2 + py[2] * x3)
+        return (gxdd, gydd, x1, x2, x3)
+
+    # -- pose space, numpy ------------------------------------------------------------------
+
+    def pose_terms(self, s: Any, sd: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """M, c = V(s, s') s' and G in pose space s = (x_g, y_g, alpha, beta, zp)."""
+        sv, sdv = _vec5(s, 's'), _vec5(sd, 'sd')
+        a, b, z = sv[2:].tolist()
+        da, db, dz = sdv[2:].tolist()
+        mm, c, g, _, _, _, _ = self.kernel.terms(a, b, z, da, db, dz)
+        _, prow, h = self.head_moment_values(a, b, z, da, db, dz)
+        m = np.zeros((5, 5))
+        m[0, 0], m[1, 1] = self.x_mass_kg, self.y_mass_kg
+        m[0, 2:], m[1, 2:] = prow
+        m[2:, 0], m[2:, 1] = prow
+        m11, m12, m13, m22, m23, m33 = mm
+        m[2:, 2:] = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
+        return m, np.array([h[0], h[1], *c]), np.array([0.0, 0.0, *g])
+
+    # -- joint space ------------------------------------------------------------------------
+
+    def _pose(self, q: FloatArray) -> tuple[Vec, list[Vec]]:
+        lengths = (float(q[2]), float(q[3]), float(q[4]))
+        try:
+            return self.head.kinematics.forward_values(lengths)
+        except ArithmeticError as exc:
+            raise WorkspaceError(f'no pose for rod lengths {list(lengths)}: {exc}') from exc
+
+    def joint_terms(self, q: Any, qd: Any
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Joint-space M(q) [kg], c(q, q') [N], G(q) [N], pose s and pose rate s'.
+
+        Raises:
+            WorkspaceError: no pose for the rod lengths, or a singular rod Jacobian.
+        """
+        qv, qdv = _vec5(q, 'q'), _vec5(qd, 'qd')
+        (a, b, z), rows = self._pose(qv)
+        xd = solve3(rows, float(qdv[2]), float(qdv[3]), float(qdv[4]))
+        if xd is None:
+            raise WorkspaceError(f'rod Jacobian singular at pose {[a, b, z]}')
+        s = np.array([qv[0], qv[1], a, b, z])
+        sd = np.array([qdv[0], qdv[1], *xd])
+        m, c, g = self.pose_terms(s, sd)
+        bias = self.kernel.rod_motion(a, b, z, *xd)[3]
+        jinv = np.linalg.inv(np.array(rows))
+        smap = np.eye(5)
+        smap[2:, 2:] = jinv
+        extra = np.zeros(5)
+        extra[2:] = jinv @ np.array(bias)
+        m_q = smap.T @ m @ smap
+        c_q = smap.T @ (c - m @ extra)
+        return 0.5 * (m_q + m_q.T), c_q, smap.T @ g, s, sd
+
+    def mass_matrix(self, q: Any) -> FloatArray:
+        """Joint-space inertia M(q), 5x5 [kg]."""
+        return self.joint_terms(q, np.zeros(5))[0]
+
+    def coriolis_vector(self, q: Any, qd: Any) -> FloatArray:
+        """c = C(q, q') q' [N] in joint space."""
+        return self.joint_terms(q, qd)[1]
+
+    def coriolis_matrix(self, q: Any, qd: Any) -> FloatArray:
+        """Christoffel C(q, q') [kg/s]: C q' = c, M' - 2 C skew-symmetric.
+
+        c is exactly quadratic in q', so polarization gives the Christoffel matrix exactly.
+        """
+        qdv = _vec5(qd, 'qd')
+        cols = []
+        for j in range(5):
+            e = np.zeros(5)
+            e[j] = 1.0
+            cols.append((self.coriolis_vector(q, qdv + e) - self.coriolis_vector(q, qdv - e))
+                        / 4.0)
+        return np.array(cols).T
+
+    def gravity(self, q: Any) -> FloatArray:
+        """G(q) = dU/dq [N]; zero on the gantry axes."""
+        return self.joint_terms(q, np.zeros(5))[2]
+
+    def friction(self, qd: Any) -> FloatArray:
+        """Friction forces [N]: c v + F_c tanh(v / v_s) on the gantry axes, none on the rods."""
+        qdv = _vec5(qd, 'qd')
+        fx, fy = self.friction_values(float(qdv[0]), float(qdv[1]))
+        return np.array([fx, fy, 0.0, 0.0, 0.0])
+
+    def forward_dynamics(self, q: Any, qd: Any, tau: Any, friction: bool = True) -> FloatArray:
+        """Joint accelerations q'' [m/s^2] for tau = (F_x, F_y, F_1, F_2, F_3) [N]."""
+        m, c, g, _, _ = self.joint_terms(q, qd)
+        rhs = _vec5(tau, 'tau') - c - g
+        if friction:
+            rhs = rhs - self.friction(qd)
+        return np.linalg.solve(m, rhs)
+
+    def inverse_dynamics(self, q: Any, qd: Any, qdd: Any, friction: bool = True) -> FloatArray:
+        """Generalized forces tau [N] that produce joint accelerations q'' [m/s^2]."""
+        m, c, g, _, _ = self.joint_terms(q, qd)
+        tau = m @ _vec5(qdd, 'qdd') + c + g
+        return tau + self.friction(qd) if friction else tau
+
+    def kinetic_energy(self, q: Any, qd: Any) -> float:
+        """Kinetic energy 1/2 q'^T M q' [J] (motor rotors included)."""
+        qdv = _vec5(qd, 'qd')
+        return float(0.5 * qdv @ self.mass_matrix(q) @ qdv)
+
+    def potential_energy(self, q: Any) -> float:
+        """Gravitational potential energy [J]: the head's (the gantry moves horizontally)."""
+        a, b, z = self._pose(_vec5(q, 'q'))[0]
+        return self.kernel.potential_energy(a, b, z)
+
+    def total_energy(self, q: Any, qd: Any) -> float:
+        """Kinetic plus potential energy [J]."""
+        return self.kinetic_energy(q, qd) + self.potential_energy(q)
+
+    def momentum_xy(self, q: Any, qd: Any) -> FloatArray:
+        """Generalized momenta dT/dx_g', dT/dy_g' [kg m/s] (conserved without axis forces)."""
+        qdv = _vec5(qd, 'qd')
+        return (self.mass_matrix(q) @ qdv)[:2]
+
+    def head_com_xy(self, q: Any) -> FloatArray:
+        """Centre of mass of the head's moving bodies in world x, y [m]."""
+        qv = _vec5(q, 'q')
+        a, b, z = self._pose(qv)[0]
+        (mx, my), _, _ = self.head_moment_values(a, b, z, 0.0, 0.0, 0.0)
+        return np.array([qv[0] + mx / self.head_mass_kg, qv[1] + my / self.head_mass_kg])
+
+    def energy_values(self, s: State5, sd: State5) -> float:
+        """Total energy [J] at a pose-space state (plain floats in, float out)."""
+        m, _, _ = self.pose_terms(s, (0.0,) * 5)
+        v = np.array(sd)
+        return float(0.5 * v @ m @ v) + self.kernel.potential_energy(s[2], s[3], s[4])
+
+
+def rk4_step(dyn: GantryDynamics, s: State5, sd: State5, axis_forces: tuple[float, float],
+             rod_forces: Vec, h: float, friction: bool = True) -> tuple[State5, State5]:
+    """One classic RK4 step of the pose-space model, inputs held (as the head's Plant)."""
+    def acc(x: State5, v: State5) -> State5:
+        return dyn.accel_values(x, v, axis_forces, rod_forces, friction)
+
+    def add(x: State5, k: float, d: State5) -> State5:
+        return (x[0] + k * d[0], x[1] + k * d[1], x[2] + k * d[2], x[3] + k * d[3],
+                x[4] + k * d[4])
+
+    hh = 0.5 * h
+    a1 = acc(s, sd)
+    x2, v2 = add(s, hh, sd), add(sd, hh, a1)
+    a2 = acc(x2, v2)
+    x3, v3 = add(s, hh, v2), add(sd, hh, a2)
+    a3 = acc(x3, v3)
+    x4, v4 = add(s, h, v3), add(sd, h, a3)
+    a4 = acc(x4, v4)
+    k6 = h / 6.0
+    xn = tuple(s[i] + k6 * (sd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(5))
+    vn = tuple(sd[i] + k6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(5))
+    return xn, vn  # type: ignore[return-value]
