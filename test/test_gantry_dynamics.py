@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from engraver_ros.core import Dynamics, Kinematics, MachineParams
-from engraver_ros.core.gantry_dynamics import GantryDynamics, rk4_step
+from engraver_ros.core.gantry_dynamics import GantryDynamics, GantryPlant, rk4_step
 
 RNG = np.random.default_rng(20261216)
 
@@ -350,14 +350,14 @@ def test_energy_drift_is_fourth_order(gd: GantryDynamics) -> None:
 
     e0 = invariant(s0, sd0)
     drifts = []
-    for h in (4e-3, 2e-3):
+    for h in (2e-3, 1e-3):
         s, sd = s0, sd0
         for _ in range(round(0.2 / h)):
             s, sd = rk4_step(gd, s, sd, axis, hold, h, friction=False)
         drifts.append(abs(invariant(s, sd) - e0))
     ratio = drifts[0] / drifts[1]
     assert drifts[1] < 1e-6 * (abs(e0) + 1.0)
-    assert 10.0 < ratio < 24.0, (drifts, ratio)
+    assert 11.0 < ratio < 22.0, (drifts, ratio)
 
 
 # -- friction -------------------------------------------------------------------------------
@@ -385,3 +385,85 @@ def test_coulomb_friction_smooth_and_saturating(gd: GantryDynamics) -> None:
     v = np.linspace(-0.01, 0.01, 201)
     coulomb = [gd.friction([x, 0, 0, 0, 0])[0] - p.gantry_x_viscous_n_s_m * x for x in v]
     assert max(abs(c) for c in coulomb) <= p.gantry_x_coulomb_n
+
+
+# -- tip force and the plant ----------------------------------------------------------------
+
+
+def test_tip_force_power_and_scalar_path(gd: GantryDynamics, states: States) -> None:
+    """The tip force does work f . v_tip (world tip velocity by finite differences)."""
+    h = 1e-5
+    for s, sd in states[:6]:
+        q, qd = to_joint(gd, s, sd)
+        tau = RNG.normal(size=5) * 200.0 + gd.gravity(q)
+        f = RNG.normal(size=3) * 150.0
+        qdd = gd.forward_dynamics(q, qd, tau, tip_force=f)
+
+        def at(t: float, q: np.ndarray = q, qd: np.ndarray = qd,
+               qdd: np.ndarray = qdd) -> tuple[np.ndarray, np.ndarray]:
+            return q + t * qd + 0.5 * t * t * qdd, qd + t * qdd
+        rate = (gd.total_energy(*at(h)) - gd.total_energy(*at(-h))) / (2 * h)
+        v_tip = (gd.tip_position(at(h)[0]) - gd.tip_position(at(-h)[0])) / (2 * h)
+        power = qd @ (tau - gd.friction(qd)) + f @ v_tip
+        assert rate == pytest.approx(power, rel=1e-6, abs=1e-5)
+        np.testing.assert_allclose(gd.inverse_dynamics(q, qd, qdd, tip_force=f), tau,
+                                   rtol=1e-9, atol=1e-8)
+        sdd = np.array(gd.accel_values(tuple(s), tuple(sd), (tau[0], tau[1]),
+                                       (tau[2], tau[3], tau[4]), tip_force=tuple(f)))
+        _, rows, _, bias = gd.kernel.rod_motion(*s[2:], *sd[2:])
+        np.testing.assert_allclose(sdd[:2], qdd[:2], rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(np.array(rows) @ sdd[2:] + np.array(bias), qdd[2:],
+                                   rtol=1e-8, atol=1e-8)
+
+
+def test_gantry_plant_steps_saturates_and_dissipates(rich_params: MachineParams) -> None:
+    p = rich_params
+    plant = GantryPlant(p, 1e-3, substeps=2)
+    gd = plant.dynamics
+    s0 = plant.state
+    hold = _hold_forces(gd, s0)
+    # One plant step = two RK4 substeps of the model.
+    s, sd = s0, plant.rate
+    for _ in range(2):
+        s, sd = rk4_step(gd, s, sd, (100.0, -50.0), hold, 5e-4, True, (0.0, 0.0, 0.0), True)
+    plant.step((100.0, -50.0), hold)
+    assert plant.state == s and plant.rate == sd
+    assert plant.steps == 1 and plant.time_s == pytest.approx(1e-3)
+    # Saturation of the axis forces.
+    plant.step((1e9, -1e9), hold)
+    assert plant.applied_axis_forces == (p.gantry_x_force_max_n, -p.gantry_y_force_max_n)
+    # Joint state order: gantry_x, gantry_y, rod_1..rod_3.
+    pos, vel = plant.joint_state()
+    assert pos[:2] == list(plant.state[:2]) and vel[:2] == list(plant.rate[:2])
+    np.testing.assert_allclose(pos[2:], gd.head.kinematics.rod_lengths(plant.state[2:]),
+                               rtol=1e-14)
+    # Friction dissipates: gantry coasting with the rods held, E - F . L only falls.
+    plant.reset(rate=(0.3, -0.2, 0.0, 0.0, 0.0))
+
+    def invariant() -> float:
+        lengths = gd.kernel.rod_lengths(*plant.state[2:])[0]
+        return plant.energy() - sum(f * ln for f, ln in zip(hold, lengths, strict=True))
+    last = invariant()
+    for _ in range(40):
+        plant.step((0.0, 0.0), hold)
+        now = invariant()
+        assert now < last
+        last = now
+    assert abs(plant.rate[0]) < 0.3
+    with pytest.raises(ValueError):
+        plant.step((math.nan, 0.0), hold)
+
+
+def test_end_stops_add_the_heads_stop_forces(gd: GantryDynamics) -> None:
+    k = gd.kernel
+    for z in (gd.params.zp_min_m - 0.08, gd.params.zp_max_m + 0.08):
+        s = (0.0, 0.0, 0.05, -0.02, z)
+        sd = (0.1, 0.0, 0.2, 0.1, 0.05)
+        lengths, _, rates, _ = k.rod_motion(*s[2:], *sd[2:])
+        stop = k.stop_forces(lengths, rates)
+        assert any(f != 0.0 for f in stop)
+        rods = (100.0, 200.0, 300.0)
+        with_stops = gd.accel_values(s, sd, (5.0, 6.0), rods, stops=True)
+        added = gd.accel_values(s, sd, (5.0, 6.0),
+                                (rods[0] + stop[0], rods[1] + stop[1], rods[2] + stop[2]))
+        assert with_stops == added

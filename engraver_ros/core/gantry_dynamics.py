@@ -26,18 +26,19 @@ stops (rods) and travel limits (gantry) are not part of these terms.
 
 from __future__ import annotations
 
-from math import cos, pi, sin, tanh
+from math import cos, isfinite, pi, sin, tanh
 from typing import Any
 
 import numpy as np
 
 from .dynamics import Dynamics
+from .integrator import PlantDivergedError
 from .kernel import HeadKernel, Vec, solve3, solve_spd3
 from .kinematics import WorkspaceError
 from .params import MachineParams
 from .validate import FloatArray, finite_array
 
-__all__ = ['GantryDynamics', 'HeadMoment', 'rk4_step']
+__all__ = ['GantryDynamics', 'GantryPlant', 'HeadMoment', 'rk4_step']
 
 #: p_xy [kg m], its Jacobian rows dp_x/dx, dp_y/dx, and the bias d^2 p_xy/dt^2 at x'' = 0.
 HeadMoment = tuple[tuple[float, float], tuple[Vec, Vec], tuple[float, float]]
@@ -177,27 +178,47 @@ class GantryDynamics:
         return (cx * xd_m_s + fx * tanh(xd_m_s / vs), cy * yd_m_s + fy * tanh(yd_m_s / vs))
 
     def accel_values(self, s: State5, sd: State5, axis_forces: tuple[float, float],
-                     rod_forces: Vec, friction: bool = True) -> State5:
+                     rod_forces: Vec, friction: bool = True,
+                     tip_force: Vec = (0.0, 0.0, 0.0), stops: bool = False) -> State5:
         """Forward dynamics in pose space: s'' for axis forces [N] and rod forces [N].
 
         The 5x5 system is solved by its Schur complement on the (diagonal) gantry block.
+
+        Args:
+            s, sd: pose-space state (x_g, y_g, alpha, beta, zp) and its rate.
+            axis_forces: gantry X and Y drive forces [N].
+            rod_forces: rod forces, positive extending the rod [N].
+            friction: apply the gantry friction.
+            tip_force: external force on the tool tip (world = base_link axes) [N]; its
+                generalized force is (f_x, f_y, J_T^T f), the tip moving with the gantry.
+            stops: add the rods' end-stop forces beyond the stroke (as the head's Plant).
 
         Raises:
             ValueError: the head's Schur complement is not positive definite.
         """
         a, b, z = s[2], s[3], s[4]
         gxd, gyd, da, db, dz = sd
-        mm, c, gv, _, rows, _, _ = self.kernel.terms(a, b, z, da, db, dz)
+        sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
+        mm, c, gv, lengths, rows, rates, _ = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz)
         _, (px, py), (hx, hy) = self.head_moment_values(a, b, z, da, db, dz)
-        qx, qy = axis_forces[0] - hx, axis_forces[1] - hy
+        fx, fy, fz = tip_force
+        qx, qy = axis_forces[0] - hx + fx, axis_forces[1] - hy + fy
         if friction:
             ffx, ffy = self.friction_values(gxd, gyd)
             qx, qy = qx - ffx, qy - ffy
         f1, f2, f3 = rod_forces
+        kernel = self.kernel
+        if stops and (min(lengths) < kernel.lmin or max(lengths) > kernel.lmax):
+            s1, s2, s3 = kernel.stop_forces(lengths, rates)
+            f1, f2, f3 = f1 + s1, f2 + s2, f3 + s3
         r0, r1, r2 = rows
-        q1 = r0[0] * f1 + r1[0] * f2 + r2[0] * f3 - c[0] - gv[0]
-        q2 = r0[1] * f1 + r1[1] * f2 + r2[1] * f3 - c[1] - gv[1]
-        q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2]
+        # J_T^T f as in HeadKernel.accel.
+        r = z + kernel.ld
+        q1 = r0[0] * f1 + r1[0] * f2 + r2[0] * f3 - c[0] - gv[0] + r * (ca * cb * fy + sa * cb * fz)
+        q2 = r0[1] * f1 + r1[1] * f2 + r2[1] * f3 - c[1] - gv[1] \
+            - r * (cb * fx + sa * sb * fy - ca * sb * fz)
+        q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2] \
+            - (sb * fx - sa * cb * fy + ca * cb * fz)
         ix, iy = 1.0 / self.x_mass_kg, 1.0 / self.y_mass_kg
         m11, m12, m13, m22, m23, m33 = mm
         schur = (m11 - ix * px[0] * px[0] - iy * py[0] * py[0],
@@ -296,19 +317,49 @@ class GantryDynamics:
         fx, fy = self.friction_values(float(qdv[0]), float(qdv[1]))
         return np.array([fx, fy, 0.0, 0.0, 0.0])
 
-    def forward_dynamics(self, q: Any, qd: Any, tau: Any, friction: bool = True) -> FloatArray:
-        """Joint accelerations q'' [m/s^2] for tau = (F_x, F_y, F_1, F_2, F_3) [N]."""
+    def generalized_tip_force(self, q: Any, tip_force: Any) -> FloatArray:
+        """Joint-space generalized force of a force f [N] on the tool tip (world axes).
+
+        The tip is at (x_g, y_g, 0) + tip(x): (f_x, f_y, J_L^-T J_T^T f).
+        """
+        qv = _vec5(q, 'q')
+        f = finite_array(tip_force, 'tip_force', (3,))
+        pose, rows = self._pose(qv)
+        pose_force = self.head.generalized_tip_force(np.array(pose), f)
+        return np.array([f[0], f[1], *np.linalg.solve(np.array(rows).T, pose_force)])
+
+    def forward_dynamics(self, q: Any, qd: Any, tau: Any, friction: bool = True,
+                         tip_force: Any = None) -> FloatArray:
+        """Joint accelerations q'' [m/s^2] for tau = (F_x, F_y, F_1, F_2, F_3) [N].
+
+        Args:
+            friction: apply the gantry friction.
+            tip_force: external force on the tool tip, world axes [N] (None: none).
+        """
         m, c, g, _, _ = self.joint_terms(q, qd)
         rhs = _vec5(tau, 'tau') - c - g
         if friction:
             rhs = rhs - self.friction(qd)
+        if tip_force is not None:
+            rhs = rhs + self.generalized_tip_force(q, tip_force)
         return np.linalg.solve(m, rhs)
 
-    def inverse_dynamics(self, q: Any, qd: Any, qdd: Any, friction: bool = True) -> FloatArray:
+    def inverse_dynamics(self, q: Any, qd: Any, qdd: Any, friction: bool = True,
+                         tip_force: Any = None) -> FloatArray:
         """Generalized forces tau [N] that produce joint accelerations q'' [m/s^2]."""
         m, c, g, _, _ = self.joint_terms(q, qd)
         tau = m @ _vec5(qdd, 'qdd') + c + g
-        return tau + self.friction(qd) if friction else tau
+        if friction:
+            tau = tau + self.friction(qd)
+        if tip_force is not None:
+            tau = tau - self.generalized_tip_force(q, tip_force)
+        return tau
+
+    def tip_position(self, q: Any) -> FloatArray:
+        """Tool tip position in world [m]."""
+        qv = _vec5(q, 'q')
+        x, y, z = self.kernel.tip(*self._pose(qv)[0])
+        return np.array([qv[0] + x, qv[1] + y, z])
 
     def kinetic_energy(self, q: Any, qd: Any) -> float:
         """Kinetic energy 1/2 q'^T M q' [J] (motor rotors included)."""
@@ -344,10 +395,12 @@ class GantryDynamics:
 
 
 def rk4_step(dyn: GantryDynamics, s: State5, sd: State5, axis_forces: tuple[float, float],
-             rod_forces: Vec, h: float, friction: bool = True) -> tuple[State5, State5]:
+             rod_forces: Vec, h: float, friction: bool = True,
+             tip_force: Vec = (0.0, 0.0, 0.0), stops: bool = False
+             ) -> tuple[State5, State5]:
     """One classic RK4 step of the pose-space model, inputs held (as the head's Plant)."""
     def acc(x: State5, v: State5) -> State5:
-        return dyn.accel_values(x, v, axis_forces, rod_forces, friction)
+        return dyn.accel_values(x, v, axis_forces, rod_forces, friction, tip_force, stops)
 
     def add(x: State5, k: float, d: State5) -> State5:
         return (x[0] + k * d[0], x[1] + k * d[1], x[2] + k * d[2], x[3] + k * d[3],
@@ -365,3 +418,117 @@ def rk4_step(dyn: GantryDynamics, s: State5, sd: State5, axis_forces: tuple[floa
     xn = tuple(s[i] + k6 * (sd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(5))
     vn = tuple(sd[i] + k6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(5))
     return xn, vn  # type: ignore[return-value]
+
+
+#: Tilt beyond which the pose parametrization is no longer meaningful [rad] (as the Plant).
+_TILT_GUARD = 1.4
+
+
+class GantryPlant:
+    """The 5-DOF machine integrated with classic RK4 in pose space, inputs held per period.
+
+    State: s = (x_g, y_g, alpha, beta, zp) [m, m, rad, rad, m] and its rate. Inputs held
+    over ``dt_s``: the gantry axis forces (saturated at gantry_{x,y}_force_max_n), the rod
+    forces (saturated at rod_force_max_n) and a tool-tip force [N] (world axes). Gantry
+    friction and the rods' end stops act; the gantry's travel is not limited here
+    (:attr:`out_of_travel` reports it).
+    """
+
+    def __init__(self, params: MachineParams, dt_s: float, substeps: int = 1,
+                 state: Any = None, rate: Any = None, end_stops: bool = True,
+                 saturate: bool = True, friction: bool = True) -> None:
+        """Create the plant at ``state`` (home: gantry at 0, head at home when None).
+
+        Raises:
+            ValueError: bad period, substep count or initial state.
+        """
+        if not (isinstance(dt_s, (int, float)) and isfinite(dt_s) and dt_s > 0.0):
+            raise ValueError(f'dt_s must be a positive finite number, got {dt_s!r}')
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
+        self.params = params
+        self.dynamics = GantryDynamics(params)
+        self.dt_s = float(dt_s)
+        self.substeps = substeps
+        self.end_stops = bool(end_stops)
+        self.saturate = bool(saturate)
+        self.friction = bool(friction)
+        self.steps = 0
+        self.time_s = 0.0
+        self.applied_axis_forces: tuple[float, float] = (0.0, 0.0)
+        self.applied_rod_forces: Vec = (0.0, 0.0, 0.0)
+        self._s: State5 = (0.0, 0.0, 0.0, 0.0, params.home_zp_m)
+        self._sd: State5 = (0.0,) * 5
+        self.reset(state, rate)
+
+    def reset(self, state: Any = None, rate: Any = None) -> None:
+        """Put the plant at a pose-space state and rate (rest when None), time 0."""
+        s = (0.0, 0.0, 0.0, 0.0, self.params.home_zp_m) if state is None \
+            else _vec5(state, 'state').tolist()
+        sd = (0.0,) * 5 if rate is None else _vec5(rate, 'rate').tolist()
+        self._s = (float(s[0]), float(s[1]), float(s[2]), float(s[3]), float(s[4]))
+        self._sd = (float(sd[0]), float(sd[1]), float(sd[2]), float(sd[3]), float(sd[4]))
+        self.steps = 0
+        self.time_s = 0.0
+
+    @property
+    def state(self) -> State5:
+        """Pose-space state (x_g, y_g, alpha, beta, zp)."""
+        return self._s
+
+    @property
+    def rate(self) -> State5:
+        """Pose-space rate."""
+        return self._sd
+
+    def joint_state(self) -> tuple[list[float], list[float]]:
+        """Joint positions and rates in JointState order gantry_x, gantry_y, rod_1..rod_3."""
+        s, sd = self._s, self._sd
+        lengths, _, rates, _ = self.dynamics.kernel.rod_motion(s[2], s[3], s[4], sd[2], sd[3],
+                                                               sd[4])
+        return [s[0], s[1], *lengths], [sd[0], sd[1], *rates]
+
+    def energy(self) -> float:
+        """Kinetic plus potential energy [J] (end stops not included)."""
+        return self.dynamics.energy_values(self._s, self._sd)
+
+    @property
+    def out_of_travel(self) -> bool:
+        """The gantry is outside its travel gantry_{x,y}_{min,max}_m."""
+        p, s = self.params, self._s
+        return not (p.gantry_x_min_m <= s[0] <= p.gantry_x_max_m
+                    and p.gantry_y_min_m <= s[1] <= p.gantry_y_max_m)
+
+    def step(self, axis_forces: Any, rod_forces: Any,
+             tip_force: Any = (0.0, 0.0, 0.0)) -> None:
+        """Advance one period with the inputs held.
+
+        Raises:
+            ValueError: an input is not finite or has the wrong length.
+            PlantDivergedError: the state became non-finite or tilted beyond the model.
+        """
+        fx, fy = (float(v) for v in axis_forces)
+        f1, f2, f3 = (float(v) for v in rod_forces)
+        e1, e2, e3 = (float(v) for v in tip_force)
+        if not all(isfinite(v) for v in (fx, fy, f1, f2, f3, e1, e2, e3)):
+            raise ValueError('axis, rod and tip forces must be finite')
+        if self.saturate:
+            p = self.params
+            lx, ly, lr = p.gantry_x_force_max_n, p.gantry_y_force_max_n, p.rod_force_max_n
+            fx, fy = min(max(fx, -lx), lx), min(max(fy, -ly), ly)
+            f1, f2, f3 = (min(max(f1, -lr), lr), min(max(f2, -lr), lr),
+                          min(max(f3, -lr), lr))
+        axis, rods, ext = (fx, fy), (f1, f2, f3), (e1, e2, e3)
+        h = self.dt_s / self.substeps
+        s, sd = self._s, self._sd
+        for _ in range(self.substeps):
+            s, sd = rk4_step(self.dynamics, s, sd, axis, rods, h, self.friction, ext,
+                             self.end_stops)
+        if not all(isfinite(v) for v in (*s, *sd)) or abs(s[2]) > _TILT_GUARD \
+                or abs(s[3]) > _TILT_GUARD:
+            raise PlantDivergedError(f'gantry plant diverged at step {self.steps + 1}: '
+                                     f'state {s}, rate {sd}')
+        self._s, self._sd = s, sd
+        self.applied_axis_forces, self.applied_rod_forces = axis, rods
+        self.steps += 1
+        self.time_s = self.steps * self.dt_s
