@@ -399,25 +399,32 @@ def rk4_step(dyn: GantryDynamics, s: State5, sd: State5, axis_forces: tuple[floa
              tip_force: Vec = (0.0, 0.0, 0.0), stops: bool = False
              ) -> tuple[State5, State5]:
     """One classic RK4 step of the pose-space model, inputs held (as the head's Plant)."""
-    def acc(x: State5, v: State5) -> State5:
-        return dyn.accel_values(x, v, axis_forces, rod_forces, friction, tip_force, stops)
-
-    def add(x: State5, k: float, d: State5) -> State5:
-        return (x[0] + k * d[0], x[1] + k * d[1], x[2] + k * d[2], x[3] + k * d[3],
-                x[4] + k * d[4])
-
+    acc = dyn.accel_values
     hh = 0.5 * h
-    a1 = acc(s, sd)
-    x2, v2 = add(s, hh, sd), add(sd, hh, a1)
-    a2 = acc(x2, v2)
-    x3, v3 = add(s, hh, v2), add(sd, hh, a2)
-    a3 = acc(x3, v3)
-    x4, v4 = add(s, h, v3), add(sd, h, a3)
-    a4 = acc(x4, v4)
+    x0, x1, x2, x3, x4 = s
+    v0, v1, v2, v3, v4 = sd
+    k1 = acc(s, sd, axis_forces, rod_forces, friction, tip_force, stops)
+    sb = (x0 + hh * v0, x1 + hh * v1, x2 + hh * v2, x3 + hh * v3, x4 + hh * v4)
+    vb = (v0 + hh * k1[0], v1 + hh * k1[1], v2 + hh * k1[2], v3 + hh * k1[3], v4 + hh * k1[4])
+    k2 = acc(sb, vb, axis_forces, rod_forces, friction, tip_force, stops)
+    sc = (x0 + hh * vb[0], x1 + hh * vb[1], x2 + hh * vb[2], x3 + hh * vb[3], x4 + hh * vb[4])
+    vc = (v0 + hh * k2[0], v1 + hh * k2[1], v2 + hh * k2[2], v3 + hh * k2[3], v4 + hh * k2[4])
+    k3 = acc(sc, vc, axis_forces, rod_forces, friction, tip_force, stops)
+    se = (x0 + h * vc[0], x1 + h * vc[1], x2 + h * vc[2], x3 + h * vc[3], x4 + h * vc[4])
+    ve = (v0 + h * k3[0], v1 + h * k3[1], v2 + h * k3[2], v3 + h * k3[3], v4 + h * k3[4])
+    k4 = acc(se, ve, axis_forces, rod_forces, friction, tip_force, stops)
     k6 = h / 6.0
-    xn = tuple(s[i] + k6 * (sd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(5))
-    vn = tuple(sd[i] + k6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(5))
-    return xn, vn  # type: ignore[return-value]
+    xn = (x0 + k6 * (v0 + 2.0 * (vb[0] + vc[0]) + ve[0]),
+          x1 + k6 * (v1 + 2.0 * (vb[1] + vc[1]) + ve[1]),
+          x2 + k6 * (v2 + 2.0 * (vb[2] + vc[2]) + ve[2]),
+          x3 + k6 * (v3 + 2.0 * (vb[3] + vc[3]) + ve[3]),
+          x4 + k6 * (v4 + 2.0 * (vb[4] + vc[4]) + ve[4]))
+    vn = (v0 + k6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+          v1 + k6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+          v2 + k6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+          v3 + k6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+          v4 + k6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]))
+    return xn, vn
 
 
 #: Tilt beyond which the pose parametrization is no longer meaningful [rad] (as the Plant).
