@@ -104,6 +104,20 @@ def run_benchmark(quick: bool = False) -> dict[str, float]:
 
     figures['plant_step_us'] = _best_us(plant_step, n * 2)
     figures['plant_steps_per_s'] = 1.0e6 / figures['plant_step_us']
+    # the whole 5-DOF machine (gantry + head, issue 10): one RK4 step of the coupled model
+    from .core.gantry_dynamics import GantryPlant
+
+    state5 = (0.0, 0.0, *pose)
+    rate5 = (0.05, -0.02, *rate)
+    machine = GantryPlant(params, 1.0e-3, state=state5, rate=rate5)
+
+    def machine_step() -> None:
+        machine.step((0.0, 0.0), forces)
+        if machine.steps % 500 == 0:
+            machine.reset(state5, rate5)
+
+    figures['machine_plant_step_us'] = _best_us(machine_step, n * 2)
+    figures['machine_plant_steps_per_s'] = 1.0e6 / figures['machine_plant_step_us']
     circle = Circle()
     sample = circle.sample(1.0)
     figures['inverse_kinematics_us'] = _best_us(
@@ -125,6 +139,8 @@ def print_benchmark(figures: dict[str, float]) -> None:
         'forward_dynamics_us': 'forward dynamics (M, c, G, solve) [us/eval]',
         'plant_step_us': 'plant step, RK4, dt = 1 ms [us/step]',
         'plant_steps_per_s': 'plant steps per second, one core [1/s]',
+        'machine_plant_step_us': '5-DOF plant step (gantry + head), RK4 [us/step]',
+        'machine_plant_steps_per_s': '5-DOF plant steps per second, one core [1/s]',
         'inverse_kinematics_us': 'tip reference -> rod reference (IK) [us]',
         'planning_moves': 'NC planning: long_program() moves [-]',
         'planning_blocks_per_s': 'NC planning throughput, median of 3 [blocks/s]',
@@ -139,6 +155,9 @@ def print_benchmark(figures: dict[str, float]) -> None:
     target = 10000.0
     verdict = 'meets' if figures['plant_steps_per_s'] >= target else 'MISSES'
     print(f'target: >= {target:.0f} plant steps/s (10x real time at 1 kHz): {verdict}')
+    if 'machine_plant_steps_per_s' in figures:
+        verdict = 'meets' if figures['machine_plant_steps_per_s'] >= target else 'MISSES'
+        print(f'target: >= {target:.0f} 5-DOF plant steps/s: {verdict}')
     if 'planning_blocks_per_s' in figures:
         plan_target = 20000.0
         verdict = 'meets' if figures['planning_blocks_per_s'] >= plan_target else 'MISSES'
