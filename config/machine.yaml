@@ -50,9 +50,9 @@
       gantry_x_mass_kg: 40.0       # [kg] X carriage with the head's static platform (not its moving bodies); choice
       gantry_y_mass_kg: 90.0       # [kg] Y bridge with the X rail, screw and motor (not the carriage); choice
       gantry_x_lead_m: 0.01        # [m] X ball-screw lead (10 mm per turn); choice
-      gantry_x_motor_inertia_kg_m2: 0.0002 # [kg m^2] X motor + screw (0.79 kg reflected); choice
+      gantry_x_motor_inertia_kg_m2: 0.00005 # [kg m^2] X servo 2e-5 + 16 mm screw 3e-5 (19.7 kg reflected); choice
       gantry_y_pinion_radius_m: 0.025 # [m] Y rack pinion pitch radius; choice
-      gantry_y_motor_inertia_kg_m2: 0.0003 # [kg m^2] Y motor + pinion at the pinion (0.48 kg reflected); choice
+      gantry_y_motor_inertia_kg_m2: 0.01 # [kg m^2] Y rotor 1e-4 via a 10:1 gearbox, at the pinion (16 kg reflected); choice
       gantry_x_viscous_n_s_m: 60.0 # [N s/m] X viscous friction; choice
       gantry_y_viscous_n_s_m: 100.0 # [N s/m] Y viscous friction; choice
       gantry_x_coulomb_n: 15.0     # [N] X Coulomb friction; choice

@@ -316,15 +316,26 @@ def test_gantry_push_swings_head_back_and_conserves_momentum(gd: GantryDynamics)
     assert com1[0] - com0[0] < -1e-4 * gd.head_mass_kg
     assert abs(com1[1] - com0[1]) < 0.1 * abs(com1[0] - com0[0])
     # 2) No axis force, no friction, a rod force increment: the generalized x, y momenta stay
-    # zero, so the carriage moves opposite to the head's COM (x and y).
-    s, sd = s0, (0.0,) * 5
+    # zero (to RK4's truncation: it falls ~16x when the step halves), so the carriage moves
+    # opposite to the head's COM (x and y).
     push = (hold[0] + 400.0, hold[1] - 200.0, hold[2])
+    drift = {}
+    for step, count in ((h, 100), (h / 2, 200)):
+        s, sd = s0, (0.0,) * 5
+        worst, scale = 0.0, 0.0
+        for _ in range(count):
+            s, sd = rk4_step(gd, s, sd, (0.0, 0.0), push, step, friction=False)
+            _, rows, _ = gd.head_moment_values(*s[2:], *sd[2:])
+            head = (float(np.dot(rows[0], sd[2:])), float(np.dot(rows[1], sd[2:])))
+            px = gd.x_mass_kg * sd[0] + head[0]
+            py = gd.y_mass_kg * sd[1] + head[1]
+            worst, scale = max(worst, abs(px), abs(py)), max(scale, *map(abs, head))
+        assert worst < 1e-10 * scale, (step, worst, scale)  # of the head's own momentum
+        drift[step] = worst
+    assert drift[h / 2] < drift[h] / 10.0
+    s, sd = s0, (0.0,) * 5
     for _ in range(100):
         s, sd = rk4_step(gd, s, sd, (0.0, 0.0), push, h, friction=False)
-        _, rows, _ = gd.head_moment_values(*s[2:], *sd[2:])
-        px = gd.x_mass_kg * sd[0] + float(np.dot(rows[0], sd[2:]))
-        py = gd.y_mass_kg * sd[1] + float(np.dot(rows[1], sd[2:]))
-        assert abs(px) < 1e-9 and abs(py) < 1e-9
     com2 = np.array(gd.head_moment_values(*s[2:], 0.0, 0.0, 0.0)[0])
     shift = (com2 - np.array(com0)) / gd.head_mass_kg  # head COM in base_link
     assert np.abs(shift).max() > 1e-3

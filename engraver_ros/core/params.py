@@ -150,14 +150,14 @@ class MachineParams:
     """Moving mass of the Y bridge (X rail, screw and motor), the carriage not [kg] (choice)."""
     gantry_x_lead_m: float = 0.01
     """X ball-screw lead: travel per screw turn [m] (choice, 10 mm)."""
-    gantry_x_motor_inertia_kg_m2: float = 2.0e-4
-    """X motor rotor plus screw inertia about the screw axis [kg m^2] (choice; 0.79 kg
-    reflected through the lead)."""
+    gantry_x_motor_inertia_kg_m2: float = 5.0e-5
+    """X motor rotor plus screw inertia about the screw axis [kg m^2] (choice: a small servo
+    2e-5 and a 16 mm screw 3e-5; 19.7 kg reflected through the lead, J (2 pi / lead)^2)."""
     gantry_y_pinion_radius_m: float = 0.025
     """Y rack pinion pitch radius [m] (choice)."""
-    gantry_y_motor_inertia_kg_m2: float = 3.0e-4
-    """Y motor rotor plus pinion inertia, reflected to the pinion shaft [kg m^2] (choice;
-    0.48 kg reflected through the radius)."""
+    gantry_y_motor_inertia_kg_m2: float = 1.0e-2
+    """Y motor rotor plus pinion inertia, reflected to the pinion shaft [kg m^2] (choice: a
+    1e-4 rotor through a 10:1 gearbox; 16 kg reflected through the radius, J / r^2)."""
     gantry_x_viscous_n_s_m: float = 60.0
     """X viscous friction [N s/m] (choice)."""
     gantry_y_viscous_n_s_m: float = 100.0
