@@ -85,7 +85,9 @@ def test_computed_torque_commands_the_error_dynamics_exactly() -> None:
 
 def test_computed_torque_error_follows_the_closed_form() -> None:
     """Perfect model, hold reference, initial error e0, e0' = 0, critically damped w:
-    e(t) = e0 (1 + w t) exp(-w t). The 10 kHz zero-order hold leaves O(dt) deviation."""
+    e(t) = e0 (1 + w t) exp(-w t). The 10 kHz zero-order hold lags the loop by about half a
+    period: deviation ~ max|e'| dt / 2 = (|e0| w / e) dt / 2 = 7e-7 m for |e0| = 2 mm
+    (measured 6.3e-7 m, 3.2e-4 of |e0|), bounded here by 1e-3 |e0|."""
     w = 20.0
     rate = 10000.0
     law = MachineComputedTorque(w * w, 2.0 * w, model=GantryDynamics(PARAMS),
@@ -170,9 +172,11 @@ LINE_START = [-0.1, 0.0, 0.0, 0.0, 0.31]  # gantry x, y, alpha, beta, zp: tip at
 
 def test_tcp_line_beyond_the_heads_reach_converges() -> None:
     """Computed torque, exact model, 1 kHz: the reference starts at the plant's state, so
-    the only error is the zero-order hold's at the ramps' acceleration steps (about 4 um
-    at 0.5 m/s^2, 1 ms); it decays as exp(-44.7 t): after 1 s (cruise) below 1e-9 m, and
-    the end ramp's transient stays below 1e-5 m."""
+    the only error is the zero-order hold's at the ramps' acceleration steps (measured
+    4.3 um peak at 0.5 m/s^2, 1 ms, just after the last step); it decays as
+    (1 + w t) exp(-w t), w = 44.7 1/s: in the cruise after 1 s it is at rounding level
+    (measured 6.5e-16 m, bound 1e-9 m), the ramps' transients stay below 1e-5 m, and 0.28 s
+    after the end it is 3.6e-10 m (bound 1e-9 m)."""
     duration = LINE.duration_s + 0.3
     res = simulate_machine(PARAMS, make_machine_law('computed_torque', PARAMS),
                            tool_trajectory(LINE), duration, mode='tcp',
@@ -185,10 +189,11 @@ def test_tcp_line_beyond_the_heads_reach_converges() -> None:
     assert res.joints[-1, 0] == pytest.approx(0.2, abs=1e-8)  # the gantry carried it
     assert abs(res.joints[:, 1]).max() < 1e-9
     assert np.abs(res.efforts[:, 0]).max() > 10.0
-    # pd_gravity follows too, with the coupling's lag (mm)
+    # pd_gravity follows too, with the lag of its gains under the gantry-head coupling
+    # (measured 0.86 mm peak in the first 1.5 s, 0.45 mm after 1 s)
     pdg = simulate_machine(PARAMS, make_machine_law('pd_gravity', PARAMS),
                            tool_trajectory(LINE), 1.5, mode='tcp', start_state=LINE_START)
-    assert np.linalg.norm(pdg.tip_error, axis=1).max() < 5e-3
+    assert np.linalg.norm(pdg.tip_error, axis=1).max() < 2e-3
 
 
 def test_head_only_line_beyond_the_reach_is_refused() -> None:
