@@ -33,7 +33,7 @@ import numpy as np
 
 from .dynamics import Dynamics
 from .integrator import PlantDivergedError
-from .kernel import HeadKernel, Vec, solve3, solve_spd3
+from .kernel import HeadKernel, Vec, frame_bias, solve3, solve_spd3
 from .kinematics import WorkspaceError
 from .params import MachineParams
 from .validate import FloatArray, finite_array
@@ -113,16 +113,10 @@ class GantryDynamics:
         n2y = sa * cb * da2 + 2.0 * ca * sb * dab + sa * cb * db2
         hx = -big_d * n2x - 2.0 * d1 * dz * n1x
         hy = -big_d * n2y - 2.0 * d1 * dz * n1y
-        # Rods (same joint-point formulas as the kernel).
+        # Rods (the kernel's joint-point formulas and bias terms).
         sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
-        e1x = -cb * db2
-        e1y = -sasb * (da2 + db2) + 2.0 * cacb * dab
-        e1z = casb * (da2 + db2) + 2.0 * sacb * dab
         wzx, wzy, wzz = -sb, sacb, -cacb
-        nb_x = -z * (-sb * db2) - 2.0 * dz * (cb * db)
-        nb_y = -z * (sacb * (da2 + db2) + 2.0 * casb * dab) - 2.0 * dz * (sasb * db - cacb * da)
-        nb_z = z * (cacb * (da2 + db2) - 2.0 * sasb * dab) + 2.0 * dz * (sacb * da + casb * db)
-        e2y, e2z = -ca * da2, -sa * da2
+        e1x, e1y, e1z, nb_x, nb_y, nb_z, e2y, e2z = frame_bias(sa, ca, sb, cb, z, da, db, dz)
         zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
         zsasb, zcasb = z * sasb, z * casb
         px_ += self._joint_base_moment[0]

@@ -209,14 +209,8 @@ class HeadKernel:
         g3 = -g * self.dk * ca * cb
         # Shared by the three rods: w_z = -n, and the bias terms of e1 = R ex, n, ndot.
         sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
-        e1x = -cb * db2
-        e1y = -sasb * (da2 + db2) + 2.0 * cacb * dab
-        e1z = casb * (da2 + db2) + 2.0 * sacb * dab
         wzx, wzy, wzz = -sb, sacb, -cacb
-        nb_x = -z * (-sb * db2) - 2.0 * dz * (cb * db)
-        nb_y = -z * (sacb * (da2 + db2) + 2.0 * casb * dab) - 2.0 * dz * (sasb * db - cacb * da)
-        nb_z = z * (cacb * (da2 + db2) - 2.0 * sasb * dab) + 2.0 * dz * (sacb * da + casb * db)
-        e2y, e2z = -ca * da2, -sa * da2
+        e1x, e1y, e1z, nb_x, nb_y, nb_z, e2y, e2z = frame_bias(sa, ca, sb, cb, z, da, db, dz)
         m2c2 = m2 * c2
         lengths: list[float] = []
         rows: list[Vec] = []
@@ -331,6 +325,23 @@ class HeadKernel:
         q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2] \
             - (sb * fx - sa * cb * fy + ca * cb * fz)
         return solve_spd3(mm, q1, q2, q3)
+
+
+def frame_bias(sa: float, ca: float, sb: float, cb: float, z: float, da: float, db: float,
+               dz: float) -> tuple[float, float, float, float, float, float, float, float]:
+    """The joint points' bias accelerations (at zero pose acceleration) shared by the rods:
+    those of e1 = R ex (x, y, z), of -zp n (x, y, z) and of e2 = R ey (y, z), for the pose
+    (sines and cosines of alpha, beta; zp [m]) and its rates; the kernel's and the gantry
+    model's one source of them."""
+    da2, dab, db2 = da * da, da * db, db * db
+    sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
+    e1x = -cb * db2
+    e1y = -sasb * (da2 + db2) + 2.0 * cacb * dab
+    e1z = casb * (da2 + db2) + 2.0 * sacb * dab
+    nb_x = -z * (-sb * db2) - 2.0 * dz * (cb * db)
+    nb_y = -z * (sacb * (da2 + db2) + 2.0 * casb * dab) - 2.0 * dz * (sasb * db - cacb * da)
+    nb_z = z * (cacb * (da2 + db2) - 2.0 * sasb * dab) + 2.0 * dz * (sacb * da + casb * db)
+    return e1x, e1y, e1z, nb_x, nb_y, nb_z, -ca * da2, -sa * da2
 
 
 def solve_spd3(m: tuple[float, ...], q1: float, q2: float, q3: float) -> Vec:
