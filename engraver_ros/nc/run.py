@@ -75,22 +75,22 @@ class ProgramRun:
             return NcStatus(self.program.end_line, 'finished', '', scale)
         if t >= path.duration_s:
             return NcStatus(self.program.end_line, 'done', '', scale)
-        line = path.line_at(t)
-        _, _, v, _ = path.path_state(t)
-        if path.held and v == 0.0 and path.resting(t):
-            state = 'held'
-        elif path.dwelling(t):
-            state = 'dwell'
-            line = self._dwell_line(t)
-        else:
-            state = 'running'
+        k, s, v, _ = path.path_state(t)  # once: the generator asks at every step
+        line = 0 if k < 0 else self.program.moves[path.segments[k].move].source.line
+        state = 'running'
+        if v == 0.0:  # only a tip at rest can be held or dwelling
+            if path.held and path.resting(t):
+                state = 'held'
+            elif path.dwelling(t):
+                state = 'dwell'
+                line = self._dwell_line(k, s)
         return NcStatus(line, state, self._texts.get(line, ''), scale)
 
 
-    def _dwell_line(self, t: float) -> int:
-        """The line of the dwell the tip rests in at time t: the last one before the
-        segment it rests at the start of (or the first after the one it ends)."""
-        k, s, _, _ = self.path.path_state(t)
+    def _dwell_line(self, k: int, s: float) -> int:
+        """The line of the dwell the tip rests in at position ``s`` of segment ``k``: the
+        last one before the segment it rests at the start of (or the first after the one
+        it ends)."""
         move = self.path.segments[k].move
         if s == 0.0:
             before = [i for i in self._dwells if i < move]
