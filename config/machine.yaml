@@ -47,6 +47,7 @@
       rod_acceleration_max_m_s2: 2.0 # [m/s^2] rod acceleration limit (paper circle: 0.060); choice
       tool_length_offsets_m: [0.0, 0.01, 0.025] # [m] tool table: G43 H n adds entry n along +Z; choice
       # --- the gantry (5-DOF machine): X carriage on a ball screw, on the Y bridge on a rack ---
+      kinematics: head_only        # [-] head_only (paper: gantry clamped at home) or tcp (5-axis TCP); choice
       gantry_x_mass_kg: 40.0       # [kg] X carriage with the head's static platform (not its moving bodies); choice
       gantry_y_mass_kg: 90.0       # [kg] Y bridge with the X rail, screw and motor (not the carriage); choice
       gantry_x_lead_m: 0.01        # [m] X ball-screw lead (10 mm per turn); choice

@@ -26,6 +26,7 @@ stops (rods) and travel limits (gantry) are not part of these terms.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from math import cos, isfinite, pi, sin, tanh
 from typing import Any
 
@@ -38,7 +39,7 @@ from .kinematics import WorkspaceError
 from .params import MachineParams
 from .validate import FloatArray, finite_array
 
-__all__ = ['GantryDynamics', 'GantryPlant', 'HeadMoment', 'rk4_step']
+__all__ = ['GantryDynamics', 'GantryPlant', 'GantryStep', 'HeadMoment', 'rk4_step']
 
 #: p_xy [kg m], its Jacobian rows dp_x/dx, dp_y/dx, and the bias d^2 p_xy/dt^2 at x'' = 0.
 HeadMoment = tuple[tuple[float, float], tuple[Vec, Vec], tuple[float, float]]
@@ -456,6 +457,8 @@ class GantryPlant:
         self.friction = bool(friction)
         self.steps = 0
         self.time_s = 0.0
+        self.saturated_steps = 0
+        """Steps in which at least one commanded force was clipped."""
         self.applied_axis_forces: tuple[float, float] = (0.0, 0.0)
         self.applied_rod_forces: Vec = (0.0, 0.0, 0.0)
         self._s: State5 = (0.0, 0.0, 0.0, 0.0, params.home_zp_m)
@@ -471,6 +474,7 @@ class GantryPlant:
         self._sd = (float(sd[0]), float(sd[1]), float(sd[2]), float(sd[3]), float(sd[4]))
         self.steps = 0
         self.time_s = 0.0
+        self.saturated_steps = 0
 
     @property
     def state(self) -> State5:
@@ -502,7 +506,17 @@ class GantryPlant:
 
     def step(self, axis_forces: Any, rod_forces: Any,
              tip_force: Any = (0.0, 0.0, 0.0)) -> None:
-        """Advance one period with the inputs held.
+        """Advance one period with the inputs held (``commit(propose(...))``).
+
+        Raises:
+            ValueError: an input is not finite or has the wrong length.
+            PlantDivergedError: the state became non-finite or tilted beyond the model.
+        """
+        self.commit(self.propose(axis_forces, rod_forces, tip_force))
+
+    def propose(self, axis_forces: Any, rod_forces: Any,
+                tip_force: Any = (0.0, 0.0, 0.0)) -> GantryStep:
+        """Integrate one period from the current state without taking it (:meth:`commit`).
 
         Raises:
             ValueError: an input is not finite or has the wrong length.
@@ -513,6 +527,7 @@ class GantryPlant:
         e1, e2, e3 = (float(v) for v in tip_force)
         if not all(isfinite(v) for v in (fx, fy, f1, f2, f3, e1, e2, e3)):
             raise ValueError('axis, rod and tip forces must be finite')
+        commanded = (fx, fy, f1, f2, f3)
         if self.saturate:
             p = self.params
             lx, ly, lr = p.gantry_x_force_max_n, p.gantry_y_force_max_n, p.rod_force_max_n
@@ -529,7 +544,43 @@ class GantryPlant:
                 or abs(s[3]) > _TILT_GUARD:
             raise PlantDivergedError(f'gantry plant diverged at step {self.steps + 1}: '
                                      f'state {s}, rate {sd}')
-        self._s, self._sd = s, sd
-        self.applied_axis_forces, self.applied_rod_forces = axis, rods
+        return GantryStep(self.steps, axis, rods, (fx, fy, f1, f2, f3) != commanded, s, sd)
+
+    def commit(self, step: GantryStep) -> None:
+        """Take a step made by :meth:`propose` from the current state.
+
+        Raises:
+            ValueError: the step was proposed from another state (another step count).
+        """
+        if step.from_step != self.steps:
+            raise ValueError(f'step proposed at step {step.from_step}, the plant is at '
+                             f'{self.steps}')
+        self._s, self._sd = step.state, step.rate
+        self.applied_axis_forces, self.applied_rod_forces = step.axis_forces, step.rod_forces
+        self.saturated_steps += 1 if step.saturated else 0
         self.steps += 1
         self.time_s = self.steps * self.dt_s
+
+    def hold(self) -> None:
+        """Advance one period braked: gantry and rods locked where they are, at rest, no
+        drive force (the brakes carry the load), sim time advances (as Plant.hold)."""
+        self._sd = (0.0,) * 5
+        self.applied_axis_forces, self.applied_rod_forces = (0.0, 0.0), (0.0, 0.0, 0.0)
+        self.steps += 1
+        self.time_s = self.steps * self.dt_s
+
+
+@dataclass(frozen=True)
+class GantryStep:
+    """One integrated period of :class:`GantryPlant`, not yet taken."""
+
+    from_step: int
+    axis_forces: tuple[float, float]
+    """Applied axis forces after saturation [N]."""
+    rod_forces: Vec
+    """Applied rod forces after saturation [N]."""
+    saturated: bool
+    state: State5
+    """Pose-space state at the period's end."""
+    rate: State5
+    """Pose-space rate at the period's end."""

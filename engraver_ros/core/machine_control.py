@@ -30,7 +30,7 @@ home by an ideal clamp (x_g'' = 0) the rods' rows of every law reduce to the hea
 rod space (the rod block of the 5x5 M is the head's rod-space inertia; c, G likewise), so
 the rods are commanded by the head's own :class:`~engraver_ros.core.control.ControlLaw`
 (same gains, the model's head :class:`~engraver_ros.core.dynamics.Dynamics`): the same
-floats as the head-only controller, bit for bit.
+floats as the head-only controller, bit for bit; the clamped gantry gets 0.
 """
 
 from __future__ import annotations
@@ -221,17 +221,15 @@ class MachineLaw(abc.ABC):
 
     def command_clamped(self, ref_q: Vec5, ref_qd: Vec5, ref_qdd: Vec5, q: Vec5, qd: Vec5
                         ) -> Vec5:
-        """Efforts with the gantry clamped at its position (``head_only``).
+        """Efforts with the gantry clamped at home (``head_only``).
 
         The rods: the head's law (:attr:`head_law`) on the rod parts, bit for bit the
-        head-only controller's forces. The gantry: this law's own gantry rows at the given
-        state (for computed torque the drive forces its model needs to hold the gantry
-        still under the head's reaction; 0 for pd and pd_gravity with zero gantry error);
-        a clamp carries them, they are reported, not needed.
+        head-only controller's forces, saturated as :meth:`command_values` does. The
+        gantry: 0 exactly: the clamp holds it and its drives are off (a head_only plant
+        refuses any other gantry effort).
         """
         rods = self.head_law.command_values(ref_q[2:], ref_qd[2:], ref_qdd[2:], q[2:], qd[2:])
-        full = self._law(ref_q, ref_qd, ref_qdd, q, qd)
-        tau = (full[0], full[1], rods[0], rods[1], rods[2])
+        tau = (0.0, 0.0, rods[0], rods[1], rods[2])
         self.unsaturated = np.array(tau)
         return saturate_joints(tau, self._limits)
 

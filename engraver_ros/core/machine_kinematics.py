@@ -40,20 +40,61 @@ import numpy as np
 
 from .kernel import Vec, solve3
 from .kinematics import BOUNDARY_TOLERANCE, Kinematics, WorkspaceError
-from .params import MachineParams
+from .params import KINEMATICS_MODES, MachineParams
 from .validate import FloatArray, finite_array, finite_float, vec3
 
-__all__ = ['MODES', 'MachineKinematics', 'Mode']
+__all__ = ['MODES', 'MachineKinematics', 'Mode', 'tilts_of_quaternion', 'tool_quaternion']
 
 Mode = Literal['head_only', 'tcp']
 #: The modes a :class:`MachineKinematics` runs in.
-MODES: tuple[str, ...] = ('head_only', 'tcp')
+MODES: tuple[str, ...] = KINEMATICS_MODES
 #: Largest difference between a requested tilt (or tilt rate, acceleration) and the
 #: head's in ``head_only`` mode [rad, rad/s, rad/s^2].
 TILT_TOLERANCE = 1.0e-9
 
 ToolPose = tuple[FloatArray, float, float]
 JointMotion = tuple[FloatArray, FloatArray, FloatArray]
+
+
+def tool_quaternion(alpha: float, beta: float) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of R = Rx(alpha) Ry(beta) [rad] (qx(alpha) qy(beta)).
+
+    The orientation of the tool frame in tip/reference and tip/state: its z axis is the
+    tool axis R ez, pointing from the tip up the tool.
+    """
+    ca, sa = math.cos(0.5 * alpha), math.sin(0.5 * alpha)
+    cb, sb = math.cos(0.5 * beta), math.sin(0.5 * beta)
+    return (sa * cb, ca * sb, sa * sb, ca * cb)
+
+
+#: Largest departure of a quaternion's norm from 1 that :func:`tilts_of_quaternion` takes.
+QUATERNION_TOLERANCE = 1.0e-6
+
+
+def tilts_of_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, float]:
+    """Tilts (alpha, beta) [rad] of the tool axis n = R ez of a unit quaternion (x, y, z, w).
+
+    beta = asin(n_x), alpha = atan2(-n_y, n_z), as the head's tip -> pose map; a spin
+    about the tool axis does not matter (the tool is axisymmetric) and is not asked for.
+    The inverse of :func:`tool_quaternion` to round-off.
+
+    Raises:
+        ValueError: a value is not finite, the norm is off 1 by more than
+            :data:`QUATERNION_TOLERANCE`, or the axis points down (n_z <= 0).
+    """
+    if not all(math.isfinite(v) for v in (x, y, z, w)):
+        raise ValueError(f'quaternion {[x, y, z, w]} is not finite')
+    norm2 = x * x + y * y + z * z + w * w
+    if abs(norm2 - 1.0) > 2.0 * QUATERNION_TOLERANCE:
+        raise ValueError(f'quaternion {[x, y, z, w]} is not a unit quaternion (norm^2 '
+                         f'{norm2:.9g})')
+    nx = 2.0 * (x * z + w * y)
+    ny = 2.0 * (y * z - w * x)
+    nz = 1.0 - 2.0 * (x * x + y * y)
+    if nz <= 0.0:
+        raise ValueError(f'quaternion {[x, y, z, w]} turns the tool axis to '
+                         f'{[nx, ny, nz]}, not upward (n_z > 0)')
+    return math.atan2(-ny, nz), math.asin(max(-1.0, min(1.0, nx)))
 
 
 def _vec2(value: Any, name: str) -> tuple[float, float]:

@@ -10,9 +10,14 @@ Modes:
 - ``tcp``: the plant is the coupled :class:`GantryPlant`; the law's five efforts drive it.
 - ``head_only`` (the paper): the gantry is held at home by an ideal clamp, so the plant is
   the head's own :class:`~engraver_ros.core.integrator.Plant` (the clamped machine's
-  dynamics exactly) and the rods get :meth:`MachineLaw.command_clamped` (the head's law).
-  The gantry efforts the law computes are recorded but the clamp carries the gantry. With
+  dynamics exactly, :class:`~engraver_ros.core.machine_plant.ClampedPlant`) and the rods
+  get :meth:`MachineLaw.command_clamped` (the head's law; 0 on the clamped gantry). With
   the same params, law gains and model this is the head-only loop bit for bit.
+
+The plant is :func:`~engraver_ros.core.machine_plant.make_machine_plant`'s, as in the
+plant simulator node. A reference's tilts pass the quaternion that tip/reference carries
+(:func:`~engraver_ros.core.machine_kinematics.tool_quaternion` and back), so that the
+graph and this loop compute the same floats.
 """
 
 from __future__ import annotations
@@ -24,16 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from .gantry_dynamics import GantryPlant
-from .integrator import Plant
+from .disturbance import Disturbance
 from .machine_control import MachineLaw
-from .machine_kinematics import MODES, MachineKinematics
+from .machine_kinematics import MODES, MachineKinematics, tilts_of_quaternion, tool_quaternion
+from .machine_plant import make_machine_plant
 from .params import MachineParams
 from .trajectory import Trajectory
 from .validate import FloatArray, positive
 
-__all__ = ['MachineSimulationResult', 'ToolSample', 'ToolTrajectory', 'simulate_machine',
-           'tool_trajectory']
+__all__ = ['MachineSimulationResult', 'ToolSample', 'ToolTrajectory', 'reference_tilts',
+           'simulate_machine', 'tool_trajectory']
 
 
 @dataclass(frozen=True)
@@ -98,8 +103,8 @@ class MachineSimulationResult:
     joint_rates: FloatArray
     """(N, 5) joint rates [m/s]."""
     efforts: FloatArray
-    """(N, 5) commanded efforts after the law's saturation [N] (head_only: the gantry's are
-    not applied, the clamp holds it)."""
+    """(N, 5) commanded efforts after the law's saturation [N] (head_only: 0 on the
+    clamped gantry)."""
 
     @property
     def tip_error(self) -> FloatArray:
@@ -126,10 +131,25 @@ class MachineSimulationResult:
                 'tip_error_max_m': float(np.max(norm))}
 
 
+def reference_tilts(alpha: float | None, beta: float | None
+                    ) -> tuple[float | None, float | None]:
+    """The tilts [rad] as they reach the IK through tip/reference's quaternion (None: free).
+
+    Raises:
+        ValueError: only one of the two is given.
+    """
+    if alpha is None and beta is None:
+        return None, None
+    if alpha is None or beta is None:
+        raise ValueError(f'give both tilts or neither, got alpha {alpha}, beta {beta}')
+    return tilts_of_quaternion(*tool_quaternion(alpha, beta))
+
+
 def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajectory,
                      duration_s: float, rate_hz: float = 1000.0, mode: str = 'tcp',
                      substeps: int = 1, start_state: Any = None,
-                     tool_length_extra_m: float = 0.0) -> MachineSimulationResult:
+                     tool_length_extra_m: float = 0.0,
+                     disturbance: Disturbance | None = None) -> MachineSimulationResult:
     """Run the machine's loop in lockstep, in one process.
 
     Args:
@@ -140,10 +160,11 @@ def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajector
         rate_hz: loop rate [Hz].
         mode: ``'tcp'`` or ``'head_only'``.
         substeps: RK4 substeps per period.
-        start_state: initial pose: tcp (x_g, y_g, alpha, beta, zp); head_only
-            (alpha, beta, zp); None: home.
-        tool_length_extra_m: G43 tool length added to Ld [m] (the reference's IK and the
-            true tip).
+        start_state: initial pose: tcp (x_g, y_g, alpha, beta, zp) or the head's three;
+            head_only (alpha, beta, zp); None: home.
+        tool_length_extra_m: G43 tool length added to Ld in the reference's IK [m].
+        disturbance: force at the tool tip [N, world axes] held over each period (None:
+            none).
 
     Raises:
         ValueError: unknown mode or bad arguments.
@@ -155,52 +176,38 @@ def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajector
     rate = positive(rate_hz, 'rate_hz')
     steps = round(positive(duration_s, 'duration_s') * rate)
     kin = MachineKinematics(params, mode)
-    ld = params.tool_length_m + tool_length_extra_m
     clamped = mode == 'head_only'
-    head_plant = Plant(params, 1.0 / rate, substeps=substeps, pose=start_state) \
-        if clamped else None
-    plant = None if clamped else GantryPlant(params, 1.0 / rate, substeps=substeps,
-                                             state=start_state)
+    plant = make_machine_plant(params, 1.0 / rate, substeps=substeps, pose=start_state,
+                               mode=mode)
     out = {k: np.zeros((steps, n)) for k, n in (
         ('tip_ref', 3), ('tilt_ref', 2), ('tip', 3), ('tilt', 2), ('q_ref', 5), ('q', 5),
         ('qd', 5), ('tau', 5))}
     times = np.arange(steps) / rate
+    command = law.command_clamped if clamped else law.command_values
     for k in range(steps):
         t = float(times[k])
         ref = tool(t)
+        alpha, beta = reference_tilts(ref.alpha, ref.beta)
         q_d, qd_d, qdd_d = kin.joint_motion_of_tool(
-            ref.tip, ref.tip_velocity, ref.tip_acceleration, ref.alpha, ref.beta,
+            ref.tip, ref.tip_velocity, ref.tip_acceleration, alpha, beta,
             ref.tilt_rates, ref.tilt_accelerations, tool_length_extra_m)
         rq, rqd, rqdd = (tuple(v.tolist()) for v in (q_d, qd_d, qdd_d))
-        if head_plant is not None:
-            lengths, rates = head_plant.rod_state()
-            q = (0.0, 0.0, *lengths.tolist())
-            qd = (0.0, 0.0, *rates.tolist())
-            x_g, y_g = 0.0, 0.0
-            a, b, z = head_plant.pose.tolist()
-            tau = law.command_clamped(rq, rqd, rqdd, q, qd)
-        else:
-            assert plant is not None
-            ql, qdl = plant.joint_state()
-            q, qd = tuple(ql), tuple(qdl)
-            x_g, y_g, a, b, z = plant.state
-            tau = law.command_values(rq, rqd, rqdd, q, qd)
-        r = z + ld
-        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+        ql, qdl = plant.joint_state_values()
+        q, qd = tuple(ql), tuple(qdl)
+        tau = command(rq, rqd, rqdd, q, qd)
+        tip, a, b = plant.tool_pose_values()
         out['tip_ref'][k] = ref.tip
-        out['tilt_ref'][k] = (math.nan if ref.alpha is None else ref.alpha,
-                              math.nan if ref.beta is None else ref.beta)
-        out['tip'][k] = (x_g - r * sb, y_g + r * sa * cb, -r * ca * cb)
+        out['tilt_ref'][k] = (math.nan if alpha is None else alpha,
+                              math.nan if beta is None else beta)
+        out['tip'][k] = tip
         out['tilt'][k] = (a, b)
         out['q_ref'][k] = q_d
         out['q'][k] = q
         out['qd'][k] = qd
         out['tau'][k] = tau
-        if head_plant is not None:
-            head_plant.step(tau[2:])
-        else:
-            assert plant is not None
-            plant.step(tau[:2], tau[2:])
+        force = (0.0, 0.0, 0.0) if disturbance is None else \
+            tuple(disturbance.force(t).tolist())
+        plant.step(tau, force)
     return MachineSimulationResult(
         law=law.name, mode=mode, rate_hz=rate, time_s=times, tip_reference=out['tip_ref'],
         tilt_reference=out['tilt_ref'], tip=out['tip'], tilts=out['tilt'],

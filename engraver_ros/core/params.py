@@ -14,6 +14,7 @@ from typing import Any
 import yaml
 
 __all__ = [
+    'KINEMATICS_MODES',
     'ConfigError',
     'MachineParams',
     'check_machine_complete',
@@ -24,6 +25,8 @@ __all__ = [
 
 #: Namespace of the machine parameters inside a ROS 2 parameter file.
 MACHINE_NAMESPACE = 'machine'
+#: Values of ``machine.kinematics``: the gantry clamped at home (the paper) or 5-axis TCP.
+KINEMATICS_MODES: tuple[str, ...] = ('head_only', 'tcp')
 
 
 class ConfigError(ValueError):
@@ -143,6 +146,10 @@ class MachineParams:
     # The gantry (the 5-DOF machine, docs/model.md "The gantry"): X carriage on a ball
     # screw, carried by the Y bridge on a rack; both carry the head. Values of a plausible
     # small engraving gantry (the paper gives none).
+    kinematics: str = 'head_only'
+    """Kinematic mode, one of head_only (the paper: the gantry clamped at home, the head's
+    tilts move the tip) or tcp (5-axis tool-centre-point: the head takes Z and the tilts,
+    the gantry X and Y) [-] (choice)."""
     gantry_x_mass_kg: float = 40.0
     """Moving mass of the X carriage, the head's static platform included, the head's
     moving bodies not [kg] (choice)."""
@@ -193,6 +200,7 @@ class MachineParams:
     # Not fields (no annotation): the names whose values are 3-vectors, and lists.
     _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')
     _lists = ('tool_length_offsets_m',)
+    _strings = {'kinematics': KINEMATICS_MODES}
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -204,6 +212,11 @@ class MachineParams:
             elif f.name in self._lists:
                 values = _floats(value, f.name)
                 object.__setattr__(self, f.name, values)
+            elif f.name in self._strings:
+                if value not in self._strings[f.name]:
+                    raise ValueError(f'{f.name} must be one of {self._strings[f.name]}, got '
+                                     f'{value!r}')
+                continue
             else:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ValueError(f'{f.name} must be a number, got {value!r}')

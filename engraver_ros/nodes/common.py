@@ -37,7 +37,7 @@ from ..core.parameter_files import (
     owns,
     read_parameter_file,
 )
-from ..core.params import MACHINE_NAMESPACE, check_machine_complete
+from ..core.params import KINEMATICS_MODES, MACHINE_NAMESPACE, check_machine_complete
 
 __all__ = [
     'ACK_WAIT_S',
@@ -530,7 +530,8 @@ def declare_machine(node: Node) -> MachineParams:
     """
     defaults = MachineParams().as_parameters()
     values = {name: declare(node, f'{MACHINE_NAMESPACE}.{name}', default,
-                            MachineParams.field_doc(name), read_only=True)
+                            MachineParams.field_doc(name), read_only=True,
+                            choices=KINEMATICS_MODES if name == 'kinematics' else None)
               for name, default in defaults.items()}
     # the parameter files are the machine: a key missing from them is an error, never the
     # dataclass default (declaring with a default only gives the descriptor its type)
