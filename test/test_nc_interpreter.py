@@ -544,13 +544,11 @@ def test_modal_arc_error_names_the_axis_word() -> None:
     assert (err.line, err.word) == (3, 'Z-1')
 
 
-def test_rotary_axes_configured_but_not_supported_yet() -> None:
-    config = InterpreterConfig(axes='XYZAB')
-    for word in ('A5', 'B-2'):
-        err = fails('G0 X1 ' + word, "A/B moves are not supported by this machine's kinematics",
-                    config)
-        assert (err.column, err.word) == (7, word)
-    fails('G0 C5', 'this machine has no C axis', config)
+def test_rotary_axes_beyond_a_and_b_are_not_supported() -> None:
+    config = InterpreterConfig(axes='XYZABC')
+    err = fails('G0 X1 C5', "C moves are not supported by this machine's kinematics", config)
+    assert (err.column, err.word) == (7, 'C5')
+    fails('G0 C5', 'this machine has no C axis', InterpreterConfig(axes='XYZAB'))
     fails('G0 Z5', 'this machine has no Z axis', InterpreterConfig(axes='XY'))
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..core.validate import FloatArray
 
-__all__ = ['Arc', 'Line', 'Primitive', 'Vec3', 'blend_corner', 'corner_fillet',
+__all__ = ['Arc', 'Line', 'Primitive', 'Still', 'Vec3', 'blend_corner', 'corner_fillet',
            'deflection_rad', 'eval_arcs', 'eval_lines']
 
 Vec3 = tuple[float, float, float]
@@ -630,3 +630,29 @@ def blend_corner(a: Primitive, b: Primitive, tolerance_m: float, cap_a: float, c
             or _norm(_sub(start, center)) < 1e3 * MIN_LENGTH_M):
         return None
     return trim_a, trim_b, Arc.make(start, end, center, normal, sweep, -1)
+
+
+class Still(Line):
+    """A pure rotary move: the tip stays at ``start_m`` while the tool tilts.
+
+    Its parameter s runs over the tilt-space distance |delta (alpha, beta)| [rad] (its
+    ``length``, in rad), so p'(s) = p''(s) = 0; the tilts are linear in s (the planner's
+    segment carries them).
+    """
+
+    __slots__ = ()
+
+    def __init__(self, length: float, move: int, start_m: Vec3) -> None:
+        super().__init__(length, move, start_m, (0.0, 0.0, 0.0))
+
+    def __repr__(self) -> str:
+        return f'Still(length={self.length!r}, move={self.move}, start_m={self.start_m})'
+
+    @property
+    def speed_max(self) -> float:
+        return 0.0
+
+    def sub(self, s0: float, s1: float) -> Still | None:
+        if s1 - s0 < MIN_LENGTH_M:
+            return None
+        return Still(s1 - s0, self.move, self.start_m)

@@ -43,6 +43,8 @@ _INCH_M = 0.0254
 _TWO_PI = 2.0 * math.pi
 _RPM_RAD_S = _TWO_PI / 60.0
 _AXIS_INDEX = {'X': 0, 'Y': 1, 'Z': 2}
+_TILT_INDEX = {'A': 0, 'B': 1}
+_DEG_RAD = math.pi / 180.0
 _MACHINE_AXES = 'XYZABCUVW'
 
 # Modal groups (LinuxCNC's numbers) of the supported G codes, keyed by ten times the code.
@@ -120,7 +122,12 @@ class InterpreterConfig:
     tolerance_m: float = 5e-5
     """G64 without P: the path tolerance [m]."""
     axes: str = 'XYZ'
-    """The machine's axis letters; other axis words are errors."""
+    """The machine's axis letters; other axis words are errors. 'XYZAB' reads A and B
+    words (the tool's tilts, tcp kinematics); C, U, V, W are not supported."""
+    start_tilt_rad: tuple[float, float] = (0.0, 0.0)
+    """The tool's tilts (alpha, beta) = (A, B) before the program [rad]."""
+    tilt_max_rad: float | None = None
+    """Largest |A| and |B| [rad] (the machine's tilt_max_rad); None: not checked here."""
 
     def __post_init__(self) -> None:
         _finite3('start_m', self.start_m)
@@ -132,6 +139,13 @@ class InterpreterConfig:
         if (not self.axes or any(a not in _MACHINE_AXES for a in self.axes)
                 or len(set(self.axes)) != len(self.axes)):
             raise ValueError(f'axes must be distinct letters of {_MACHINE_AXES}, got {self.axes!r}')
+        if len(self.start_tilt_rad) != 2 or not all(math.isfinite(v)
+                                                    for v in self.start_tilt_rad):
+            raise ValueError(f'start_tilt_rad must be two finite numbers, got '
+                             f'{self.start_tilt_rad!r}')
+        if self.tilt_max_rad is not None and not (math.isfinite(self.tilt_max_rad)
+                                                  and self.tilt_max_rad > 0.0):
+            raise ValueError(f'tilt_max_rad must be finite and > 0, got {self.tilt_max_rad!r}')
 
 
 DEFAULT_CONFIG = InterpreterConfig()
@@ -156,6 +170,7 @@ class _Interpreter:
         self.arc_incremental = True
         self.inverse_time = False
         self.feed_m_s: float | None = None
+        self.feed_number: float | None = None  # the F word's number in force (G94)
         self.direction = 'off'
         self.speed_rad_s = 0.0
         self.tool = 0
@@ -165,6 +180,8 @@ class _Interpreter:
         self.base: Vec3 = config.start_m
         # The program position [m]: base_link = position + work offset + (0, 0, tool offset).
         self.position = [s - w for s, w in zip(config.start_m, work, strict=True)]
+        # The tool's tilts (alpha, beta) = (A, B) [rad]; program and machine agree.
+        self.tilt = [float(config.start_tilt_rad[0]), float(config.start_tilt_rad[1])]
 
     def fail(self, word: Word, reason: str) -> ProgramError:
         """An error at ``word`` of the current line."""
@@ -230,8 +247,10 @@ class _Interpreter:
             raise ProgramError(self.file, last_content, 1, '', reason)
         self.stats['lines'] = end_line
         self.stats['moves'] = len(self.moves)
+        start_tilt = self.config.start_tilt_rad
         return Program(self.file, text, tuple(self.moves), self.config.start_m,
-                       self.config.work_offset_m, end_line, dict(self.stats))
+                       self.config.work_offset_m, end_line, dict(self.stats),
+                       (float(start_tilt[0]), float(start_tilt[1])))
 
     def block(self, words: tuple[Word, ...]) -> bool:
         """Runs one block in LinuxCNC's order of execution; True at M2/M30."""
@@ -264,15 +283,14 @@ class _Interpreter:
                     raise self.fail(word, 'a line number is a non-negative integer')
                 number = int(word.value)
             else:
-                if letter in _MACHINE_AXES and (letter not in 'XYZ'
+                if letter in _MACHINE_AXES and (letter not in 'XYZAB'
                                                 or letter not in self.config.axes):
                     if letter not in self.config.axes:
                         raise self.fail(word, f'this machine has no {letter} axis '
                                               f'(axes {self.config.axes})')
-                    name = 'A/B' if letter in 'AB' else letter
-                    raise self.fail(word, f"{name} moves are not supported by this machine's "
-                                          'kinematics yet')
-                if letter not in 'FHIJKPRSXYZ':
+                    raise self.fail(word, f"{letter} moves are not supported by this machine's "
+                                          'kinematics')
+                if letter not in 'ABFHIJKPRSXYZ':
                     raise self.fail(word, _letter_unsupported(letter))
                 if letter in args:
                     raise self.fail(word, f'a second {letter} word in the block')
@@ -283,7 +301,7 @@ class _Interpreter:
     def execute(self, gcodes: dict[int, tuple[int, Word]], mcodes: dict[int, tuple[int, Word]],
                 args: dict[str, Word], source: Source) -> bool:
         """Checks the words' use, then runs them in order; True at M2/M30."""
-        axis = [args[letter] for letter in 'XYZ' if letter in args]
+        axis = [args[letter] for letter in 'XYZAB' if letter in args]
         motion = gcodes.get(1)
         motion_word: Word | None = motion[1] if motion else None
         move: int | None = None  # the motion the block makes
@@ -324,6 +342,7 @@ class _Interpreter:
             inverse = entry[0] == 930
             if self.inverse_time and not inverse:
                 self.feed_m_s = None
+                self.feed_number = None
             self.inverse_time = inverse
         # 3. feed rate, in the units in force before this block's G20/G21 (step 12).
         f_word = args.get('F')
@@ -335,6 +354,7 @@ class _Interpreter:
                 inverse_f = f_word.value
             else:
                 self.feed_m_s = f_word.value * self.unit_m / 60.0
+                self.feed_number = f_word.value
         # 4. spindle speed; 7. spindle on/off.
         s_word = args.get('S')
         if s_word is not None:
@@ -426,31 +446,64 @@ class _Interpreter:
                      inverse_f: float | None, source: Source) -> None:
         """G0, G1, G2 or G3 to the block's axis words."""
         target = list(self.position)
+        tilt = list(self.tilt)
         for axis_word in axis:
+            if axis_word.letter in _TILT_INDEX:
+                index = _TILT_INDEX[axis_word.letter]
+                value_rad = axis_word.value * _DEG_RAD  # rotary words are in degrees
+                tilt[index] = tilt[index] + value_rad if self.incremental else value_rad
+                self.check_tilt(axis_word, tilt[index])
+                continue
             index = _AXIS_INDEX[axis_word.letter]
             value_m = axis_word.value * self.unit_m
             target[index] = target[index] + value_m if self.incremental else value_m
         if axis:
             self.stats['motion_blocks'] += 1
+        tilt0 = (self.tilt[0], self.tilt[1])
+        tilt1 = (tilt[0], tilt[1])
+        if tilt1 != tilt0 and self.tool_offset_m != 0.0:
+            raise self.fail(word, 'a tilted tool with a tool length offset (G43) is not '
+                                  'supported: the offset is along Z (cancel it with G49)')
         feed_m_s, duration_s = (None, None) if move == 0 else self.feed(word, inverse_f)
         if move in (20, 30):
-            self.arc(move, word, axis, args, target, feed_m_s, duration_s, source)
+            self.arc(move, word, axis, args, target, feed_m_s, duration_s, source, tilt1)
             self.position = target
+            self.tilt = tilt
             return
         end = self.to_base(target)
         self.position = target
-        if math.dist(end, self.base) <= ZERO_LENGTH_M:
+        self.tilt = tilt
+        rotary = math.dist(end, self.base) <= ZERO_LENGTH_M
+        if rotary and tilt1 == tilt0:
             self.stats['zero_length_moves'] += 1
             return
+        if rotary:
+            end = self.base  # a pure rotary move: the tip stays exactly where it is
         if move == 0:
-            self.moves.append(Traverse(self.base, end, self.path, source))
+            self.moves.append(Traverse(self.base, end, self.path, source, tilt0, tilt1))
+        elif rotary and feed_m_s is not None:
+            # LinuxCNC: a move of rotary axes alone takes F in degrees per minute
+            assert self.feed_number is not None
+            self.moves.append(StraightFeed(self.base, end, None, None, self.path, source,
+                                           tilt0, tilt1,
+                                           feed_rad_s=self.feed_number * _DEG_RAD / 60.0))
         else:
-            self.moves.append(StraightFeed(self.base, end, feed_m_s, duration_s, self.path, source))
+            self.moves.append(StraightFeed(self.base, end, feed_m_s, duration_s, self.path,
+                                           source, tilt0, tilt1))
         self.base = end
+
+    def check_tilt(self, word: Word, value_rad: float) -> None:
+        """A tilt beyond the machine's limit is an error at its word."""
+        limit = self.config.tilt_max_rad
+        if limit is not None and abs(value_rad) > limit + 1e-12:
+            name = 'alpha' if word.letter == 'A' else 'beta'
+            raise self.fail(word, f'{word.letter} {value_rad / _DEG_RAD:.6g} deg ({name} '
+                                  f'{value_rad:.6g} rad) is beyond the machine\'s tilt limit '
+                                  f'+-{limit / _DEG_RAD:.6g} deg (tilt_max_rad {limit:g})')
 
     def arc(self, move: int, word: Word, axis: list[Word], args: dict[str, Word],
             target: list[float], feed_m_s: float | None, duration_s: float | None,
-            source: Source) -> None:
+            source: Source, tilt1: tuple[float, float]) -> None:
         """G2/G3 from the current position to ``target`` (program position [m])."""
         first, second, normal_axis = _PLANES[self.plane]
         plane = _PLANE_NAMES[self.plane]
@@ -515,7 +568,8 @@ class _Interpreter:
         end = self.to_base(target)
         self.moves.append(ArcFeed(self.base, end, (centre_m[0], centre_m[1], centre_m[2]),
                                   (normal[0], normal[1], normal[2]), angle_rad, radius_m,
-                                  feed_m_s, duration_s, self.path, source))
+                                  feed_m_s, duration_s, self.path, source,
+                                  (self.tilt[0], self.tilt[1]), tilt1))
         self.base = end
 
     def r_centre(self, r_word: Word, clockwise: bool, first: int, second: int,

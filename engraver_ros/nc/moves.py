@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 __all__ = [
     'PATH_MODES',
+    'VERTICAL',
     'ArcFeed',
     'Dwell',
     'Move',
@@ -17,9 +18,14 @@ __all__ = [
     'StraightFeed',
     'ToolChange',
     'Traverse',
+    'Vec2',
 ]
 
 Vec3 = tuple[float, float, float]
+Vec2 = tuple[float, float]
+
+#: The tool vertical: tilts (alpha, beta) = (A, B) of zero [rad].
+VERTICAL: Vec2 = (0.0, 0.0)
 
 #: Path-control modes: G64 blends within a tolerance, G61 exact path (stops at corners
 #: that are not tangent), G61.1 exact stop (stops at the end of every move).
@@ -50,19 +56,28 @@ class PathMode:
 
 @dataclass(frozen=True)
 class Traverse:
-    """G0: a straight line at the rapid limits (base_link, tip of the controlled tool) [m]."""
+    """G0: a straight line at the rapid limits (base_link, tip of the controlled tool) [m].
+
+    A pure rotary G0 (only A/B words) has ``start_m == end_m`` and different tilts.
+    """
 
     start_m: Vec3
     end_m: Vec3
     path: PathMode
     source: Source
+    start_tilt_rad: Vec2 = VERTICAL
+    """The tool's tilts (alpha, beta) = (A, B) at the start [rad] (5-axis programs)."""
+    end_tilt_rad: Vec2 = VERTICAL
+    """The tilts at the end [rad]; the planner interpolates them linearly along the move."""
 
 
 @dataclass(frozen=True)
 class StraightFeed:
     """G1: a straight line at the feed [m/s] (G94) or in a given time [s] (G93).
 
-    Exactly one of ``feed_m_s`` and ``duration_s`` is set.
+    Exactly one of ``feed_m_s``, ``duration_s`` and ``feed_rad_s`` is set: ``feed_rad_s``
+    for a pure rotary move under G94 (only A/B words: the tip stays, ``start_m ==
+    end_m``), whose F is in degrees per minute as in LinuxCNC.
     """
 
     start_m: Vec3
@@ -71,6 +86,12 @@ class StraightFeed:
     duration_s: float | None
     path: PathMode
     source: Source
+    start_tilt_rad: Vec2 = VERTICAL
+    """The tool's tilts (alpha, beta) = (A, B) at the start [rad] (5-axis programs)."""
+    end_tilt_rad: Vec2 = VERTICAL
+    """The tilts at the end [rad]; the planner interpolates them linearly along the move."""
+    feed_rad_s: float | None = None
+    """A pure rotary move's speed in tilt space [rad/s]: |d(alpha, beta)/dt|."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +115,10 @@ class ArcFeed:
     duration_s: float | None
     path: PathMode
     source: Source
+    start_tilt_rad: Vec2 = VERTICAL
+    """The tool's tilts (alpha, beta) = (A, B) at the start [rad] (5-axis programs)."""
+    end_tilt_rad: Vec2 = VERTICAL
+    """The tilts at the end [rad]; the planner interpolates them linearly along the move."""
 
 
 @dataclass(frozen=True)
@@ -142,6 +167,14 @@ class Program:
     """The line of M2/M30 (or the last line when the program ends at %)."""
     stats: dict[str, int] = field(default_factory=dict)
     """Counts: blocks, motion blocks, comments... (for reports)."""
+    start_tilt_rad: Vec2 = VERTICAL
+    """The tool's tilts (alpha, beta) before the first move [rad]."""
+
+    @property
+    def tilts(self) -> bool:
+        """Whether any move tilts the tool (a 5-axis program)."""
+        return any(getattr(m, 'start_tilt_rad', VERTICAL) != VERTICAL
+                   or getattr(m, 'end_tilt_rad', VERTICAL) != VERTICAL for m in self.moves)
 
     @property
     def sha256(self) -> str:

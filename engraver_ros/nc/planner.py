@@ -49,11 +49,13 @@ from collections.abc import Set as AbstractSet
 import numpy as np
 
 from ..core.kinematics import Kinematics
+from ..core.machine_kinematics import MODES
+from ..core.machine_simulate import ToolSample
 from ..core.params import MachineParams
 from ..core.trajectory import TipSample, Trajectory
 from ..core.validate import FloatArray, finite_float
 from .geometry import Vec3
-from .moves import Program, Source
+from .moves import Program, Source, Vec2
 from .profile import (
     Limits,
     PlanError,
@@ -95,17 +97,21 @@ class PlannedPath(Trajectory):
     """The planned tip motion of a program: samples with analytic velocity and acceleration.
 
     ``sample(t)`` follows the base class (times before 0 sample the start); after the end
-    the tip rests at the program's last point. :meth:`set_feed_scale`, :meth:`hold` and
-    :meth:`resume` re-time the motion from a time on (the trajectory generator calls them
-    at its next unpublished step).
+    the tip rests at the program's last point. :meth:`tool_sample` adds the tool's tilts
+    (``mode`` tcp; head_only leaves them to the head). :meth:`set_feed_scale`,
+    :meth:`hold` and :meth:`resume` re-time the motion from a time on (the trajectory
+    generator calls them at its next unpublished step).
     """
 
     kind = 'program'
 
-    def __init__(self, program: Program, machine: MachineParams, period_s: float = 1e-3
-                 ) -> None:
+    def __init__(self, program: Program, machine: MachineParams, period_s: float = 1e-3,
+                 mode: str = 'head_only') -> None:
+        if mode not in MODES:
+            raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
         self.program = program
         self.machine = machine
+        self.mode = mode
         self.period_s = float(period_s)
         self.kin = Kinematics(machine)
         self.feed_scale = 1.0
@@ -120,12 +126,15 @@ class PlannedPath(Trajectory):
         self._seed = 0.0  # re-timing: an end speed of the current segment known reachable
         start = program.start_m
         self._start: Vec3 = (float(start[0]), float(start[1]), float(start[2]))
+        tilt = program.start_tilt_rad
+        self._start_tilt: Vec2 = (float(tilt[0]), float(tilt[1]))
         self.duration_s = 0.0
         with _no_gc():
             self._plan()
 
     def _plan(self) -> None:
-        layout = build_segments(self.program, self.machine, self.period_s, self.kin)
+        layout = build_segments(self.program, self.machine, self.period_s, self.kin,
+                                self.mode)
         self.segments = layout.segments
         self._rests, self._stops, self._corner_caps = (layout.rests, layout.stops,
                                                        layout.corner_caps)
@@ -364,6 +373,27 @@ class PlannedPath(Trajectory):
         return (p, (d1[0] * v, d1[1] * v, d1[2] * v),
                 (d1[0] * a + d2[0] * vv, d1[1] * a + d2[1] * vv, d1[2] * a + d2[2] * vv))
 
+    def tool_sample(self, t: float) -> ToolSample:
+        """The tool reference at time ``t`` [s]: the tip as :meth:`sample` (the same
+        arrays' values) and, in tcp, the tilts (alpha, beta) [rad] with their rates and
+        accelerations, analytic: linear in the path parameter s within a move, so
+        tilt' = dtilt/ds s_dot and tilt'' = dtilt/ds s_ddot. head_only: the tilts None
+        (the head's tilts follow the tip)."""
+        ref = self.sample(t)
+        if self.mode != 'tcp':
+            return ToolSample(ref.position, ref.velocity, ref.acceleration)
+        ts = ref.time_s
+        k, s, v, a = self.path_state(ts if ts > 0.0 else 0.0)
+        if k < 0:
+            tilt, d = self._start_tilt, (0.0, 0.0)
+        else:
+            seg = self.segments[k]
+            tilt, d = seg.tilt_at(s), seg.dtilt
+        if ts < 0.0:
+            v = a = 0.0
+        return ToolSample(ref.position, ref.velocity, ref.acceleration, tilt[0], tilt[1],
+                          np.array([d[0] * v, d[1] * v]), np.array([d[0] * a, d[1] * a]))
+
     def _eval(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         p, v, a = self._eval_tuple(t)
         return np.array(p), np.array(v), np.array(a)
@@ -594,12 +624,23 @@ def _no_gc() -> Iterator[None]:
             gc.enable()
 
 
-def plan_program(program: Program, machine: MachineParams, period_s: float = 1e-3
-                 ) -> PlannedPath:
+def plan_program(program: Program, machine: MachineParams, period_s: float = 1e-3,
+                 mode: str = 'head_only') -> PlannedPath:
     """Plan ``program`` for ``machine`` at the control period ``period_s`` [s].
 
+    Args:
+        program: the interpreted program.
+        machine: its limits and geometry.
+        period_s: the control period [s].
+        mode: 'head_only' (the gantry at home, the rods' limits: the paper's machine) or
+            'tcp' (the gantry takes X and Y, the head Z and the tilts A/B; the rods' and
+            the gantry axes' rate and acceleration limits, the gantry's travel and the
+            head's workspace).
+
     Raises:
-        PlanError: a move leaves the workspace (named with its file and line) or cannot be
-            made within the limits.
+        ValueError: an unknown mode.
+        PlanError: a move leaves the workspace (named with its file and line; in tcp
+            which: the gantry's travel or the head's workspace), cannot be made within the
+            limits, or tilts the tool in head_only.
     """
-    return PlannedPath(program, machine, period_s)
+    return PlannedPath(program, machine, period_s, mode)

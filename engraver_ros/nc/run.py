@@ -12,6 +12,7 @@ from typing import Any
 import yaml
 
 from ..core.kinematics import Kinematics
+from ..core.machine_kinematics import MODES
 from ..core.params import MachineParams
 from ..core.validate import positive, vec3
 from ..paths import program_file
@@ -101,8 +102,8 @@ class ProgramRun:
         return self.program.moves[index].source.line
 
 
-def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float
-                     ) -> ProgramRun:
+def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float,
+                     mode: str = 'head_only') -> ProgramRun:
     """Read, interpret and plan the program of a ``type: program`` trajectory.
 
     Args:
@@ -111,11 +112,16 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
         machine: the machine (its limits, tool table and home pose: the program starts
             with the tip at home).
         rate_hz: the control rate [Hz] (the planner's period).
+        mode: the kinematics the program is read and planned for: 'head_only' (axes X Y
+            Z, the gantry at home) or 'tcp' (axes X Y Z A B, the gantry and the head; A/B
+            beyond the machine's tilt_max_rad are errors).
 
     Raises:
-        ValueError: an unknown key or a bad value (named); ProgramError (the file, line
-            and column) or PlanError (the file and line): the program is wrong.
+        ValueError: an unknown key, mode or a bad value (named); ProgramError (the file,
+            line and column) or PlanError (the file and line): the program is wrong.
     """
+    if mode not in MODES:
+        raise ValueError(f'mode must be one of {MODES}, got {mode!r}')
     unknown = sorted(set(spec) - set(PROGRAM_KEYS) - {'type'})
     if unknown:
         raise ValueError(f'trajectory.{unknown[0]}: not a key of a program trajectory '
@@ -135,9 +141,11 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
     config = InterpreterConfig(start_m=tuple(float(x) for x in start),  # type: ignore[arg-type]
                                work_offset_m=tuple(float(x) for x in offset),  # type: ignore[arg-type]
                                tool_offsets_m=machine.tool_length_offsets_m,
-                               tolerance_m=machine.path_tolerance_m)
+                               tolerance_m=machine.path_tolerance_m,
+                               axes='XYZAB' if mode == 'tcp' else 'XYZ',
+                               tilt_max_rad=machine.tilt_max_rad if mode == 'tcp' else None)
     program = load_program(path, config)
-    planned = plan_program(program, machine, 1.0 / positive(rate_hz, 'rate_hz'))
+    planned = plan_program(program, machine, 1.0 / positive(rate_hz, 'rate_hz'), mode)
     if not math.isfinite(planned.duration_s):
         raise PlanError(f'{path}: the planned motion has no end')
     return ProgramRun(program, planned, settle)

@@ -56,13 +56,15 @@ from .geometry import (
     Arc,
     Line,
     Primitive,
+    Still,
     Vec3,
     blend_corner,
     corner_fillet,
     eval_arcs,
     eval_lines,
 )
-from .moves import ArcFeed, Dwell, Program, Source, StraightFeed, Traverse
+from .joints import OUTSIDE_GANTRY, JointModel
+from .moves import VERTICAL, ArcFeed, Dwell, Program, Source, StraightFeed, Traverse, Vec2
 from .profile import PlanError
 
 __all__ = [
@@ -97,10 +99,10 @@ class Segment:
     tip within the path limits and every rod within its limits (with ROD_MARGIN).
     """
 
-    __slots__ = ('acc', 'feed', 'hard', 'jerk', 'length', 'move', 'prim')
+    __slots__ = ('acc', 'dtilt', 'feed', 'hard', 'jerk', 'length', 'move', 'prim', 'tilt0')
 
     def __init__(self, prim: Primitive, move: int, feed: float, hard: float, acc: float,
-                 jerk: float) -> None:
+                 jerk: float, tilt0: Vec2 = VERTICAL, dtilt: Vec2 = VERTICAL) -> None:
         self.prim = prim
         """The line, arc or corner blend."""
         self.move = move
@@ -114,7 +116,17 @@ class Segment:
         self.jerk = jerk
         """The jerk bound [m/s^3]."""
         self.length = prim.length
-        """The primitive's length [m]."""
+        """The primitive's length [m] (a pure rotary move's: its tilt-space length [rad])."""
+        self.tilt0 = tilt0
+        """The tool's tilts (alpha, beta) at s = 0 [rad]."""
+        self.dtilt = dtilt
+        """Their derivative along s [rad/m] (a pure rotary move: [-]): the tilts are
+        tilt0 + s dtilt, linear within the move."""
+
+    def tilt_at(self, s: float) -> Vec2:
+        """The tilts (alpha, beta) at ``s`` [rad]."""
+        t, d = self.tilt0, self.dtilt
+        return (t[0] + s * d[0], t[1] + s * d[1])
 
     def __repr__(self) -> str:
         return (f'Segment(move={self.move}, feed={self.feed!r}, hard={self.hard!r}, '
@@ -147,32 +159,41 @@ class SegmentPlan:
 
 
 IntArray = np.ndarray[Any, np.dtype[np.int64]]
-_Raw = tuple[Primitive | None, int, float, str, float]  # prim, move, feed, mode, tolerance
-_Prim = tuple[Primitive | None, int, float, str, bool]  # prim, move, feed, mode, tangent in
+# prim, move, feed, mode, tolerance, tilts at start and end
+_Raw = tuple[Primitive | None, int, float, str, float, Vec2, Vec2]
+# prim, move, feed, mode, tangent in, tilts at start and end
+_Prim = tuple[Primitive | None, int, float, str, bool, Vec2, Vec2]
+_Motion = tuple[Primitive, int, float, Vec2, Vec2]  # prim, move, feed, tilts
 
 
 def build_segments(program: Program, machine: MachineParams, period_s: float = 1e-3,
-                   kin: Kinematics | None = None) -> SegmentPlan:
+                   kin: Kinematics | None = None, mode: str = 'head_only') -> SegmentPlan:
     """Steps 1 and 2 of the planner for ``program`` on ``machine``: the blended
     primitives with their bounds, checked against the workspace, and the junctions'
     stops, rests and corner caps (the corner speed depends on the control period
-    ``period_s`` [s]). ``kin``: the machine's kinematics (made here when None).
+    ``period_s`` [s]). ``kin``: the head's kinematics (made here when None). ``mode``:
+    'head_only' (the rods bound the motion, the gantry at home) or 'tcp' (the gantry axes
+    and the rods, the tool's tilts as programmed).
 
     Raises:
-        PlanError: a move does not start where the one before ended, or the path leaves
-            the workspace (named with its file and line).
+        PlanError: a move does not start where the one before ended, the path leaves
+            the workspace (named with its file and line; in tcp: the gantry's travel or
+            the head's workspace), or a head_only plan of a program that tilts the tool.
     """
-    if kin is None:
-        kin = Kinematics(machine)
+    model = JointModel(machine, mode, kin)
+    if not model.tcp:
+        _refuse_tilts(program)
     start = program.start_m
-    prims = _blend(_raw_moves(program, (float(start[0]), float(start[1]), float(start[2]))))
-    motion = [(p, mv, f) for p, mv, f, _, _ in prims if p is not None]
+    raw = _raw_moves(program, (float(start[0]), float(start[1]), float(start[2])),
+                     program.start_tilt_rad)
+    prims = _blend(raw)
+    motion = [(p, mv, f, t0, t1) for p, mv, f, _, _, t0, t1 in prims if p is not None]
     segs: list[Segment] = []
     empty = np.zeros(0)
     arrays: tuple[FloatArray, ...] = (empty, empty, empty, empty, empty)
     if motion:
-        segs, arrays = _bound(motion, program, machine, kin)
-    rests, stops, corner_caps = _layout(prims, segs, machine, kin, float(period_s))
+        segs, arrays = _bound(motion, program, machine, model)
+    rests, stops, corner_caps = _layout(prims, segs, machine, model, float(period_s))
     lengths, acc, jerk, hard, feed = arrays
     return SegmentPlan(segs, rests, stops, corner_caps, lengths, acc, jerk, hard, feed)
 
@@ -182,15 +203,29 @@ def where(source: Source) -> str:
     return f'{source.file}:{source.line}'
 
 
-def _raw_moves(program: Program, start: Vec3) -> list[_Raw]:
+def _refuse_tilts(program: Program) -> None:
+    """head_only: the tip fixes the head's tilts, a program cannot set them."""
+    for move in program.moves:
+        if isinstance(move, (Traverse, StraightFeed, ArcFeed)) and (
+                move.start_tilt_rad != VERTICAL or move.end_tilt_rad != VERTICAL):
+            raise PlanError(f'{where(move.source)}: the move tilts the tool (A/B), which '
+                            'head_only kinematics cannot do (the tip fixes the head\'s '
+                            'tilts): plan it in tcp')
+
+
+def _raw_moves(program: Program, start: Vec3, start_tilt: Vec2 = VERTICAL) -> list[_Raw]:
     """The motion moves as primitives (dwells as None) with their feed, path mode and
-    blend tolerance; a move that does not start where the one before ended is an error."""
+    blend tolerance; a move that does not start where the one before ended is an error.
+
+    A pure rotary move (the tip still, the tilts changing) is a :class:`Still` whose
+    length is its tilt-space distance [rad] and whose feed is in rad/s."""
     moves = program.moves
     raw: list[_Raw] = []
     position = start
+    tilt = start_tilt
     for index, move in enumerate(moves):
         if isinstance(move, Dwell):
-            raw.append((None, index, move.duration_s, 'dwell', 0.0))
+            raw.append((None, index, move.duration_s, 'dwell', 0.0, tilt, tilt))
             continue
         if not isinstance(move, (Traverse, StraightFeed, ArcFeed)):
             continue
@@ -198,25 +233,35 @@ def _raw_moves(program: Program, start: Vec3) -> list[_Raw]:
         if begin != position and math.dist(begin, position) > 1e-9:
             raise PlanError(f'{where(move.source)}: move starts at {list(begin)} m, '
                             f'not where the previous one ended ({list(position)} m)')
+        t0, t1 = move.start_tilt_rad, move.end_tilt_rad
+        if t0 != tilt and math.dist(t0, tilt) > 1e-12:
+            raise PlanError(f'{where(move.source)}: move starts at tilts {list(t0)} rad, '
+                            f'not where the previous one ended ({list(tilt)} rad)')
         prim: Primitive | None
         if isinstance(move, ArcFeed):
             prim = Arc.make(begin, move.end_m, move.center_m, move.normal,
                             move.angle_rad, index)
         else:
             prim = Line.between(begin, move.end_m, index)
+            if prim is None and t1 != t0:
+                prim = Still(math.hypot(t1[0] - t0[0], t1[1] - t0[1]), index,
+                             (float(begin[0]), float(begin[1]), float(begin[2])))
         position = move.end_m
+        tilt = t1
         if prim is None:
             continue
         if isinstance(move, Traverse):
             feed = math.inf
         elif move.duration_s is not None:
             feed = prim.length / move.duration_s
+        elif isinstance(move, StraightFeed) and move.feed_rad_s is not None:
+            feed = move.feed_rad_s
         else:
             assert move.feed_m_s is not None
             feed = move.feed_m_s
         path = move.path
         tol = path.tolerance_m if path.mode == 'G64' else 0.0
-        raw.append((prim, index, feed, path.mode, tol))
+        raw.append((prim, index, feed, path.mode, tol, t0, t1))
     return raw
 
 
@@ -226,9 +271,11 @@ def _blend(raw: list[_Raw]) -> list[_Prim]:
     trims = [[0.0, 0.0] for _ in raw]  # (start, end) trim of each primitive [m]
     blends: dict[int, Arc] = {}
     for i in range(len(raw) - 1):
-        pa, move, _, mode, tol = raw[i]
-        pb = raw[i + 1][0]
+        pa, move, _, mode, tol, ta0, ta1 = raw[i]
+        pb, tb0, tb1 = raw[i + 1][0], raw[i + 1][5], raw[i + 1][6]
         if pa is None or pb is None or mode != 'G64' or tol <= 0.0:
+            continue
+        if ta0 != ta1 or tb0 != tb1:  # the tilts change across the corner: keep its point
             continue
         if type(pa) is Line and type(pb) is Line:
             la, lb = pa.length, pb.length
@@ -248,29 +295,29 @@ def _blend(raw: list[_Raw]) -> list[_Prim]:
         blends[i] = arc
     out: list[_Prim] = []
     after_blend = False
-    for i, (prim, move, feed, mode, _tol) in enumerate(raw):
+    for i, (prim, move, feed, mode, _tol, tilt0, tilt1) in enumerate(raw):
         if prim is None:
-            out.append((None, move, feed, 'dwell', False))
+            out.append((None, move, feed, 'dwell', False, tilt0, tilt1))
             after_blend = False
             continue
         t0, t1 = trims[i]
-        if t0 or t1:
+        if t0 or t1:  # only moves of constant tilts are trimmed
             part = prim.sub(t0, prim.length - t1)
             if part is not None and part.length > 1e-7:
-                out.append((part, move, feed, mode, after_blend))
+                out.append((part, move, feed, mode, after_blend, tilt0, tilt1))
                 after_blend = False
         else:
-            out.append((prim, move, feed, mode, after_blend))
+            out.append((prim, move, feed, mode, after_blend, tilt0, tilt1))
             after_blend = False
         if i in blends:
-            out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend', True))
+            out.append((blends[i], move, min(feed, raw[i + 1][2]), 'blend', True, tilt1,
+                        tilt1))
             after_blend = True
     return out
 
 
-def _bound(motion: list[tuple[Primitive, int, float]], program: Program,
-           machine: MachineParams, kin: Kinematics
-           ) -> tuple[list[Segment], tuple[FloatArray, ...]]:
+def _bound(motion: list[_Motion], program: Program, machine: MachineParams,
+           model: JointModel) -> tuple[list[Segment], tuple[FloatArray, ...]]:
     """Each primitive's speed, acceleration and jerk bounds, as segments and as arrays
     (lengths, acc, jerk, hard, feed); the workspace check."""
     m = machine
@@ -282,13 +329,15 @@ def _bound(motion: list[tuple[Primitive, int, float]], program: Program,
     arc_ix: list[int] = []
     arc_n: list[int] = []
     small_ix: list[int] = []
-    lengths = [p.length for p, _, _ in motion]
+    lengths = [p.length for p, _, _, _, _ in motion]
     speed = np.ones(count)
     curv = np.zeros(count)
     step, step_rad = SAMPLE_STEP_M, SAMPLE_STEP_RAD
-    for k, (prim, _, _) in enumerate(motion):
-        if type(prim) is Line:
+    for k, (prim, _, _, _, _) in enumerate(motion):
+        if isinstance(prim, Line):
             line_ix.append(k)
+            if type(prim) is Still:
+                speed[k] = 0.0
             continue
         assert isinstance(prim, Arc)
         speed[k] = prim.speed_max
@@ -300,73 +349,104 @@ def _bound(motion: list[tuple[Primitive, int, float]], program: Program,
             arc_n.append(max(math.ceil(prim.length / step), math.ceil(prim.angle / step_rad),
                              4))
     length_arr = np.array(lengths)
-    g1 = np.zeros((count, 3))
-    g2 = np.zeros((count, 3))
+    # the tilts: tilt0 + s dtilt along each primitive
+    tilt0 = np.array([t0 for _, _, _, t0, _ in motion], dtype=float)
+    tilt1 = np.array([t1 for _, _, _, _, t1 in motion], dtype=float)
+    dtilt = (tilt1 - tilt0) / length_arr[:, None]
+    dtilt[np.all(tilt1 == tilt0, axis=1)] = 0.0
+    tilts = (tilt0, dtilt) if model.tcp else None
+    joints = len(model.names)
+    g1 = np.zeros((count, joints))
+    g2 = np.zeros((count, joints))
     first_bad = np.full(count, -1, dtype=np.int64)  # a sample outside, per primitive
-    tips: dict[int, FloatArray] = {}
+    tips: dict[int, tuple[FloatArray, FloatArray | None, int]] = {}
     if line_ix:
         lines = [motion[k][0] for k in line_ix]
         which = np.array(line_ix)
         line_len = length_arr[which]
-        idx, s = _sample_params(line_len, np.maximum(np.ceil(line_len / step), 1.0)
+        step_of = np.array([step_rad if type(p) is Still else step for p in lines])
+        idx, s = _sample_params(line_len, np.maximum(np.ceil(line_len / step_of), 1.0)
                                 .astype(np.int64))
         p, d1, d2 = eval_lines(np.array([p.start_m for p in lines]),  # type: ignore[attr-defined]
                                np.array([p.direction for p in lines]), idx, s)  # type: ignore[attr-defined]
-        _sampled_bounds(kin, which, idx, p, d1, d2, g1, g2, first_bad, tips)
+        _sampled_bounds(model, which, idx, s, p, d1, d2, tilts, g1, g2, first_bad, tips)
     if arc_ix:
         arcs = [motion[k][0] for k in arc_ix]
         which = np.array(arc_ix)
         idx, s = _sample_params(length_arr[which], np.array(arc_n))
         p, d1, d2 = eval_arcs(arcs, idx, s)  # type: ignore[arg-type]
-        _sampled_bounds(kin, which, idx, p, d1, d2, g1, g2, first_bad, tips)
+        _sampled_bounds(model, which, idx, s, p, d1, d2, tilts, g1, g2, first_bad, tips)
     if small_ix:
-        _planar_bounds(kin, [motion[k][0] for k in small_ix], np.array(small_ix), g1, g2,  # type: ignore[misc]
-                       first_bad, tips)
+        _planar_bounds(model, [motion[k][0] for k in small_ix], np.array(small_ix),  # type: ignore[misc]
+                       tilt0, g1, g2, first_bad, tips)
     bad = np.flatnonzero(first_bad >= 0)
     if len(bad):
         k = int(bad[0])
         move = program.moves[motion[k][1]]
-        tip = tips[k]
-        raise PlanError(f'{where(move.source)}: the path leaves the workspace at '
-                        f'{[round(float(x), 6) for x in tip]} m in base_link '
-                        f'({_why_outside(kin, tip)})')
-    feed = np.array([f for _, _, f in motion])
-    hard, acc = _speed_bounds(m, speed, curv, g1, g2, feed)
-    jerk = m.path_jerk_max_m_s3 / speed
-    segs = [Segment(prim, mv, f, h, a, j) for (prim, mv, f), h, a, j
-            in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), strict=True)]
+        tip, tilt, code = tips[k]
+        where_tip = [round(float(x), 6) for x in tip]
+        if not model.tcp:
+            raise PlanError(f'{where(move.source)}: the path leaves the workspace at '
+                            f'{where_tip} m in base_link ({model.why(tip, None)})')
+        assert tilt is not None
+        what = 'gantry travel' if code == OUTSIDE_GANTRY else 'head workspace'
+        raise PlanError(f'{where(move.source)}: the path leaves the {what} (tcp) at tip '
+                        f'{where_tip} m in world, tilts A {math.degrees(tilt[0]):.6g} deg, '
+                        f'B {math.degrees(tilt[1]):.6g} deg ({model.why(tip, tilt)})')
+    feed = np.array([f for _, _, f, _, _ in motion])
+    hard, acc = _speed_bounds(m, model, speed, curv, g1, g2, feed)
+    if model.tcp:
+        # the joints' jerk (its first-order term |q'| jerk) within the path's jerk limit
+        # too; a pure rotary move has no tip speed to bound it otherwise
+        jerk = m.path_jerk_max_m_s3 / np.maximum(speed, np.max(g1, axis=1))
+    else:
+        jerk = m.path_jerk_max_m_s3 / speed
+    segs = [Segment(prim, mv, f, h, a, j, t0, (float(d[0]), float(d[1])))
+            for (prim, mv, f, t0, _), h, a, j, d
+            in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), dtilt, strict=True)]
     return segs, (length_arr, acc, jerk, hard, feed)
 
 
-def _sampled_bounds(kin: Kinematics, which: IntArray, idx: IntArray, p: FloatArray,
-                    d1: FloatArray, d2: FloatArray, g1: FloatArray, g2: FloatArray,
-                    first_bad: IntArray, tips: dict[int, FloatArray]) -> None:
-    """|dq/ds|, |d2q/ds2| of the rods at samples p (derivatives d1, d2 along the path)
-    maximised per primitive into g1, g2 (rows ``which``); the workspace at each sample.
+def _sampled_bounds(model: JointModel, which: IntArray, idx: IntArray, s: FloatArray,
+                    p: FloatArray, d1: FloatArray, d2: FloatArray,
+                    tilts: tuple[FloatArray, FloatArray] | None, g1: FloatArray,
+                    g2: FloatArray, first_bad: IntArray,
+                    tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
+    """|dq/ds|, |d2q/ds2| of the joints at samples p (derivatives d1, d2 along the path,
+    parameters s) maximised per primitive into g1, g2 (rows ``which``); the workspace at
+    each sample. ``tilts``: per primitive (tilt0, dtilt) in tcp, None in head_only.
 
     Finite differences along the second-order Taylor curve p + e p' + e^2/2 p'' (the
-    first and second derivatives of q along it are q' and q'').
+    first and second derivatives of q along it are q' and q''); the tilts are linear in
+    s.
     """
     h = FD_STEP_M
     n = len(p)
     pts = np.concatenate((p, p + h * d1 + 0.5 * h * h * d2, p - h * d1 + 0.5 * h * h * d2))
-    poses = kin.poses_of_tips(pts)
-    q = kin.rod_lengths_of_poses(poses)
+    tl: FloatArray | None = None
+    if tilts is not None:
+        rows = which[idx]
+        t0, dt = tilts[0][rows], tilts[1][rows]
+        tl = t0 + s[:, None] * dt
+        tl = np.concatenate((tl, tl + h * dt, tl - h * dt))
+    q, poses, gantry = model.joints(pts, tl)
     q0, qp, qm = q[:n], q[n:2 * n], q[2 * n:]
     dq = np.abs(qp - qm) / (2.0 * h)
     ddq = np.abs(qp - 2.0 * q0 + qm) / (h * h)
     starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
     g1[which] = np.maximum.reduceat(dq, starts, axis=0)
     g2[which] = np.maximum.reduceat(ddq, starts, axis=0)
-    _check_workspace(kin, which, idx, p, poses[:n], first_bad, tips)
+    _check_workspace(model, which, idx, p, None if tl is None else tl[:n], poses[:n],
+                     gantry[:n], first_bad, tips)
 
 
-def _planar_bounds(kin: Kinematics, arcs: list[Arc], which: IntArray, g1: FloatArray,
-                   g2: FloatArray, first_bad: IntArray, tips: dict[int, FloatArray]
-                   ) -> None:
-    """Bounds of short planar arcs from the rods' first and second derivatives in the
+def _planar_bounds(model: JointModel, arcs: list[Arc], which: IntArray, tilt0: FloatArray,
+                   g1: FloatArray, g2: FloatArray, first_bad: IntArray,
+                   tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
+    """Bounds of short planar arcs from the joints' first and second derivatives in the
     arc's plane at its middle: |q'| <= |grad q in the plane|, |q''| <= the largest
-    |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|."""
+    |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|. The arcs are
+    blends, of constant tilts (``tilt0``, per primitive, used in tcp)."""
     h = FD_STEP_M
     n = len(arcs)
     ea = np.array([a.e1 for a in arcs])
@@ -377,8 +457,9 @@ def _planar_bounds(kin: Kinematics, arcs: list[Arc], which: IntArray, g1: FloatA
                h * r2 * (ea + eb), -h * r2 * (ea + eb), h * r2 * (ea - eb),
                -h * r2 * (ea - eb)]
     pts = np.concatenate([mid + o for o in offsets])
-    poses = kin.poses_of_tips(pts)
-    q = kin.rod_lengths_of_poses(poses).reshape(9, n, 3)
+    tl = np.tile(tilt0[which], (9, 1)) if model.tcp else None
+    q, poses, gantry = model.joints(pts, tl)
+    q = q.reshape(9, n, q.shape[1])
     q0 = q[0]
     ja = (q[1] - q[2]) / (2.0 * h)
     jb = (q[3] - q[4]) / (2.0 * h)
@@ -391,58 +472,53 @@ def _planar_bounds(kin: Kinematics, arcs: list[Arc], which: IntArray, g1: FloatA
     curv = np.array([a.curvature_max for a in arcs])[:, None]
     g1[which] = grad
     g2[which] = spectral + curv * grad
-    _check_workspace(kin, which, np.arange(n), mid, poses[:n], first_bad, tips)
+    _check_workspace(model, which, np.arange(n), mid, None if tl is None else tl[:n],
+                     poses[:n], gantry[:n], first_bad, tips)
 
 
-def _check_workspace(kin: Kinematics, which: IntArray, idx: IntArray, p: FloatArray,
-                     poses: FloatArray, first_bad: IntArray,
-                     tips: dict[int, FloatArray]) -> None:
-    bad = kin.workspace_violations(poses)
-    if not np.any(bad):
+def _check_workspace(model: JointModel, which: IntArray, idx: IntArray, p: FloatArray,
+                     tl: FloatArray | None, poses: FloatArray, gantry: FloatArray,
+                     first_bad: IntArray,
+                     tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
+    code = model.violations(poses, gantry)
+    if not np.any(code):
         return
-    for i in np.flatnonzero(bad):
+    for i in np.flatnonzero(code):
         k = int(which[idx[i]])
         if first_bad[k] < 0:
             first_bad[k] = i
-            tips[k] = p[i]
-
-
-def _why_outside(kin: Kinematics, tip: FloatArray) -> str:
-    try:
-        kin.tip_to_pose(tip)
-    except ValueError as err:
-        return str(err)
-    return 'between two samples'  # pragma: no cover - the samples found it
+            tips[k] = (p[i], None if tl is None else tl[i], int(code[i]))
 
 
 def _layout(prims: list[_Prim], segs: list[Segment], machine: MachineParams,
-            kin: Kinematics, period_s: float
+            model: JointModel, period_s: float
             ) -> tuple[dict[int, float], set[int], dict[int, float]]:
     """The junctions (junction j is before segment j, j = len: the end): their rests
     (dwells) [s], their stops and the speed caps [m/s] of the corners that keep their
-    point."""
+    point. A pure rotary move starts and ends at rest (its parameter is an angle, its
+    neighbours' a length); a junction where the tilts' rate along the path changes
+    (tcp) is a corner for the joints."""
     rests: dict[int, float] = {}
     stops: set[int] = set()
     corner_caps: dict[int, float] = {}
     k = 0
     prev_mode = ''
     prev_prim: Primitive | None = None
-    for prim, _move, feed, mode, smooth in prims:
+    for prim, _move, feed, mode, smooth, _t0, _t1 in prims:
         if prim is None:
             rests[k] = rests.get(k, 0.0) + feed
             stops.add(k)
             prev_prim = None
             continue
-        if prev_mode == 'G61.1':
+        if prev_mode == 'G61.1' or type(prim) is Still or type(prev_prim) is Still:
             stops.add(k)
         elif prev_prim is not None and not smooth:
             t_in, t_out = prev_prim.tangent_end(), prim.tangent_start()
             c = t_in[0] * t_out[0] + t_in[1] * t_out[1] + t_in[2] * t_out[2]
-            if c < 1.0 - 1e-15:
-                phi = math.acos(max(-1.0, c))
-                if phi > 1e-9:
-                    corner_caps[k] = _corner_speed(machine, kin, period_s, segs[k - 1],
-                                                   segs[k], phi)
+            phi = math.acos(max(-1.0, c)) if c < 1.0 - 1e-15 else 0.0
+            if phi > 1e-9 or segs[k - 1].dtilt != segs[k].dtilt:
+                corner_caps[k] = _corner_speed(machine, model, period_s, segs[k - 1],
+                                               segs[k], phi)
         prev_prim, prev_mode = prim, mode
         k += 1
     stops.add(0)
@@ -450,7 +526,7 @@ def _layout(prims: list[_Prim], segs: list[Segment], machine: MachineParams,
     return rests, stops, corner_caps
 
 
-def _corner_speed(machine: MachineParams, kin: Kinematics, dt: float, a: Segment,
+def _corner_speed(machine: MachineParams, model: JointModel, dt: float, a: Segment,
                   b: Segment, phi: float) -> float:
     """Speed [m/s] at a corner that keeps its point.
 
@@ -458,26 +534,32 @@ def _corner_speed(machine: MachineParams, kin: Kinematics, dt: float, a: Segment
     period dt that jump and the acceleration next to the corner (at most J dt
     tangentially, a junction being at rest in acceleration, plus v^2 kappa across)
     change the velocity by at most A dt: the velocity then changes between two
-    samples no more than the acceleration limit allows anywhere else. The rods' rate
-    jumps too: by at most their acceleration limit (with the same share) times dt.
+    samples no more than the acceleration limit allows anywhere else. The joints' rate
+    jumps too (the rods; in tcp the gantry axes, with the jump of the tilts' rate): by
+    at most their acceleration limit (with the same share) times dt.
     """
     m = machine
     acc = m.path_acceleration_max_m_s2
     share = max(1.0 - m.path_jerk_max_m_s3 * dt / acc, 0.0)
-    chord = 2.0 * math.sin(0.5 * phi)
-    cap = share * acc * dt / chord
-    kappa = max(a.prim.curvature_max, b.prim.curvature_max)
-    cap = max(share * acc - cap * cap * kappa, 0.0) * dt / chord
+    cap = math.inf
+    if phi > 1e-9:
+        chord = 2.0 * math.sin(0.5 * phi)
+        cap = share * acc * dt / chord
+        kappa = max(a.prim.curvature_max, b.prim.curvature_max)
+        cap = max(share * acc - cap * cap * kappa, 0.0) * dt / chord
     tip = np.array(a.prim.end)
-    # the rods' rate per unit tip speed on each side of the corner
+    # the joints' rate per unit tip speed on each side of the corner
     d_in = np.array(a.prim.at(a.prim.length)[1])
     d_out = np.array(b.prim.at(0.0)[1])
     h = FD_STEP_M
-    q = kin.rod_lengths_of_poses(kin.poses_of_tips(
-        np.array([tip - h * d_in, tip, tip + h * d_out])))
+    tl = None
+    if model.tcp:
+        t_mid = np.array(b.tilt0)
+        tl = np.array([t_mid - h * np.array(a.dtilt), t_mid, t_mid + h * np.array(b.dtilt)])
+    q = model.joints(np.array([tip - h * d_in, tip, tip + h * d_out]), tl)[0]
     jump = np.abs((q[2] - q[1]) - (q[1] - q[0])) / h
     if np.any(jump > 0):
-        cap = min(cap, float(np.min(m.rod_acceleration_max_m_s2 * ROD_MARGIN * share
+        cap = min(cap, float(np.min(model.acceleration_max * ROD_MARGIN * share
                                     * dt / np.maximum(jump, 1e-300))))
     return cap
 
@@ -492,8 +574,9 @@ def _sample_params(lengths: FloatArray, intervals: IntArray) -> tuple[IntArray, 
     return idx, lengths[idx] * local / intervals[idx]
 
 
-def _speed_bounds(m: MachineParams, speed: FloatArray, curv: FloatArray, g1: FloatArray,
-                  g2: FloatArray, feed: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _speed_bounds(m: MachineParams, model: JointModel, speed: FloatArray, curv: FloatArray,
+                  g1: FloatArray, g2: FloatArray, feed: FloatArray
+                  ) -> tuple[FloatArray, FloatArray]:
     """Each primitive's speed cap and tangential acceleration bound [m/s, m/s^2].
 
     Speed: |p'| v <= path speed, |q'| v <= rod rate. Acceleration of the path parameter
@@ -501,8 +584,8 @@ def _speed_bounds(m: MachineParams, speed: FloatArray, curv: FloatArray, g1: Flo
     acceleration, the tangential share of the bound taken from _TANGENTIAL_SHARES (the
     largest that leaves the speed at its cap or the feed).
     """
-    v_rod = m.rod_velocity_max_m_s * ROD_MARGIN
-    a_rod = m.rod_acceleration_max_m_s2 * ROD_MARGIN
+    v_rod = model.velocity_max * ROD_MARGIN  # per joint
+    a_rod = model.acceleration_max * ROD_MARGIN
     with np.errstate(divide='ignore', invalid='ignore'):
         v_caps = np.minimum(m.path_velocity_max_m_s / speed, np.min(v_rod / g1, axis=1))
         a_full = np.minimum(m.path_acceleration_max_m_s2 / speed, np.min(a_rod / g1, axis=1))
