@@ -304,7 +304,6 @@ def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[Machine
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
     from matplotlib.ticker import MaxNLocator
 
     fig = Figure(figsize=figsize_in, dpi=dpi)

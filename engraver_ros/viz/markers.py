@@ -103,7 +103,9 @@ def _marker(ns: int | str, mid: int, mtype: int, stamp: Time, frame: str,
     m.action = Marker.ADD
     m.pose.orientation.w = 1.0
     m.scale.x, m.scale.y, m.scale.z = scale
-    r, g, b, a = COLOURS[str(ns)] if colour is None else colour
+    # float32 values, as the wire carries them: a decoded marker equals the one sent
+    r, g, b, a = (float(np.float32(c)) for c in (COLOURS[str(ns)] if colour is None
+                                                  else colour))
     m.color = ColorRGBA(r=r, g=g, b=b, a=a)
     if points is not None:
         m.points = _points(points)
