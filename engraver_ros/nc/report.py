@@ -2,7 +2,10 @@
 
 ``engraver plan`` prints :func:`format_report` of :func:`plan_report` and draws
 :func:`plot_plan`. The deviation is measured by :mod:`~engraver_ros.nc.distance`, the
-rods' motion by :mod:`~engraver_ros.nc.rods`.
+rods' motion by :mod:`~engraver_ros.nc.rods` (head_only) or, for a plan in tcp, every
+joint's (the gantry axes and the rods) by
+:meth:`~engraver_ros.core.machine_kinematics.MachineKinematics.joint_motion_of_tool` of
+each sample's :meth:`~engraver_ros.nc.planner.PlannedPath.tool_sample`.
 
 Pure numpy (matplotlib only inside :func:`plot_plan`); no ROS.
 """
@@ -18,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from ..core.machine_kinematics import MachineKinematics
 from ..core.params import MachineParams
 from ..core.validate import FloatArray
 from .distance import path_distance, programmed_path
-from .geometry import Arc, Primitive
+from .geometry import Arc, Primitive, Still
 from .moves import ArcFeed, Dwell, Program, SpindleChange, StraightFeed, ToolChange, Traverse
 from .rods import rod_motion_of_tips
 from .run import ProgramRun
@@ -64,6 +68,16 @@ class PlanSamples:
     deviation_m: FloatArray
     """Distance of each sample from the programmed path [m]."""
     programmed: list[Primitive] = field(default_factory=list)
+    mode: str = 'head_only'
+    """The kinematics of the plan; the fields below are set in tcp only (None else)."""
+    tilt_rad: FloatArray | None = None
+    """(N, 2) the tool's tilts (alpha, beta) [rad]."""
+    tilt_rate_rad_s: FloatArray | None = None
+    tilt_acceleration_rad_s2: FloatArray | None = None
+    gantry_m: FloatArray | None = None
+    """(N, 2) the gantry's (x_g, y_g) [m]."""
+    gantry_velocity_m_s: FloatArray | None = None
+    gantry_acceleration_m_s2: FloatArray | None = None
 
 
 def _move_feeds(program: Program, machine: MachineParams) -> dict[int, float]:
@@ -124,11 +138,31 @@ def sample_plan(run: ProgramRun, machine: MachineParams, rate_hz: float) -> Plan
     lines_of = np.array([mv.source.line for mv in run.program.moves] + [0], dtype=np.int64)
     feeds = _move_feeds(run.program, machine)
     feed_of = np.array([feeds.get(i, 0.0) for i in range(len(run.program.moves))] + [0.0])
-    lengths, rates, accels = rod_motion_of_tips(machine, pos, vel, acc)
     programmed = programmed_path(run.program)
     deviation = path_distance(pos, programmed) if programmed else np.zeros(n)
+    if path.mode != 'tcp':
+        lengths, rates, accels = rod_motion_of_tips(machine, pos, vel, acc)
+        return PlanSamples(times, pos, vel, acc, seg, lines_of[move_at], feed_of[move_at],
+                           lengths, rates, accels, deviation, programmed)
+    # tcp: the tilts (linear in s within a move) and every joint's exact motion
+    tilt0 = np.array([sg.tilt0 for sg in path.segments] + [path.program.start_tilt_rad],
+                     dtype=float).reshape(-1, 2)
+    dtilt = np.array([sg.dtilt for sg in path.segments] + [(0.0, 0.0)],
+                     dtype=float).reshape(-1, 2)
+    tilt = tilt0[seg] + s[:, None] * dtilt[seg]
+    tilt_v = dtilt[seg] * sv[:, None]
+    tilt_a = dtilt[seg] * sa[:, None]
+    kin = MachineKinematics(machine, 'tcp')
+    q = np.empty((n, 5))
+    qd = np.empty((n, 5))
+    qdd = np.empty((n, 5))
+    for i in range(n):
+        q[i], qd[i], qdd[i] = kin.joint_motion_of_tool(
+            pos[i], vel[i], acc[i], float(tilt[i, 0]), float(tilt[i, 1]), tilt_v[i],
+            tilt_a[i], check=False)
     return PlanSamples(times, pos, vel, acc, seg, lines_of[move_at], feed_of[move_at],
-                       lengths, rates, accels, deviation, programmed)
+                       q[:, 2:], qd[:, 2:], qdd[:, 2:], deviation, programmed, 'tcp',
+                       tilt, tilt_v, tilt_a, q[:, :2], qd[:, :2], qdd[:, :2])
 
 
 # -- the report ---------------------------------------------------------------------------
@@ -211,6 +245,12 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
     j = int(np.argmax(smp.deviation_m))
     texts = {m.source.line: m.source.text for m in prog.moves}
     dev_line = int(smp.line[j])
+    ratio_max = max(path_v['ratio'], path_a['ratio'], rod_v, rod_a)
+    extra: dict[str, Any] = {}
+    if smp.mode == 'tcp':
+        extra = _tcp_report(smp, machine)
+        ratio_max = max(ratio_max, extra['gantry_velocity_ratio'],
+                        extra['gantry_acceleration_ratio'])
     return {
         'program_file': prog.file,
         'program_sha256': prog.sha256,
@@ -226,7 +266,8 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
         'feed_max_m_s': max(feeds) if feeds else None,
         'duration_s': float(path.duration_s),
         'samples': len(smp.time_s),
-        'path_length_m': float(sum(sg.prim.length for sg in path.segments)),
+        'path_length_m': float(sum(sg.prim.length for sg in path.segments
+                                   if type(sg.prim) is not Still)),  # tip moves only
         'programmed_length_m': lengths['traverse'] + lengths['feed'],
         'traverse_length_m': lengths['traverse'],
         'feed_length_m': lengths['feed'],
@@ -235,10 +276,48 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
         'rods': rods,
         'rod_velocity_ratio': rod_v,
         'rod_acceleration_ratio': rod_a,
-        'limit_ratio_max': max(path_v['ratio'], path_a['ratio'], rod_v, rod_a),
+        'limit_ratio_max': ratio_max,
         'deviation': {'max_m': _f(smp.deviation_m[j]), 'time_s': float(smp.time_s[j]),
                       'line': dev_line, 'text': texts.get(dev_line, ''),
                       'position_m': [float(x) for x in smp.position_m[j]]},
+        **extra,
+    }
+
+
+def _tcp_report(smp: PlanSamples, machine: MachineParams) -> dict[str, Any]:
+    """tcp: the gantry axes' travel and peaks against their limits, the tilts' peaks."""
+    assert smp.gantry_m is not None and smp.gantry_velocity_m_s is not None
+    assert smp.gantry_acceleration_m_s2 is not None and smp.tilt_rad is not None
+    assert smp.tilt_rate_rad_s is not None and smp.tilt_acceleration_rad_s2 is not None
+    m = machine
+    gantry: dict[str, Any] = {}
+    for i, axis in enumerate('xy'):
+        gantry[f'gantry_{axis}'] = {
+            'position_min_m': float(smp.gantry_m[:, i].min()),
+            'position_max_m': float(smp.gantry_m[:, i].max()),
+            'travel_m': [float(getattr(m, f'gantry_{axis}_min_m')),
+                         float(getattr(m, f'gantry_{axis}_max_m'))],
+            'velocity': _peak(np.abs(smp.gantry_velocity_m_s[:, i]),
+                              getattr(m, f'gantry_{axis}_velocity_max_m_s'), smp, 'm_s'),
+            'acceleration': _peak(np.abs(smp.gantry_acceleration_m_s2[:, i]),
+                                  getattr(m, f'gantry_{axis}_acceleration_max_m_s2'), smp,
+                                  'm_s2'),
+        }
+    tilts: dict[str, Any] = {}
+    for i, name in enumerate(('alpha', 'beta')):
+        rate = np.abs(smp.tilt_rate_rad_s[:, i])
+        accel = np.abs(smp.tilt_acceleration_rad_s2[:, i])
+        tilts[name] = {'min_rad': float(smp.tilt_rad[:, i].min()),
+                       'max_rad': float(smp.tilt_rad[:, i].max()),
+                       'limit_rad': float(m.tilt_max_rad),
+                       'rate_peak_rad_s': float(rate.max()),
+                       'acceleration_peak_rad_s2': float(accel.max())}
+    return {
+        'kinematics': 'tcp',
+        'gantry': gantry,
+        'gantry_velocity_ratio': max(g['velocity']['ratio'] for g in gantry.values()),
+        'gantry_acceleration_ratio': max(g['acceleration']['ratio'] for g in gantry.values()),
+        'tilts': tilts,
     }
 
 
@@ -286,7 +365,24 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append(row(f'{name} acceleration [m/s^2]', rod['acceleration'], 'm_s2', 1.0))
     strokes = ', '.join(f'{name} {rod["length_min_m"] * 1e3:.2f} .. '
                         f'{rod["length_max_m"] * 1e3:.2f}' for name, rod in r['rods'].items())
+    if r.get('kinematics') == 'tcp':
+        for name, g in r['gantry'].items():
+            lines.append(row(f'{name} velocity [mm/s]', g['velocity'], 'm_s', 1e3))
+        for name, g in r['gantry'].items():
+            lines.append(row(f'{name} acceleration [m/s^2]', g['acceleration'], 'm_s2', 1.0))
     lines.append(f'rod lengths [mm]: {strokes}')
+    if r.get('kinematics') == 'tcp':
+        travel = ', '.join(f'{name} {g["position_min_m"] * 1e3:.2f} .. '
+                           f'{g["position_max_m"] * 1e3:.2f} (travel '
+                           f'{g["travel_m"][0] * 1e3:g} .. {g["travel_m"][1] * 1e3:g})'
+                           for name, g in r['gantry'].items())
+        lines.append(f'kinematics tcp: gantry [mm]: {travel}')
+        for name, tl in r['tilts'].items():
+            lines.append(f'tilt {name}: {math.degrees(tl["min_rad"]):.3f} .. '
+                         f'{math.degrees(tl["max_rad"]):.3f} deg (limit +-'
+                         f'{math.degrees(tl["limit_rad"]):.3f}), rate peak '
+                         f'{math.degrees(tl["rate_peak_rad_s"]):.3f} deg/s, acceleration '
+                         f'peak {math.degrees(tl["acceleration_peak_rad_s2"]):.3f} deg/s^2')
     verdict = 'within' if r['limit_ratio_max'] <= 1.0 else 'BEYOND'
     lines.append(f'largest ratio to a limit: {r["limit_ratio_max"]:.3f} ({verdict} the limits)')
     d = r['deviation']
@@ -378,8 +474,8 @@ class PlanResult:
 
 def run_plan(program: str, *, machine_file: str | None = None,
              work_offset_m: Sequence[float] | None = None, rate_hz: float = 1000.0,
-             json_path: str | Path | None = None, png_path: str | Path | None = None
-             ) -> PlanResult:
+             json_path: str | Path | None = None, png_path: str | Path | None = None,
+             kinematics: str = 'head_only') -> PlanResult:
     """``engraver plan``: read, interpret and plan ``program``, report, write the files.
 
     Args:
@@ -388,6 +484,8 @@ def run_plan(program: str, *, machine_file: str | None = None,
         work_offset_m: G54 [m] (default :data:`~engraver_ros.nc.run.DEFAULT_WORK_OFFSET_M`).
         rate_hz: the control rate [Hz].
         json_path, png_path: where to write the report and the figure (None: not).
+        kinematics: 'head_only' (the gantry at home) or 'tcp' (A/B words read; the
+            gantry axes' peaks and the tilts reported too).
 
     Raises:
         FileNotFoundError: no such program or machine file; ConfigError: a bad machine
@@ -403,7 +501,7 @@ def run_plan(program: str, *, machine_file: str | None = None,
     machine = load_machine_params(machine_path)
     offset = DEFAULT_WORK_OFFSET_M if work_offset_m is None else tuple(work_offset_m)
     run = load_program_run({'file': str(path), 'work_offset_m': [float(x) for x in offset]},
-                           machine, rate_hz)
+                           machine, rate_hz, kinematics)
     samples = sample_plan(run, machine, rate_hz)
     report = {**plan_report(run, machine, rate_hz, samples), 'machine_file': str(machine_path)}
     text = format_report(report)
