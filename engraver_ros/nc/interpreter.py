@@ -619,6 +619,14 @@ def parse_program(text: str, config: InterpreterConfig = DEFAULT_CONFIG,
     on: a block starting with '/' is checked for syntax only and skipped. Columns count
     characters (a tab is one).
 
+    With ``config.axes`` holding A and B (tcp kinematics) A/B words are the tool's tilts
+    alpha (about X) and beta (about Y) in degrees, absolute under G90, incremental under
+    G91, modal; beyond ``config.tilt_max_rad`` they are errors at their word. In G2/G3
+    they are interpolated linearly along the arc (the planner's choice for every move).
+    A block with only A/B words is a pure rotary move: its G94 feed is the F number in
+    degrees per minute (LinuxCNC), stored as ``StraightFeed.feed_rad_s``. A tilt change
+    while a G43 offset is in force is an error (the offset is along Z).
+
     Args:
         text: The program.
         config: The machine: start point, G54 offset, tool table, G64 tolerance, axes.
