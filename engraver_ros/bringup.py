@@ -197,6 +197,16 @@ BRINGUP_SETS: dict[str, str] = {
 }
 
 
+def kinematics_parameter_file(kinematics: str) -> Path:
+    """A temporary parameter file setting ``machine.kinematics`` for every node (the
+    caller removes it)."""
+    content = {'/**': {'ros__parameters': {'machine': {'kinematics': kinematics}}}}
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_kinematics_',
+                                     delete=False) as tmp:
+        yaml.safe_dump(content, tmp)
+    return Path(tmp.name)
+
+
 def run_duration_s(run: RunFiles, rate_hz: float) -> float:
     """The run's length [s]: the scenario's, or for a program with 0 its planned end (the
     program is read and planned here, so a bad one fails before any node starts).
@@ -381,7 +391,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             extra: dict[str, list[str]] | None = None,
             check_counts: bool | None = None,
             rt_priority: int = DEFAULT_RT_PRIORITY,
-            program: str | None = None) -> BringupResult:
+            program: str | None = None, kinematics: str | None = None) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -409,6 +419,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         program: a part program (a path, or a name in config/programs) to run instead of
             the scenario's trajectory: the scenario file defaults to program.yaml, and the
             run ends with the program (its planned end plus the settling time).
+        kinematics: override the machine file's ``machine.kinematics`` (head_only or
+            tcp) for every node.
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
@@ -425,16 +437,21 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         program_file_ = program_parameter_file(program)
         files_given.append(str(program_file_))
         scenario = scenario or PROGRAM_SCENARIO
+    kinematics_file: Path | None = None
     try:
         resolved = resolve_run_files(files_given, find=config_file, machine=machine,
                                      scenario=scenario, law=law, command='bringup',
                                      set_by=BRINGUP_SETS)
+        if kinematics is not None:
+            kinematics_file = kinematics_parameter_file(kinematics)
+            resolved = resolved.with_kinematics(kinematics, kinematics_file)
         config, scen = resolved.controller, resolved.scenario
         check_sensor_rate(resolved, rate_hz)
         duration_s = run_duration_s(resolved, rate_hz)
     except BaseException:
-        if program_file_ is not None:
-            program_file_.unlink(missing_ok=True)
+        for tmp_file in (program_file_, kinematics_file):
+            if tmp_file is not None:
+                tmp_file.unlink(missing_ok=True)
         raise
     active_law = law or config.law
     steps = round(duration_s * rate_hz)
@@ -542,8 +559,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         monitor.close()
         domain.release()
         run_file.unlink(missing_ok=True)
-        if program_file_ is not None:
-            program_file_.unlink(missing_ok=True)
+        for tmp_file in (program_file_, kinematics_file):
+            if tmp_file is not None:
+                tmp_file.unlink(missing_ok=True)
     if stops.signum is not None:
         raise stops.error(bag_path, monitor.sim_time_s, log_dir)
     read_summary(bag_path)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
+from typing import Any
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -45,6 +47,8 @@ def _simulate(args: argparse.Namespace) -> int:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
     machine, config, scenario = run.machine, run.controller, run.scenario
+    if args.kinematics is not None:
+        machine = dataclasses.replace(machine, kinematics=args.kinematics)
     machine_file = ', '.join(str(f) for f in run.machine_files)
     law_files = run.controller_files
     law = config.make_law(machine, args.law)
@@ -65,9 +69,20 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f'  law       {law.describe()}  ({", ".join(str(f) for f in law_files)})')
     print(f'  scenario  {scenario.name}: {duration_s:g} s, '
           f'{trajectory.kind}, disturbance {disturbance.kind}')
+    if machine.kinematics != 'head_only':
+        print(f'  kinematics {machine.kinematics}: the 5-DOF machine (gantry and head)')
     t0 = time.perf_counter()
-    result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
-                      disturbance=disturbance, substeps=args.substeps)
+    result: Any
+    if machine.kinematics == 'head_only':
+        result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
+                          disturbance=disturbance, substeps=args.substeps)
+    else:
+        from .core.machine_simulate import simulate_machine, tool_trajectory
+
+        result = simulate_machine(machine, config.make_machine_law(machine, args.law),
+                                  tool_trajectory(trajectory), duration_s,
+                                  rate_hz=args.rate_hz, mode=machine.kinematics,
+                                  substeps=args.substeps, disturbance=disturbance)
     wall = time.perf_counter() - t0
     summary = result.summary(settle_s=args.settle_s)
     summary_all = result.summary()
@@ -95,7 +110,8 @@ def _bringup(args: argparse.Namespace) -> int:
                          seed=args.seed, output_dir=args.output_dir, storage=args.storage,
                          name=args.name, timeout_s=args.timeout_s,
                          progress=None if args.quiet else sys.stderr,
-                         rt_priority=args.rt_priority, program=args.program)
+                         rt_priority=args.rt_priority, program=args.program,
+                         kinematics=args.kinematics)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -236,6 +252,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--scenario', help='scenario file (default paper_simulation.yaml, '
                         'unless a --params-file holds scenario.* keys)')
     parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    parser.add_argument('--kinematics', choices=('head_only', 'tcp'),
+                        help="override the machine file's machine.kinematics: head_only (the "
+                             'paper: gantry clamped at home) or tcp (5-axis: the gantry takes '
+                             'X and Y, the head Z and the tilts)')
     parser.add_argument('--program', metavar='PROGRAM.ngc',
                         help='run this part program (a path, or a name in config/programs) '
                              'instead of the scenario\'s trajectory; the scenario file '

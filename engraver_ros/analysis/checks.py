@@ -6,8 +6,8 @@ A message that fails a check is skipped by the analysis and counted per topic an
 :mod:`engraver_ros.nodes.common`), without importing rclpy:
 
 - content (:func:`decode`): ``bad_length`` (a wrong count of joints, values, points or
-  transforms), ``bad_names`` (joint names other than rod_1..3 in any order, or than
-  tool_tip), ``non_finite`` (a NaN or infinite value in any field read);
+  transforms), ``bad_names`` (joint names other than gantry_x, gantry_y, rod_1..3 in
+  any order (a bag from before the 5-DOF machine: rod_1..3), or than tool_tip), ``non_finite`` (a NaN or infinite value in any field read);
 - stamps (:func:`screen_stamps`): ``off_grid`` (not k / rate_hz in whole ns; checked only
   when the bag's custom_data has rate_hz), ``out_of_window`` (a jump of more than
   :data:`STAMP_WINDOW_S` past the newest accepted stamp that the stream then comes back
@@ -26,13 +26,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected', 'Rejections',
+from ..core.machine_kinematics import tilts_of_quaternion
+
+__all__ = ['HEAD_JOINT_NAMES', 'JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected', 'Rejections',
            'Sample', 'decode', 'on_grid', 'screen_stamps']
 
 NS_PER_S = 1_000_000_000
 
-#: Names of the actuated joints, in order (as the nodes' ``JOINT_NAMES``).
-JOINT_NAMES = ('rod_1', 'rod_2', 'rod_3')
+#: Names of the machine's joints, in order (as the nodes' ``JOINT_NAMES``).
+JOINT_NAMES = ('gantry_x', 'gantry_y', 'rod_1', 'rod_2', 'rod_3')
+#: The joints of a bag from before the 5-DOF machine (the head alone: the gantry did not
+#: exist, which is the clamped gantry at home, so its joints read 0).
+HEAD_JOINT_NAMES = JOINT_NAMES[2:]
 #: Joint name of the tool tip in tip/reference.
 TIP_JOINT = 'tool_tip'
 #: Largest jump of sim time past the newest accepted stamp (the nodes' default
@@ -101,22 +106,26 @@ def _finite(values: Sequence[float], what: str) -> Vec:
 
 
 def joint_values(names: Sequence[str], values: Any, what: str) -> Vec:
-    """The three rods' values of one field, in rod order (as ``read_joint_values``).
+    """The five joints' values of one field, in :data:`JOINT_NAMES` order (as
+    ``read_joint_values``); a message of the head alone (rod_1..3, a bag from before the
+    5-DOF machine) gives its gantry as 0 (it was clamped at home).
 
     Raises:
         Rejected: wrong joint count (bad_length), names (bad_names), or a NaN/inf.
     """
     vals = values.tolist() if isinstance(values, np.ndarray) else list(values)
     names = list(names)
-    if len(vals) != len(JOINT_NAMES):
+    expected = HEAD_JOINT_NAMES if len(names) == len(HEAD_JOINT_NAMES) else JOINT_NAMES
+    if len(vals) != len(expected):
         raise Rejected('bad_length', f'{what}: {len(vals)} values, expected '
-                                     f'{len(JOINT_NAMES)}')
-    if names != list(JOINT_NAMES):
-        if sorted(names) != sorted(JOINT_NAMES):
+                                     f'{len(expected)}')
+    if names != list(expected):
+        if sorted(names) != sorted(expected):
             raise Rejected('bad_names', f'{what}: joint names {names} are not '
                                         f'{list(JOINT_NAMES)}')
-        vals = [vals[names.index(n)] for n in JOINT_NAMES]
-    return _finite(vals, what)
+        vals = [vals[names.index(n)] for n in expected]
+    out = _finite(vals, what)
+    return out if expected is JOINT_NAMES else (0.0, 0.0, *out)
 
 
 def _xyz(v: Any) -> Vec:
@@ -124,7 +133,18 @@ def _xyz(v: Any) -> Vec:
 
 
 def _point(msg: Any) -> Sample:
-    return Sample(stamp_of(msg.header.stamp), _finite(_xyz(msg.point), 'point'))
+    """A tip/state: the tip [m]; a PoseStamped's tool tilts (alpha, beta) [rad] in
+    ``second`` (a PointStamped, from before the 5-DOF machine, has none)."""
+    pose = getattr(msg, 'pose', None)
+    if pose is None:
+        return Sample(stamp_of(msg.header.stamp), _finite(_xyz(msg.point), 'point'))
+    o = pose.orientation
+    quat = _finite((o.x, o.y, o.z, o.w), 'orientation')
+    try:
+        tilts = tilts_of_quaternion(*quat)
+    except ValueError as err:
+        raise Rejected('non_finite', f'orientation: {err}') from err
+    return Sample(stamp_of(msg.header.stamp), _finite(_xyz(pose.position), 'position'), tilts)
 
 
 def _wrench(msg: Any) -> Sample:

@@ -26,7 +26,7 @@ NS_PER_S = 1_000_000_000
 #: Topics a run needs, with their message types.
 RUN_TOPICS: dict[str, str] = {
     '/tip/reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
-    '/tip/state': 'geometry_msgs/msg/PointStamped',
+    '/tip/state': 'geometry_msgs/msg/PoseStamped',
     '/rod_forces/command': 'sensor_msgs/msg/JointState',
     '/joint_states': 'sensor_msgs/msg/JointState',
 }
@@ -36,6 +36,9 @@ OPTIONAL_TOPICS: dict[str, str] = {
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 AXES = ('x', 'y', 'z')
+#: Types a topic had in bags of earlier versions, read as well: tip/state was a
+#: PointStamped (the tip alone) before the 5-DOF machine.
+LEGACY_TYPES: dict[str, tuple[str, ...]] = {'/tip/state': ('geometry_msgs/msg/PointStamped',)}
 
 
 def stamp_of(time: Any) -> int:
@@ -63,6 +66,14 @@ class RunData:
     """(N, 3) commanded rod forces [N] (held from the latest command, see above)."""
     rod_lengths: np.ndarray
     """(N, 3) measured rod lengths [m]."""
+    gantry: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) gantry positions x_g, y_g [m] (0 in head_only, and in a bag from before the
+    5-DOF machine, whose gantry did not move)."""
+    gantry_forces: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) commanded gantry axis forces [N] (held as ``rod_forces``)."""
+    tilts: np.ndarray | None = None
+    """(N, 2) true tool tilts alpha, beta [rad] from tip/state's orientation; None in a
+    bag whose tip/state is a PointStamped (before the 5-DOF machine)."""
     custom_data: dict[str, str] = field(default_factory=dict)
     disturbance_force: np.ndarray | None = None
     """(N, 3) force at the tool tip over [t_k, t_k+1) [N] (zero at a sample without one),
@@ -142,7 +153,8 @@ def _read_streams(bag: Path) -> _Streams:
                                    f'needs (topics: {", ".join(names)})')
             connections = [c for c in reader.connections if c.topic in wanted]
             for c in connections:
-                if c.msgtype != wanted[c.topic]:
+                if c.msgtype != wanted[c.topic] \
+                        and c.msgtype not in LEGACY_TYPES.get(c.topic, ()):
                     raise BagError(f'bag {bag}: topic {c.topic} has type {c.msgtype}, '
                                    f'not {wanted[c.topic]}')
                 streams.samples.setdefault(c.topic, [])
@@ -212,6 +224,7 @@ def load_run(path: str | Path) -> RunData:
     account, forces = account_commands(s['/joint_states'], s['/rod_forces/command'], rate_hz)
     refs = _by_stamp(s['/tip/reference'], 1)
     tips = _by_stamp(s['/tip/state'], 1)
+    tilts = _by_stamp(s['/tip/state'], 2)
     states = _by_stamp(s['/joint_states'], 1)
     command_ns = np.array(sorted(forces), dtype=np.int64)
     base = np.array(sorted(set(refs) & set(tips) & set(states)), dtype=np.int64)
@@ -221,7 +234,11 @@ def load_run(path: str | Path) -> RunData:
     if not stamps:
         raise BagError(f'{bag}: no sample has a reference, a tip state, a state and a command '
                        'at or before it')
-    commands = np.array([forces[int(k)] for k in command_ns], dtype=float)
+    efforts = np.array([forces[int(k)] for k in command_ns], dtype=float).reshape(-1, 5)
+    joints = np.array([states[k] for k in stamps], dtype=float)
+    tool_tilts = None
+    if all(len(tilts[k]) == 2 for k in stamps):
+        tool_tilts = np.array([tilts[k] for k in stamps], dtype=float)
     disturbance = None
     if '/disturbance/applied' in s:
         pushes = _by_stamp(s['/disturbance/applied'], 1)
@@ -230,13 +247,16 @@ def load_run(path: str | Path) -> RunData:
     return RunData(time_s=np.array(stamps, dtype=float) / NS_PER_S,
                    tip_reference=np.array([refs[k] for k in stamps], dtype=float),
                    tip=np.array([tips[k] for k in stamps], dtype=float),
-                   rod_forces=commands[held],
-                   rod_lengths=np.array([states[k] for k in stamps], dtype=float),
+                   rod_forces=efforts[held][:, 2:],
+                   rod_lengths=joints[:, 2:],
+                   gantry=joints[:, :2], gantry_forces=efforts[held][:, :2],
+                   tilts=tool_tilts,
                    custom_data=streams.custom_data,
                    disturbance_force=disturbance,
                    state_stamps_ns=np.array([v.stamp for v in s['/joint_states']], np.int64),
                    diagnostics=streams.diagnostics, path=bag,
-                   command_time_s=command_ns.astype(float) / NS_PER_S, commands=commands,
+                   command_time_s=command_ns.astype(float) / NS_PER_S,
+                   commands=efforts[:, 2:],
                    held_commands=int(np.count_nonzero(command_ns[held] != base[keep])),
                    rejections=rejections, command_account=account, notes=notes)
 

@@ -38,7 +38,7 @@ from .trajectory import Trajectory
 from .validate import FloatArray, positive
 
 __all__ = ['MachineSimulationResult', 'ToolSample', 'ToolTrajectory', 'reference_tilts',
-           'simulate_machine', 'tool_trajectory']
+           'simulate_machine', 'tool_axis_angle', 'tool_trajectory']
 
 
 @dataclass(frozen=True)
@@ -122,13 +122,40 @@ class MachineSimulationResult:
         return self.efforts[:, 2:]
 
     def summary(self, settle_s: float = 0.0) -> dict[str, float]:
-        """Tip error RMS and max of the norm [m] after ``settle_s``."""
+        """Tip error RMS and max of the norm [m] after ``settle_s``; tool-axis angle error
+        RMS and max [rad] after it where the reference gives tilts (else NaN); rod and
+        gantry force ranges over the run [N]."""
         mask = self.time_s >= settle_s
         if not np.any(mask):
             raise ValueError(f'settle_s = {settle_s} s is past the end of the run')
         norm = np.linalg.norm(self.tip_error[mask], axis=1)
+        given = mask & np.all(np.isfinite(self.tilt_reference), axis=1)
+        angle = tool_axis_angle(self.tilt_reference[given], self.tilts[given])
         return {'tip_error_rms_m': float(np.sqrt(np.mean(norm ** 2))),
-                'tip_error_max_m': float(np.max(norm))}
+                'tip_error_max_m': float(np.max(norm)),
+                'tool_axis_error_rms_rad': float(np.sqrt(np.mean(angle ** 2)))
+                if angle.size else math.nan,
+                'tool_axis_error_max_rad': float(np.max(angle)) if angle.size else math.nan,
+                'rod_force_min_n': float(np.min(self.rod_forces)),
+                'rod_force_max_n': float(np.max(self.rod_forces)),
+                'gantry_force_min_n': float(np.min(self.efforts[:, :2])),
+                'gantry_force_max_n': float(np.max(self.efforts[:, :2]))}
+
+
+def tool_axis_angle(tilts_a: Any, tilts_b: Any) -> FloatArray:
+    """Angle [rad] between the tool axes n = Rx(alpha) Ry(beta) ez of two (N, 2) tilt arrays.
+
+    Computed as 2 asin(|n_a - n_b| / 2), accurate for small angles (arccos of the dot
+    product is not).
+    """
+    a, b = np.asarray(tilts_a, float).reshape(-1, 2), np.asarray(tilts_b, float).reshape(-1, 2)
+
+    def axis(t: FloatArray) -> FloatArray:
+        sa, ca, sb, cb = np.sin(t[:, 0]), np.cos(t[:, 0]), np.sin(t[:, 1]), np.cos(t[:, 1])
+        return np.stack([sb, -sa * cb, ca * cb], axis=1)
+
+    chord = np.linalg.norm(axis(a) - axis(b), axis=1)
+    return np.asarray(2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0)))
 
 
 def reference_tilts(alpha: float | None, beta: float | None

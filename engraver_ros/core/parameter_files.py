@@ -23,6 +23,8 @@ The rules (docs/graph.md, "Parameter files are strict"):
 
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -316,6 +318,22 @@ class RunFiles:
     scenario_files: tuple[Path, ...]
     files: tuple[Path, ...]
     values: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def with_kinematics(self, kinematics: str, file: Path) -> RunFiles:
+        """This run with ``machine.kinematics`` set to ``kinematics`` by ``file`` (a
+        parameter file holding just that key, which the caller wrote), given last so that
+        it wins for every node.
+
+        Raises:
+            ConfigError: ``kinematics`` is not a mode.
+        """
+        try:
+            machine = dataclasses.replace(self.machine, kinematics=kinematics)
+        except ValueError as err:
+            raise ConfigError(f'--kinematics: {err}') from err
+        return dataclasses.replace(self, machine=machine,
+                                   machine_files=(*self.machine_files, file),
+                                   files=(*self.files, file))
 
     def node_value(self, node: str, name: str, default: Any = None) -> Any:
         """The value node ``node`` gets for ``name`` from the files (its sections win)."""

@@ -12,6 +12,8 @@ from typing import Any
 from .control import LAW_NAMES, ControlLaw, make_law
 from .disturbance import Disturbance, make_disturbance
 from .dynamics import Dynamics
+from .gantry_dynamics import GantryDynamics
+from .machine_control import MACHINE_DEFAULT_GAINS, MachineLaw, make_machine_law
 from .params import ConfigError, MachineParams, read_ros_parameters
 from .trajectory import Trajectory, make_trajectory
 
@@ -176,6 +178,33 @@ class ControllerConfig:
     """Controller model's tool-tip payload [kg]; None: the machine's."""
     force_limit_n: float | None = None
     """Saturation of the commanded rod forces [N]; None: the machine's rod_force_max_n."""
+    gantry_gains: dict[str, tuple[Any, Any]] = field(
+        default_factory=lambda: dict(GANTRY_DEFAULT_GAINS))
+    """Per law, (kp, kd) of the gantry axes (gantry_x, gantry_y), that law's units
+    (``controller.<law>.gantry_kp``, ``gantry_kd``; the 5-DOF machine's laws)."""
+
+    def make_machine_law(self, machine: MachineParams, law: str | None = None) -> MachineLaw:
+        """Build ``law`` (default: this config's) in the machine's five joints.
+
+        Gains: the gantry's (:attr:`gantry_gains`) then the rods' (:attr:`gains`); the
+        model :class:`GantryDynamics` of the machine scaled as :meth:`make_law`'s (the
+        head's bodies; the gantry's masses are the machine's); limits the machine's gantry
+        axis forces and this config's rod force limit. Its rods' law with the gantry
+        clamped is :meth:`make_law`'s law bit for bit.
+
+        Raises:
+            ValueError: unknown law, bad gains or limit.
+        """
+        name = self.law if law is None else law
+        head = self.make_law(machine, name)
+        gkp, gkd = self.gantry_gains[name]
+        kp = [*_two(gkp, f'{name}.gantry_kp'), *head.kp.tolist()]
+        kd = [*_two(gkd, f'{name}.gantry_kd'), *head.kd.tolist()]
+        assert head.force_limit_n is not None
+        limits = [machine.gantry_x_force_max_n, machine.gantry_y_force_max_n,
+                  *(head.force_limit_n,) * 3]
+        model = GantryDynamics(machine.scaled(self.mass_scale, self.payload_kg))
+        return make_machine_law(name, machine, kp, kd, model=model, force_limits_n=limits)
 
     def make_law(self, machine: MachineParams, law: str | None = None) -> ControlLaw:
         """Build ``law`` (default: this config's) with its gains and its own model."""
@@ -192,6 +221,19 @@ class ControllerConfig:
         return make_law(name, kp, kd, model=model, force_limit_n=limit)
 
 
+def _two(value: Any, name: str) -> list[float]:
+    """Two gains (a scalar is broadcast) as floats."""
+    vals = [value, value] if isinstance(value, (int, float)) else list(value)
+    if len(vals) != 2:
+        raise ValueError(f'{name} needs 2 values (gantry_x, gantry_y), got {len(vals)}')
+    return [float(v) for v in vals]
+
+
+#: Default gantry (kp, kd) per law: :data:`machine_control.MACHINE_DEFAULT_GAINS`' first two.
+GANTRY_DEFAULT_GAINS: dict[str, tuple[list[float], list[float]]] = {
+    name: (list(kp[:2]), list(kd[:2])) for name, (kp, kd) in MACHINE_DEFAULT_GAINS.items()}
+
+
 def load_controller_config(*paths: str | Path) -> ControllerConfig:
     """Merge the ``controller.*`` parameters of parameter files (later files win).
 
@@ -204,15 +246,18 @@ def load_controller_config(*paths: str | Path) -> ControllerConfig:
     tree = subtree(flat, 'controller')
     source = ', '.join(str(p) for p in paths) or '<defaults>'
     gains = dict(DEFAULT_GAINS)
+    gantry = dict(GANTRY_DEFAULT_GAINS)
     law = tree.pop('law', 'computed_torque')
     model = tree.pop('model', {})
     limit = tree.pop('force_limit_n', None)
     for name in LAW_NAMES:
         section = tree.pop(name, {})
-        extra = sorted(set(section) - {'kp', 'kd'})
+        extra = sorted(set(section) - {'kp', 'kd', 'gantry_kp', 'gantry_kd'})
         if extra:
             raise ConfigError(f'{source}: unknown parameter controller.{name}.{extra[0]}')
         gains[name] = (section.get('kp', gains[name][0]), section.get('kd', gains[name][1]))
+        gantry[name] = (section.get('gantry_kp', gantry[name][0]),
+                        section.get('gantry_kd', gantry[name][1]))
     if tree:
         raise ConfigError(f'{source}: unknown parameter controller.{sorted(tree)[0]}')
     extra = sorted(set(model) - {'mass_scale', 'payload_kg'})
@@ -220,7 +265,8 @@ def load_controller_config(*paths: str | Path) -> ControllerConfig:
         raise ConfigError(f'{source}: unknown parameter controller.model.{extra[0]}')
     config = ControllerConfig(law=law, gains=gains,
                               mass_scale=model.get('mass_scale', 1.0),
-                              payload_kg=model.get('payload_kg'), force_limit_n=limit)
+                              payload_kg=model.get('payload_kg'), force_limit_n=limit,
+                              gantry_gains=gantry)
     # validated against the default machine, with room for any force limit (the run
     # checks the limit against its own machine's rod_force_max_n)
     machine = MachineParams()
@@ -230,6 +276,7 @@ def load_controller_config(*paths: str | Path) -> ControllerConfig:
     try:
         for name in LAW_NAMES:
             config.make_law(machine, name)
+            config.make_machine_law(machine, name)
         config.make_law(machine)
     except ValueError as err:
         raise ConfigError(f'{source}: controller.{err}') from err

@@ -42,12 +42,14 @@ from ..core.params import KINEMATICS_MODES, MACHINE_NAMESPACE, check_machine_com
 __all__ = [
     'ACK_WAIT_S',
     'DATA_QOS',
+    'GANTRY_NAMES',
     'JOINT_NAMES',
     'JOIN_QOS',
     'LIVE_QOS',
     'LOCKSTEP_QOS',
     'MODES',
     'READER_QOS',
+    'ROD_NAMES',
     'REALTIME_QOS',
     'REFERENCE_QOS',
     'STOP_POLL_S',
@@ -80,8 +82,13 @@ __all__ = [
     'wait_acknowledged',
 ]
 
-#: Names of the actuated joints, in order, in every JointState and JointTrajectory.
-JOINT_NAMES = ('rod_1', 'rod_2', 'rod_3')
+#: Names of the machine's joints, in order, in every JointState and JointTrajectory of the
+#: control path (DESIGN.md "The 5-DOF machine"): the gantry axes [m, axis force N], then
+#: the rods [m, rod force N].
+JOINT_NAMES = ('gantry_x', 'gantry_y', 'rod_1', 'rod_2', 'rod_3')
+#: The gantry's joints and the head's (the rods).
+GANTRY_NAMES = JOINT_NAMES[:2]
+ROD_NAMES = JOINT_NAMES[2:]
 
 #: Run modes: the plant owns sim time and waits for each command, or steps on a wall timer.
 MODES = ('lockstep', 'realtime')
@@ -93,13 +100,14 @@ TOPIC_TYPES: dict[str, str] = {
     'joint_reference': 'trajectory_msgs/msg/JointTrajectory',
     'joint_states': 'sensor_msgs/msg/JointState',
     'rod_forces/command': 'sensor_msgs/msg/JointState',
-    'tip/state': 'geometry_msgs/msg/PointStamped',
+    'tip/state': 'geometry_msgs/msg/PoseStamped',
     'disturbance/wrench': 'geometry_msgs/msg/WrenchStamped',
     'disturbance/applied': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_1/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_2/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_3/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/tip_displacement': 'geometry_msgs/msg/Vector3Stamped',
+    'sensors/gantry_encoders': 'sensor_msgs/msg/JointState',
     'nc/status': 'diagnostic_msgs/msg/DiagnosticArray',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
@@ -247,7 +255,7 @@ def set_stamp(header: Any, stamp: int) -> None:
 
 def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterable[float] = (),
                 efforts: Iterable[float] = (), msg: JointState | None = None) -> JointState:
-    """A JointState of the three rods stamped ``stamp`` [ns] (m, m/s, N).
+    """A JointState of the five joints (:data:`JOINT_NAMES`) stamped ``stamp`` [ns] (m, m/s, N).
 
     Args:
         msg: a message to fill instead of a new one (saves its construction on hot paths).
@@ -262,9 +270,12 @@ def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterabl
     return msg
 
 
-def read_joint_values(names: Sequence[str], values: Sequence[float], what: str
-                      ) -> tuple[float, float, float]:
-    """The three rods' values of one field of a joint message, in rod order (plain floats).
+Vec5 = tuple[float, float, float, float, float]
+
+
+def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) -> Vec5:
+    """The five joints' values of one field of a joint message, in :data:`JOINT_NAMES`
+    order (plain floats); the names may come in any order.
 
     Raises:
         BadMessage: wrong joint count or names, or a value that is NaN or infinite.
@@ -280,10 +291,10 @@ def read_joint_values(names: Sequence[str], values: Sequence[float], what: str
             raise BadMessage(f'{what}: joint names {list(names)} are not '
                              f'{list(JOINT_NAMES)}') from err
         vals = [vals[i] for i in index]
-    v1, v2, v3 = float(vals[0]), float(vals[1]), float(vals[2])
-    if not (math.isfinite(v1) and math.isfinite(v2) and math.isfinite(v3)):
-        raise BadMessage(f'{what}: non-finite value in {[v1, v2, v3]}')
-    return (v1, v2, v3)
+    out = (float(vals[0]), float(vals[1]), float(vals[2]), float(vals[3]), float(vals[4]))
+    if not all(math.isfinite(v) for v in out):
+        raise BadMessage(f'{what}: non-finite value in {list(out)}')
+    return out
 
 
 _JOINT_LIST = list(JOINT_NAMES)

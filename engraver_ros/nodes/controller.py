@@ -1,4 +1,10 @@
-"""controller: joint_reference + joint_states -> rod_forces/command, with a selectable law."""
+"""controller: joint_reference + joint_states -> rod_forces/command, with a selectable law.
+
+The law runs in the machine's five joints (gantry_x, gantry_y, rod_1..3;
+:mod:`engraver_ros.core.machine_control`). With ``machine.kinematics`` head_only the
+gantry is clamped: the rods get the head's law (the paper's, bit for bit) and the gantry
+efforts are 0; with tcp the law's five efforts drive the coupled machine.
+"""
 
 from __future__ import annotations
 
@@ -17,13 +23,12 @@ from sensor_msgs.msg import JointState
 from ..core import (
     DEFAULT_GAINS,
     LAW_NAMES,
-    ControlLaw,
     ControllerConfig,
     MachineParams,
     WorkspaceError,
 )
-from ..core.kernel import Vec
-from ..core.scenario import GAIN_MAX
+from ..core.machine_control import MachineLaw
+from ..core.scenario import GAIN_MAX, GANTRY_DEFAULT_GAINS
 from ..core.stats import LoopStats
 from .common import (
     DATA_QOS,
@@ -49,10 +54,11 @@ from .messages import read_joint_reference
 
 __all__ = ['Controller', 'main']
 
-#: A rod reference (lengths [m], rates [m/s], accelerations [m/s^2]) and a measured state
-#: (lengths [m], rates [m/s]) as plain floats.
-Reference = tuple[Vec, Vec, Vec]
-State = tuple[Vec, Vec]
+Vec5 = tuple[float, float, float, float, float]
+#: A joint reference (positions [m], rates [m/s], accelerations [m/s^2]) and a measured
+#: state (positions [m], rates [m/s]), five joints each, as plain floats.
+Reference = tuple[Vec5, Vec5, Vec5]
+State = tuple[Vec5, Vec5]
 
 #: Wall time without a new sample after which a joining controller takes the newest state
 #: of the plant's history as the one the plant waits for [s]. Should the burst pause
@@ -87,6 +93,8 @@ class Controller(Node):
                                 'control law: pd (eq. 10), pd_gravity (eq. 11) or '
                                 'computed_torque (eq. 12)', choices=LAW_NAMES)
         self.gains: dict[str, tuple[list[float], list[float]]] = {}
+        self.gantry_gains: dict[str, tuple[list[float], list[float]]] = {}
+        self.clamped = self.machine.kinematics == 'head_only'
         for law in LAW_NAMES:
             kp_unit, kd_unit = _UNITS[law]
             kp0, kd0 = DEFAULT_GAINS[law]
@@ -97,6 +105,14 @@ class Controller(Node):
                          f'{law} derivative gain per rod [{kd_unit}]', low=0.0,
                          high=GAIN_MAX['kd'])
             self.gains[law] = (list(kp), list(kd))
+            gkp0, gkd0 = GANTRY_DEFAULT_GAINS[law]
+            gkp = declare(self, f'controller.{law}.gantry_kp', [float(v) for v in gkp0],
+                          f'{law} proportional gain of gantry_x, gantry_y [{kp_unit}]',
+                          low=0.0, high=GAIN_MAX['kp'])
+            gkd = declare(self, f'controller.{law}.gantry_kd', [float(v) for v in gkd0],
+                          f'{law} derivative gain of gantry_x, gantry_y [{kd_unit}]',
+                          low=0.0, high=GAIN_MAX['kd'])
+            self.gantry_gains[law] = (list(gkp), list(gkd))
         self.mass_scale = declare(self, 'controller.model.mass_scale', 1.0,
                                   "controller model's masses over the machine's [-]",
                                   low=1e-3, high=1e3)
@@ -165,12 +181,13 @@ class Controller(Node):
         """The current law, gains and model as a core configuration."""
         return ControllerConfig(law=self.law_name, gains=dict(self.gains),
                                 mass_scale=self.mass_scale, payload_kg=self.payload_kg,
-                                force_limit_n=self.force_limit_n)
+                                force_limit_n=self.force_limit_n,
+                                gantry_gains=dict(self.gantry_gains))
 
-    def build_laws(self) -> dict[str, ControlLaw]:
+    def build_laws(self) -> dict[str, MachineLaw]:
         """One law object per name, each with its gains and its own model."""
         config = self.config()
-        return {name: config.make_law(self.machine, name) for name in LAW_NAMES}
+        return {name: config.make_machine_law(self.machine, name) for name in LAW_NAMES}
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Refuse an unknown law or a bad gain, with the reason."""
@@ -180,9 +197,13 @@ class Controller(Node):
                 reason = check_value(p.value, None, None, LAW_NAMES)
             elif p.name.endswith(('.kp', '.kd')) and p.name.startswith('controller.'):
                 values = list(p.value) if p.value is not None else []
-                reason = check_value(values, 0.0, GAIN_MAX[p.name.rsplit('.', 1)[1]], None)
-                if reason is None and len(values) != 3:
-                    reason = f'needs 3 values (one per rod), got {len(values)}'
+                gantry = p.name.rsplit('.', 1)[1].startswith('gantry_')
+                kind = p.name.rsplit('.', 1)[1].removeprefix('gantry_')
+                reason = check_value(values, 0.0, GAIN_MAX[kind], None)
+                count = 2 if gantry else 3
+                if reason is None and len(values) != count:
+                    reason = (f'needs {count} values (one per '
+                              f'{"gantry axis" if gantry else "rod"}), got {len(values)}')
             elif p.name == 'controller.model.mass_scale':
                 reason = check_value(p.value, 1e-3, 1e3, None)
             elif p.name in ('controller.model.payload_kg',):
@@ -201,9 +222,10 @@ class Controller(Node):
                 self.law_name = str(p.value)
                 self.switched = True
             elif p.name.startswith('controller.') and p.name.endswith(('.kp', '.kd')):
-                law = p.name.split('.')[1]
-                kp, kd = self.gains[law]
-                self.gains[law] = (list(p.value), kd) if p.name.endswith('.kp') \
+                law, key = p.name.split('.')[1], p.name.split('.')[2]
+                table = self.gantry_gains if key.startswith('gantry_') else self.gains
+                kp, kd = table[law]
+                table[law] = (list(p.value), kd) if p.name.endswith('kp') \
                     else (kp, list(p.value))
                 rebuild = True
             elif p.name == 'controller.model.mass_scale':
@@ -223,8 +245,11 @@ class Controller(Node):
         values = self.diagnostics.values
         values['law'] = self.law_name
         values['gains_json'] = json.dumps(
-            {law: {'kp': [float(v) for v in kp], 'kd': [float(v) for v in kd]}
+            {law: {'kp': [float(v) for v in kp], 'kd': [float(v) for v in kd],
+                   'gantry_kp': [float(v) for v in self.gantry_gains[law][0]],
+                   'gantry_kd': [float(v) for v in self.gantry_gains[law][1]]}
              for law, (kp, kd) in self.gains.items()})
+        values['kinematics'] = self.machine.kinematics
         values['model_json'] = json.dumps({
             'mass_scale': float(self.mass_scale), 'payload_kg': float(self.payload_kg),
             'force_limit_n': float(self.force_limit_n)})
@@ -325,9 +350,10 @@ class Controller(Node):
         """Publish the active law's forces for ``state`` (finite, within the force limit)."""
         law = self.laws[self.law_name]
         try:
-            forces = law.command_values(ref[0], ref[1], ref[2], state[0], state[1])
+            command = law.command_clamped if self.clamped else law.command_values
+            forces = command(ref[0], ref[1], ref[2], state[0], state[1])
             if not all(math.isfinite(f) for f in forces):
-                raise ValueError(f'non-finite rod forces {list(forces)}')
+                raise ValueError(f'non-finite joint efforts {list(forces)}')
         except (WorkspaceError, ValueError) as err:
             self.diagnostics.count('law_failures')
             if self.mode == 'lockstep':

@@ -9,8 +9,9 @@ import numpy as np
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core import Kinematics, RodReference, WorkspaceError
+from ..core import Kinematics, WorkspaceError
 from ..core.kernel import Vec
+from ..core.machine_kinematics import MachineKinematics
 from .common import (
     READER_QOS,
     REFERENCE_QOS,
@@ -24,29 +25,42 @@ from .common import (
     run_node,
     subscribe_decoded,
 )
-from .messages import joint_reference_msg, read_tip_reference
+from .messages import ToolTilts, joint_reference_msg, read_tool_reference, tool_tilts
 
 __all__ = ['InverseKinematics', 'main']
 
 #: What to do with an unreachable tip reference.
 UNREACHABLE_POLICIES = ('reject', 'clamp')
 
+#: A tool pose to hold: tip in world [m] and the tilts (alpha, beta) [rad] (None: head_only).
+Held = tuple[Vec, tuple[float, float] | None]
+
+_ZERO5 = (0.0, 0.0, 0.0, 0.0, 0.0)
+
 
 class InverseKinematics(Node):
-    """Maps each tip reference to rod lengths, rates and accelerations (closed form).
+    """Maps each tool reference to the five joints' positions, rates and accelerations.
 
-    An unreachable reference (outside the workspace) is not passed on:
-    ``unreachable: reject`` holds the last reachable rod reference at rest for that stamp;
-    ``clamp`` holds the reachable point nearest to the request on the segment from the
-    last reachable tip. Either way the stamp is answered and the event is counted on
-    /diagnostics (bringup warns, and exits non-zero under ``reject``). A malformed
-    reference is dropped and counted; nothing is published for it.
+    ``machine.kinematics`` head_only (the paper): the gantry stays at home (joints 0), the
+    head follows the tip in closed form (the tool's tilts follow from it; a reference with
+    a rotation is refused). tcp: the head takes Z and the reference's tilts, the gantry the
+    rest of X and Y (:class:`MachineKinematics`).
+
+    An unreachable reference (outside the head's workspace or the gantry's travel) is not
+    passed on: ``unreachable: reject`` holds the last reachable joint reference at rest for
+    that stamp; ``clamp`` holds the reachable tool pose nearest to the request on the
+    segment from the last reachable one. Either way the stamp is answered and the event is
+    counted on /diagnostics (bringup warns, and exits non-zero under ``reject``). A
+    malformed reference is dropped and counted; nothing is published for it.
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('inverse_kinematics', **kwargs)
         self.rate_hz, self.mode = declare_rate_and_mode(self)
-        self.kinematics = Kinematics(declare_machine(self))
+        machine = declare_machine(self)
+        self.kinematics_mode = machine.kinematics
+        self.kinematics = Kinematics(machine)
+        self.machine_kinematics = MachineKinematics(machine, machine.kinematics)
         self.policy = declare(self, 'unreachable', 'reject',
                               'unreachable tip reference: reject (hold the last reachable) '
                               'or clamp (nearest reachable point toward it)',
@@ -56,23 +70,29 @@ class InverseKinematics(Node):
         subscribe_decoded(self, 'tip/reference', self.on_reference, READER_QOS,
                           self.diagnostics.drop)
         kin = self.kinematics
-        self.last_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())
-        self._msg = joint_reference_msg(0, RodReference.of(np.zeros(3)))  # filled in place
+        home_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())
+        self.last: Held = (home_tip, None if self.kinematics_mode == 'head_only'
+                           else (0.0, 0.0))
+        self._msg = joint_reference_msg(0, (_ZERO5, _ZERO5, _ZERO5))  # filled in place
         self.gate = StampGate('tip/reference', self.rate_hz, declare_stamp_window(self))
         for key in (f'{self.policy}ed_unreachable', 'converted'):
             self.diagnostics.count(key, 0)
-        self.diagnostics.set('OK', f'waiting for tip/reference (unreachable: {self.policy})')
+        self.diagnostics.values['kinematics'] = self.kinematics_mode
+        self.diagnostics.set('OK', f'waiting for tip/reference (unreachable: {self.policy}, '
+                             f'kinematics {self.kinematics_mode})')
 
     def on_reference(self, msg: Any) -> None:
         """Convert one reference; unreachable ones are replaced as ``unreachable`` says.
 
-        A malformed reference (bad layout, a non-finite value) or one whose stamp the gate
-        refuses (off the grid, not after the last, beyond ``stamp_window_s``) is dropped
-        and counted, and changes nothing: the content is checked before the stamp is
-        recorded, so a bad message cannot move this node's notion of time.
+        A malformed reference (bad layout, a non-finite value, a rotation the mode does
+        not take) or one whose stamp the gate refuses (off the grid, not after the last,
+        beyond ``stamp_window_s``) is dropped and counted, and changes nothing: the
+        content is checked before the stamp is recorded, so a bad message cannot move this
+        node's notion of time.
         """
         try:
-            stamp, pos, vel, acc = read_tip_reference(msg)
+            stamp, pos, vel, acc, part = read_tool_reference(msg)
+            tilts = tool_tilts(part, self.kinematics_mode)
             self.gate.check(stamp)
         except BadMessage as err:
             self.diagnostics.drop('bad_reference', err)
@@ -80,39 +100,75 @@ class InverseKinematics(Node):
         self.gate.accept(stamp)
         self.diagnostics.stamp = stamp
         try:
-            motion = self.kinematics.rod_motion_from_tip_values(pos, vel, acc)
+            motion = self.joint_motion(pos, vel, acc, tilts)
         except WorkspaceError as err:
             self.diagnostics.count(f'{self.policy}ed_unreachable')
             self.diagnostics.set('WARN', f'unreachable tip reference at t = {stamp * 1e-9:.4f} '
                                  f's ({err}): {self.policy}')
-            target = self.clamp(pos) if self.policy == 'clamp' else self.last_tip
+            wanted: Held = (pos, None if tilts is None else (tilts[0], tilts[1]))
+            target = self.clamp(wanted) if self.policy == 'clamp' else self.last
             self.publish_hold(stamp, target)
             return
-        self.last_tip = pos
+        self.last = (pos, None if tilts is None else (tilts[0], tilts[1]))
         self.publisher.publish(joint_reference_msg(stamp, motion, msg=self._msg))
         self.diagnostics.count('converted')
         if self.diagnostics.level != 'OK':
             self.diagnostics.set('OK', 'reference reachable again')
 
-    def clamp(self, tip: Vec) -> Vec:
-        """The reachable point nearest ``tip`` on the segment from the last reachable tip."""
-        inside, outside = np.array(self.last_tip), np.array(tip)
+    def joint_motion(self, pos: Vec, vel: Vec, acc: Vec, tilts: ToolTilts | None
+                     ) -> tuple[Any, Any, Any]:
+        """Joint positions, rates, accelerations (five each) of a tool reference.
+
+        Raises:
+            WorkspaceError: the reference is unreachable.
+        """
+        if tilts is None:  # head_only: the head's closed form, the gantry at home
+            lengths, rates, accs = self.kinematics.rod_motion_from_tip_values(pos, vel, acc)
+            return ((0.0, 0.0, *lengths), (0.0, 0.0, *rates), (0.0, 0.0, *accs))
+        q, qd, qdd = self.machine_kinematics.joint_motion_of_tool(
+            pos, vel, acc, tilts[0], tilts[1], tilts[2:4], tilts[4:6])
+        return q.tolist(), qd.tolist(), qdd.tolist()
+
+    def joints(self, held: Held) -> list[float]:
+        """The five joints [m] of a tool pose at rest.
+
+        Raises:
+            WorkspaceError: the pose is unreachable.
+        """
+        tip, tilts = held
+        if tilts is None:
+            lengths = self.kinematics.rod_lengths(self.kinematics.tip_to_pose(tip))
+            return [0.0, 0.0, *(float(v) for v in lengths)]
+        return self.machine_kinematics.joints_of_tool(tip, tilts[0], tilts[1]).tolist()
+
+    def clamp(self, wanted: Held) -> Held:
+        """The reachable tool pose nearest ``wanted`` on the segment from the last reachable
+        one (tip and tilts interpolated together), by bisection."""
+        (tip0, tilt0), (tip1, tilt1) = self.last, wanted
+        inside, outside = 0.0, 1.0
+
+        def at(u: float) -> Held:
+            tip = tuple((np.array(tip0) + u * (np.array(tip1) - np.array(tip0))).tolist())
+            if tilt0 is None or tilt1 is None:
+                return tip, None
+            return tip, (tilt0[0] + u * (tilt1[0] - tilt0[0]),
+                         tilt0[1] + u * (tilt1[1] - tilt0[1]))
+
         for _ in range(30):
             mid = 0.5 * (inside + outside)
             try:
-                self.kinematics.tip_to_pose(mid)
+                self.joints(at(mid))
             except WorkspaceError:
                 outside = mid
             else:
                 inside = mid
-        return tuple(inside.tolist())
+        return at(inside)
 
-    def publish_hold(self, stamp: int, tip: Vec) -> None:
-        """Publish the rod lengths of a reachable ``tip`` at rest, stamped ``stamp``."""
-        lengths = self.kinematics.rod_lengths(self.kinematics.tip_to_pose(tip))
-        self.last_tip = tip
-        zero = (0.0, 0.0, 0.0)
-        self.publisher.publish(joint_reference_msg(stamp, (lengths, zero, zero), msg=self._msg))
+    def publish_hold(self, stamp: int, held: Held) -> None:
+        """Publish the joints of a reachable tool pose at rest, stamped ``stamp``."""
+        q = self.joints(held)
+        self.last = held
+        self.publisher.publish(joint_reference_msg(stamp, (q, _ZERO5, _ZERO5), msg=self._msg))
 
 
 def main(args: list[str] | None = None) -> int:

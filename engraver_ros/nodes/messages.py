@@ -8,7 +8,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, Transform, Twist, WrenchStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, Transform, Twist, WrenchStamped
 from trajectory_msgs.msg import (
     JointTrajectory,
     JointTrajectoryPoint,
@@ -16,19 +16,26 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
-from ..core import RodReference, TipSample
+from ..core import TipSample
 from ..core.kernel import Vec
+from ..core.machine_kinematics import tilts_of_quaternion, tool_quaternion
 from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp_ns
 
 __all__ = [
     'TIP_JOINT',
+    'WORLD_FRAME',
+    'ToolPart',
+    'ToolTilts',
     'joint_reference_msg',
     'nc_status_msg',
     'point_msg',
+    'pose_msg',
     'read_joint_reference',
     'read_tip_reference',
+    'read_tool_reference',
     'read_wrench',
     'tip_reference_msg',
+    'tool_tilts',
     'wrench_msg',
 ]
 
@@ -72,16 +79,31 @@ def nc_status_msg(stamp: int, line: int, state: str, text: str, feed_scale: floa
     return msg
 
 
+#: Frame of tip/reference and tip/state: world (= base_link with the gantry at home).
+WORLD_FRAME = 'world'
+#: The tool's tilts and their rates and accelerations in tip/reference: alpha, beta
+#: [rad], (alpha', beta') [rad/s], (alpha'', beta'') [rad/s^2].
+ToolTilts = tuple[float, float, float, float, float, float]
+
+
 def tip_reference_msg(stamp: int, sample: TipSample,
-                      msg: MultiDOFJointTrajectory | None = None) -> MultiDOFJointTrajectory:
-    """tip/reference: one point, position [m], velocity [m/s], acceleration [m/s^2].
+                      msg: MultiDOFJointTrajectory | None = None,
+                      tilts: ToolTilts | None = None) -> MultiDOFJointTrajectory:
+    """tip/reference: one point of joint ``tool_tip`` in ``world``.
+
+    The transform's translation is the tip [m], its rotation the tool's orientation
+    R = Rx(alpha) Ry(beta) (identity: a vertical tool, and the head_only reference, whose
+    tilts the head's kinematics fix); velocities[0].linear the tip's velocity [m/s] and
+    .angular (alpha', beta', 0) the tilt rates [rad/s] (not the angular velocity vector);
+    accelerations[0] likewise [m/s^2, rad/s^2].
 
     Args:
+        tilts: (alpha, beta, alpha', beta', alpha'', beta''); None: identity and zeros.
         msg: a message made by this function to fill again instead of a new one.
     """
     if msg is None:
         msg = MultiDOFJointTrajectory()
-        msg.header.frame_id = 'base_link'
+        msg.header.frame_id = WORLD_FRAME
         msg.joint_names = [TIP_JOINT]
         point = MultiDOFJointTrajectoryPoint()
         tf = Transform()
@@ -90,16 +112,41 @@ def tip_reference_msg(stamp: int, sample: TipSample,
         msg.points = [point]
     set_stamp(msg.header, stamp)
     point = msg.points[0]
-    t, v, a = (point.transforms[0].translation, point.velocities[0].linear,
-               point.accelerations[0].linear)
+    tf, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
+    t, v, a = tf.translation, vel.linear, acc.linear
     t.x, t.y, t.z = (float(x) for x in sample.position)
     v.x, v.y, v.z = (float(x) for x in sample.velocity)
     a.x, a.y, a.z = (float(x) for x in sample.acceleration)
+    r = tf.rotation
+    if tilts is None:
+        r.x, r.y, r.z, r.w = 0.0, 0.0, 0.0, 1.0
+        vel.angular.x = vel.angular.y = acc.angular.x = acc.angular.y = 0.0
+    else:
+        r.x, r.y, r.z, r.w = tool_quaternion(float(tilts[0]), float(tilts[1]))
+        vel.angular.x, vel.angular.y = float(tilts[2]), float(tilts[3])
+        acc.angular.x, acc.angular.y = float(tilts[4]), float(tilts[5])
     return msg
+
+
+#: The orientation part of a tip/reference: quaternion (x, y, z, w), tilt rates and
+#: tilt accelerations (x, y, z) as carried (see :func:`tip_reference_msg`).
+ToolPart = tuple[tuple[float, float, float, float], Vec, Vec]
 
 
 def read_tip_reference(msg: Any) -> tuple[int, Vec, Vec, Vec]:
     """Stamp [ns], position [m], velocity [m/s], acceleration [m/s^2] of a tip/reference.
+
+    Raises:
+        BadMessage: not one tool_tip point with position, velocity and acceleration, or
+            a value that is not finite.
+    """
+    stamp, pos, vel, acc, _ = read_tool_reference(msg)
+    return stamp, pos, vel, acc
+
+
+def read_tool_reference(msg: Any) -> tuple[int, Vec, Vec, Vec, ToolPart]:
+    """:func:`read_tip_reference` with the orientation part (quaternion, tilt rates and
+    accelerations as carried, see :func:`tip_reference_msg`).
 
     Raises:
         BadMessage: not one tool_tip point with position, velocity and acceleration, or
@@ -113,29 +160,80 @@ def read_tip_reference(msg: Any) -> tuple[int, Vec, Vec, Vec]:
             or len(point.accelerations) != 1:
         raise BadMessage('tip/reference: the point needs one transform, velocity and '
                          'acceleration')
-    pos = _vec(point.transforms[0].translation)
+    tf = point.transforms[0]
+    pos = _vec(tf.translation)
     vel = _vec(point.velocities[0].linear)
     acc = _vec(point.accelerations[0].linear)
-    if not all(math.isfinite(v) for v in (*pos, *vel, *acc)):
+    r = tf.rotation
+    quat = (float(r.x), float(r.y), float(r.z), float(r.w))
+    rates = _vec(point.velocities[0].angular)
+    taccs = _vec(point.accelerations[0].angular)
+    if not all(math.isfinite(v) for v in (*pos, *vel, *acc, *quat, *rates, *taccs)):
         raise BadMessage(f'tip/reference: non-finite value (position {list(pos)}, '
-                         f'velocity {list(vel)}, acceleration {list(acc)})')
-    return stamp_ns(msg.header.stamp), pos, vel, acc
+                         f'velocity {list(vel)}, acceleration {list(acc)}, rotation '
+                         f'{list(quat)})')
+    return stamp_ns(msg.header.stamp), pos, vel, acc, (quat, rates, taccs)
 
 
-def joint_reference_msg(stamp: int, ref: RodReference | tuple[Iterable[float], ...],
-                        msg: JointTrajectory | None = None) -> JointTrajectory:
-    """joint_reference: one point of rod lengths [m], rates [m/s], accelerations [m/s^2].
+def tool_tilts(part: ToolPart, mode: str) -> ToolTilts | None:
+    """The reference tilts of a tip/reference's orientation part, for kinematics ``mode``.
+
+    ``head_only``: the head's kinematics fix the tilts, so the rotation must be the
+    identity and the tilt rates and accelerations zero (returns None). ``tcp``: the
+    tilts of the rotation's tool axis and the carried rates and accelerations.
+
+    Raises:
+        BadMessage: a rotation in head_only, a non-unit or downward rotation, or a
+            non-zero third (z) rate or acceleration component.
+    """
+    quat, rates, taccs = part
+    if mode == 'head_only':
+        if quat != (0.0, 0.0, 0.0, 1.0) or any(v != 0.0 for v in (*rates, *taccs)):
+            raise BadMessage(f'tip/reference: a tool rotation {list(quat)} (or tilt rate) in '
+                             'head_only mode, where the head\'s tilts follow the tip '
+                             '(machine.kinematics tcp takes tilts)', 'head_only_tilt')
+        return None
+    if rates[2] != 0.0 or taccs[2] != 0.0:
+        raise BadMessage('tip/reference: angular z of the velocity or acceleration must be 0 '
+                         '(the fields carry the tilt rates alpha\', beta\')', 'bad_tilt_rate')
+    try:
+        alpha, beta = tilts_of_quaternion(*quat)
+    except ValueError as err:
+        raise BadMessage(f'tip/reference: {err}', 'bad_rotation') from err
+    return (alpha, beta, rates[0], rates[1], taccs[0], taccs[1])
+
+
+def pose_msg(stamp: int, position: Iterable[float], alpha: float, beta: float,
+             frame: str = WORLD_FRAME, msg: PoseStamped | None = None) -> PoseStamped:
+    """tip/state: the true tip [m] and the tool's orientation Rx(alpha) Ry(beta) [rad].
 
     Args:
-        ref: a RodReference or (lengths, rates, accelerations).
+        msg: a message made by this function to fill again instead of a new one.
+    """
+    if msg is None:
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+    set_stamp(msg.header, stamp)
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = tool_quaternion(alpha, beta)
+    return msg
+
+
+def joint_reference_msg(stamp: int, ref: tuple[Iterable[float], ...],
+                        msg: JointTrajectory | None = None) -> JointTrajectory:
+    """joint_reference: one point of the five joints (:data:`JOINT_NAMES`): positions [m],
+    rates [m/s], accelerations [m/s^2].
+
+    Args:
+        ref: (positions, rates, accelerations), five values each.
         msg: a message made by this function to fill again instead of a new one.
     """
     if msg is None:
         msg = JointTrajectory()
         msg.joint_names = list(JOINT_NAMES)
         msg.points = [JointTrajectoryPoint()]
-    pos, vel, acc = (ref.positions, ref.velocities, ref.accelerations) \
-        if isinstance(ref, RodReference) else ref
+    pos, vel, acc = ref
     set_stamp(msg.header, stamp)
     point = msg.points[0]
     point.positions = [float(v) for v in pos]
@@ -144,8 +242,12 @@ def joint_reference_msg(stamp: int, ref: RodReference | tuple[Iterable[float], .
     return msg
 
 
-def read_joint_reference(msg: Any) -> tuple[int, tuple[Vec, Vec, Vec]]:
-    """Stamp [ns] and the rod reference (lengths [m], rates [m/s], accelerations [m/s^2]).
+Vec5 = tuple[float, float, float, float, float]
+
+
+def read_joint_reference(msg: Any) -> tuple[int, tuple[Vec5, Vec5, Vec5]]:
+    """Stamp [ns] and the joint reference (positions [m], rates [m/s], accelerations
+    [m/s^2], five each in :data:`JOINT_NAMES` order).
 
     Raises:
         BadMessage: not exactly one point, wrong joints, or a non-finite value.

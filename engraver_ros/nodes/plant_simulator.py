@@ -1,4 +1,9 @@
-"""plant_simulator: the head's dynamics, its disturbance injector, and the owner of sim time."""
+"""plant_simulator: the machine's dynamics, its disturbance injector, the owner of sim time.
+
+``machine.kinematics`` head_only: the gantry clamped at home, the head's plant (the
+paper's, bit for bit); tcp: the coupled gantry and head. joint_states carries the five
+joints (gantry_x, gantry_y, rod_1..3) and tip/state the tool's pose (tip and tool axis).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import sys
 import time
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -17,12 +22,11 @@ from sensor_msgs.msg import JointState
 from ..core import (
     Disturbance,
     Kinematics,
-    Plant,
     PlantDivergedError,
-    PlantStep,
     make_disturbance,
 )
 from ..core.kernel import Vec
+from ..core.machine_plant import Vec5, make_machine_plant
 from ..core.stats import LoopStats
 from ..nc.run import load_program_run
 from .common import (
@@ -46,7 +50,7 @@ from .common import (
     subscribe_decoded,
     to_time,
 )
-from .messages import point_msg, read_wrench, wrench_msg
+from .messages import pose_msg, read_wrench, wrench_msg
 from .trajectory_generator import declare_trajectory_spec
 
 __all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
@@ -88,7 +92,7 @@ def declare_disturbance(node: Node) -> Disturbance:
 
 
 class PlantSimulator(Node):
-    """Integrates the head (RK4) from the commanded rod forces and the disturbance.
+    """Integrates the machine (RK4) from the commanded efforts and the disturbance.
 
     lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1
     only with the command stamped t_k, however long it takes: sim time never runs on
@@ -114,8 +118,9 @@ class PlantSimulator(Node):
         disturbance_spec = declare_disturbance_spec(self)
         self.disturbance = make_disturbance(disturbance_spec)
         home = Kinematics(machine).home_pose().tolist()
-        pose = declare(self, 'initial_pose', home, 'initial pose (alpha [rad], beta [rad], '
-                       'zp [m]); default: home', read_only=True)
+        pose = declare(self, 'initial_pose', home, 'initial pose of the head (alpha [rad], '
+                       'beta [rad], zp [m]); default: home (the gantry starts at home)',
+                       read_only=True)
         self.wait_for = declare(self, 'wait_for_subscribers', 1,
                                 'joint_states subscribers to wait for before the first step',
                                 read_only=True, low=0, high=100)
@@ -147,8 +152,8 @@ class PlantSimulator(Node):
                                      low=0.0, read_only=True)
         self.stamp_window_s = declare_stamp_window(self)
         self.external_force_max_n = machine.external_force_max_n
-        self.plant = Plant(machine, 1.0 / self.rate_hz, substeps=substeps, pose=pose)
-        self.kinematics = Kinematics(machine)
+        self.plant = make_machine_plant(machine, 1.0 / self.rate_hz, substeps=substeps,
+                                        pose=pose)
         # 0 s with a program trajectory: the run ends with the program, where nc/status
         # says (a feed override or hold moves it); until the first, where it is planned
         spec = declare_trajectory_spec(self)
@@ -166,7 +171,7 @@ class PlantSimulator(Node):
 
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
-        self.pub_tip = self.create_publisher(PointStamped, 'tip/state', DATA_QOS)
+        self.pub_tip = self.create_publisher(PoseStamped, 'tip/state', DATA_QOS)
         self.pub_dist = self.create_publisher(WrenchStamped, 'disturbance/applied', DATA_QOS)
         self.diagnostics = Diagnostics(self, refresh=self.update_values)
         # what this plant runs, as built (the recorder writes it into the bag's metadata)
@@ -174,7 +179,8 @@ class PlantSimulator(Node):
             'machine_json': json.dumps(machine.as_parameters(), default=list),
             'disturbance_json': json.dumps(disturbance_spec, default=list),
             'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
-            'rate_hz': repr(self.rate_hz), 'mode': self.mode})
+            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
+            'kinematics': machine.kinematics})
         subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop)
         if self.follows_program:
@@ -186,7 +192,7 @@ class PlantSimulator(Node):
         self.stats = LoopStats()
         # messages filled in place each step (no construction on the critical path)
         self._msgs: tuple[Any, Any, Any, Any] = (
-            joint_state(0), Clock(), point_msg(0, (0.0, 0.0, 0.0)),
+            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
             wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
         self.published_wall: dict[int, float] = {}
         self.external: Vec = (0.0, 0.0, 0.0)
@@ -198,14 +204,15 @@ class PlantSimulator(Node):
         self.waiting_since = 0.0
         self.started_wall = 0.0
         self.finished_wall = 0.0
-        self.latest: tuple[int, Vec, float] | None = None  # stamp, forces [N], wall time [s]
+        #: stamp, efforts (five) [N], wall time [s]
+        self.latest: tuple[int, Vec5, float] | None = None
         self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
         self.period_s = 1.0 / self.rate_hz
         #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
         #: on_deadline() then); None: no tick scheduled
         self.deadline: float | None = None
         #: realtime: the period after the current state, integrated with its command
-        self.prepared: PlantStep | None = None
+        self.prepared: Any = None
         self.ready_since: float | None = None
         for key in ('braked_steps', 'late_commands', 'foreign_publishers',
                     'external_wrenches'):
@@ -262,19 +269,20 @@ class PlantSimulator(Node):
         """
         k = self.plant.steps
         stamp = step_stamp(k, self.rate_hz)
-        lengths, rates = self.plant.rod_state_values()
+        positions, rates = self.plant.joint_state_values()
         force = self.disturbance.force(k / self.rate_hz).tolist()
         if k < self.external_until:
             ext = self.external
             force = [force[0] + ext[0], force[1] + ext[1], force[2] + ext[2]]
         self.step_force = force
         # joint_states first: it is the controller's trigger, the rest is off the critical path
-        self.pub_state.publish(joint_state(stamp, lengths, rates, self.plant.applied_forces,
+        self.pub_state.publish(joint_state(stamp, positions, rates, self.plant.applied_efforts,
                                            msg=self._msgs[0]))
         clock = self._msgs[1]
         clock.clock.sec, clock.clock.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
         self.pub_clock.publish(clock)
-        self.pub_tip.publish(point_msg(stamp, self.plant.tip_position(), msg=self._msgs[2]))
+        tip, alpha, beta = self.plant.tool_pose_values()
+        self.pub_tip.publish(pose_msg(stamp, tip, alpha, beta, msg=self._msgs[2]))
         self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip', msg=self._msgs[3]))
         self.published_wall[stamp] = sampled_wall
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
@@ -282,12 +290,12 @@ class PlantSimulator(Node):
         self.late_counted = False
         self.diagnostics.stamp = stamp
 
-    def advance(self, forces: Vec | None, prepared: PlantStep | None = None,
+    def advance(self, forces: Vec5 | None, prepared: Any = None,
                 sampled_wall: float | None = None) -> None:
         """Integrate one period with ``forces`` held (or take ``prepared``), then publish.
 
         Args:
-            forces: rod forces held over the period [N]; None: the rods are braked.
+            forces: the five efforts held over the period [N]; None: every joint braked.
             prepared: the same period already integrated with ``forces`` (realtime).
             sampled_wall: wall time of the new state [s] (default: now).
         """
@@ -364,6 +372,10 @@ class PlantSimulator(Node):
         stamp = stamp_ns(msg.header.stamp)
         try:
             forces = read_joint_values(msg.name, msg.effort, 'rod_forces/command.effort')
+            try:
+                self.plant.check_efforts(forces)
+            except ValueError as err:
+                raise BadMessage(f'rod_forces/command: {err}', 'clamped_gantry') from err
         except BadMessage as err:
             self.diagnostics.drop('bad_command', err)
             return
@@ -424,7 +436,7 @@ class PlantSimulator(Node):
         previous = step_stamp(self.plant.steps, self.rate_hz)
         fresh = self.latest is not None and self.latest[0] == previous
         self.stats.tick(now, fresh)
-        forces: Vec | None
+        forces: Vec5 | None
         if self.latest is not None and now - self.latest[2] <= self.command_timeout_s:
             forces = self.latest[1]
             if self.braking:

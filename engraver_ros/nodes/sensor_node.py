@@ -1,11 +1,12 @@
 """sensor_node: the test system's instruments, read from the plant's truth topics.
 
 Emulates the experiment's sensors (paper, section 6): a tension sensor on each telescopic
-rod and a displacement sensor on the tool tip.
+rod and a displacement sensor on the tool tip; and the gantry's linear encoders.
 
 Subscribes:
-    joint_states (sensor_msgs/JointState): rod efforts [N], positive extending the rod.
-    tip/state (geometry_msgs/PointStamped): the true tool tip, base_link [m].
+    joint_states (sensor_msgs/JointState): the five joints; rod efforts [N], positive
+        extending the rod, and the gantry positions [m].
+    tip/state (geometry_msgs/PoseStamped): the true tool tip, world [m].
     tip/reference (trajectory_msgs/MultiDOFJointTrajectory): the reference tip [m],
         published ahead of the plant (transient local).
 
@@ -15,8 +16,11 @@ Publishes (every ``rate_hz / sensors.rate_hz``-th plant sample, chosen by step i
         axial force [N], positive pushing the platform away (compression), tension
         negative. An actuator force that extends the rod pushes the platform away, so an
         ideal sensor reads the joint_states effort unchanged.
-    sensors/tip_displacement (geometry_msgs/Vector3Stamped): frame base_link, the measured
-        deviation of the tip, true minus reference at the same stamp [m].
+    sensors/tip_displacement (geometry_msgs/Vector3Stamped): frame world (= base_link with
+        the gantry at home), the measured deviation of the tip, true minus reference at the
+        same stamp [m].
+    sensors/gantry_encoders (sensor_msgs/JointState): gantry_x, gantry_y: the linear
+        encoders' readings of the gantry's positions [m] (position only).
     /diagnostics: counts of published, dropped and unmatched samples.
 
 A tip/state whose reference is not there yet waits for it (the reference chain may lag
@@ -36,15 +40,18 @@ from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from sensor_msgs.msg import JointState
 
 from ..core.sensors import SensorChannel, decimation
 from . import common
 
 __all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
 
-#: Noise streams of the rod force channels (rod_1..rod_3); the displacement axes follow.
+#: Noise streams of the rod force channels (rod_1..rod_3); the displacement axes and the
+#: gantry encoders (gantry_x, gantry_y) follow.
 FORCE_STREAMS = (0, 1, 2)
 DISPLACEMENT_STREAMS = (3, 4, 5)
+ENCODER_STREAMS = (6, 7)
 
 #: Drain after a stop signal: quiet time that ends it, and its longest time [s, wall].
 DRAIN_QUIET_S = 0.5
@@ -54,13 +61,13 @@ DRAIN_LIMIT_S = 10.0
 MAX_BUFFERED_REFERENCES = 100_000
 
 TIP_JOINT = 'tool_tip'
-BASE_FRAME = 'base_link'
+BASE_FRAME = 'world'
 
 Point = tuple[float, float, float]
 
 
 class SensorNode(Node):
-    """Tension sensors on the three rods and a tool tip displacement sensor.
+    """Tension sensors on the three rods, a tool tip displacement sensor, gantry encoders.
 
     Attributes:
         rate_hz: plant rate [Hz].
@@ -68,6 +75,7 @@ class SensorNode(Node):
         decimation: plant samples per output sample.
         force_channels: the rods' channels, rod_1..rod_3.
         displacement_channels: the tip deviation's channels, x, y, z.
+        encoder_channels: the gantry encoders' channels, gantry_x, gantry_y.
         diagnostics: counters (``counters``: published_*, dropped_*, missing_reference...).
 
     Raises:
@@ -85,7 +93,7 @@ class SensorNode(Node):
 
         self._wrench_msgs: list[WrenchStamped] = []
         self._wrench_pubs: list[Publisher] = []
-        for name in common.JOINT_NAMES:
+        for name in common.ROD_NAMES:
             msg = WrenchStamped()
             msg.header.frame_id = name
             self._wrench_msgs.append(msg)
@@ -95,6 +103,10 @@ class SensorNode(Node):
         self._disp_msg.header.frame_id = BASE_FRAME
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
                                                common.DATA_QOS)
+        self._encoder_msg = JointState()
+        self._encoder_msg.name = list(common.GANTRY_NAMES)
+        self._encoder_pub = self.create_publisher(JointState, 'sensors/gantry_encoders',
+                                                  common.DATA_QOS)
 
         self._inputs = 0  # messages received (the drain watches it)
         window_s = common.declare_stamp_window(self)
@@ -117,7 +129,8 @@ class SensorNode(Node):
         self.diagnostics.values.update({
             'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
             'decimation': str(self.decimation), 'mode': self.mode})
-        for key in ('published_wrenches', 'published_displacements', 'missing_reference'):
+        for key in ('published_wrenches', 'published_displacements', 'published_encoders',
+                    'missing_reference'):
             self.diagnostics.count(key, 0)
         self._status('OK', 'waiting for joint_states and tip/state')
 
@@ -146,6 +159,8 @@ class SensorNode(Node):
         self.force_channels = self._channels('force', 'n', 'rod force', seed, FORCE_STREAMS)
         self.displacement_channels = self._channels('displacement', 'm', 'tip displacement',
                                                     seed, DISPLACEMENT_STREAMS)
+        self.encoder_channels = self._channels('encoder', 'm', 'gantry encoder', seed,
+                                               ENCODER_STREAMS)
 
     def _channels(self, group: str, unit: str, what: str, seed: int,
                   streams: Sequence[int]) -> tuple[SensorChannel, ...]:
@@ -172,8 +187,9 @@ class SensorNode(Node):
     def _on_joint_states(self, msg: Any) -> None:
         self._inputs += 1
         stamp = common.stamp_ns(msg.header.stamp)
-        try:  # every field is checked, though only the efforts are measured
-            common.read_joint_values(msg.name, msg.position, 'joint_states.position')
+        try:  # every field is checked, though only the rod efforts and gantry positions
+            positions = common.read_joint_values(msg.name, msg.position,
+                                                 'joint_states.position')
             common.read_joint_values(msg.name, msg.velocity, 'joint_states.velocity')
             efforts = common.read_joint_values(msg.name, msg.effort, 'joint_states.effort')
             self._joint_gate.check(stamp)
@@ -185,12 +201,18 @@ class SensorNode(Node):
         if not self._output_step(stamp):
             return
         time = common.to_time(stamp)
-        for value, channel, out, pub in zip(efforts, self.force_channels,
+        for value, channel, out, pub in zip(efforts[2:], self.force_channels,
                                             self._wrench_msgs, self._wrench_pubs, strict=True):
             out.header.stamp = time
             out.wrench.force.z = channel.read(value)
             pub.publish(out)
         self.diagnostics.count('published_wrenches', len(self._wrench_pubs))
+        encoders = self._encoder_msg
+        encoders.header.stamp = time
+        encoders.position = [channel.read(value) for value, channel
+                             in zip(positions[:2], self.encoder_channels, strict=True)]
+        self._encoder_pub.publish(encoders)
+        self.diagnostics.count('published_encoders')
         if not self._started:
             self._started = True
             self._status('OK', 'measuring')
@@ -198,7 +220,7 @@ class SensorNode(Node):
     def _on_tip_state(self, msg: Any) -> None:
         self._inputs += 1
         stamp = common.stamp_ns(msg.header.stamp)
-        p = msg.point
+        p = msg.pose.position
         point = (float(p.x), float(p.y), float(p.z))
         try:
             if not all(map(math.isfinite, point)):
