@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import random
 from glob import glob
 from pathlib import Path
 
@@ -246,6 +247,45 @@ def test_tcp_every_joint_within_its_limits_on_a_tilting_program() -> None:
     assert not errors
     assert np.all(rate <= RATIO) and np.all(acc <= RATIO), (rate, acc)
     assert max(rate.max(), acc.max()) > 0.5  # the limits shape this motion
+
+
+def _random_program(rng: random.Random) -> str:
+    """G0/G1/G2/G3 and pure rotary blocks with random tilts (|A|, |B| <= 25 deg) within
+    60 mm of X0 Y0, random feeds and G64 tolerances."""
+    lines = [f'G21 G90 G64 P{rng.choice([0.0, 0.01, 0.05, 0.2]):.3f}']
+    for _ in range(rng.randint(2, 6)):
+        kind = rng.choice(['G0', 'G1', 'G1', 'G2', 'G3', 'rotary'])
+        x, y, z = rng.uniform(-60, 60), rng.uniform(-60, 60), rng.uniform(-5, 5)
+        tilt = ''
+        if rng.random() < 0.7:
+            tilt += f' A{rng.uniform(-25, 25):.3f}'
+        if rng.random() < 0.5:
+            tilt += f' B{rng.uniform(-25, 25):.3f}'
+        feed = rng.choice([300, 1200, 3000, 6000, 15000])
+        if kind == 'rotary':
+            lines.append(f'G1{tilt or " A0"} F{rng.choice([90, 900, 3000])}')
+        elif kind in ('G2', 'G3'):
+            lines.append(f'{kind} X{x:.3f} Y{y:.3f} R{rng.uniform(64, 100):.3f}{tilt} F{feed}')
+        else:
+            lines.append(f'{kind} X{x:.3f} Y{y:.3f} Z{z:.3f}{tilt} F{feed}')
+    return '\n'.join(lines)
+
+
+def test_tcp_random_tilting_programs_stay_within_every_joint_limit() -> None:
+    rng = random.Random(20261216)
+    planned = refused = 0
+    while planned < 6:
+        try:
+            path = tcp_plan(_random_program(rng))
+        except PlanError as err:  # tilts that take the gantry or the head outside
+            assert 'leaves the gantry travel' in str(err) or 'head workspace' in str(err)
+            refused += 1
+            continue
+        rate, acc, errors = _joint_ratios(path)
+        assert not errors
+        assert np.all(rate <= RATIO) and np.all(acc <= RATIO), (rate, acc)
+        planned += 1
+    assert refused < 20
 
 
 def test_tcp_kept_corners_where_the_tilts_change_blends_where_they_do_not() -> None:
