@@ -408,3 +408,24 @@ def test_report_in_tcp_prints_the_gantry_and_the_tilts() -> None:
         assert np.allclose(smp.gantry_velocity_m_s[i], qd[:2], rtol=0.0, atol=1e-15)
     head = load_program_run({'file': str(PROGRAMS / 'paper_circle.ngc')}, MACHINE, 1000.0)
     assert 'kinematics' not in plan_report(head, MACHINE, 1000.0)
+
+
+def test_report_of_pure_rotary_feeds(tmp_path: Path) -> None:
+    prog = tmp_path / 'rotary.ngc'
+    prog.write_text('G21 F600\nG1 X10\nG1 A10 F900\nG93 G1 B-5 F30\nG94 G1 X0 A0 B0 F600\n'
+                    'M2\n')
+    run = load_program_run({'file': str(prog)}, MACHINE, 1000.0, 'tcp')
+    smp = sample_plan(run, MACHINE, 1000.0)
+    rep = plan_report(run, MACHINE, 1000.0, smp)
+    assert rep['limit_ratio_max'] <= 1.0
+    assert rep['path_length_m'] == pytest.approx(0.02, abs=1e-12)  # the tip's, not the tilts'
+    rotary = np.isin(smp.line, [3, 4])
+    assert np.all(smp.feed_m_s[rotary] == 0.0)
+    assert np.all(smp.velocity_m_s[rotary] == 0.0)
+    # G93 F30: the B move takes at least 2 s; 10 deg at 900 deg/min at least 2/3 s
+    assert run.path.duration_s >= 2.0 + 10.0 / 900.0 * 60.0
+    # the lowest sampled beta: within the last sample period of the B move's S-curve,
+    # which ends at rest in speed and acceleration (at most J dt^3 / 6 of path from it)
+    seg = next(sg for sg in run.path.segments if run.program.moves[sg.move].source.line == 4)
+    gap = seg.jerk * 1e-9 / 6.0 * abs(seg.dtilt[1])
+    assert -5.0 * DEG - 1e-15 <= rep['tilts']['beta']['min_rad'] <= -5.0 * DEG + gap

@@ -89,6 +89,8 @@ def _move_feeds(program: Program, machine: MachineParams) -> dict[int, float]:
         elif isinstance(move, (StraightFeed, ArcFeed)):
             if move.feed_m_s is not None:
                 feeds[i] = min(move.feed_m_s, vmax)
+            elif isinstance(move, StraightFeed) and move.feed_rad_s is not None:
+                feeds[i] = 0.0  # a pure rotary move: the tip stays
             else:
                 assert move.duration_s is not None
                 if isinstance(move, ArcFeed):
