@@ -151,7 +151,10 @@ def sample_plan(run: ProgramRun, machine: MachineParams, rate_hz: float) -> Plan
                      dtype=float).reshape(-1, 2)
     dtilt = np.array([sg.dtilt for sg in path.segments] + [(0.0, 0.0)],
                      dtype=float).reshape(-1, 2)
-    tilt = tilt0[seg] + s[:, None] * dtilt[seg]
+    tilt1 = np.array([sg.tilt1 for sg in path.segments] + [path.program.start_tilt_rad],
+                     dtype=float).reshape(-1, 2)
+    ends = np.array([sg.length for sg in path.segments] + [math.inf])
+    tilt = np.where((s >= ends[seg])[:, None], tilt1[seg], tilt0[seg] + s[:, None] * dtilt[seg])
     tilt_v = dtilt[seg] * sv[:, None]
     tilt_a = dtilt[seg] * sa[:, None]
     kin = MachineKinematics(machine, 'tcp')

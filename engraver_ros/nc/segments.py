@@ -99,10 +99,12 @@ class Segment:
     tip within the path limits and every rod within its limits (with ROD_MARGIN).
     """
 
-    __slots__ = ('acc', 'dtilt', 'feed', 'hard', 'jerk', 'length', 'move', 'prim', 'tilt0')
+    __slots__ = ('acc', 'dtilt', 'feed', 'hard', 'jerk', 'length', 'move', 'prim', 'tilt0',
+                 'tilt1')
 
     def __init__(self, prim: Primitive, move: int, feed: float, hard: float, acc: float,
-                 jerk: float, tilt0: Vec2 = VERTICAL, dtilt: Vec2 = VERTICAL) -> None:
+                 jerk: float, tilt0: Vec2 = VERTICAL, dtilt: Vec2 = VERTICAL,
+                 tilt1: Vec2 | None = None) -> None:
         self.prim = prim
         """The line, arc or corner blend."""
         self.move = move
@@ -122,9 +124,14 @@ class Segment:
         self.dtilt = dtilt
         """Their derivative along s [rad/m] (a pure rotary move: [-]): the tilts are
         tilt0 + s dtilt, linear within the move."""
+        self.tilt1 = tilt0 if tilt1 is None else tilt1
+        """The tilts at the end (exactly the program's) [rad]."""
 
     def tilt_at(self, s: float) -> Vec2:
-        """The tilts (alpha, beta) at ``s`` [rad]."""
+        """The tilts (alpha, beta) at ``s`` [rad]: tilt0 + s dtilt, exactly tilt1 at the
+        end."""
+        if s >= self.length:
+            return self.tilt1
         t, d = self.tilt0, self.dtilt
         return (t[0] + s * d[0], t[1] + s * d[1])
 
@@ -401,8 +408,8 @@ def _bound(motion: list[_Motion], program: Program, machine: MachineParams,
         jerk = m.path_jerk_max_m_s3 / np.maximum(speed, np.max(g1, axis=1))
     else:
         jerk = m.path_jerk_max_m_s3 / speed
-    segs = [Segment(prim, mv, f, h, a, j, t0, (float(d[0]), float(d[1])))
-            for (prim, mv, f, t0, _), h, a, j, d
+    segs = [Segment(prim, mv, f, h, a, j, t0, (float(d[0]), float(d[1])), t1)
+            for (prim, mv, f, t0, t1), h, a, j, d
             in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), dtilt, strict=True)]
     return segs, (length_arr, acc, jerk, hard, feed)
 
