@@ -219,7 +219,8 @@ def run_duration_s(run: RunFiles, rate_hz: float) -> float:
         return scen.duration_s
     from .nc.run import load_program_run
 
-    planned = load_program_run(scen.trajectory, run.machine, rate_hz)
+    planned = load_program_run(scen.trajectory, run.machine, rate_hz,
+                               mode=run.machine.kinematics)
     return scen.duration_s if scen.duration_s > 0 else planned.end_s
 
 
@@ -461,7 +462,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     bag_path = out / bag
     log_dir = out / '.logs' / bag
     log_dir.mkdir(parents=True, exist_ok=True)
-    gains = {k: {'kp': list(map(float, _as_list(v[0]))), 'kd': list(map(float, _as_list(v[1])))}
+    gains = {k: {'kp': list(map(float, _as_list(v[0]))), 'kd': list(map(float, _as_list(v[1]))),
+                 'gantry_kp': list(map(float, _as_list(config.gantry_gains[k][0], 2))),
+                 'gantry_kd': list(map(float, _as_list(config.gantry_gains[k][1], 2)))}
              for k, v in config.gains.items()}
     seed_used = seed if seed is not None else scen.disturbance.get('seed', 0)
     run = {'/**': {'ros__parameters': {
@@ -612,8 +615,9 @@ def _program_end_step(bag_path: Path) -> int:
     return int(values['end_step'])
 
 
-def _as_list(value: Any) -> list[Any]:
-    return list(value) if isinstance(value, (list, tuple)) else [value] * 3
+def _as_list(value: Any, count: int = 3) -> list[Any]:
+    """A gain as its list: a scalar is one value per joint (``count``)."""
+    return list(value) if isinstance(value, (list, tuple)) else [value] * count
 
 
 def _progress(stream: TextIO, t: float, total: float) -> None:

@@ -54,11 +54,14 @@ def _simulate(args: argparse.Namespace) -> int:
     law = config.make_law(machine, args.law)
     duration_s = scenario.duration_s
     trajectory: Trajectory
+    tool: Any = None  # tcp: the tool reference (a program's tilts, else a vertical tool)
     if scenario.is_program:
         from .nc.run import load_program_run
 
-        program = load_program_run(scenario.trajectory, machine, args.rate_hz)
+        program = load_program_run(scenario.trajectory, machine, args.rate_hz,
+                                   mode=machine.kinematics)
         trajectory = program.path
+        tool = program.path.tool_sample
         duration_s = duration_s or program.end_s
     else:
         kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
@@ -80,7 +83,7 @@ def _simulate(args: argparse.Namespace) -> int:
         from .core.machine_simulate import simulate_machine, tool_trajectory
 
         result = simulate_machine(machine, config.make_machine_law(machine, args.law),
-                                  tool_trajectory(trajectory), duration_s,
+                                  tool or tool_trajectory(trajectory), duration_s,
                                   rate_hz=args.rate_hz, mode=machine.kinematics,
                                   substeps=args.substeps, disturbance=disturbance)
     wall = time.perf_counter() - t0
@@ -94,6 +97,13 @@ def _simulate(args: argparse.Namespace) -> int:
           f' mm, max {summary["tip_error_max_m"] * 1e3:9.3f} mm')
     print(f'  rod force range:           {summary_all["rod_force_min_n"]:9.1f} N .. '
           f'{summary_all["rod_force_max_n"]:9.1f} N')
+    if 'gantry_force_min_n' in summary_all:
+        print(f'  gantry force range:        {summary_all["gantry_force_min_n"]:9.1f} N .. '
+              f'{summary_all["gantry_force_max_n"]:9.1f} N')
+        if summary_all['tool_axis_error_max_rad'] == summary_all['tool_axis_error_max_rad']:
+            print(f'  tool axis error after {args.settle_s:g} s: RMS '
+                  f'{summary["tool_axis_error_rms_rad"] * 1e3:9.4f} mrad, max '
+                  f'{summary["tool_axis_error_max_rad"] * 1e3:9.4f} mrad')
     if args.json:
         print(json.dumps({'law': law.name, 'scenario': scenario.name, 'whole_run': summary_all,
                           'after_settle': summary, 'settle_s': args.settle_s}, indent=2))
@@ -223,7 +233,7 @@ def _plan(args: argparse.Namespace) -> int:
     try:
         result = run_plan(args.program, machine_file=args.machine, work_offset_m=offset,
                           rate_hz=args.rate_hz, json_path=args.json or None,
-                          png_path=png or None)
+                          png_path=png or None, kinematics=args.kinematics)
     except (OSError, ValueError) as err:  # ProgramError, PlanError, ConfigError: ValueError
         print(f'engraver: error: {" ".join(str(err).splitlines())}', file=sys.stderr)
         return 2
@@ -336,6 +346,12 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--out', metavar='DIR',
                      help='write the repaired bag to DIR (a new folder) instead of in place')
     rep.set_defaults(func=_bag_repair)
+    from .analysis import animate
+
+    anim = sub.add_parser('animate', help="a GIF (or MP4) of the machine and the tip path "
+                          'from a bag', description=animate.DESCRIPTION)
+    animate.add_arguments(anim)
+    anim.set_defaults(func=animate.run)
     plan = sub.add_parser(
         'plan', help="a part program's plan: peaks against the limits, deviation, figure",
         description='Read, interpret and plan an NC program for the machine (no run), print '
@@ -350,6 +366,10 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument('--work-offset-mm', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
                       help='G54: program zero in base_link [mm] (default 0 0 -500)')
     plan.add_argument('--rate-hz', type=float, default=1000.0, help='control rate [Hz]')
+    plan.add_argument('--kinematics', choices=('head_only', 'tcp'),
+                      help="plan for this kinematic mode (default: the machine file's "
+                           'machine.kinematics): tcp also limits the gantry axes and takes '
+                           'A and B words')
     plan.set_defaults(func=_plan)
     return parser
 

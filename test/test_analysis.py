@@ -511,7 +511,9 @@ def test_malformed_and_duplicate_stamp_commands_are_counted_not_fatal(tmp_path: 
                                        '(bad_length)')
     assert 'effort: 2 values, expected 3' in m['warnings'][0]
     assert m['warnings'][1].startswith('WARNING: 1 rod_forces/command message(s) not applied')
-    assert '0.100000 s: [9000.0, 9000.0, 9000.0] N (duplicate_stamp)' in m['warnings'][1]
+    # a bag of the head alone: the gantry's efforts read 0 (it was clamped at home)
+    assert ('0.100000 s: [0.0, 0.0, 9000.0, 9000.0, 9000.0] N (duplicate_stamp)'
+            in m['warnings'][1])
     text = format_metrics(m)
     assert text.count('WARNING') == 2 and 'not applied' in text
     # the command line prints it and writes the counts, exit 0
@@ -537,7 +539,8 @@ def test_the_applied_command_is_the_one_the_next_effort_shows(tmp_path: Path) ->
     c = analyze_run(run)['commands']
     assert (c['applied'], c['not_applied_reasons'], c['unverified']) == (
         49, {'duplicate_stamp': 1}, 1)
-    assert c['not_applied_examples'] == ['0.125000 s: [10.0, 20.0, 30.0] N (duplicate_stamp)']
+    assert c['not_applied_examples'] == [
+        '0.125000 s: [0.0, 0.0, 10.0, 20.0, 30.0] N (duplicate_stamp)']
     np.testing.assert_array_equal(run.rod_forces[25], [-5.0, 6.0, -7.0])
 
 

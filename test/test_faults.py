@@ -83,7 +83,7 @@ PER_STEP = ('/joint_states', '/rod_forces/command', '/tip/state', '/disturbance/
             '/sensors/rod_1/wrench', '/sensors/tip_displacement')
 
 #: A flood's joint positions [m]: distinct from any state of the run.
-FLOOD_POSITIONS = [0.3, 0.3, 0.3]
+FLOOD_POSITIONS = [0.0, 0.0, 0.3, 0.3, 0.3]
 
 
 def write_scenario(folder: Path) -> Path:
@@ -213,11 +213,15 @@ def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> No
         start_m=(0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))), DURATION_S,
         disturbance=scenario.make_disturbance())
     bag = bag_arrays(clean['bag'])
-    np.testing.assert_array_equal(bag['/joint_states.position'], core.rod_lengths)
-    np.testing.assert_array_equal(bag['/joint_states.velocity'], core.rod_rates)
-    np.testing.assert_array_equal(bag['/rod_forces/command.effort'], core.rod_forces)
+    # five joints: the gantry clamped at home (head_only), then the rods
+    for key in ('/joint_states.position', '/joint_states.velocity', '/joint_states.effort',
+                '/rod_forces/command.effort'):
+        np.testing.assert_array_equal(bag[key][:, :2], 0.0)
+    np.testing.assert_array_equal(bag['/joint_states.position'][:, 2:], core.rod_lengths)
+    np.testing.assert_array_equal(bag['/joint_states.velocity'][:, 2:], core.rod_rates)
+    np.testing.assert_array_equal(bag['/rod_forces/command.effort'][:, 2:], core.rod_forces)
     # the state's effort is the force applied over the period before it
-    np.testing.assert_array_equal(bag['/joint_states.effort'][1:], core.rod_forces[:-1])
+    np.testing.assert_array_equal(bag['/joint_states.effort'][1:, 2:], core.rod_forces[:-1])
     counts = {t: int(d.split(':')[1]) for t, d in clean['digests'].items()}
     for topic in PER_STEP:
         assert counts[topic] == STEPS, topic
@@ -372,20 +376,20 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
         assert spin_until(ex, lambda: watch.sim_time_s >= 0.3, timeout_s=90.0)
         assert spin_until(ex, lambda: all(p.get_subscription_count() > 0
                                           for p in pubs.values()))
-        home = [0.3751, 0.3751, 0.3751]
+        home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
         sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))
         nan_sample = TipSample(0.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3))
-        pubs['joint_states'].publish(joint_state(far, home, [0.0] * 3, [0.0] * 3))
-        pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 3, [0.0] * 3)))
+        pubs['joint_states'].publish(joint_state(far, home, [0.0] * 5, [0.0] * 5))
+        pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 5, [0.0] * 5)))
         pubs['tip/reference'].publish(tip_reference_msg(far, sample))
         pubs['tip/reference'].publish(tip_reference_msg(step_stamp(1900, 1000.0), nan_sample))
-        pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 3))
+        pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 5))
         pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
         push = WrenchStamped()
         push.header.frame_id = 'tool_tip'
         push.wrench.force.x = 1e12
         pubs['disturbance/wrench'].publish(push)
-        flood = serialize_message(joint_state(0, FLOOD_POSITIONS, [0.0] * 3, [0.0] * 3))
+        flood = serialize_message(joint_state(0, FLOOD_POSITIONS, [0.0] * 5, [0.0] * 5))
         t0 = time.monotonic()
         for _ in range(10_000):
             pubs['joint_states'].publish(flood)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -53,7 +54,8 @@ def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) ->
     for topic in summary.types:
         assert summary.types[topic] == expected[topic], topic
     for topic in ('/joint_states', '/rod_forces/command', '/tip/state', '/disturbance/applied',
-                  '/sensors/rod_1/wrench', '/sensors/tip_displacement'):
+                  '/sensors/rod_1/wrench', '/sensors/tip_displacement',
+                  '/sensors/gantry_encoders'):
         assert summary.counts[topic] == STEPS, topic
     assert summary.custom_data['law'] == 'computed_torque'
     assert summary.custom_data['scenario'] == 'graph_test'
@@ -90,8 +92,9 @@ def test_two_lockstep_runs_are_identical(runs: dict[str, dict]) -> None:
                                                                  topic)])
         b = np.array([getattr(m, field) for _, m in read_messages(Path(runs['ct_again']['bag']),
                                                                  topic)])
-        assert a.shape == (STEPS, 3)
+        assert a.shape == (STEPS, 5)  # gantry_x, gantry_y, rod_1..3
         np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a[:, :2], 0.0)  # head_only: the gantry clamped
 
 
 def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
@@ -203,9 +206,14 @@ def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
     assert json.loads(custom['machine']) == yaml_machine
     config = load_controller_config(law_file)
     assert custom['law'] == config.law == 'computed_torque'
-    per_rod = lambda v: [float(x) for x in v] if isinstance(v, list | tuple) else [v] * 3  # noqa: E731
-    assert json.loads(custom['gains']) == {law: {'kp': per_rod(kp), 'kd': per_rod(kd)}
-                                           for law, (kp, kd) in config.gains.items()}
+    def per_joint(v: Any, n: int = 3) -> list[float]:
+        return [float(x) for x in v] if isinstance(v, list | tuple) else [float(v)] * n
+
+    assert json.loads(custom['gains']) == {
+        law: {'kp': per_joint(kp), 'kd': per_joint(kd),
+              'gantry_kp': per_joint(config.gantry_gains[law][0], 2),
+              'gantry_kd': per_joint(config.gantry_gains[law][1], 2)}
+        for law, (kp, kd) in config.gains.items()}
     assert json.loads(custom['controller_model'])['mass_scale'] == 1.0
     assert json.loads(custom['disturbance'])['type'] == 'uniform_random'
     assert custom['seed'] == '4'

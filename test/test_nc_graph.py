@@ -102,9 +102,13 @@ def test_a_program_through_the_graph_equals_the_core_loop_bit_for_bit(
     commands = messages(program_run['bag'], '/rod_forces/command')
     # the run ends with the program: its planned motion plus the settling time
     assert len(states) == len(commands) == steps
-    np.testing.assert_array_equal(np.array([m.position for m in states]), core.rod_lengths)
-    np.testing.assert_array_equal(np.array([m.velocity for m in states]), core.rod_rates)
-    np.testing.assert_array_equal(np.array([m.effort for m in commands]), core.rod_forces)
+    positions = np.array([m.position for m in states])
+    np.testing.assert_array_equal(positions[:, :2], 0.0)  # head_only: the gantry clamped
+    np.testing.assert_array_equal(positions[:, 2:], core.rod_lengths)
+    np.testing.assert_array_equal(np.array([m.velocity for m in states])[:, 2:], core.rod_rates)
+    efforts = np.array([m.effort for m in commands])
+    np.testing.assert_array_equal(efforts[:, :2], 0.0)
+    np.testing.assert_array_equal(efforts[:, 2:], core.rod_forces)
     refs = messages(program_run['bag'], '/tip/reference')
     tips = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y,
                       p.transforms[0].translation.z] for m in refs for p in m.points])
@@ -238,7 +242,7 @@ def test_analyze_reports_the_contour_error_of_a_program_run(program_run: dict[st
     contour = result.metrics['contour']
     assert contour is not None and (tmp_path / 'contour_error.png').is_file()
     # closed forms: the true tips against the programmed segments and the half circle
-    tips = np.array([[m.point.x, m.point.y, m.point.z]
+    tips = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z]
                      for m in messages(program_run['bag'], '/tip/state')])
     xy, dz = tips[:, :2], tips[:, 2] + 0.5
 

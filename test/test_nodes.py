@@ -50,6 +50,16 @@ MACHINE_FILE = machine_overrides()
 KIN = Kinematics(MACHINE)
 
 
+def five(values: object) -> list[float]:
+    """A head-only value of the five joints: the clamped gantry's 0, then the three rods'."""
+    return [0.0, 0.0, *(float(v) for v in values)]  # type: ignore[attr-defined]
+
+
+def ref5(ref: RodReference) -> tuple[list[float], list[float], list[float]]:
+    """A rod reference as the five joints' (positions, rates, accelerations)."""
+    return five(ref.positions), five(ref.velocities), five(ref.accelerations)
+
+
 def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
     with ros_context() as (ctx, ex):
         ik = InverseKinematics(context=ctx, parameter_overrides=MACHINE_FILE)
@@ -75,13 +85,13 @@ def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
         for msg, s in zip(got[:3], samples[:3], strict=True):
             q, qd, qdd = KIN.rod_motion_from_tip(s.position, s.velocity, s.acceleration)
             point = msg.points[0]
-            np.testing.assert_array_equal(point.positions, q)
-            np.testing.assert_array_equal(point.velocities, qd)
-            np.testing.assert_array_equal(point.accelerations, qdd)
+            np.testing.assert_array_equal(point.positions, five(q))
+            np.testing.assert_array_equal(point.velocities, five(qd))
+            np.testing.assert_array_equal(point.accelerations, five(qdd))
         # an unreachable reference is not passed on: the last reachable one is held
         last = np.array(got[2].points[0].positions)
         np.testing.assert_allclose(got[3].points[0].positions, last, atol=1e-12)
-        assert list(got[3].points[0].velocities) == [0.0, 0.0, 0.0]
+        assert list(got[3].points[0].velocities) == [0.0] * 5
         assert [stamp_ns(m.header.stamp) for m in got] == [step_stamp(k, 1000.0)
                                                            for k in range(6)]
         np.testing.assert_array_equal(got[4].points[0].positions, got[0].points[0].positions)
@@ -121,11 +131,11 @@ def test_controller_equals_core_law(law: str) -> None:
         ref = RodReference.of(q + 0.002, [0.01, -0.02, 0.0], [0.1, 0.2, -0.3])
         state = RodState.of(q, [0.005, 0.0, -0.01])
         stamp = step_stamp(5, 1000.0)
-        ref_pub.publish(joint_reference_msg(stamp, ref))
-        state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+        ref_pub.publish(joint_reference_msg(stamp, ref5(ref)))
+        state_pub.publish(joint_state(stamp, five(state.positions), five(state.velocities)))
         assert spin_until(ex, lambda: len(got) == 1)
         expected = ControllerConfig(law=law).make_law(MACHINE).command(ref, state)
-        np.testing.assert_array_equal(got[0].effort, expected)
+        np.testing.assert_array_equal(got[0].effort, five(expected))
         assert stamp_ns(got[0].header.stamp) == stamp
     finally:
         node.destroy_node()
@@ -149,25 +159,25 @@ def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
             ok = node.set_parameters_atomically([Parameter('controller.law', value=law)])
             assert ok.successful
             stamp = step_stamp(k + 1, 1000.0)
-            ref_pub.publish(joint_reference_msg(stamp, ref))
-            state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+            ref_pub.publish(joint_reference_msg(stamp, ref5(ref)))
+            state_pub.publish(joint_state(stamp, five(state.positions), five(state.velocities)))
             assert spin_until(ex, lambda n=k: len(got) == n + 1)
             expected = ControllerConfig(law=law).make_law(MACHINE).command(ref, state)
-            np.testing.assert_array_equal(got[-1].effort, expected)
+            np.testing.assert_array_equal(got[-1].effort, five(expected))
         assert node.diagnostics.values['law'] == 'computed_torque'
         assert node.diagnostics.values['law_since_step'] == '2'
         # a gain change applies from the next command, too
         assert node.set_parameters_atomically([Parameter('controller.computed_torque.kp',
                                                          value=[100.0] * 3)]).successful
         stamp = step_stamp(3, 1000.0)
-        ref_pub.publish(joint_reference_msg(stamp, ref))
-        state_pub.publish(joint_state(stamp, state.positions, state.velocities))
+        ref_pub.publish(joint_reference_msg(stamp, ref5(ref)))
+        state_pub.publish(joint_state(stamp, five(state.positions), five(state.velocities)))
         assert spin_until(ex, lambda: len(got) == 3)
         config = ControllerConfig(law='computed_torque',
                                   gains={**ControllerConfig().gains,
                                          'computed_torque': ([100.0] * 3, [89.44271909999159] * 3)})
-        np.testing.assert_allclose(got[-1].effort, config.make_law(MACHINE).command(ref, state),
-                                   rtol=1e-12)
+        np.testing.assert_allclose(got[-1].effort,
+                                   five(config.make_law(MACHINE).command(ref, state)), rtol=1e-12)
     finally:
         node.destroy_node()
         tap.destroy_node()
@@ -179,15 +189,15 @@ def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
         'pd', [Parameter('reference_timeout_s', value=0.2)])
     try:
         q = KIN.rod_lengths(KIN.home_pose())
-        state_pub.publish(joint_state(step_stamp(1, 1000.0), [math.nan, 0.3, 0.3], [0, 0, 0]))
-        bad_names = joint_state(step_stamp(2, 1000.0), q, [0, 0, 0])
+        state_pub.publish(joint_state(step_stamp(1, 1000.0), five([math.nan, 0.3, 0.3]), five([0, 0, 0])))
+        bad_names = joint_state(step_stamp(2, 1000.0), five(q), five([0, 0, 0]))
         bad_names.name = ['a', 'b']
         state_pub.publish(bad_names)
         assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_bad_state') == 2)
         assert got == []
         # a state whose reference is late: no command, however long it waits (never a
         # substitute); the wait is reported as ERROR and counted once
-        state_pub.publish(joint_state(step_stamp(3, 1000.0), q, [0, 0, 0]))
+        state_pub.publish(joint_state(step_stamp(3, 1000.0), five(q), five([0, 0, 0])))
         assert spin_until(ex, lambda: node.diagnostics.counters['late_references'] == 1,
                           timeout_s=5.0)
         assert node.diagnostics.level == 'ERROR'
@@ -195,21 +205,21 @@ def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
         spin_until(ex, lambda: False, timeout_s=0.3)
         assert got == [] and node.diagnostics.counters['late_references'] == 1
         # stray states meanwhile (far future, between steps, old) change nothing
-        state_pub.publish(joint_state(step_stamp(10**6, 1000.0), q, [0, 0, 0]))
-        state_pub.publish(joint_state(step_stamp(4, 1000.0) - 1, q, [0, 0, 0]))
-        state_pub.publish(joint_state(step_stamp(2, 1000.0), q, [0, 0, 0]))
+        state_pub.publish(joint_state(step_stamp(10**6, 1000.0), five(q), five([0, 0, 0])))
+        state_pub.publish(joint_state(step_stamp(4, 1000.0) - 1, five(q), five([0, 0, 0])))
+        state_pub.publish(joint_state(step_stamp(2, 1000.0), five(q), five([0, 0, 0])))
         counters = node.diagnostics.counters
         assert spin_until(ex, lambda: counters.get('dropped_bad_state_out_of_window') == 1
                           and counters.get('dropped_bad_state_off_grid') == 1
                           and counters.get('dropped_bad_state_old_stamp') == 1)
         # the reference comes: the waiting state is answered with the law's own forces
         ref = RodReference.of(q + 0.001)
-        ref_pub.publish(joint_reference_msg(step_stamp(3, 1000.0), ref))
+        ref_pub.publish(joint_reference_msg(step_stamp(3, 1000.0), ref5(ref)))
         assert spin_until(ex, lambda: len(got) == 1)
         assert stamp_ns(got[0].header.stamp) == step_stamp(3, 1000.0)
         expected = ControllerConfig(law='pd').make_law(MACHINE).command(
             ref, RodState.of(q, np.zeros(3)))
-        np.testing.assert_array_equal(got[0].effort, expected)
+        np.testing.assert_array_equal(got[0].effort, five(expected))
         assert node.diagnostics.level == 'OK'
         assert node.diagnostics.counters['commands'] == 1
     finally:
@@ -224,8 +234,8 @@ def test_controller_drops_undecodable_bytes_and_out_of_order_references() -> Non
         state_pub.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f')  # CDR header, then garbage
         assert spin_until(ex, lambda: node.diagnostics.counters.get('dropped_undecodable') == 1)
         q = KIN.rod_lengths(KIN.home_pose())
-        ref_pub.publish(joint_reference_msg(step_stamp(5, 1000.0), RodReference.of(q)))
-        ref_pub.publish(joint_reference_msg(step_stamp(4, 1000.0), RodReference.of(q + 0.01)))
+        ref_pub.publish(joint_reference_msg(step_stamp(5, 1000.0), ref5(RodReference.of(q))))
+        ref_pub.publish(joint_reference_msg(step_stamp(4, 1000.0), ref5(RodReference.of(q + 0.01))))
         assert spin_until(ex, lambda: node.diagnostics.counters.get(
             'dropped_bad_reference_old_stamp') == 1)
         assert list(node.references) == [step_stamp(5, 1000.0)]
@@ -275,13 +285,13 @@ def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands
         ex.add_node(tap)
         assert spin_until(ex, lambda: len(states) == 1)
         hold = -228.22397814
-        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=[hold] * 3))
+        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=five([hold] * 3)))
         assert spin_until(ex, lambda: len(states) == 2)
         assert stamp_ns(states[1].header.stamp) == step_stamp(1, 1000.0)
-        np.testing.assert_allclose(states[1].effort, [hold] * 3)
-        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=[math.nan, 0.0, 0.0]))
-        cmd.publish(joint_state(step_stamp(7, 1000.0), efforts=[0.0, 0.0, 0.0]))
-        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=[0.0, 0.0, 0.0]))
+        np.testing.assert_allclose(states[1].effort, five([hold] * 3))
+        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=five([math.nan, 0.0, 0.0])))
+        cmd.publish(joint_state(step_stamp(7, 1000.0), efforts=five([0.0, 0.0, 0.0])))
+        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=five([0.0, 0.0, 0.0])))
         counters = plant.diagnostics.counters
         assert spin_until(ex, lambda: counters.get('dropped_bad_command') == 1
                           and counters.get('dropped_future_command') == 1
@@ -291,7 +301,7 @@ def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands
         assert plant.diagnostics.level == 'WARN' and 'waiting for' in plant.diagnostics.message
         assert len(states) == 2 and plant.plant.steps == 1
         # it comes: lockstep goes on with it
-        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=[hold] * 3))
+        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=five([hold] * 3)))
         assert spin_until(ex, lambda: len(states) == 3)
         assert plant.diagnostics.level == 'OK'
         # no command any more: after the liveness deadline the run ends, loudly
@@ -300,7 +310,7 @@ def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands
         assert plant.diagnostics.message.startswith('failed: no rod_forces/command stamped')
         assert len(states) == 3 and plant.plant.steps == 2
         assert counters['braked_steps'] == 0
-        cmd.publish(joint_state(step_stamp(2, 1000.0), efforts=[hold] * 3))
+        cmd.publish(joint_state(step_stamp(2, 1000.0), efforts=five([hold] * 3)))
         spin_until(ex, lambda: False, timeout_s=0.3)
         assert plant.plant.steps == 2
         plant.destroy_node()
@@ -322,7 +332,11 @@ def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.nd
         assert spin_until(ex, lambda: len(states) == round(duration_s * 1000))
         for n in nodes:
             n.destroy_node()
-    return np.array([m.position for m in states])
+    positions = np.array([m.position for m in states])
+    assert [list(m.name) for m in states[:1]] == [['gantry_x', 'gantry_y', 'rod_1', 'rod_2',
+                                                   'rod_3']]
+    np.testing.assert_array_equal(positions[:, :2], 0.0)  # head_only: the gantry clamped
+    return positions[:, 2:]
 
 
 def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tuple:
@@ -446,10 +460,10 @@ def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
     for k, law in ((step - 1, 'computed_torque'), (step, 'pd')):
         stamp = step_stamp(k, 1000.0)
         p, s = refs[stamp], states[stamp]
-        ref = RodReference.of(p.positions, p.velocities, p.accelerations)
+        ref = RodReference.of(p.positions[2:], p.velocities[2:], p.accelerations[2:])
         expected = ControllerConfig(law=law).make_law(MACHINE).command(
-            ref, RodState.of(s.position, s.velocity))
-        np.testing.assert_allclose(commands[stamp], expected, rtol=1e-9, atol=1e-9)
+            ref, RodState.of(s.position[2:], s.velocity[2:]))
+        np.testing.assert_allclose(commands[stamp], five(expected), rtol=1e-9, atol=1e-9)
 
 
 def test_serve_deadline_runs_a_due_schedule_once_and_returns_the_wait() -> None:
@@ -499,8 +513,8 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         held = braked()
         for msg in held:  # lengths locked, at rest, the brake carries the load
             np.testing.assert_array_equal(msg.position, held[0].position)
-            assert list(msg.velocity) == [0.0, 0.0, 0.0]
-            assert list(msg.effort) == [0.0, 0.0, 0.0]
+            assert list(msg.velocity) == [0.0] * 5
+            assert list(msg.effort) == [0.0] * 5
         assert plant.diagnostics.counters['braked_steps'] >= 40
         assert not plant.finished  # sim time runs on in realtime; the run goes on
         again = Controller(context=ctx, parameter_overrides=[
@@ -553,7 +567,7 @@ def test_plant_takes_a_push_only_within_its_window_and_limit() -> None:
         push.publish(wrench(800.0, 0.0))                                     # unstamped: taken
         assert spin_until(ex, lambda: counters['external_wrenches'] == 1)
         for k in range(3):
-            cmd.publish(joint_state(step_stamp(k, 1000.0), efforts=[0.0] * 3))
+            cmd.publish(joint_state(step_stamp(k, 1000.0), efforts=five([0.0] * 3)))
             assert spin_until(ex, lambda n=k: len(applied) == n + 2)
         # from the next step on, for external_wrench_hold_s
         assert [m.wrench.force.y for m in applied] == [0.0, 800.0, 800.0, 800.0]

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, Transform, Twist, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Transform, Twist, Vector3Stamped, WrenchStamped
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -22,7 +22,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.core.sensors import SensorChannel, decimation
 from engraver_ros.nodes import common, sensor_node
-from engraver_ros.nodes.sensor_node import DISPLACEMENT_STREAMS, FORCE_STREAMS, SensorNode
+from engraver_ros.nodes.sensor_node import (
+    DISPLACEMENT_STREAMS,
+    ENCODER_STREAMS,
+    FORCE_STREAMS,
+    SensorNode,
+)
 
 # -- SensorChannel ---------------------------------------------------------------------------
 
@@ -151,6 +156,7 @@ class Harness:
     reference: Any
     wrenches: dict[str, list[WrenchStamped]] = field(default_factory=dict)
     displacements: list[Vector3Stamped] = field(default_factory=list)
+    encoders: list[JointState] = field(default_factory=list)
     diagnostics: list[DiagnosticArray] = field(default_factory=list)
 
     def spin_until(self, condition: Any, timeout_s: float = 5.0) -> None:
@@ -161,27 +167,39 @@ class Harness:
         spin_until(self.executor, lambda: False, seconds)
 
     def send_joints(self, k: int, efforts: Sequence[float],
-                    names: Sequence[str] = common.JOINT_NAMES,
-                    positions: Sequence[float] | None = None) -> None:
+                    names: Sequence[str] | None = None,
+                    positions: Sequence[float] | None = None,
+                    gantry: Sequence[float] = (0.0, 0.0)) -> None:
+        """joint_states of step k: the rods' ``efforts`` [N] and ``positions`` (default
+        0.5 m each), the gantry at ``gantry`` [m] with no effort; with ``names`` the
+        values go as given (a malformed message)."""
         msg = JointState()
         msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
-        msg.name = list(names)
-        msg.position = [0.5] * len(efforts) if positions is None else list(positions)
-        msg.velocity = [0.0] * len(efforts)
-        msg.effort = [float(e) for e in efforts]
+        rods = [0.5] * len(efforts) if positions is None else list(positions)
+        if names is None:
+            msg.name = list(common.JOINT_NAMES)
+            msg.position = [float(gantry[0]), float(gantry[1]), *rods]
+            msg.effort = [0.0, 0.0, *(float(e) for e in efforts)]
+        else:
+            msg.name = list(names)
+            msg.position = rods
+            msg.effort = [float(e) for e in efforts]
+        msg.velocity = [0.0] * len(msg.effort)
         self.joints.publish(msg)
 
     def send_state(self, k: int, point: Sequence[float]) -> None:
-        msg = PointStamped()
+        msg = PoseStamped()
         msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
-        msg.header.frame_id = 'base_link'
-        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+        msg.header.frame_id = 'world'
+        p = msg.pose.position
+        p.x, p.y, p.z = (float(v) for v in point)
+        msg.pose.orientation.w = 1.0
         self.state.publish(msg)
 
     def send_reference(self, k: int, point: Sequence[float]) -> None:
         msg = MultiDOFJointTrajectory()
         msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
-        msg.header.frame_id = 'base_link'
+        msg.header.frame_id = 'world'
         msg.joint_names = ['tool_tip']
         transform = Transform()
         transform.translation.x, transform.translation.y, transform.translation.z = (
@@ -208,17 +226,19 @@ def harness(**params: Any) -> Iterator[Harness]:
         test = Node('sensor_test', context=context)
         h = Harness(executor, node, test,
                     test.create_publisher(JointState, 'joint_states', common.DATA_QOS),
-                    test.create_publisher(PointStamped, 'tip/state', common.DATA_QOS),
+                    test.create_publisher(PoseStamped, 'tip/state', common.DATA_QOS),
                     test.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
                                           common.REFERENCE_QOS))
         subs = []
-        for name in common.JOINT_NAMES:
+        for name in common.ROD_NAMES:
             h.wrenches[name] = []
             subs.append(test.create_subscription(
                 WrenchStamped, f'sensors/{name}/wrench', h.wrenches[name].append,
                 common.DATA_QOS))
         subs.append(test.create_subscription(Vector3Stamped, 'sensors/tip_displacement',
                                              h.displacements.append, common.DATA_QOS))
+        subs.append(test.create_subscription(JointState, 'sensors/gantry_encoders',
+                                             h.encoders.append, common.DATA_QOS))
         subs.append(test.create_subscription(DiagnosticArray, '/diagnostics',
                                              h.diagnostics.append, 10))
         executor.add_node(node)
@@ -249,11 +269,15 @@ def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
         for k in range(n + 3):                 # references run ahead of the plant
             h.send_reference(k, ref(k))
         for k in range(n):
-            h.send_joints(k, EFFORTS * (k + 1))
+            h.send_joints(k, EFFORTS * (k + 1), gantry=(0.01 * k, -0.002 * k))
             h.send_state(k, tip(k))
-        h.spin_until(lambda: len(h.displacements) == n
+        h.spin_until(lambda: len(h.displacements) == n and len(h.encoders) == n
                      and all(len(w) == n for w in h.wrenches.values()))
-        for i, name in enumerate(common.JOINT_NAMES):
+        for k, m in enumerate(h.encoders):  # ideal encoders read the gantry exactly
+            assert common.step_of(common.stamp_ns(m.header.stamp), RATE) == k
+            assert list(m.name) == ['gantry_x', 'gantry_y']
+            assert list(m.position) == [0.01 * k, -0.002 * k]
+        for i, name in enumerate(common.ROD_NAMES):
             msgs = h.wrenches[name]
             assert h.steps(name) == list(range(n))
             for k, m in enumerate(msgs):
@@ -264,12 +288,13 @@ def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
                 assert (t.x, t.y, t.z) == (0.0, 0.0, 0.0)
         assert h.steps('displacement') == list(range(n))
         for k, m in enumerate(h.displacements):
-            assert m.header.frame_id == 'base_link'
+            assert m.header.frame_id == 'world'
             expected = tuple(a - b for a, b in zip(tip(k), ref(k), strict=True))
             assert (m.vector.x, m.vector.y, m.vector.z) == expected
         counters = h.node.diagnostics.counters
         assert counters['published_wrenches'] == 3 * n
         assert counters['published_displacements'] == n
+        assert counters['published_encoders'] == n
         assert counters['missing_reference'] == 0
         assert not [k for k in counters if k.startswith('dropped_')]
         h.node.diagnostics.publish()
@@ -295,7 +320,7 @@ def test_decimation_outputs_every_tenth_sample() -> None:
         h.spin_until(lambda: len(h.displacements) == 4
                      and all(len(w) == 4 for w in h.wrenches.values()))
         h.settle()                              # nothing else arrives
-        for name in common.JOINT_NAMES:
+        for name in common.ROD_NAMES:
             assert h.steps(name) == [0, 10, 20, 30]
         assert h.steps('displacement') == [0, 10, 20, 30]
         assert h.node.decimation == 10
@@ -343,7 +368,7 @@ def test_bad_joint_states_are_dropped(bad: dict[str, Any], reason: str) -> None:
         h.send_joints(2, EFFORTS)
         h.spin_until(lambda: all(len(w) == 3 for w in h.wrenches.values()))
         h.settle()
-        for name in common.JOINT_NAMES:
+        for name in common.ROD_NAMES:
             assert h.steps(name) == [0, 1, 2]
         assert h.wrenches['rod_1'][1].wrench.force.z == EFFORTS[0]
         counters = h.node.diagnostics.counters
@@ -374,19 +399,25 @@ def test_noisy_sensors_are_reproducible_channels() -> None:
     params = {'sensors__seed': 11, 'sensors__force__noise_std_n': 5.0,
               'sensors__force__bias_n': -2.0, 'sensors__force__resolution_n': 0.5,
               'sensors__displacement__noise_std_m': 2e-5,
-              'sensors__displacement__resolution_m': 1e-5}
+              'sensors__displacement__resolution_m': 1e-5,
+              'sensors__encoder__noise_std_m': 1e-6, 'sensors__encoder__bias_m': 3e-6,
+              'sensors__encoder__resolution_m': 1e-6}
     n = 5
+    gantry = (0.1234567, -0.0456789)
     with harness(**params) as h:
         for k in range(n):
             h.send_reference(k, ref(k))
         for k in range(n):
-            h.send_joints(k, EFFORTS)
+            h.send_joints(k, EFFORTS, gantry=gantry)
             h.send_state(k, tip(k))
-        h.spin_until(lambda: len(h.displacements) == n
+        h.spin_until(lambda: len(h.displacements) == n and len(h.encoders) == n
                      and all(len(w) == n for w in h.wrenches.values()))
-        for name, stream in zip(common.JOINT_NAMES, FORCE_STREAMS, strict=True):
+        for j, stream in enumerate(ENCODER_STREAMS):
+            ch = SensorChannel(1e-6, 3e-6, 1e-6, 11, stream)
+            assert [m.position[j] for m in h.encoders] == [ch.read(gantry[j]) for _ in range(n)]
+        for name, stream in zip(common.ROD_NAMES, FORCE_STREAMS, strict=True):
             ch = SensorChannel(5.0, -2.0, 0.5, 11, stream)
-            i = common.JOINT_NAMES.index(name)
+            i = common.ROD_NAMES.index(name)
             assert [m.wrench.force.z for m in h.wrenches[name]] == [
                 ch.read(EFFORTS[i]) for _ in range(n)]
         for axis, stream in zip('xyz', DISPLACEMENT_STREAMS, strict=True):

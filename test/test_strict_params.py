@@ -52,6 +52,8 @@ RUNTIME: dict[str, dict[str, Any]] = {
         'controller.law': 'pd',
         **{f'controller.{law}.{k}': [11.0, 12.0, 13.0]
            for law in ('pd', 'pd_gravity', 'computed_torque') for k in ('kp', 'kd')},
+        **{f'controller.{law}.{k}': [21.0, 22.0]
+           for law in ('pd', 'pd_gravity', 'computed_torque') for k in ('gantry_kp', 'gantry_kd')},
         'controller.model.mass_scale': 1.2,
         'controller.model.payload_kg': 2.0,
         'controller.force_limit_n': 5000.0,
@@ -233,9 +235,15 @@ def test_controller_changes_apply_to_its_laws(tmp_path: Path) -> None:
             assert ctrl.law_name == 'pd'
             for law in ('pd', 'pd_gravity', 'computed_torque'):
                 assert ctrl.gains[law] == ([11.0, 12.0, 13.0], [11.0, 12.0, 13.0])
-                assert list(ctrl.laws[law].kp) == [11.0, 12.0, 13.0]
+                assert ctrl.gantry_gains[law] == ([21.0, 22.0], [21.0, 22.0])
+                # the five joints' gains: the gantry's, then the rods'
+                assert list(ctrl.laws[law].kp) == [21.0, 22.0, 11.0, 12.0, 13.0]
+                assert list(ctrl.laws[law].kd) == [21.0, 22.0, 11.0, 12.0, 13.0]
             assert (ctrl.mass_scale, ctrl.payload_kg, ctrl.force_limit_n) == (1.2, 2.0, 5000.0)
-            assert ctrl.laws['pd'].force_limit_n == 5000.0
+            machine = MachineParams()
+            assert list(ctrl.laws['pd'].force_limits_n) == [
+                machine.gantry_x_force_max_n, machine.gantry_y_force_max_n, 5000.0, 5000.0,
+                5000.0]
             for timeout in ('reference_timeout_s', 'state_timeout_s'):
                 assert node.describe_parameter(timeout).read_only
         finally:

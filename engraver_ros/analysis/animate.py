@@ -157,8 +157,9 @@ def load_motion(bag_dir: str | Path) -> BagMotion:
                     if msg.points and msg.points[0].transforms:
                         tr = msg.points[0].transforms[0].translation
                         refs.append((_stamp_s(msg), (tr.x, tr.y, tr.z)))
-                else:
-                    pt = msg.point
+                else:  # a PoseStamped (a PointStamped in bags of the head alone)
+                    pose = getattr(msg, 'pose', None)
+                    pt = msg.point if pose is None else pose.position
                     tips.append((_stamp_s(msg), (pt.x, pt.y, pt.z)))
     except BagError:
         raise
@@ -390,11 +391,19 @@ def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[Machine
     anim.save(str(out), writer=writer, dpi=dpi)
 
 
+#: What ``engraver animate`` does (its --help).
+DESCRIPTION = ('Animate a run from its bag: the machine (gantry, rods, platform, tool) and the '
+               'tip path, reference and true. Exit code 2 for a bad bag.')
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog='engraver animate',
-        description='Animate a run from its bag: the machine (gantry, rods, platform, tool) '
-                    'and the tip path, reference and true. Exit code 2 for a bad bag.')
+    parser = argparse.ArgumentParser(prog='engraver animate', description=DESCRIPTION)
+    add_arguments(parser)
+    return parser
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``engraver animate`` (the CLI's subcommand and this module's own)."""
     parser.add_argument('bag', type=Path, help='the bag folder')
     parser.add_argument('-o', '--out', type=Path, default=None,
                         help=f'output .gif or .mp4 (mp4 needs ffmpeg); default '
@@ -408,12 +417,15 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--max-frames', type=int, default=None,
                         help='write at most the first N frames')
     parser.add_argument('--dpi', type=float, default=80.0, help='resolution (default 80)')
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``engraver animate BAG [-o OUT.gif] [--fps F] [--max-frames N]``; 2 on a bad bag."""
-    args = _parser().parse_args(argv)
+    return run(_parser().parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``engraver animate`` with parsed arguments (see :func:`add_arguments`)."""
     try:
         animate_bag(args.bag, args.out, fps=args.fps, every_s=args.every_s, speed=args.speed,
                     max_frames=args.max_frames, dpi=args.dpi)

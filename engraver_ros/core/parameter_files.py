@@ -86,7 +86,8 @@ def _node(*names: Iterable[str] | str) -> frozenset[str]:
 NODE_PARAMETERS: dict[str, frozenset[str]] = {
     'controller': _node(MACHINE_PARAMETERS, 'controller.law', 'controller.force_limit_n',
                         'controller.model.mass_scale', 'controller.model.payload_kg',
-                        [f'controller.{law}.{k}' for law in _LAWS for k in ('kp', 'kd')],
+                        [f'controller.{law}.{k}' for law in _LAWS
+                         for k in ('kp', 'kd', 'gantry_kp', 'gantry_kd')],
                         'reference_timeout_s', 'state_timeout_s', 'stamp_window_s'),
     'plant_simulator': _node(MACHINE_PARAMETERS, 'substeps', 'scenario.duration_s',
                              'scenario.name',
@@ -103,7 +104,8 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
     'inverse_kinematics': _node(MACHINE_PARAMETERS, 'unreachable', 'stamp_window_s'),
     'sensor_node': _node('sensors.rate_hz', 'sensors.seed', 'stamp_window_s',
                          [f'sensors.{g}.{k}_{u}' for g, u in (('force', 'n'),
-                                                              ('displacement', 'm'))
+                                                              ('displacement', 'm'),
+                                                              ('encoder', 'm'))
                           for k in ('noise_std', 'bias', 'resolution')]),
     'bag_recorder': _node('output_dir', 'storage', 'bag_name', 'topics', 'run.law',
                           'run.scenario', 'run.seed', 'run.gains_json', 'flush_period_s',

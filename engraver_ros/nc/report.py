@@ -480,7 +480,7 @@ class PlanResult:
 def run_plan(program: str, *, machine_file: str | None = None,
              work_offset_m: Sequence[float] | None = None, rate_hz: float = 1000.0,
              json_path: str | Path | None = None, png_path: str | Path | None = None,
-             kinematics: str = 'head_only') -> PlanResult:
+             kinematics: str | None = None) -> PlanResult:
     """``engraver plan``: read, interpret and plan ``program``, report, write the files.
 
     Args:
@@ -490,7 +490,8 @@ def run_plan(program: str, *, machine_file: str | None = None,
         rate_hz: the control rate [Hz].
         json_path, png_path: where to write the report and the figure (None: not).
         kinematics: 'head_only' (the gantry at home) or 'tcp' (A/B words read; the
-            gantry axes' peaks and the tilts reported too).
+            gantry axes' peaks and the tilts reported too); None: the machine file's
+            ``machine.kinematics``.
 
     Raises:
         FileNotFoundError: no such program or machine file; ConfigError: a bad machine
@@ -505,6 +506,8 @@ def run_plan(program: str, *, machine_file: str | None = None,
     machine_path = config_file(machine_file or 'machine.yaml')
     machine = load_machine_params(machine_path)
     offset = DEFAULT_WORK_OFFSET_M if work_offset_m is None else tuple(work_offset_m)
+    if kinematics is None:
+        kinematics = machine.kinematics
     run = load_program_run({'file': str(path), 'work_offset_m': [float(x) for x in offset]},
                            machine, rate_hz, kinematics)
     samples = sample_plan(run, machine, rate_hz)

@@ -195,7 +195,7 @@ class Controller(Node):
             reason = None
             if p.name == 'controller.law':
                 reason = check_value(p.value, None, None, LAW_NAMES)
-            elif p.name.endswith(('.kp', '.kd')) and p.name.startswith('controller.'):
+            elif p.name.endswith(('.kp', '.kd', '.gantry_kp', '.gantry_kd')) and p.name.startswith('controller.'):
                 values = list(p.value) if p.value is not None else []
                 gantry = p.name.rsplit('.', 1)[1].startswith('gantry_')
                 kind = p.name.rsplit('.', 1)[1].removeprefix('gantry_')
@@ -221,7 +221,7 @@ class Controller(Node):
             if p.name == 'controller.law':
                 self.law_name = str(p.value)
                 self.switched = True
-            elif p.name.startswith('controller.') and p.name.endswith(('.kp', '.kd')):
+            elif p.name.startswith('controller.') and p.name.endswith(('.kp', '.kd', '.gantry_kp', '.gantry_kd')):
                 law, key = p.name.split('.')[1], p.name.split('.')[2]
                 table = self.gantry_gains if key.startswith('gantry_') else self.gains
                 kp, kd = table[law]

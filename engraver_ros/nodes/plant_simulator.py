@@ -160,7 +160,8 @@ class PlantSimulator(Node):
         self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
         if self.follows_program:
             spec.pop('ramp_s', None)
-            self.duration_s = load_program_run(spec, machine, self.rate_hz).end_s
+            self.duration_s = load_program_run(spec, machine, self.rate_hz,
+                                               mode=machine.kinematics).end_s
         self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
         #: program runs: the newest nc/status's step (the end is known up to it), and
         #: whether the plant waits at a step for it (lockstep)

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..core import Kinematics, MachineParams, Trajectory, make_trajectory
+from ..core import Kinematics, MachineParams, TipSample, Trajectory, make_trajectory
 from ..nc.planner import FEED_SCALE_RANGE
 from ..nc.run import (
     DEFAULT_SETTLE_S,
@@ -94,7 +94,7 @@ def declare_trajectory(node: Node, machine: MachineParams, rate_hz: float
         if spec.pop('ramp_s'):
             raise ValueError('scenario.trajectory.ramp_s: a program starts from the home '
                              'tip itself (its first move); ramp_s must be 0')
-        return load_program_run(spec, machine, rate_hz)
+        return load_program_run(spec, machine, rate_hz, mode=machine.kinematics)
     kin = Kinematics(machine)
     return make_trajectory(spec, start_m=kin.pose_to_tip(kin.home_pose()))
 
@@ -122,6 +122,8 @@ class TrajectoryGenerator(Node):
             read_only=True, low=1e-4, high=1.0))
         declare(self, 'scenario.name', 'unnamed', 'scenario name', read_only=True)
         made = declare_trajectory(self, machine, self.rate_hz)
+        #: tcp with a program: the references carry the program's tilts (tool_sample)
+        self.tilted = machine.kinematics == 'tcp' and isinstance(made, ProgramRun)
         self.program: ProgramRun | None = made if isinstance(made, ProgramRun) else None
         self.trajectory: Trajectory = made.path if isinstance(made, ProgramRun) else made
         # a program's run (0 s in the scenario) ends with the program: a feed override or
@@ -196,8 +198,18 @@ class TrajectoryGenerator(Node):
             t = self.next_step / self.rate_hz
             if self.program is not None:
                 self._publish_status(stamp, t)
-            sample = self.trajectory.sample(t)
-            self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
+            if self.tilted:
+                assert self.program is not None
+                tool = self.program.path.tool_sample(t)
+                assert tool.alpha is not None and tool.beta is not None
+                rates, accs = tool.tilt_rates, tool.tilt_accelerations
+                self._msg = tip_reference_msg(
+                    stamp, TipSample(t, tool.tip, tool.tip_velocity, tool.tip_acceleration),
+                    msg=self._msg, tilts=(tool.alpha, tool.beta, float(rates[0]),
+                                          float(rates[1]), float(accs[0]), float(accs[1])))
+            else:
+                sample = self.trajectory.sample(t)
+                self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
             self.publisher.publish(self._msg)
             self.next_step += 1
             published = True
