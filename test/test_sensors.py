@@ -16,7 +16,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosutil import ros_context, spin_until, unique_domain
+from rosutil import machine_overrides, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -221,6 +221,7 @@ def harness(**params: Any) -> Iterator[Harness]:
     """The sensor node with ``params`` and a test node wired to all its topics."""
     overrides = [Parameter(name.replace('__', '.'), value=value) for name, value in
                  {'rate_hz': RATE, **params}.items()]
+    overrides = [*machine_overrides(), *overrides]
     with ros_context() as (context, executor):
         node = SensorNode(context=context, parameter_overrides=overrides)
         test = Node('sensor_test', context=context)

@@ -44,7 +44,8 @@ CONFIG = REPO / 'config'
 NODES = {'controller': Controller, 'plant_simulator': PlantSimulator,
          'trajectory_generator': TrajectoryGenerator, 'inverse_kinematics': InverseKinematics,
          'sensor_node': SensorNode, 'bag_recorder': BagRecorder}
-NEEDS_MACHINE = ('controller', 'plant_simulator', 'trajectory_generator', 'inverse_kinematics')
+NEEDS_MACHINE = ('controller', 'plant_simulator', 'trajectory_generator', 'inverse_kinematics',
+                 'sensor_node')
 
 #: Every parameter that may change at run time (all others are read-only), and a new value.
 RUNTIME: dict[str, dict[str, Any]] = {

@@ -180,7 +180,13 @@ def _reference(msg: Any) -> Sample:
     pos = _finite(_xyz(point.transforms[0].translation), 'position')
     _finite((*_xyz(point.velocities[0].linear), *_xyz(point.accelerations[0].linear)),
             'velocity or acceleration')
-    return Sample(stamp_of(msg.header.stamp), pos)
+    r = point.transforms[0].rotation
+    quat = _finite((r.x, r.y, r.z, r.w), 'rotation')
+    try:  # the tool's tilts (identity: a vertical tool in tcp, the free tilts of head_only)
+        tilts = tilts_of_quaternion(*quat)
+    except ValueError as err:
+        raise Rejected('non_finite', f'rotation: {err}') from err
+    return Sample(stamp_of(msg.header.stamp), pos, tilts)
 
 
 #: The checks and values of each data topic the analysis reads.

@@ -58,7 +58,8 @@ def contour_error(run: RunData) -> ContourError | None:
     offset = tuple(float(x) for x in json.loads(data['work_offset_m']))
     config = InterpreterConfig(start_m=start, work_offset_m=offset,  # type: ignore[arg-type]
                                tool_offsets_m=machine.tool_length_offsets_m,
-                               tolerance_m=machine.path_tolerance_m)
+                               tolerance_m=machine.path_tolerance_m,
+                               axes='XYZAB' if machine.kinematics == 'tcp' else 'XYZ')
     program = parse_program(data['program_text'], config, data.get('program', '<bag>'))
     prims = programmed_path(program)
     distance = path_distance(run.tip, prims) if prims else np.zeros(len(run.time_s))

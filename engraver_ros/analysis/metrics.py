@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.machine_simulate import tool_axis_angle
 from .contour import contour_metrics
 from .faults import run_faults
 from .series import AXES, NS_PER_S, RunData, load_run
@@ -228,6 +229,21 @@ def check_settings(settle_s: float | None, band_m: float) -> None:
         raise ValueError(f'band_m must be a finite band > 0 [m], got {band_m}')
 
 
+def _tool_axis(run: RunData, late: np.ndarray) -> dict[str, float] | None:
+    """tcp: the angle between the reference and the true tool axis [rad], max and RMS,
+    whole run and settled; None in head_only (the head's tilts are not a reference) or
+    without tilts in the bag."""
+    if run.kinematics != 'tcp' or run.tilts is None or run.tilt_reference is None:
+        return None
+    angle = tool_axis_angle(run.tilt_reference, run.tilts)
+
+    def stats(values: np.ndarray) -> tuple[float, float]:
+        return float(np.max(values)), float(np.sqrt(np.mean(values ** 2)))
+
+    (mx, rms), (smx, srms) = stats(angle), stats(angle[late])
+    return {'max_rad': mx, 'rms_rad': rms, 'settled_max_rad': smx, 'settled_rms_rad': srms}
+
+
 def analyze_run(run: RunData, *, settle_s: float | None = None,
                 band_m: float = DEFAULT_BAND_M) -> dict[str, Any]:
     """The metrics of a run (a JSON-ready mapping; a time that never comes is None).
@@ -266,6 +282,10 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
     - ``contour`` (None without a part program in the bag): the true tip's distance from
       the programmed path (:mod:`.contour`), max and RMS, whole run and settled, where the
       largest is, and per program line.
+    - ``kinematics`` (the machine's mode), ``tool_axis`` (tcp only, else None): the angle
+      between the reference and the true tool axis [rad], ``max_rad``, ``rms_rad`` and
+      their ``settled_`` values; ``gantry_forces``: per axis the commanded ``min_n`` and
+      ``max_n`` (0 in head_only: the gantry is clamped).
 
     Args:
         run: The run, as load_run() reads it.
@@ -329,5 +349,11 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
         'contour': contour_metrics(run, settle),
+        'kinematics': run.kinematics,
+        'tool_axis': _tool_axis(run, late),
+        'gantry_forces': {name: {'min_n': float(np.min(run.gantry_forces[:, i])),
+                                 'max_n': float(np.max(run.gantry_forces[:, i]))}
+                          for i, name in enumerate(('gantry_x', 'gantry_y'))}
+        if run.gantry_forces.size else None,
         **run_faults(run),
     }

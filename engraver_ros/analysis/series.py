@@ -6,6 +6,7 @@ the commands the plant did not apply are told from the applied ones (:mod:`.comm
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,19 @@ class RunData:
     tilts: np.ndarray | None = None
     """(N, 2) true tool tilts alpha, beta [rad] from tip/state's orientation; None in a
     bag whose tip/state is a PointStamped (before the 5-DOF machine)."""
+    tilt_reference: np.ndarray | None = None
+    """(N, 2) reference tilts [rad] from tip/reference's rotation (meaningful in tcp; the
+    identity of head_only references reads 0)."""
+
+    @property
+    def kinematics(self) -> str:
+        """The machine's kinematic mode, from the bag's custom_data (``machine``);
+        head_only for a bag from before the 5-DOF machine."""
+        try:
+            machine = json.loads(self.custom_data['machine'])
+        except (KeyError, ValueError):
+            return 'head_only'
+        return str(machine.get('kinematics', 'head_only'))
     custom_data: dict[str, str] = field(default_factory=dict)
     disturbance_force: np.ndarray | None = None
     """(N, 3) force at the tool tip over [t_k, t_k+1) [N] (zero at a sample without one),
@@ -223,6 +237,7 @@ def load_run(path: str | Path) -> RunData:
          for topic, samples in streams.samples.items()}
     account, forces = account_commands(s['/joint_states'], s['/rod_forces/command'], rate_hz)
     refs = _by_stamp(s['/tip/reference'], 1)
+    ref_tilts = _by_stamp(s['/tip/reference'], 2)
     tips = _by_stamp(s['/tip/state'], 1)
     tilts = _by_stamp(s['/tip/state'], 2)
     states = _by_stamp(s['/joint_states'], 1)
@@ -251,6 +266,8 @@ def load_run(path: str | Path) -> RunData:
                    rod_lengths=joints[:, 2:],
                    gantry=joints[:, :2], gantry_forces=efforts[held][:, :2],
                    tilts=tool_tilts,
+                   tilt_reference=np.array([ref_tilts[k] for k in stamps],
+                                           dtype=float).reshape(-1, 2),
                    custom_data=streams.custom_data,
                    disturbance_force=disturbance,
                    state_stamps_ns=np.array([v.stamp for v in s['/joint_states']], np.int64),

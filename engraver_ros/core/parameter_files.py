@@ -102,7 +102,8 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                                   'feed_override', 'feed_hold',
                                   [f'scenario.trajectory.{k}' for k in _TRAJECTORY]),
     'inverse_kinematics': _node(MACHINE_PARAMETERS, 'unreachable', 'stamp_window_s'),
-    'sensor_node': _node('sensors.rate_hz', 'sensors.seed', 'stamp_window_s',
+    'sensor_node': _node(MACHINE_PARAMETERS, 'sensors.rate_hz', 'sensors.seed', 'stamp_window_s',
+                         'markers.rate_hz', 'markers.path_points',
                          [f'sensors.{g}.{k}_{u}' for g, u in (('force', 'n'),
                                                               ('displacement', 'm'),
                                                               ('encoder', 'm'))
@@ -126,11 +127,11 @@ OWNED_NAMESPACES: dict[str, tuple[str, ...]] = {
     'trajectory_generator': ('scenario.trajectory.', 'lead_steps', 'batch_period_s',
                              'feed_override', 'feed_hold'),
     'inverse_kinematics': ('unreachable',),
-    'sensor_node': ('sensors.',),
+    'sensor_node': ('sensors.', 'markers.'),
     'bag_recorder': ('run.', 'output_dir', 'storage', 'bag_name', 'topics', 'flush_period_s'),
 }
 for _name in NODE_PARAMETERS:
-    if _name != 'bag_recorder' and _name != 'sensor_node':
+    if _name != 'bag_recorder':
         OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], f'{MACHINE_NAMESPACE}.')
     OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], *SHARED_PARAMETERS)
 

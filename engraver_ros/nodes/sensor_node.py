@@ -21,6 +21,11 @@ Publishes (every ``rate_hz / sensors.rate_hz``-th plant sample, chosen by step i
         same stamp [m].
     sensors/gantry_encoders (sensor_msgs/JointState): gantry_x, gantry_y: the linear
         encoders' readings of the gantry's positions [m] (position only).
+    machine/markers (visualization_msgs/MarkerArray): the machine (gantry, carriage, rods,
+        platforms, tool) and the recent tool path, frame world, from the true joints (the
+        head's pose by forward kinematics), at ``markers.rate_hz`` of sim time (30 Hz: the
+        steps where floor(k * 30 / rate_hz) steps up; 0 = none), for Foxglove's 3D panel
+        (docs/visualization.md).
     /diagnostics: counts of published, dropped and unmatched samples.
 
 A tip/state whose reference is not there yet waits for it (the reference chain may lag
@@ -42,7 +47,13 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 
+from visualization_msgs.msg import MarkerArray
+
+from ..core.kinematics import WorkspaceError
+from ..core.machine_kinematics import MachineKinematics
 from ..core.sensors import SensorChannel, decimation
+from ..viz.geometry import machine_geometry
+from ..viz.markers import PathTrail, machine_markers
 from . import common
 
 __all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
@@ -107,6 +118,8 @@ class SensorNode(Node):
         self._encoder_msg.name = list(common.GANTRY_NAMES)
         self._encoder_pub = self.create_publisher(JointState, 'sensors/gantry_encoders',
                                                   common.DATA_QOS)
+        self._marker_pub = self.create_publisher(MarkerArray, 'machine/markers',
+                                                 common.DATA_QOS)
 
         self._inputs = 0  # messages received (the drain watches it)
         window_s = common.declare_stamp_window(self)
@@ -130,7 +143,7 @@ class SensorNode(Node):
             'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
             'decimation': str(self.decimation), 'mode': self.mode})
         for key in ('published_wrenches', 'published_displacements', 'published_encoders',
-                    'missing_reference'):
+                    'published_markers', 'missing_reference'):
             self.diagnostics.count(key, 0)
         self._status('OK', 'waiting for joint_states and tip/state')
 
@@ -161,6 +174,15 @@ class SensorNode(Node):
                                                     seed, DISPLACEMENT_STREAMS)
         self.encoder_channels = self._channels('encoder', 'm', 'gantry encoder', seed,
                                                ENCODER_STREAMS)
+        self.machine = common.declare_machine(self)
+        self.marker_rate_hz = float(common.declare(
+            self, 'markers.rate_hz', 30.0, 'rate of machine/markers in sim time [Hz] (0: '
+            'none); at most rate_hz', read_only=True, low=0.0, high=self.rate_hz))
+        trail = int(common.declare(
+            self, 'markers.path_points', 300, 'tip positions kept in the tool_path marker',
+            read_only=True, low=2, high=100000))
+        self.kinematics = MachineKinematics(self.machine, self.machine.kinematics)
+        self.trail = PathTrail(trail)
 
     def _channels(self, group: str, unit: str, what: str, seed: int,
                   streams: Sequence[int]) -> tuple[SensorChannel, ...]:
@@ -213,6 +235,8 @@ class SensorNode(Node):
                              in zip(positions[:2], self.encoder_channels, strict=True)]
         self._encoder_pub.publish(encoders)
         self.diagnostics.count('published_encoders')
+        if self._marker_step(stamp):
+            self._publish_markers(stamp, positions)
         if not self._started:
             self._started = True
             self._status('OK', 'measuring')
@@ -317,6 +341,30 @@ class SensorNode(Node):
         return last - first
 
     # -- output ------------------------------------------------------------------------------
+
+    def _marker_step(self, stamp: int) -> bool:
+        """Whether step k (of ``stamp``) carries markers: k = 0 and where
+        floor(k * markers.rate_hz / rate_hz) steps up (a fixed choice of steps, whatever
+        the load)."""
+        if self.marker_rate_hz <= 0.0:
+            return False
+        k = common.step_of(stamp, self.rate_hz)
+        ratio = self.marker_rate_hz / self.rate_hz
+        return k == 0 or math.floor(k * ratio) > math.floor((k - 1) * ratio)
+
+    def _publish_markers(self, stamp: int, positions: Sequence[float]) -> None:
+        """The machine's markers at the true joints ``positions``; a pose the forward
+        kinematics cannot solve is counted (``unsolved_marker_poses``), not drawn."""
+        try:
+            geometry = machine_geometry(self.machine, positions, kinematics=self.kinematics)
+        except (WorkspaceError, ValueError) as err:
+            self.diagnostics.count('unsolved_marker_poses')
+            self._status('WARN', f'machine/markers: no pose for joints {list(positions)}: '
+                         f'{err}')
+            return
+        self.trail.append(geometry.tool_tip)
+        self._marker_pub.publish(machine_markers(geometry, stamp, path_points=self.trail.points()))
+        self.diagnostics.count('published_markers')
 
     def _missing(self) -> None:
         self.diagnostics.count('missing_reference')
