@@ -10,5 +10,8 @@
       computed_torque:
         kp: [2000.0, 2000.0, 2000.0]   # [1/s^2] per rod; paper's number
         kd: [89.44, 89.44, 89.44]      # [1/s] per rod; critical damping (paper: 6000)
+        # the gantry axes (5-DOF machine, machine.kinematics tcp): the rods' dynamics
+        gantry_kp: [2000.0, 2000.0]    # [1/s^2] gantry_x, gantry_y; choice (as the rods)
+        gantry_kd: [89.44, 89.44]      # [1/s] gantry_x, gantry_y; critical damping
       model:
         mass_scale: 1.0            # [-] model masses / plant masses (1.2 = 20 % heavy); default 1.0

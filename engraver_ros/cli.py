@@ -7,9 +7,9 @@ import dataclasses
 import json
 import sys
 import time
-from typing import Any
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .core import (

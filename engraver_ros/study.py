@@ -220,6 +220,7 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
     from datetime import UTC, datetime
 
     from .analysis import analyze_bag, compare_bags
+    from .study_machine import machine_section
 
     machine = machine or MachineParams()
     docs = Path(docs_path)
@@ -427,10 +428,12 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
         'computed-torque band Kp dt/2 < Kd < 2/dt is derived in docs/model.md.',
         '',
         *_checks_section(results),
+        *machine_section(),
         '## Reproduce',
         '',
-        '`make paper` (about 6 minutes on 2 cores): runs the nine bags into `bags/study/`,',
-        'analyzes them and rewrites this file and `docs/figures/`.',
+        '`make paper` (about 8 minutes on 2 cores): runs the nine bags into `bags/study/`,',
+        'analyzes them, runs the 5-axis programs (section 4) and rewrites this file and',
+        '`docs/figures/`. Section 4 alone: `python -m engraver_ros.study_machine`.',
         '',
     ]
     docs.write_text('\n'.join(lines), encoding='utf-8')

@@ -272,36 +272,43 @@ def test_inverse_kinematics_takes_the_tilts_in_tcp_and_refuses_them_in_head_only
                        np.array([0.1, -0.2, 0.05]))
     tilts = (0.05, -0.08, 0.1, 0.2, -0.3, 0.4)
     for machine, expect_ok in ((TCP, True), (MACHINE, False)):
-        with ros_context() as (ctx, ex):
-            ik = InverseKinematics(context=ctx, parameter_overrides=machine_overrides(
-                kinematics=machine.kinematics))
-            tap = Node('tap', context=ctx)
-            pub = tap.create_publisher(MultiDOFJointTrajectory, 'tip/reference', REFERENCE_QOS)
-            got: list[JointTrajectory] = []
-            tap.create_subscription(JointTrajectory, 'joint_reference', got.append,
-                                    REFERENCE_QOS)
-            ex.add_node(ik)
-            ex.add_node(tap)
-            assert spin_until(ex, lambda: ik.count_publishers('tip/reference') >= 1)
-            pub.publish(tip_reference_msg(0, sample, tilts=tilts))
-            if expect_ok:
-                assert spin_until(ex, lambda: len(got) == 1)
-                a, b = tilts_of_quaternion(*tool_quaternion(tilts[0], tilts[1]))
-                q, qd, qdd = MachineKinematics(TCP, 'tcp').joint_motion_of_tool(
-                    sample.position, sample.velocity, sample.acceleration, a, b, tilts[2:4],
-                    tilts[4:6])
-                point = got[0].points[0]
-                np.testing.assert_array_equal(point.positions, q)
-                np.testing.assert_array_equal(point.velocities, qd)
-                np.testing.assert_array_equal(point.accelerations, qdd)
-                assert abs(q[0]) > 0.01  # the gantry takes the tilted tool's offset
-            else:
-                counters = ik.diagnostics.counters
-                assert spin_until(ex, lambda: counters.get(
-                    'dropped_bad_reference_head_only_tilt') == 1)
-                assert got == []
-            ik.destroy_node()
-            tap.destroy_node()
+        ik_converts(machine, expect_ok, sample, tilts)
+
+
+def ik_converts(machine: Any, expect_ok: bool, sample: TipSample,
+                tilts: tuple[float, ...]) -> None:
+    """One tilted reference through an IK node of ``machine``: converted bit for bit as
+    the core (tcp), or dropped and counted (head_only)."""
+    with ros_context() as (ctx, ex):
+        ik = InverseKinematics(context=ctx, parameter_overrides=machine_overrides(
+            kinematics=machine.kinematics))
+        tap = Node('tap', context=ctx)
+        pub = tap.create_publisher(MultiDOFJointTrajectory, 'tip/reference', REFERENCE_QOS)
+        got: list[JointTrajectory] = []
+        tap.create_subscription(JointTrajectory, 'joint_reference', got.append,
+                                REFERENCE_QOS)
+        ex.add_node(ik)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: ik.count_publishers('tip/reference') >= 1)
+        pub.publish(tip_reference_msg(0, sample, tilts=tilts))
+        if expect_ok:
+            assert spin_until(ex, lambda: len(got) == 1)
+            a, b = tilts_of_quaternion(*tool_quaternion(tilts[0], tilts[1]))
+            q, qd, qdd = MachineKinematics(TCP, 'tcp').joint_motion_of_tool(
+                sample.position, sample.velocity, sample.acceleration, a, b, tilts[2:4],
+                tilts[4:6])
+            point = got[0].points[0]
+            np.testing.assert_array_equal(point.positions, q)
+            np.testing.assert_array_equal(point.velocities, qd)
+            np.testing.assert_array_equal(point.accelerations, qdd)
+            assert abs(q[0]) > 0.01  # the gantry takes the tilted tool's offset
+        else:
+            counters = ik.diagnostics.counters
+            assert spin_until(ex, lambda: counters.get(
+                'dropped_bad_reference_head_only_tilt') == 1)
+            assert got == []
+        ik.destroy_node()
+        tap.destroy_node()
 
 
 def test_controller_in_tcp_is_the_five_joint_law() -> None:

@@ -189,7 +189,8 @@ def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
         'pd', [Parameter('reference_timeout_s', value=0.2)])
     try:
         q = KIN.rod_lengths(KIN.home_pose())
-        state_pub.publish(joint_state(step_stamp(1, 1000.0), five([math.nan, 0.3, 0.3]), five([0, 0, 0])))
+        state_pub.publish(joint_state(step_stamp(1, 1000.0), five([math.nan, 0.3, 0.3]),
+                                      five([0, 0, 0])))
         bad_names = joint_state(step_stamp(2, 1000.0), five(q), five([0, 0, 0]))
         bad_names.name = ['a', 'b']
         state_pub.publish(bad_names)

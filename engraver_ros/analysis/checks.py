@@ -7,7 +7,9 @@ A message that fails a check is skipped by the analysis and counted per topic an
 
 - content (:func:`decode`): ``bad_length`` (a wrong count of joints, values, points or
   transforms), ``bad_names`` (joint names other than gantry_x, gantry_y, rod_1..3 in
-  any order (a bag from before the 5-DOF machine: rod_1..3), or than tool_tip), ``non_finite`` (a NaN or infinite value in any field read);
+  any order (a bag from before the 5-DOF machine: rod_1..3), or than tool_tip),
+  ``non_finite`` (a NaN or infinite value in any field read, or a rotation that is not a
+  unit quaternion with the tool axis up);
 - stamps (:func:`screen_stamps`): ``off_grid`` (not k / rate_hz in whole ns; checked only
   when the bag's custom_data has rate_hz), ``out_of_window`` (a jump of more than
   :data:`STAMP_WINDOW_S` past the newest accepted stamp that the stream then comes back
@@ -28,8 +30,8 @@ import numpy as np
 
 from ..core.machine_kinematics import tilts_of_quaternion
 
-__all__ = ['HEAD_JOINT_NAMES', 'JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected', 'Rejections',
-           'Sample', 'decode', 'on_grid', 'screen_stamps']
+__all__ = ['HEAD_JOINT_NAMES', 'JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected',
+           'Rejections', 'Sample', 'decode', 'on_grid', 'screen_stamps']
 
 NS_PER_S = 1_000_000_000
 

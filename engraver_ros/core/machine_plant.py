@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from .gantry_dynamics import GantryPlant
@@ -77,7 +78,7 @@ class MachinePlant(abc.ABC):
         """
 
     @abc.abstractmethod
-    def propose(self, efforts: Vec5, tip_force: Vec) -> Any:
+    def propose(self, efforts: Vec5, tip_force: Sequence[float]) -> Any:
         """Integrate one period from the current state without taking it.
 
         Raises:
@@ -93,7 +94,7 @@ class MachinePlant(abc.ABC):
     def hold(self) -> None:
         """One period braked: every joint locked where it is, at rest, no drive force."""
 
-    def step(self, efforts: Vec5, tip_force: Vec = (0.0, 0.0, 0.0)) -> None:
+    def step(self, efforts: Vec5, tip_force: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Advance one period with the efforts [N] and a tool-tip force [N, world] held."""
         self.commit(self.propose(efforts, tip_force))
 
@@ -140,7 +141,7 @@ class ClampedPlant(MachinePlant):
                              f'force, got gantry efforts ({efforts[0]:.6g}, {efforts[1]:.6g})'
                              ' N (they must be 0)')
 
-    def propose(self, efforts: Vec5, tip_force: Vec) -> Any:
+    def propose(self, efforts: Vec5, tip_force: Sequence[float]) -> Any:
         self.check_efforts(efforts)
         return self.head.propose(efforts[2:], tip_force)
 
@@ -194,7 +195,7 @@ class TcpPlant(MachinePlant):
     def check_efforts(self, efforts: Vec5) -> None:
         return None
 
-    def propose(self, efforts: Vec5, tip_force: Vec) -> Any:
+    def propose(self, efforts: Vec5, tip_force: Sequence[float]) -> Any:
         return self.machine.propose(efforts[:2], efforts[2:], tip_force)
 
     def commit(self, step: Any) -> None:

@@ -158,6 +158,10 @@ def tool_axis_angle(tilts_a: Any, tilts_b: Any) -> FloatArray:
     return np.asarray(2.0 * np.arcsin(np.minimum(chord / 2.0, 1.0)))
 
 
+def _vec5(v: list[float]) -> tuple[float, float, float, float, float]:
+    return (v[0], v[1], v[2], v[3], v[4])
+
+
 def reference_tilts(alpha: float | None, beta: float | None
                     ) -> tuple[float | None, float | None]:
     """The tilts [rad] as they reach the IK through tip/reference's quaternion (None: free).
@@ -218,9 +222,9 @@ def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajector
         q_d, qd_d, qdd_d = kin.joint_motion_of_tool(
             ref.tip, ref.tip_velocity, ref.tip_acceleration, alpha, beta,
             ref.tilt_rates, ref.tilt_accelerations, tool_length_extra_m)
-        rq, rqd, rqdd = (tuple(v.tolist()) for v in (q_d, qd_d, qdd_d))
+        rq, rqd, rqdd = (_vec5(v.tolist()) for v in (q_d, qd_d, qdd_d))
         ql, qdl = plant.joint_state_values()
-        q, qd = tuple(ql), tuple(qdl)
+        q, qd = _vec5(ql), _vec5(qdl)
         tau = command(rq, rqd, rqdd, q, qd)
         tip, a, b = plant.tool_pose_values()
         out['tip_ref'][k] = ref.tip

@@ -24,7 +24,6 @@ The rules (docs/graph.md, "Parameter files are strict"):
 from __future__ import annotations
 
 import dataclasses
-
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -27,6 +27,8 @@ __all__ = [
 MACHINE_NAMESPACE = 'machine'
 #: Values of ``machine.kinematics``: the gantry clamped at home (the paper) or 5-axis TCP.
 KINEMATICS_MODES: tuple[str, ...] = ('head_only', 'tcp')
+#: The values each string field of :class:`MachineParams` may take.
+_STRING_CHOICES: dict[str, tuple[str, ...]] = {'kinematics': KINEMATICS_MODES}
 
 
 class ConfigError(ValueError):
@@ -200,7 +202,7 @@ class MachineParams:
     # Not fields (no annotation): the names whose values are 3-vectors, and lists.
     _vectors = ('platform_inertia_kg_m2', 'chain_inertia_kg_m2')
     _lists = ('tool_length_offsets_m',)
-    _strings = {'kinematics': KINEMATICS_MODES}
+    _strings = ('kinematics',)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -213,8 +215,8 @@ class MachineParams:
                 values = _floats(value, f.name)
                 object.__setattr__(self, f.name, values)
             elif f.name in self._strings:
-                if value not in self._strings[f.name]:
-                    raise ValueError(f'{f.name} must be one of {self._strings[f.name]}, got '
+                if value not in _STRING_CHOICES[f.name]:
+                    raise ValueError(f'{f.name} must be one of {_STRING_CHOICES[f.name]}, got '
                                      f'{value!r}')
                 continue
             else:

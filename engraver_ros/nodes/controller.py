@@ -66,6 +66,9 @@ State = tuple[Vec5, Vec5]
 #: (counted), and the newest is answered when it comes.
 JOIN_SETTLE_S = 0.25
 
+#: Endings of the gain parameters (controller.<law>.<gain>).
+_GAINS = ('.kp', '.kd', '.gantry_kp', '.gantry_kd')
+
 _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
 
@@ -195,7 +198,7 @@ class Controller(Node):
             reason = None
             if p.name == 'controller.law':
                 reason = check_value(p.value, None, None, LAW_NAMES)
-            elif p.name.endswith(('.kp', '.kd', '.gantry_kp', '.gantry_kd')) and p.name.startswith('controller.'):
+            elif p.name.startswith('controller.') and p.name.endswith(_GAINS):
                 values = list(p.value) if p.value is not None else []
                 gantry = p.name.rsplit('.', 1)[1].startswith('gantry_')
                 kind = p.name.rsplit('.', 1)[1].removeprefix('gantry_')
@@ -221,7 +224,7 @@ class Controller(Node):
             if p.name == 'controller.law':
                 self.law_name = str(p.value)
                 self.switched = True
-            elif p.name.startswith('controller.') and p.name.endswith(('.kp', '.kd', '.gantry_kp', '.gantry_kd')):
+            elif p.name.startswith('controller.') and p.name.endswith(_GAINS):
                 law, key = p.name.split('.')[1], p.name.split('.')[2]
                 table = self.gantry_gains if key.startswith('gantry_') else self.gains
                 kp, kd = table[law]

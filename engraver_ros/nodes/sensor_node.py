@@ -46,7 +46,6 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
-
 from visualization_msgs.msg import MarkerArray
 
 from ..core.kinematics import WorkspaceError
