@@ -411,3 +411,19 @@ def test_quaternions_of_the_tool_axis_round_trip() -> None:
         tilts_of_quaternion(0.0, 0.0, 0.0, 2.0)
     with pytest.raises(ValueError, match='not upward'):
         tilts_of_quaternion(1.0, 0.0, 0.0, 0.0)
+
+
+def test_the_5_axis_section_goes_before_reproduce_and_replaces_itself() -> None:
+    from engraver_ros.study_machine import MachineRun, machine_section, splice_section
+
+    run = MachineRun('chamfer_lettering.ngc', 'pd', 35.5, 1e-4, 2e-3, 1e-5, 2e-4, 500.0,
+                     -400.0, -20.0, (0.026, 0.18), 1.0)
+    section = machine_section([run])
+    assert section[0].startswith('## 4. The whole 5-DOF machine')
+    row = next(line for line in section if line.startswith('| pd |'))
+    assert row == '| pd | 35.50 | 0.1000 | 2.0000 | 0.0100 | 0.2000 | 500 | -400 .. -20 | 26, 180 |'
+    text = '# R\n\n## 3. x\n\ntext\n\n## Reproduce\n\nmake paper\n'
+    once = splice_section(text, section)
+    assert once.index('## 3. x') < once.index('## 4. The whole') < once.index('## Reproduce')
+    assert splice_section(once, section) == once  # replaced, not added again
+    assert once.endswith('## Reproduce\n\nmake paper\n')
