@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter
 
 from engraver_ros.bringup import DomainLock
 from engraver_ros.core import load_machine_params
-from engraver_ros.nodes.common import serve_deadline
+from engraver_ros.nodes.common import serve_deadline, stamp_ns
 
 _BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
 _DOMAINS = itertools.count(_BASE + os.getpid() % 50)
@@ -140,3 +140,15 @@ def stop_in_order(procs: dict[str, Any], timeout_s: float = 60.0) -> dict[str, i
         procs[name].send_signal(signal.SIGINT)
         codes[name] = procs[name].wait(timeout=timeout_s)
     return codes
+
+
+def bag_messages(bag: Path, topic: str, by_stamp: bool = True) -> list[Any]:
+    """Every message of ``topic`` in the bag, deserialized (rosbags), in header stamp order
+    (``by_stamp``) or in bag order."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)]) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        out = [reader.deserialize(raw, c.msgtype)
+               for c, _, raw in reader.messages(connections=connections)]
+    return sorted(out, key=lambda m: stamp_ns(m.header.stamp)) if by_stamp else out

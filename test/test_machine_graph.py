@@ -14,8 +14,14 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosbags.highlevel import AnyReader
-from rosutil import isolated_env, machine_overrides, ros_context, spin_until, unique_domain
+from rosutil import (
+    bag_messages,
+    isolated_env,
+    machine_overrides,
+    ros_context,
+    spin_until,
+    unique_domain,
+)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -90,12 +96,7 @@ def bringup(folder: Path, name: str, *args: str) -> dict[str, Any]:
     return json.loads(out.stdout[out.stdout.index('{'):])
 
 
-def messages(bag: Path, topic: str) -> list[Any]:
-    with AnyReader([bag]) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        out = [reader.deserialize(raw, c.msgtype)
-               for c, _, raw in reader.messages(connections=connections)]
-    return sorted(out, key=lambda m: stamp_ns(m.header.stamp))
+messages = bag_messages
 
 
 # -- head_only: today's bags -------------------------------------------------------------------
@@ -146,18 +147,11 @@ def test_head_only_bag_holds_the_encoders_and_the_markers_at_30_hz(
 def messages_of_markers(bag: Path) -> list[tuple[int, Any]]:
     """(step, MarkerArray) of machine/markers, by the step its markers are stamped with."""
     out = []
-    for array in (m for m in _raw_messages(bag, '/machine/markers')):
+    for array in bag_messages(bag, '/machine/markers', by_stamp=False):
         stamps = {stamp_ns(m.header.stamp) for m in array.markers}
         assert len(stamps) == 1
         out.append((round(stamps.pop() * RATE_HZ / 1e9), array))
     return sorted(out, key=lambda x: x[0])
-
-
-def _raw_messages(bag: Path, topic: str) -> list[Any]:
-    with AnyReader([bag]) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        return [reader.deserialize(raw, c.msgtype)
-                for c, _, raw in reader.messages(connections=connections)]
 
 
 # -- tcp: the graph equals the core loop ---------------------------------------------------------

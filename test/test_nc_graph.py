@@ -14,7 +14,14 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
-from rosutil import isolated_env, machine_overrides, ros_context, spin_until, unique_domain
+from rosutil import (
+    bag_messages,
+    isolated_env,
+    machine_overrides,
+    ros_context,
+    spin_until,
+    unique_domain,
+)
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from engraver_ros.core import load_controller_config, load_machine_params, simulate
@@ -71,12 +78,7 @@ def run_bringup(folder: Path, program: Path, name: str) -> subprocess.CompletedP
                           text=True, env=isolated_env(unique_domain()), cwd=REPO, timeout=300)
 
 
-def messages(bag: Path, topic: str) -> list[Any]:
-    with AnyReader([bag]) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        out = [reader.deserialize(raw, c.msgtype)
-               for c, _, raw in reader.messages(connections=connections)]
-    return sorted(out, key=lambda m: stamp_ns(m.header.stamp))
+messages = bag_messages
 
 
 @pytest.fixture(scope='module')
