@@ -244,6 +244,12 @@ def test_analyze_reports_the_tool_axis_error_of_a_tcp_run(tcp_run: dict[str, Any
     assert tool['rms_rad'] == pytest.approx(float(np.sqrt(np.mean(angle ** 2))), rel=1e-9)
     assert tool['max_rad'] > 0.0 and tool['settled_max_rad'] <= tool['max_rad']
     assert metrics['kinematics'] == 'tcp'
+    from engraver_ros.analysis.report import format_metrics
+
+    text = format_metrics(metrics)
+    assert f'tool axis error (programmed to true tool axis, tcp): max {angle.max() * 1e3:.4f} mrad' \
+        in text
+    assert 'gantry forces (commanded): gantry_x' in text
     assert metrics['gantry_forces']['gantry_x']['max_n'] == pytest.approx(
         float(core.efforts[:, 0].max()))
 

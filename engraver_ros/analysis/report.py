@@ -88,6 +88,16 @@ def format_metrics(metrics: dict[str, Any]) -> str:
         worst = sorted(c['per_line'].items(), key=lambda kv: -kv[1]['max_m'])[:5]
         lines.append('  worst lines: ' + ', '.join(
             f'{line}: {v["max_m"] * 1e3:.4f} mm' for line, v in worst))
+    tool = m.get('tool_axis')
+    if tool is not None:
+        lines += ['', f'tool axis error (programmed to true tool axis, tcp): max '
+                  f'{tool["max_rad"] * 1e3:.4f} mrad, RMS {tool["rms_rad"] * 1e3:.4f} mrad; after '
+                  f'{m["settle_s"]:g} s: max {tool["settled_max_rad"] * 1e3:.4f} mrad, RMS '
+                  f'{tool["settled_rms_rad"] * 1e3:.4f} mrad']
+    gantry = m.get('gantry_forces')
+    if gantry is not None and m.get('kinematics') == 'tcp':
+        lines.append('gantry forces (commanded): ' + ', '.join(
+            f'{axis} {v["min_n"]:.1f} .. {v["max_n"]:.1f} N' for axis, v in gantry.items()))
     tm = m['timing']
     lines += ['', f'loop timing (stamps): period mean {_num(tm["period_mean_s"], 1e3)} ms, '
               f'jitter {_num(tm["period_jitter_s"], 1e3, ".4f")} ms, min '
