@@ -34,7 +34,7 @@ import numpy as np
 
 from .dynamics import Dynamics
 from .integrator import PlantDivergedError
-from .kernel import HeadKernel, Vec, frame_bias, solve3, solve_spd3
+from .kernel import HeadKernel, Vec, solve3, solve_spd3
 from .kinematics import WorkspaceError
 from .params import MachineParams
 from .validate import FloatArray, finite_array
@@ -96,73 +96,30 @@ class GantryDynamics:
             (p_xy [kg m], rows of P = dp_xy/dx, bias d^2 p_xy/dt^2 at x'' = 0 [kg m/s^2]).
             Bodies: the axis bodies at -(a_k + k zp) n (sum of moments -D(zp) n, the
             kernel's D = d0 + d1 zp); per rod, cylinder and piston (moment
-            m_rod B_i + S_i u_i, S_i = m1 c1 + m2 (L_i - c2)).
+            m_rod B_i + S_i u_i, S_i = m1 c1 + m2 (L_i - c2), from the kernel's rod loop).
         """
-        k = self.kernel
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
-        m2, c2, m1c1 = k.m2, k.c2, k.m1c1
+        rods: list[float] = []
+        self.kernel._terms(sa, ca, sb, cb, z, da, db, dz, rods)
+        return self._moment(sa, ca, sb, cb, z, da, db, dz, rods)
+
+    def _moment(self, sa: float, ca: float, sb: float, cb: float, z: float, da: float,
+                db: float, dz: float, rods: list[float]) -> HeadMoment:
+        """:meth:`head_moment_values` from the rods' share the kernel computed."""
+        k = self.kernel
         big_d = k.d0 + k.d1 * z
         d1 = k.d1
-        # Axis bodies: -D n, n = (sb, -sa cb, ca cb).
-        px_, py_ = -big_d * sb, big_d * sa * cb
-        # d/d(alpha, beta, zp) of -D n (x, y rows).
-        jx = [0.0, -big_d * cb, -d1 * sb]
-        jy = [big_d * ca * cb, -big_d * sa * sb, d1 * sa * cb]
-        da2, dab, db2 = da * da, da * db, db * db
+        # Axis bodies: -D n, n = (sb, -sa cb, ca cb), and d/d(alpha, beta, zp) (x, y rows).
         n1x, n1y = cb * db, -ca * cb * da + sa * sb * db
-        n2x = -sb * db2
-        n2y = sa * cb * da2 + 2.0 * ca * sb * dab + sa * cb * db2
-        hx = -big_d * n2x - 2.0 * d1 * dz * n1x
-        hy = -big_d * n2y - 2.0 * d1 * dz * n1y
-        # Rods (the kernel's joint-point formulas and bias terms).
-        sasb, sacb, casb, cacb = sa * sb, sa * cb, ca * sb, ca * cb
-        wzx, wzy, wzz = -sb, sacb, -cacb
-        e1x, e1y, e1z, nb_x, nb_y, nb_z, e2y, e2z = frame_bias(sa, ca, sb, cb, z, da, db, dz)
-        zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
-        zsasb, zcasb = z * sasb, z * casb
-        px_ += self._joint_base_moment[0]
-        py_ += self._joint_base_moment[1]
-        for bx, by, px, py in k.joints:
-            wy = px * sasb + py * ca + zsacb
-            wz = py * sa - px * casb - zcacb
-            dx, dy = px * cb - zsb - bx, wy - by
-            way, waz = -wz, wy
-            wbx = -px * sb - zcb
-            wby = px * sacb - zsasb
-            wbz = zcasb - px * cacb
-            ln = (dx * dx + dy * dy + wz * wz) ** 0.5
-            inv = 1.0 / ln
-            ux, uy, uz = dx * inv, dy * inv, wz * inv
-            ja = uy * way + uz * waz
-            jb = ux * wbx + uy * wby + uz * wbz
-            jz = ux * wzx + uy * wzy + uz * wzz
-            vx = wbx * db + wzx * dz
-            vy = way * da + wby * db + wzy * dz
-            vz = waz * da + wbz * db + wzz * dz
-            rate = ja * da + jb * db + jz * dz
-            s = m1c1 + m2 * (ln - c2)
-            sl = s * inv
-            px_ += s * ux
-            py_ += s * uy
-            # d(S u)/dx_j = m2 L_j u + (S / L)(w_j - L_j u), w_j = d(joint point)/dx_j.
-            kq = m2 - sl
-            jx[0] += kq * ja * ux
-            jx[1] += kq * jb * ux + sl * wbx
-            jx[2] += kq * jz * ux + sl * wzx
-            jy[0] += kq * ja * uy + sl * way
-            jy[1] += kq * jb * uy + sl * wby
-            jy[2] += kq * jz * uy + sl * wzy
-            # Bias: m2 L'' u + 2 m2 L' u' + S u'', u' = (v - L' u) / L,
-            # u'' = (a0 - L'' u - 2 L' u') / L, L'' = u . a0 + (|v|^2 - L'^2) / L.
-            acx = px * e1x + nb_x
-            acy = px * e1y + py * e2y + nb_y
-            ua0 = ux * acx + uy * acy + uz * (px * e1z + py * e2z + nb_z)
-            lb = ua0 + (vx * vx + vy * vy + vz * vz - rate * rate) * inv
-            udx, udy = (vx - rate * ux) * inv, (vy - rate * uy) * inv
-            tw = 2.0 * rate * kq
-            hx += kq * lb * ux + tw * udx + sl * acx
-            hy += kq * lb * uy + tw * udy + sl * acy
-        return ((px_, py_), ((jx[0], jx[1], jx[2]), (jy[0], jy[1], jy[2])), (hx, hy))
+        n2x = -sb * db * db
+        n2y = sa * cb * da * da + 2.0 * ca * sb * da * db + sa * cb * db * db
+        mx, my, jx0, jx1, jx2, jy0, jy1, jy2, hx, hy = rods
+        base_x, base_y = self._joint_base_moment
+        return ((-big_d * sb + base_x + mx, big_d * sa * cb + base_y + my),
+                ((jx0, -big_d * cb + jx1, -d1 * sb + jx2),
+                 (big_d * ca * cb + jy0, -big_d * sa * sb + jy1, d1 * sa * cb + jy2)),
+                (-big_d * n2x - 2.0 * d1 * dz * n1x + hx,
+                 -big_d * n2y - 2.0 * d1 * dz * n1y + hy))
 
     # -- pose space, plain floats -----------------------------------------------------------
 
@@ -194,8 +151,10 @@ class GantryDynamics:
         a, b, z = s[2], s[3], s[4]
         gxd, gyd, da, db, dz = sd
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
-        mm, c, gv, lengths, rows, rates, _ = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz)
-        _, (px, py), (hx, hy) = self.head_moment_values(a, b, z, da, db, dz)
+        rods: list[float] = []
+        mm, c, gv, lengths, rows, rates, _ = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz,
+                                                                rods)
+        _, (px, py), (hx, hy) = self._moment(sa, ca, sb, cb, z, da, db, dz, rods)
         fx, fy, fz = tip_force
         qx, qy = axis_forces[0] - hx + fx, axis_forces[1] - hy + fy
         if friction:

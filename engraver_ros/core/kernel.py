@@ -187,7 +187,15 @@ class HeadKernel:
         return self._terms(sin(a), cos(a), sin(b), cos(b), z, da, db, dz)
 
     def _terms(self, sa: float, ca: float, sb: float, cb: float, z: float, da: float,
-               db: float, dz: float) -> Terms:
+               db: float, dz: float, moment: list[float] | None = None) -> Terms:
+        """M, c, G and the rods' lengths, Jacobian rows, rates and bias accelerations.
+
+        Args:
+            moment: a list to fill with the rods' share of the head's first moment for the
+                5-DOF machine (``GantryDynamics.head_moment_values``): [p_x, p_y, dp_x/dx
+                (3), dp_y/dx (3), bias x, bias y] [kg m, kg m/s^2], from the same per-rod
+                values (None: not computed).
+        """
         # The hot path, written out in scalars for speed (docs/model.md derives each line).
         g, m2, c2, kc, m1c1 = self.g, self.m2, self.c2, self.kc, self.m1c1
         # Bodies on the axis (closed form, docs/model.md section "Bodies on the axis").
@@ -218,6 +226,7 @@ class HeadKernel:
         bias: list[float] = []
         zsb, zcb, zsacb, zcacb = z * sb, z * cb, z * sacb, z * cacb
         zsasb, zcasb = z * sasb, z * casb
+        mx = my = jx0 = jx1 = jx2 = jy0 = jy1 = jy2 = hx = hy = 0.0
         for bx, by, px, py in self.joints:
             wy = px * sasb + py * ca + zsacb
             wz = py * sa - px * casb - zcacb
@@ -272,7 +281,28 @@ class HeadKernel:
             lengths.append(ln)
             rows.append((ja, jb, jz))
             rates.append(rate)
-            bias.append(ua0 + vperp2 * inv)
+            lb = ua0 + vperp2 * inv  # L'' at x'' = 0
+            bias.append(lb)
+            if moment is not None:
+                # the rod's first moment m_rod B_i + S u, S = m1 c1 + m2 (L - c2) (the
+                # axis bodies and m_rod B_i are GantryDynamics'); d(S u)/dx_j = m2 L_j u
+                # + (S / L)(w_j - L_j u); its bias m2 L'' u + 2 m2 L' u' + S u''
+                s = m1c1 + m2 * lc
+                sl = s * inv
+                kq = m2 - sl
+                mx += s * ux
+                my += s * uy
+                jx0 += kq * ja * ux
+                jx1 += kq * jb * ux + sl * wbx
+                jx2 += kq * jz * ux + sl * wzx
+                jy0 += kq * ja * uy + sl * way
+                jy1 += kq * jb * uy + sl * wby
+                jy2 += kq * jz * uy + sl * wzy
+                tw = 2.0 * rate * kq
+                hx += kq * lb * ux + tw * (vx - rate * ux) * inv + sl * acx
+                hy += kq * lb * uy + tw * (vy - rate * uy) * inv + sl * acy
+        if moment is not None:
+            moment[:] = [mx, my, jx0, jx1, jx2, jy0, jy1, jy2, hx, hy]
         return ((m11, m12, m13, m22, m23, m33), (c1_, c2_, c3_), (g1, g2, g3), lengths, rows,
                 rates, bias)
 
