@@ -176,7 +176,17 @@ def _bench(args: argparse.Namespace) -> int:
         from .bench import print_graph_benchmark, run_graph_benchmark
 
         print(f'engraver {__version__} graph benchmark (six processes, 1 kHz)')
-        print_graph_benchmark(run_graph_benchmark())
+        figures = run_graph_benchmark()
+        print_graph_benchmark(figures)
+        if args.json:
+            from pathlib import Path
+
+            from .bench import graph_verdicts
+
+            Path(args.json).write_text(json.dumps(
+                {'figures': figures, 'targets_met': graph_verdicts(figures)}, indent=2) + '\n',
+                encoding='utf-8')
+            print(f'wrote {args.json}')
     return 0
 
 
@@ -306,7 +316,11 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
     bench.add_argument('--graph', action='store_true',
-                       help='also run the node graph: lockstep and realtime (about 1 min)')
+                       help='also run the node graph: lockstep and realtime, head_only and '
+                            'tcp (about 3 min)')
+    bench.add_argument('--json', metavar='FILE',
+                       help='with --graph: also write the graph figures and the targets met '
+                            'as JSON (the printed names)')
     bench.set_defaults(func=_bench)
     ana = sub.add_parser(
         'analyze', help="a bag's metrics and figures",

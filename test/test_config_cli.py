@@ -152,3 +152,18 @@ def test_core_is_free_of_rclpy() -> None:
     code = ('import sys, engraver_ros.core, engraver_ros.cli; '
             'sys.exit(1 if "rclpy" in sys.modules else 0)')
     subprocess.run([sys.executable, '-c', code], timeout=60, check=True)
+
+
+def test_graph_benchmark_verdicts_name_each_target_per_mode() -> None:
+    from engraver_ros.bench import GRAPH_TARGETS, graph_verdicts
+
+    figures = {'echo_paced_1khz_rtt_p99_ms': 1.0,
+               'lockstep_cpu_us_per_step_total': 800.0, 'lockstep_real_time_factor_median': 2.4,
+               'realtime_1000hz_missed_fraction': 0.009, 'realtime_1000hz_latency_p99_ms': 1.6,
+               'tcp_lockstep_cpu_us_per_step_total': 801.0,
+               'tcp_lockstep_real_time_factor_median': 2.5}
+    assert GRAPH_TARGETS['cpu_us_per_step'] == 800.0
+    assert graph_verdicts(figures) == {
+        'cpu_us_per_step': True, 'lockstep_real_time_factor': False,
+        'realtime_1000hz_missed': True, 'realtime_1000hz_p99': False,
+        'tcp_cpu_us_per_step': False, 'tcp_lockstep_real_time_factor': True}
