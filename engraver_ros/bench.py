@@ -186,7 +186,9 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     and how many states the controller answered without their own reference; at the
     first rate once more with the plant and controller at SCHED_FIFO, where permitted.
     Each kinematic mode after the first (``tcp``: the whole 5-DOF machine) gets its own
-    lockstep runs and 1 kHz realtime run, its figures prefixed ``tcp_``.
+    lockstep runs and 1 kHz realtime run, its figures prefixed ``tcp_``; the lockstep runs
+    are repeated with the six nodes in one process (``bringup --composed``), prefixed
+    ``composed_`` (its CPU is one process's, ``..._cpu_us_per_step_composed``).
     """
     import shutil
     import statistics
@@ -202,12 +204,16 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
         echo = measure_echo(2000, rate)
         for key in ('rtt_p50_ms', 'rtt_p99_ms'):
             figures[f'echo_{label}_{key}'] = echo[key]
-    for mode_index, kin in enumerate(kinematics):
-        prefix = '' if mode_index == 0 else f'{kin}_'
+    lockstep_cases = [(kin, False, '' if i == 0 else f'{kin}_')
+                      for i, kin in enumerate(kinematics)]
+    lockstep_cases += [(kin, True, 'composed_' if i == 0 else f'composed_{kin}_')
+                       for i, kin in enumerate(kinematics)]
+    for kin, composed, prefix in lockstep_cases:
         runs = []
         for i in range(repeats):
             lock = bringup(scenario='paper_simulation.yaml', output_dir=output_dir,
-                           name=f'{prefix}lockstep_{i}', progress=None, kinematics=kin)
+                           name=f'{prefix}lockstep_{i}', progress=None, kinematics=kin,
+                           composed=composed)
             runs.append((float(last_status(lock.bag_path, 'plant_simulator')[
                 'real_time_factor']), lock))
         runs.sort(key=lambda r: r[0])

@@ -392,7 +392,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             extra: dict[str, list[str]] | None = None,
             check_counts: bool | None = None,
             rt_priority: int = DEFAULT_RT_PRIORITY,
-            program: str | None = None, kinematics: str | None = None) -> BringupResult:
+            program: str | None = None, kinematics: str | None = None,
+            composed: bool = False) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -422,6 +423,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             run ends with the program (its planned end plus the settling time).
         kinematics: override the machine file's ``machine.kinematics`` (head_only or
             tcp) for every node.
+        composed: run the six nodes in one process on one executor
+            (:mod:`engraver_ros.nodes.composed`) instead of six processes: the same
+            arguments per node, the same topics and bag (no niceness or SCHED_FIFO).
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
@@ -500,15 +504,21 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     cpu_end: dict[str, float] = {}
     limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * duration_s
     stops = _StopSignals()
+    if composed:
+        node_args = log_dir / 'composed_nodes.json'
+        node_args.write_text(json.dumps({name: cmd[3:] for name, cmd in commands.items()},
+                                        indent=1), encoding='utf-8')
+        commands = {'composed': [sys.executable, '-m', 'engraver_ros.nodes.composed',
+                                 str(node_args)]}
     try:
-        for node in NODES:
+        for node in commands:
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env,
                                            # a terminal's Ctrl-C goes to bringup only,
                                            # which stops the graph in order
                                            start_new_session=True,
-                                           preexec_fn=_background
+                                           preexec_fn=None if composed else _background
                                            if node in BACKGROUND.get(mode, frozenset())
                                            else _realtime_loop(
                                                max(1, rt_priority - REALTIME_LOOP[node]))
@@ -554,8 +564,11 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         pass  # the graph is stopped below, then the signal is reported
     finally:
         # the plant first (sim time stops), then upstream to the recorder's producers
-        _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
-        _stop(procs, ['bag_recorder'], 20.0)
+        if composed:
+            _stop(procs, ['composed'], 30.0)
+        else:
+            _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
+            _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():
             f.close()

@@ -121,7 +121,7 @@ def _bringup(args: argparse.Namespace) -> int:
                          name=args.name, timeout_s=args.timeout_s,
                          progress=None if args.quiet else sys.stderr,
                          rt_priority=args.rt_priority, program=args.program,
-                         kinematics=args.kinematics)
+                         kinematics=args.kinematics, composed=args.composed)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -297,6 +297,9 @@ def _parser() -> argparse.ArgumentParser:
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
     up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    up.add_argument('--composed', action='store_true',
+                    help='the six nodes in one process on one executor (ROS 2 composition): '
+                         'the same topics and bag, less CPU per step')
     up.add_argument('--rt-priority', type=int, default=0, metavar='N',
                     help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
                          'where permitted (default 0: normal scheduling)')

@@ -122,12 +122,12 @@ def bag_arrays(bag: Path | str) -> dict[str, np.ndarray]:
 
 
 def start_bringup(folder: Path, name: str, env: dict[str, str],
-                  scenario: Path | None = None) -> subprocess.Popen[str]:
+                  scenario: Path | None = None, *extra: str) -> subprocess.Popen[str]:
     scenario = scenario or write_scenario(folder)
     return subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', 'computed_torque.yaml', '--output-dir', str(folder), '--name', name,
-         '--quiet', '--json', '--timeout-s', '240'],
+         '--quiet', '--json', '--timeout-s', '240', *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
 
 
@@ -228,6 +228,17 @@ def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> No
     assert counts['/clock'] == STEPS + 1  # and the final one
     assert clean['result']['faults'] == {}
     assert clean['result']['warnings'] == []
+
+
+def test_a_composed_run_records_the_same_bag(clean: dict[str, Any], tmp_path: Path) -> None:
+    """The six nodes in one process (bringup --composed): every data topic bit for bit the
+    six processes' run, and every node reported as in a clean run."""
+    result = finish(start_bringup(tmp_path, 'composed', isolated_env(unique_domain()), None,
+                                  '--composed'))
+    assert digests(result['bag']) == clean['digests']
+    assert result['faults'] == {} and result['warnings'] == []
+    assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
+            'inverse_kinematics', 'trajectory_generator'} <= set(result['node_status'])
 
 
 def test_sigstop_of_every_other_node_mid_run_changes_nothing(

@@ -72,6 +72,7 @@ __all__ = [
     'params_files',
     'read_joint_values',
     'run_node',
+    'run_nodes',
     'serve_deadline',
     'set_stamp',
     'stamp_ns',
@@ -729,6 +730,17 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     executor), its optional ``close()``, and the node and rclpy are shut down: exit code 0,
     no traceback, in both modes. Signals after the first are ignored.
     """
+    return run_nodes([make_node], args, events_executor)
+
+
+def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
+              events_executor: bool = True) -> int:
+    """:func:`run_node` for several nodes in one process, on one executor (composition).
+
+    The nodes are built in order; after a stop signal each node's ``drain`` runs in order
+    (so list a node after those it records: the recorder last), then every node's final
+    /diagnostics, the acknowledgement waits, and each ``close()``, in order.
+    """
     argv = list(sys.argv if args is None else args)
     try:  # a missing or bad file: one line, not rclpy.init's RCLError
         check_params_files(argv)
@@ -737,12 +749,13 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
         return 2
     stop = StopRequest()  # before rclpy.init: a signal during start-up stops as well
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node: Node | None = None
+    nodes: list[Node] = []
     code = 0
     try:
         try:
-            node = make_node()
-            check_overrides(node)
+            for make_node in makers:
+                nodes.append(make_node())
+                check_overrides(nodes[-1])
         except (ParameterException, ConfigError, ValueError) as err:
             files = params_files(argv)
             where = f' (parameter files: {", ".join(files)})' if files else ''
@@ -758,8 +771,12 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             executor: Any = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        stop.hook = getattr(node, 'on_stop_signal', None)
+        hooks = [getattr(node, 'on_stop_signal', None) for node in nodes]
+        hooks = [h for h in hooks if callable(h)]
+        for node in nodes:
+            executor.add_node(node)
+        stop.hook = (hooks[0] if len(hooks) == 1 else
+                     (lambda: [h() for h in hooks]) if hooks else None)
         # Everything built so far (rclpy, numpy, rosbags' type store, the node) lives as
         # long as the process: keep it out of the collector's full passes, which otherwise
         # stall a 1 kHz loop for tens of milliseconds.
@@ -771,29 +788,32 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
             executor.spin_until_future_complete(never, timeout_sec=timeout_s)
 
         while not stop.requested and rclpy.ok():
-            spin(serve_deadline(node, idle_s=STOP_POLL_S))
+            spin(min(serve_deadline(node, idle_s=STOP_POLL_S) for node in nodes))
         # a node that works off a backlog (the recorder, the sensors) drains it first, so
         # that what it publishes meanwhile is covered by the acknowledgement wait below
-        drain = getattr(node, 'drain', None)
-        if stop.requested and callable(drain) and rclpy.ok():
-            drain(spin)
-        final = getattr(node, 'diagnostics', None)
-        if isinstance(final, Diagnostics) and rclpy.ok():
-            # the final counters, for the recorder (it is stopped last); no spin after it:
-            # callbacks served then would go on stepping past the final status (the plant
-            # published 24 more states); wait_acknowledged below sees it delivered
-            final.publish()
-        if stop.requested and rclpy.ok():
-            late = wait_acknowledged(node)
-            if late:
-                # a reader in a process stopping at the same moment never acknowledges
-                node.get_logger().info(f'not every reader acknowledged {", ".join(late)} '
-                                       f'within {ACK_WAIT_S:g} s (readers that stopped at '
-                                       'the same time never do)')
+        for node in nodes:
+            drain = getattr(node, 'drain', None)
+            if stop.requested and callable(drain) and rclpy.ok():
+                drain(spin)
+        for node in nodes:
+            final = getattr(node, 'diagnostics', None)
+            if isinstance(final, Diagnostics) and rclpy.ok():
+                # the final counters, for the recorder (it is stopped last); no spin after
+                # it: callbacks served then would go on stepping past the final status (the
+                # plant published 24 more states); wait_acknowledged below sees it delivered
+                final.publish()
+        for node in nodes:
+            if stop.requested and rclpy.ok():
+                late = wait_acknowledged(node)
+                if late:
+                    # a reader in a process stopping at the same moment never acknowledges
+                    node.get_logger().info(f'not every reader acknowledged {", ".join(late)} '
+                                           f'within {ACK_WAIT_S:g} s (readers that stopped at '
+                                           'the same time never do)')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in nodes:
             close = getattr(node, 'close', None)
             if callable(close):
                 close()
