@@ -771,12 +771,16 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             executor: Any = EventsExecutor()
         else:
             executor = rclpy.executors.SingleThreadedExecutor()
-        hooks = [getattr(node, 'on_stop_signal', None) for node in nodes]
-        hooks = [h for h in hooks if callable(h)]
+        hooks: list[Callable[[], None]] = [
+            h for h in (getattr(node, 'on_stop_signal', None) for node in nodes) if callable(h)]
         for node in nodes:
             executor.add_node(node)
-        stop.hook = (hooks[0] if len(hooks) == 1 else
-                     (lambda: [h() for h in hooks]) if hooks else None)
+
+        def on_stop() -> None:
+            for hook in hooks:
+                hook()
+
+        stop.hook = on_stop if hooks else None
         # Everything built so far (rclpy, numpy, rosbags' type store, the node) lives as
         # long as the process: keep it out of the collector's full passes, which otherwise
         # stall a 1 kHz loop for tens of milliseconds.
