@@ -230,17 +230,6 @@ def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> No
     assert clean['result']['warnings'] == []
 
 
-def test_a_composed_run_records_the_same_bag(clean: dict[str, Any], tmp_path: Path) -> None:
-    """The six nodes in one process (bringup --composed): every data topic bit for bit the
-    six processes' run, and every node reported as in a clean run."""
-    result = finish(start_bringup(tmp_path, 'composed', isolated_env(unique_domain()), None,
-                                  '--composed'))
-    assert digests(result['bag']) == clean['digests']
-    assert result['faults'] == {} and result['warnings'] == []
-    assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
-            'inverse_kinematics', 'trajectory_generator'} <= set(result['node_status'])
-
-
 def test_sigstop_of_every_other_node_mid_run_changes_nothing(
         clean: dict[str, Any], tmp_path: Path) -> None:
     """Each non-plant node stopped for 3 s of wall time in turn: the same bag."""
@@ -439,16 +428,23 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
 
 def test_two_concurrent_bringups_equal_the_solo_run(clean: dict[str, Any],
                                                     tmp_path: Path) -> None:
-    """Two bringups at once, neither given a domain: each picks its own."""
+    """Two bringups at once, neither given a domain: each picks its own. The second runs
+    the six nodes in one process (bringup --composed): its bag too is bit for bit the six
+    processes' solo run, with every node reporting as in a clean run."""
     env = isolated_env(0)
     del env['ROS_DOMAIN_ID']
-    procs = [start_bringup(tmp_path / name, name, env)
-             for name in ('first', 'second') if (tmp_path / name).mkdir() is None]
+    procs = [start_bringup(tmp_path / name, name, env, None, *extra)
+             for name, extra in (('first', ()), ('second', ('--composed',)))
+             if (tmp_path / name).mkdir() is None]
     results = [finish(p) for p in procs]
     assert results[0]['domain_id'] != results[1]['domain_id']
     for result in results:
         assert digests(result['bag']) == clean['digests']
         assert 'foreign_publishers' not in result['faults'].get('plant_simulator', {})
+    composed = results[1]
+    assert composed['faults'] == {} and composed['warnings'] == []
+    assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
+            'inverse_kinematics', 'trajectory_generator'} <= set(composed['node_status'])
 
 
 UNREACHABLE = """/**:
