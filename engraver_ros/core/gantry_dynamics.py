@@ -195,15 +195,23 @@ class GantryDynamics:
         sv, sdv = _vec5(s, 's'), _vec5(sd, 'sd')
         a, b, z = sv[2:].tolist()
         da, db, dz = sdv[2:].tolist()
-        mm, c, g, _, _, _, _ = self.kernel.terms(a, b, z, da, db, dz)
-        _, prow, h = self.head_moment_values(a, b, z, da, db, dz)
+        return self._pose_terms(a, b, z, da, db, dz)[:3]
+
+    def _pose_terms(self, a: float, b: float, z: float, da: float, db: float, dz: float
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, list[float]]:
+        """:meth:`pose_terms` and the rods' bias accelerations J_L' x' [m/s^2], from one
+        pass of the kernel's rod loop."""
+        sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
+        rods: list[float] = []
+        mm, c, g, _, _, _, bias = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz, rods)
+        _, prow, h = self._moment(sa, ca, sb, cb, z, da, db, dz, rods)
         m = np.zeros((5, 5))
         m[0, 0], m[1, 1] = self.x_mass_kg, self.y_mass_kg
         m[0, 2:], m[1, 2:] = prow
         m[2:, 0], m[2:, 1] = prow
         m11, m12, m13, m22, m23, m33 = mm
         m[2:, 2:] = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
-        return m, np.array([h[0], h[1], *c]), np.array([0.0, 0.0, *g])
+        return m, np.array([h[0], h[1], *c]), np.array([0.0, 0.0, *g]), bias
 
     # -- joint space ------------------------------------------------------------------------
 
@@ -228,8 +236,7 @@ class GantryDynamics:
             raise WorkspaceError(f'rod Jacobian singular at pose {[a, b, z]}')
         s = np.array([qv[0], qv[1], a, b, z])
         sd = np.array([qdv[0], qdv[1], *xd])
-        m, c, g = self.pose_terms(s, sd)
-        bias = self.kernel.rod_motion(a, b, z, *xd)[3]
+        m, c, g, bias = self._pose_terms(a, b, z, xd[0], xd[1], xd[2])
         jinv = np.linalg.inv(np.array(rows))
         smap = np.eye(5)
         smap[2:, 2:] = jinv
