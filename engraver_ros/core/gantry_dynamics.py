@@ -152,27 +152,16 @@ class GantryDynamics:
         gxd, gyd, da, db, dz = sd
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
         rods: list[float] = []
-        mm, c, gv, lengths, rows, rates, _ = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz,
-                                                                rods)
+        terms = self.kernel._terms(sa, ca, sb, cb, z, da, db, dz, rods)
+        mm = terms[0]
         _, (px, py), (hx, hy) = self._moment(sa, ca, sb, cb, z, da, db, dz, rods)
-        fx, fy, fz = tip_force
-        qx, qy = axis_forces[0] - hx + fx, axis_forces[1] - hy + fy
+        qx, qy = axis_forces[0] - hx + tip_force[0], axis_forces[1] - hy + tip_force[1]
         if friction:
             ffx, ffy = self.friction_values(gxd, gyd)
             qx, qy = qx - ffx, qy - ffy
-        f1, f2, f3 = rod_forces
-        kernel = self.kernel
-        if stops and (min(lengths) < kernel.lmin or max(lengths) > kernel.lmax):
-            s1, s2, s3 = kernel.stop_forces(lengths, rates)
-            f1, f2, f3 = f1 + s1, f2 + s2, f3 + s3
-        r0, r1, r2 = rows
-        # J_T^T f as in HeadKernel.accel.
-        r = z + kernel.ld
-        q1 = r0[0] * f1 + r1[0] * f2 + r2[0] * f3 - c[0] - gv[0] + r * (ca * cb * fy + sa * cb * fz)
-        q2 = r0[1] * f1 + r1[1] * f2 + r2[1] * f3 - c[1] - gv[1] \
-            - r * (cb * fx + sa * sb * fy - ca * sb * fz)
-        q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2] \
-            - (sb * fx - sa * cb * fy + ca * cb * fz)
+        # the head's rows: its rod, end-stop and tip forces as in HeadKernel.accel
+        q1, q2, q3 = self.kernel.pose_forces(sa, ca, sb, cb, z, terms, rod_forces, tip_force,
+                                             stops)
         ix, iy = 1.0 / self.x_mass_kg, 1.0 / self.y_mass_kg
         m11, m12, m13, m22, m23, m33 = mm
         schur = (m11 - ix * px[0] * px[0] - iy * py[0] * py[0],

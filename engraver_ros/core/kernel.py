@@ -340,7 +340,21 @@ class HeadKernel:
         """
         a, b, z = x
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
-        mm, c, gv, lengths, rows, rates, _ = self._terms(sa, ca, sb, cb, z, v[0], v[1], v[2])
+        terms = self._terms(sa, ca, sb, cb, z, v[0], v[1], v[2])
+        q1, q2, q3 = self.pose_forces(sa, ca, sb, cb, z, terms, forces, tip_force, stops)
+        return solve_spd3(terms[0], q1, q2, q3)
+
+    def pose_forces(self, sa: float, ca: float, sb: float, cb: float, z: float, terms: Terms,
+                    forces: Vec, tip_force: Vec, stops: bool) -> Vec:
+        """The pose-space right-hand side J_L^T (F + F_stop) + J_tip^T f - c - G.
+
+        Args:
+            sa, ca, sb, cb, z: sin and cos of the tilts, and zp, of the pose.
+            terms: :meth:`_terms` at the pose and its rate.
+            forces: rod forces [N]; tip_force: force on the tool tip [N];
+            stops: add the end-stop forces beyond the stroke.
+        """
+        _, c, gv, lengths, rows, rates, _ = terms
         f1, f2, f3 = forces
         if stops and (min(lengths) < self.lmin or max(lengths) > self.lmax):
             s1, s2, s3 = self.stop_forces(lengths, rates)
@@ -354,7 +368,7 @@ class HeadKernel:
             - r * (cb * fx + sa * sb * fy - ca * sb * fz)
         q3 = r0[2] * f1 + r1[2] * f2 + r2[2] * f3 - c[2] - gv[2] \
             - (sb * fx - sa * cb * fy + ca * cb * fz)
-        return solve_spd3(mm, q1, q2, q3)
+        return (q1, q2, q3)
 
 
 def frame_bias(sa: float, ca: float, sb: float, cb: float, z: float, da: float, db: float,
