@@ -48,18 +48,14 @@ def contour_error(run: RunData) -> ContourError | None:
     if 'program_text' not in data:
         raise ValueError(f'{run.path}: the bag names program {data.get("program")} but holds '
                          f'no text of it ({data.get("program_text_missing", "not recorded")})')
-    from ..core import Kinematics, MachineParams
+    from ..core import MachineParams
     from ..nc.distance import path_distance, programmed_path
-    from ..nc.interpreter import InterpreterConfig, parse_program
+    from ..nc.interpreter import parse_program
+    from ..nc.run import machine_interpreter_config
 
     machine = MachineParams.from_mapping(json.loads(data['machine']), source=f'{run.path}')
-    kin = Kinematics(machine)
-    start = tuple(float(x) for x in kin.pose_to_tip(kin.home_pose()))
     offset = tuple(float(x) for x in json.loads(data['work_offset_m']))
-    config = InterpreterConfig(start_m=start, work_offset_m=offset,  # type: ignore[arg-type]
-                               tool_offsets_m=machine.tool_length_offsets_m,
-                               tolerance_m=machine.path_tolerance_m,
-                               axes='XYZAB' if machine.kinematics == 'tcp' else 'XYZ')
+    config = machine_interpreter_config(machine, offset, machine.kinematics)
     program = parse_program(data['program_text'], config, data.get('program', '<bag>'))
     prims = programmed_path(program)
     distance = path_distance(run.tip, prims) if prims else np.zeros(len(run.time_s))

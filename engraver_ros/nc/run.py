@@ -102,6 +102,21 @@ class ProgramRun:
         return self.program.moves[index].source.line
 
 
+def machine_interpreter_config(machine: MachineParams, work_offset_m: Any,
+                               mode: str = 'head_only') -> InterpreterConfig:
+    """The interpreter's view of ``machine`` in kinematic ``mode``: the start at the home
+    tip, G54 = ``work_offset_m`` [m], the tool table, the G64 tolerance, and in tcp the A
+    and B axes with their tilt limit."""
+    kin = Kinematics(machine)
+    start = kin.pose_to_tip(kin.home_pose())
+    return InterpreterConfig(start_m=tuple(float(x) for x in start),  # type: ignore[arg-type]
+                             work_offset_m=tuple(float(x) for x in work_offset_m),  # type: ignore[arg-type]
+                             tool_offsets_m=machine.tool_length_offsets_m,
+                             tolerance_m=machine.path_tolerance_m,
+                             axes='XYZAB' if mode == 'tcp' else 'XYZ',
+                             tilt_max_rad=machine.tilt_max_rad if mode == 'tcp' else None)
+
+
 def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float,
                      mode: str = 'head_only') -> ProgramRun:
     """Read, interpret and plan the program of a ``type: program`` trajectory.
@@ -136,15 +151,7 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
         path = program_file(name).resolve()
     except FileNotFoundError as err:
         raise ProgramError(name, 0, 0, '', str(err)) from err
-    kin = Kinematics(machine)
-    start = kin.pose_to_tip(kin.home_pose())
-    config = InterpreterConfig(start_m=tuple(float(x) for x in start),  # type: ignore[arg-type]
-                               work_offset_m=tuple(float(x) for x in offset),  # type: ignore[arg-type]
-                               tool_offsets_m=machine.tool_length_offsets_m,
-                               tolerance_m=machine.path_tolerance_m,
-                               axes='XYZAB' if mode == 'tcp' else 'XYZ',
-                               tilt_max_rad=machine.tilt_max_rad if mode == 'tcp' else None)
-    program = load_program(path, config)
+    program = load_program(path, machine_interpreter_config(machine, offset, mode))
     planned = plan_program(program, machine, 1.0 / positive(rate_hz, 'rate_hz'), mode)
     if not math.isfinite(planned.duration_s):
         raise PlanError(f'{path}: the planned motion has no end')
