@@ -16,12 +16,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
-import yaml
-
 from .analysis.faults import LEVEL_NAMES
 from .bagfile import BagError, bag_name, read_summary
 from .core import ConfigError
-from .core.parameter_files import RunFiles, resolve_run_files
+from .core.parameter_files import RunFiles, resolve_run_files, write_parameter_file
 from .core.sensors import decimation
 from .paths import config_file
 
@@ -200,11 +198,9 @@ BRINGUP_SETS: dict[str, str] = {
 def kinematics_parameter_file(kinematics: str) -> Path:
     """A temporary parameter file setting ``machine.kinematics`` for every node (the
     caller removes it)."""
-    content = {'/**': {'ros__parameters': {'machine': {'kinematics': kinematics}}}}
-    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_kinematics_',
-                                     delete=False) as tmp:
-        yaml.safe_dump(content, tmp)
-    return Path(tmp.name)
+    return write_parameter_file(
+        {'/**': {'ros__parameters': {'machine': {'kinematics': kinematics}}}},
+        'engraver_kinematics_')
 
 
 def run_duration_s(run: RunFiles, rate_hz: float) -> float:
@@ -475,10 +471,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         'output_dir': str(out), 'bag_name': bag, 'storage': storage,
         'run': {'law': active_law, 'scenario': scen.name, 'seed': int(seed_used),
                 'gains_json': json.dumps(gains)}}}}
-    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_run_',
-                                     delete=False) as tmp:
-        yaml.safe_dump(run, tmp)
-        run_file = Path(tmp.name)
+    run_file = write_parameter_file(run, 'engraver_run_')
     files = list(resolved.files)
     env = os.environ.copy()
     # Fast DDS's asynchronous publication adds a thread hop per message: in lockstep the

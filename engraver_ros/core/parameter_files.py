@@ -135,6 +135,16 @@ for _name in NODE_PARAMETERS:
     OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], *SHARED_PARAMETERS)
 
 
+def write_parameter_file(content: Mapping[str, Any], prefix: str) -> Path:
+    """Write ``content`` (a ROS 2 parameter file's mapping) to a new temporary YAML file
+    named ``<prefix>*.yaml`` and return its path; the caller removes it."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix=prefix, delete=False) as tmp:
+        yaml.safe_dump(dict(content), tmp)
+    return Path(tmp.name)
+
+
 def owns(node: str, name: str) -> bool:
     """Whether parameter ``name`` lies in what ``node`` owns fully (:data:`OWNED_NAMESPACES`)."""
     return any(name.startswith(p) if p.endswith('.') else name == p

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import math
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..core.kinematics import Kinematics
 from ..core.machine_kinematics import MODES
+from ..core.parameter_files import write_parameter_file
 from ..core.params import MachineParams
 from ..core.validate import positive, vec3
 from ..paths import program_file
@@ -164,11 +162,7 @@ def program_parameter_file(program: str) -> Path:
     Raises:
         ProgramError: the program file does not exist (line 0).
     """
-    content = program_parameters(program)
-    with tempfile.NamedTemporaryFile('w', suffix='.yaml', prefix='engraver_program_',
-                                     delete=False) as tmp:
-        yaml.safe_dump(content, tmp)
-    return Path(tmp.name)
+    return write_parameter_file(program_parameters(program), 'engraver_program_')
 
 
 def program_parameters(program: str) -> dict[str, Any]:
