@@ -19,7 +19,6 @@ rates [m/s], efforts [N] (axis forces, then rod forces, positive extending the r
 from __future__ import annotations
 
 import abc
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -163,7 +162,6 @@ class TcpPlant(MachinePlant):
         gantry at 0 and head at home when None), at rest."""
         self.machine = GantryPlant(params, dt_s, substeps=substeps, state=state)
         self.dt_s = self.machine.dt_s
-        self._ld = params.tool_length_m
 
     @property
     def steps(self) -> int:
@@ -188,9 +186,8 @@ class TcpPlant(MachinePlant):
 
     def tool_pose_values(self) -> ToolPoseValues:
         x_g, y_g, a, b, z = self.machine.state
-        r = z + self._ld
-        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
-        return (x_g - r * sb, y_g + r * sa * cb, -r * ca * cb), a, b
+        tx, ty, tz = self.machine.dynamics.kernel.tip(a, b, z)  # base_link, moved by the gantry
+        return (x_g + tx, y_g + ty, tz), a, b
 
     def check_efforts(self, efforts: Vec5) -> None:
         return None
