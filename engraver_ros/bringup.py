@@ -583,8 +583,10 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     # injected ones, are counted apart by the analysis), and in lockstep the command the
     # plant applied at every step
     strict = mode == 'lockstep' if check_counts is None else check_counts
-    if metrics['samples'] != steps:
-        raise BringupError(f'{bag_path}: {metrics["samples"]} /joint_states samples for '
+    # every accepted state, also those before the first command (the analysis' samples
+    # start there: a realtime run whose reference chain starts late has fewer)
+    if metrics['states'] != steps:
+        raise BringupError(f'{bag_path}: {metrics["states"]} /joint_states samples for '
                            f'{steps} plant steps')
     account = metrics.get('commands') or {}
     applied = account.get('applied', 0) + account.get('unverified', 0)

@@ -366,6 +366,9 @@ def test_missed_commands_are_held_and_rates_use_the_command_stamps(tmp_path: Pat
     assert m['rod_forces']['all']['peak_rate_n_s'] == pytest.approx(300.0, rel=1e-9)
     assert m['rod_forces']['rod_2']['min_n'] == pytest.approx(-300.0 * t[-1])
     assert (m['timing']['held_commands'], m['timing']['unaligned_samples']) == (3, 2)
+    # the states before the first command are not samples, but they are states (what
+    # bringup checks against the plant's steps)
+    assert (run_metrics(bag)['samples'], run_metrics(bag)['states']) == (98, 100)
 
 
 def check_png(path: Path) -> None:

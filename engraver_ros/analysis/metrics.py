@@ -55,6 +55,7 @@ def run_metrics(path: str | Path, settle_s: float | None = None) -> dict[str, An
         'law': run.custom_data.get('law', ''),
         'scenario': run.custom_data.get('scenario', ''),
         'samples': int(run.time_s.size),
+        'states': int(run.state_stamps_ns.size),
         'settle_s': settle,
         'tip_error_rms_m': float(np.sqrt(np.mean(norm ** 2))),
         'tip_error_max_m': float(np.max(norm)),
