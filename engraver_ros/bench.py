@@ -178,7 +178,8 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     """The full graph of separate processes: lockstep 7 s paper runs, then realtime.
 
     Figures: the machine's speed now (a core plant step), the platform's floor (a
-    JointState echo through a second process, paced at 1 kHz and back to back), the
+    JointState echo through a second process, paced at 1 kHz and back to back: round
+    trips and the CPU of both ends; the lockstep ceiling 1 / back-to-back p50), the
     lockstep real-time factor (sim s per wall s while stepping) of ``repeats`` runs
     (median and best) with each node's CPU time per step in the median run, and in
     realtime at each rate the achieved rate, the command latency (state sampled ->
@@ -202,8 +203,12 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     figures['machine_plant_step_us'] = run_benchmark(quick=True)['plant_step_us']
     for label, rate in (('paced_1khz', 1000.0), ('back_to_back', None)):
         echo = measure_echo(2000, rate)
-        for key in ('rtt_p50_ms', 'rtt_p99_ms'):
+        for key in ('rtt_p50_ms', 'rtt_p99_ms', 'cpu_us_per_round_trip',
+                    'pong_cpu_us_per_round_trip'):
             figures[f'echo_{label}_{key}'] = echo[key]
+    # the platform's ceiling for lockstep: one state and one command cross two processes
+    # per step, so no six-process lockstep run steps faster than the bare echo's round trip
+    figures['lockstep_ceiling_real_time_factor'] = 1.0 / figures['echo_back_to_back_rtt_p50_ms']
     lockstep_cases = [(kin, False, '' if i == 0 else f'{kin}_')
                       for i, kin in enumerate(kinematics)]
     lockstep_cases += [(kin, True, 'composed_' if i == 0 else f'composed_{kin}_')
@@ -296,5 +301,10 @@ def print_graph_benchmark(figures: dict[str, float]) -> None:
           f'lockstep >= {t["lockstep_real_time_factor"]:g}x real time (median), realtime '
           f'1 kHz < {t["missed_fraction"]:.0%} missed and p99 <= {t["p99_over_echo_p99"]:g}x '
           f'the paced echo\'s p99 ({figures["echo_paced_1khz_rtt_p99_ms"]:.2f} ms here)')
+    print(f'platform floor (bare two-process JointState echo, same run): back to back '
+          f'{figures["echo_back_to_back_rtt_p50_ms"]:.3f} ms p50 per round trip, so lockstep '
+          f'<= {figures["lockstep_ceiling_real_time_factor"]:.2f}x real time with zero work; '
+          f'{figures["echo_back_to_back_cpu_us_per_round_trip"]:.0f} us of CPU per round trip '
+          f'(the pong alone {figures["echo_back_to_back_pong_cpu_us_per_round_trip"]:.0f} us)')
     for name, ok in graph_verdicts(figures).items():
         print(f'target {name}: {"meets" if ok else "MISSES"}')

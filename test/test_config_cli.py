@@ -167,3 +167,21 @@ def test_graph_benchmark_verdicts_name_each_target_per_mode() -> None:
         'cpu_us_per_step': True, 'lockstep_real_time_factor': False,
         'realtime_1000hz_missed': True, 'realtime_1000hz_p99': False,
         'tcp_cpu_us_per_step': False, 'tcp_lockstep_real_time_factor': True}
+
+
+def test_echo_reports_round_trips_and_the_cpu_of_both_ends() -> None:
+    """The benchmark's platform floor: every ping comes back, and both processes' CPU is
+    counted (the pong's from its first ping to its last, then it exits by itself)."""
+    from rosutil import isolated_env, unique_domain
+
+    env = isolated_env(unique_domain())
+    code = ('import json, engraver_ros.echo as e; '
+            'print(json.dumps(e.measure_echo(200, None)))')
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         timeout=90, check=True)
+    echo = json.loads(out.stdout.strip().splitlines()[-1])
+    assert echo['round_trips'] == 200.0
+    assert 0.0 < echo['rtt_p50_ms'] <= echo['rtt_p99_ms'] <= echo['rtt_max_ms']
+    # a round trip is two deliveries and two publications: never free, the pong's share of
+    # it less than the whole
+    assert 0.0 < echo['pong_cpu_us_per_round_trip'] < echo['cpu_us_per_round_trip']

@@ -5,10 +5,12 @@ from __future__ import annotations
 import gc
 import importlib
 import math
+import os
 import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -791,8 +793,13 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
         def spin(timeout_s: float) -> None:
             executor.spin_until_future_complete(never, timeout_sec=timeout_s)
 
+        profile = _start_profile()
         while not stop.requested and rclpy.ok():
             spin(min(serve_deadline(node, idle_s=STOP_POLL_S) for node in nodes))
+        if profile is not None:
+            profile.disable()
+            profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) /
+                                   f'{nodes[-1].get_name()}_{os.getpid()}.prof'))
         # a node that works off a backlog (the recorder, the sensors) drains it first, so
         # that what it publishes meanwhile is covered by the acknowledgement wait below
         for node in nodes:
@@ -824,6 +831,24 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+#: Environment variable naming a folder: each node process profiles its spin loop there
+#: (cProfile on the thread's CPU time, one ``<node>_<pid>.prof`` per process; a tool for
+#: finding where a step's CPU goes, ``python -m pstats`` reads the files).
+PROFILE_ENV = 'ENGRAVER_PROFILE_DIR'
+
+
+def _start_profile() -> Any:
+    """A running cProfile.Profile on thread CPU time if PROFILE_ENV is set, else None."""
+    if not os.environ.get(PROFILE_ENV):
+        return None
+    import cProfile
+
+    Path(os.environ[PROFILE_ENV]).mkdir(parents=True, exist_ok=True)
+    profile = cProfile.Profile(time.thread_time)
+    profile.enable()
+    return profile
 
 
 def _describe(err: Exception) -> str:
