@@ -77,18 +77,21 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
         clock = source.create_publisher(Clock, '/clock', common.DATA_QOS)
         assert rosutil.spin_until(executor, lambda: states.get_subscription_count() >= 1
                                   and wrenches.get_subscription_count() >= 1
-                                  and clock.get_subscription_count() >= 2)  # + TimeSource
-        now = recorder.get_clock().now
+                                  and clock.get_subscription_count() >= 1)
+        # the recorder's own /clock reader is the only one: rclpy's TimeSource reader (a
+        # second delivery of every /clock) is gone; the stamps come from the recorded one
+        rosutil.spin_until(executor, lambda: False, timeout_s=0.3)
+        assert clock.get_subscription_count() == 1
 
         clock.publish(Clock(clock=common.to_time(5_000_000_000)))
-        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 5_000_000_000)
+        assert rosutil.spin_until(executor, lambda: recorder.counts.get('/clock') == 1)
         for k in range(N_STATES):
             states.publish(common.joint_state(common.step_stamp(k, 500.0), *state_values(k)))
         assert rosutil.spin_until(
             executor, lambda: recorder.counts.get('/joint_states') == N_STATES)
 
         clock.publish(Clock(clock=common.to_time(5_750_000_000)))
-        assert rosutil.spin_until(executor, lambda: now().nanoseconds == 5_750_000_000)
+        assert rosutil.spin_until(executor, lambda: recorder.counts.get('/clock') == 2)
         for k in range(N_WRENCHES):
             msg = WrenchStamped()
             msg.header.frame_id = 'tool_tip'

@@ -142,6 +142,11 @@ class BagRecorder(Node):
         #: (not rclpy's sim clock, which a stray /clock publisher would move: a far-future
         #: stamp once put every later message at 1000 s and broke the bag's order)
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        if self._sim_time:
+            # so rclpy's own /clock reader (its TimeSource's, which only this node clock
+            # needs, and nothing here reads the node clock) goes: it took a second copy
+            # of every /clock, one more delivery per step (issue 11)
+            self._time_source.ros_time_is_active = False
         self._clock_gate = common.StampGate('/clock', rate_hz,
                                             common.declare_stamp_window(self))
         self._sim_now = 0
