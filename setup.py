@@ -68,5 +68,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [f'{name} = {module}:main' for name, module in EXECUTABLES.items()],
+        # the fixtures ros_context and engraver_run for users' own tests (docs/testing.md)
+        'pytest11': ['engraver_ros = engraver_ros.testing'],
     },
 )

@@ -10,7 +10,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -23,12 +23,16 @@ from .core.parameter_files import RunFiles, resolve_run_files, write_parameter_f
 from .core.sensors import decimation
 from .paths import config_file
 
-__all__ = ['BRINGUP_SETS', 'NODES', 'BringupError', 'BringupResult', 'bringup',
+__all__ = ['BRINGUP_SETS', 'NODES', 'REPLACEABLE', 'BringupError', 'BringupResult', 'bringup',
            'check_sensor_rate', 'node_commands', 'run_duration_s']
 
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
          'trajectory_generator', 'plant_simulator')
+
+#: The nodes a user's own node may take the place of (``bringup --replace``): the plant
+#: owns sim time and the recorder the bag, so those two always run.
+REPLACEABLE = ('controller', 'inverse_kinematics', 'trajectory_generator', 'sensor_node')
 
 
 #: Nodes off the loop's critical path (lockstep: plant -> controller -> plant) run at a
@@ -192,6 +196,7 @@ BRINGUP_SETS: dict[str, str] = {
     'run.law': 'engraver bringup (--law and the files)', 'run.scenario': 'engraver bringup',
     'run.seed': 'engraver bringup (--seed and the files)',
     'run.gains_json': 'engraver bringup (the files)',
+    'run.replaced': 'engraver bringup (--replace)',
 }
 
 
@@ -239,10 +244,14 @@ def check_sensor_rate(run: RunFiles, rate_hz: float) -> None:
 
 def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: float,
                   mode: str, seed: int | None, python: str = sys.executable,
-                  extra: dict[str, list[str]] | None = None) -> dict[str, list[str]]:
-    """The command line of each node, as a user would type it in its own terminal."""
+                  extra: dict[str, list[str]] | None = None,
+                  replace: Sequence[str] = ()) -> dict[str, list[str]]:
+    """The command line of each node, as a user would type it in its own terminal (none
+    for the nodes in ``replace``)."""
     commands = {}
     for name in NODES:
+        if name in replace:
+            continue
         cmd = [python, '-m', f'engraver_ros.nodes.{name}', '--ros-args']
         for f in files:
             cmd += ['--params-file', str(f)]
@@ -389,7 +398,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             check_counts: bool | None = None,
             rt_priority: int = DEFAULT_RT_PRIORITY,
             program: str | None = None, kinematics: str | None = None,
-            composed: bool = False) -> BringupResult:
+            composed: bool = False, replace: Sequence[str] = (),
+            user_nodes: Sequence[Sequence[str]] = (),
+            domain_id: int | None = None) -> BringupResult:
     """Run a scenario through the node graph and return the checked bag.
 
     Args:
@@ -422,6 +433,16 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         composed: run the six nodes in one process on one executor
             (:mod:`engraver_ros.nodes.composed`) instead of six processes: the same
             arguments per node, the same topics and bag (no niceness or SCHED_FIFO).
+        replace: nodes of :data:`REPLACEABLE` not to start: the graph waits for a node of
+            the user's on the same topics and domain instead (lockstep waits as for its
+            own: never a substituted value; the plant's liveness bound ends a run whose
+            replacement never answers). The bag's custom_data ``replaced`` names them;
+            with the controller replaced, its ``law`` is ``replaced``.
+        user_nodes: command lines of the user's own nodes, started as processes in the
+            run's environment (its domain) with the graph, logged to ``user_<i>.log``
+            beside the nodes' logs, stopped with it; one that exits early fails the run.
+        domain_id: the ROS domain of the run (default: ROS_DOMAIN_ID if set, else the
+            first domain no other bringup of this machine holds).
 
     Raises:
         ConfigError, FileNotFoundError: a parameter file is missing or invalid.
@@ -430,6 +451,18 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     """
     if not 0 <= rt_priority <= 99:
         raise ValueError(f'rt_priority must be 0..99, got {rt_priority}')
+    replace = tuple(dict.fromkeys(replace))
+    unknown = [n for n in replace if n not in REPLACEABLE]
+    if unknown:
+        raise ValueError(f'replace: {", ".join(unknown)} cannot be replaced (replaceable: '
+                         f'{", ".join(REPLACEABLE)})')
+    if composed and (replace or user_nodes):
+        raise ValueError('composed runs the six nodes of the package in one process: '
+                         'replace and user_nodes need the separate processes')
+    for i, argv in enumerate(user_nodes):
+        if not argv or not all(isinstance(a, str) for a in argv):
+            raise ValueError(f'user_nodes[{i}]: a command line is a non-empty list of '
+                             f'strings, got {argv!r}')
     files_given = list(params_files or [])
     program_file_: Path | None = None
     if program is not None:
@@ -454,7 +487,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             if tmp_file is not None:
                 tmp_file.unlink(missing_ok=True)
         raise
-    active_law = law or config.law
+    active_law = 'replaced' if 'controller' in replace else law or config.law
     steps = round(duration_s * rate_hz)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -470,7 +503,9 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     run = {'/**': {'ros__parameters': {
         'output_dir': str(out), 'bag_name': bag, 'storage': storage,
         'run': {'law': active_law, 'scenario': scen.name, 'seed': int(seed_used),
-                'gains_json': json.dumps(gains)}}}}
+                # the user's controller's gains are its own
+                'gains_json': '' if 'controller' in replace else json.dumps(gains),
+                'replaced': ','.join(replace)}}}}
     run_file = write_parameter_file(run, 'engraver_run_')
     files = list(resolved.files)
     env = os.environ.copy()
@@ -479,18 +514,27 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
     env.setdefault(TRANSPORT_ENV, DEFAULT_TRANSPORT)
     # a graph of its own: a domain no other bringup here holds, discovery on this host
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
     domain = DomainLock.acquire(env)
     env['ROS_DOMAIN_ID'] = str(domain.domain)
     if 'ROS_LOCALHOST_ONLY' not in env:
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    commands = node_commands(files, run_file, law, rate_hz, mode, seed, extra=extra)
+    commands = node_commands(files, run_file, law, rate_hz, mode, seed, extra=extra,
+                             replace=replace)
+    for i, argv in enumerate(user_nodes):
+        commands[f'user_{i}'] = list(argv)
+    if replace:  # also when quiet: the user needs the domain to start their node
+        (progress or sys.stderr).write(f'  replaced: {", ".join(replace)}: the graph waits for your node(s) '
+                       f'on ROS_DOMAIN_ID={domain.domain} (ROS_AUTOMATIC_DISCOVERY_RANGE='
+                       f'{env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")})\n')
     fifo = mode == 'realtime' and rt_priority > 0 and fifo_permitted(rt_priority)
     if mode == 'realtime' and rt_priority > 0 and not fifo and progress is not None:
         progress.write(f'  note: SCHED_FIFO {rt_priority} not permitted here; the plant and '
                        'the controller run with normal scheduling\n')
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs: dict[str, Any] = {}
-    monitor = _Monitor(domain.domain)
+    monitor = _Monitor(domain.domain, replace)
     t0 = time.monotonic()
     cpu_start: dict[str, float] = {}
     first_step = 0
@@ -560,7 +604,10 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         if composed:
             _stop(procs, ['composed'], 30.0)
         else:
-            _stop(procs, [n for n in reversed(NODES) if n != 'bag_recorder'], 15.0)
+            # the plant, then the user's nodes, then the package's upstream of the recorder
+            users = [n for n in procs if n.startswith('user_')]
+            _stop(procs, ['plant_simulator', *users,
+                          *[n for n in reversed(NODES) if n != 'bag_recorder']], 15.0)
             _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():
@@ -652,7 +699,7 @@ _STATUS_TOPICS = frozenset({'messages /diagnostics', 'messages /rosout',
 class _Monitor:
     """A small rclpy node in this process: follows /clock and the plant's status."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, replaced: Sequence[str] = ()) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
@@ -663,6 +710,7 @@ class _Monitor:
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.replaced = tuple(replaced)
         self.sim_time_s = 0.0
         self.plant_steps = -1
         self.real_time_factor = 0.0
@@ -711,6 +759,10 @@ class _Monitor:
         now = time.monotonic()
         lines = []
         for node in NODES:
+            if node in self.replaced and node not in self.statuses:
+                lines.append(f"  {node}: replaced by the user's node (which publishes no "
+                             'status of its own under this name)')
+                continue
             if node not in self.statuses:
                 lines.append(f'  {node}: never heard on /diagnostics')
                 continue

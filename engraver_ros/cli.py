@@ -121,7 +121,8 @@ def _bringup(args: argparse.Namespace) -> int:
                          name=args.name, timeout_s=args.timeout_s,
                          progress=None if args.quiet else sys.stderr,
                          rt_priority=args.rt_priority, program=args.program,
-                         kinematics=args.kinematics, composed=args.composed)
+                         kinematics=args.kinematics, composed=args.composed,
+                         replace=args.replace or ())
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -300,6 +301,12 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument('--composed', action='store_true',
                     help='the six nodes in one process on one executor (ROS 2 composition): '
                          'the same topics and bag, less CPU per step')
+    up.add_argument('--replace', action='append', metavar='NODE',
+                    choices=('controller', 'inverse_kinematics', 'trajectory_generator',
+                             'sensor_node'),
+                    help="do not start NODE (repeatable): the graph waits for your own node "
+                         'on the same topics and domain (start it with ros2 run; the domain '
+                         'is printed)')
     up.add_argument('--rt-priority', type=int, default=0, metavar='N',
                     help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
                          'where permitted (default 0: normal scheduling)')

@@ -108,7 +108,8 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                                                               ('encoder', 'm'))
                           for k in ('noise_std', 'bias', 'resolution')]),
     'bag_recorder': _node('output_dir', 'storage', 'bag_name', 'topics', 'run.law',
-                          'run.scenario', 'run.seed', 'run.gains_json', 'flush_period_s',
+                          'run.scenario', 'run.seed', 'run.gains_json', 'run.replaced',
+                          'flush_period_s',
                           'stamp_window_s'),
 }
 

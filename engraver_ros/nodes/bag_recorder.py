@@ -61,10 +61,25 @@ DRAIN_SPIN_S = 0.05
 REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'}
 
 
-def topic_qos(topic: str) -> QoSProfile | int:
-    """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth)."""
+#: The topics each replaceable node publishes: with the node replaced by a user's own
+#: (``run.replaced``), the recorder reads them volatile, which matches the default QoS of
+#: a plain rclpy publisher as well as the graph's transient-local writers.
+REPLACED_TOPICS: dict[str, tuple[str, ...]] = {
+    'controller': ('rod_forces/command',),
+    'inverse_kinematics': ('joint_reference',),
+    'trajectory_generator': ('tip/reference', 'nc/status'),
+    'sensor_node': ('sensors/rod_1/wrench', 'sensors/rod_2/wrench', 'sensors/rod_3/wrench',
+                    'sensors/tip_displacement', 'sensors/gantry_encoders', 'machine/markers'),
+}
+
+
+def topic_qos(topic: str, replaced: bool = False) -> QoSProfile | int:
+    """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth);
+    ``replaced``: its writer is a user's node (volatile, as deep as the graph's readers)."""
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
+    if replaced:
+        return common.LOCKSTEP_QOS
     if topic in USER_TOPICS:
         return common.LIVE_QOS  # written by users from a terminal: volatile writers
     return common.READER_QOS
@@ -131,6 +146,9 @@ class BagRecorder(Node):
         gains = str(common.declare(self, 'run.gains_json', '',
                                    'controller gains of the run, as JSON text',
                                    read_only=True))
+        replaced = str(common.declare(
+            self, 'run.replaced', '', "nodes of the graph a user's own nodes replace in "
+            "this run, comma-separated ('': none)", read_only=True))
         flush_s = float(common.declare(
             self, 'flush_period_s', 0.1,
             'crash safety: longest span of receive stamps [s] (sim time with use_sim_time) '
@@ -169,6 +187,12 @@ class BagRecorder(Node):
         elif name in ('.', '..') or '/' in name or '\\' in name:
             raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
         classes = {t: common.message_type(common.TOPIC_TYPES[t]) for t in topics}
+        replaced_nodes = [n for n in replaced.split(',') if n]
+        wrong = [n for n in replaced_nodes if n not in REPLACED_TOPICS]
+        if wrong:
+            raise ValueError(f'parameter run.replaced: {", ".join(wrong)} cannot be replaced '
+                             f'(replaceable: {", ".join(REPLACED_TOPICS)})')
+        volatile = {t for n in replaced_nodes for t in REPLACED_TOPICS[n]}
 
         self.bag_path = Path(output_dir) / name
         self._types: dict[str, str] = {}
@@ -179,8 +203,9 @@ class BagRecorder(Node):
         self._subscriptions_by_topic: dict[str, Subscription] = {}
         for topic in topics:
             sub = self.create_subscription(classes[topic], topic,
-                                           partial(self._on_message, topic), topic_qos(topic),
-                                           raw=True)
+                                           partial(self._on_message, topic),
+                                           topic_qos(topic, topic in volatile), raw=True,
+                                           event_callbacks=common.qos_events(self, topic))
             self._subscriptions_by_topic[topic] = sub
             self._types[topic] = common.TOPIC_TYPES[topic]
         self._resolved = {t: s.topic_name for t, s in self._subscriptions_by_topic.items()}
@@ -190,7 +215,8 @@ class BagRecorder(Node):
         #: the run.* parameters given (never their defaults), and the recorder's own rate
         #: and mode: the values the plant and the controller report win over them
         self._run_params = {key: value for key, value in (
-            ('law', law), ('scenario', scenario), ('seed', str(seed)), ('gains', gains))
+            ('law', law), ('scenario', scenario), ('seed', str(seed)), ('gains', gains),
+            ('replaced', replaced))
             if f'run.{"gains_json" if key == "gains" else key}' in self._parameter_overrides}
         self._run_params.update({'rate_hz': repr(rate_hz), 'mode': mode})
         custom = {

@@ -80,6 +80,7 @@ __all__ = [
     'stamp_ns',
     'step_of',
     'step_stamp',
+    'qos_events',
     'subscribe_decoded',
     'to_time',
     'wait_acknowledged',
@@ -304,6 +305,31 @@ def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) 
 _JOINT_LIST = list(JOINT_NAMES)
 
 
+def qos_events(node: Node, topic: str) -> Any:
+    """Event callbacks of a subscription that report a QoS mismatch loudly: the node's
+    Diagnostics (``node.diagnostics``, when it has one by then) counts
+    ``incompatible_qos`` and goes to ERROR naming the topic and the policy, so that
+    /diagnostics, the bag and bringup show it (rclpy alone only logs a warning). A writer
+    that offers less than the reader asks (volatile against transient local, best effort
+    against reliable) never delivers to it."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import QoSPolicyKind
+
+    def on_incompatible(info: Any) -> None:
+        try:
+            policy = QoSPolicyKind(info.last_policy_kind).name.lower()
+        except ValueError:
+            policy = str(info.last_policy_kind)
+        diagnostics = getattr(node, 'diagnostics', None)
+        if isinstance(diagnostics, Diagnostics):
+            diagnostics.count('incompatible_qos')
+            diagnostics.set('ERROR', f'incompatible QoS on {topic}: a publisher offers less '
+                            f'{policy} than this reader requests; it is not received '
+                            f'({info.total_count} publisher(s) so far)')
+
+    return SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
+
+
 def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
                       on_bad: Callable[[str, BadMessage], None]) -> Any:
     """Subscribe to ``topic`` (a key of TOPIC_TYPES) and decode each message with rosbags.
@@ -325,7 +351,8 @@ def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], q
             return
         callback(msg)
 
-    return node.create_subscription(message_type(msgtype), topic, on_raw, qos, raw=True)
+    return node.create_subscription(message_type(msgtype), topic, on_raw, qos, raw=True,
+                                    event_callbacks=qos_events(node, topic))
 
 
 def message_type(msgtype: str) -> Any:
