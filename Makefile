@@ -37,7 +37,7 @@ paper: install
 ## lint: ruff and mypy
 lint: install
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
-	$(BIN)/ruff check engraver_ros test
+	$(BIN)/ruff check engraver_ros test examples
 	$(BIN)/mypy engraver_ros
 
 clean:

@@ -525,9 +525,10 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
     for i, argv in enumerate(user_nodes):
         commands[f'user_{i}'] = list(argv)
     if replace:  # also when quiet: the user needs the domain to start their node
-        (progress or sys.stderr).write(f'  replaced: {", ".join(replace)}: the graph waits for your node(s) '
-                       f'on ROS_DOMAIN_ID={domain.domain} (ROS_AUTOMATIC_DISCOVERY_RANGE='
-                       f'{env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")})\n')
+        (progress or sys.stderr).write(
+            f'  replaced: {", ".join(replace)}: the graph waits for your node(s) on '
+            f'ROS_DOMAIN_ID={domain.domain} (ROS_AUTOMATIC_DISCOVERY_RANGE='
+            f'{env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")})\n')
     fifo = mode == 'realtime' and rt_priority > 0 and fifo_permitted(rt_priority)
     if mode == 'realtime' and rt_priority > 0 and not fifo and progress is not None:
         progress.write(f'  note: SCHED_FIFO {rt_priority} not permitted here; the plant and '

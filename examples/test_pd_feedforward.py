@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from pd_feedforward_controller import PdFeedforwardController  # noqa: E402
+from pd_feedforward_controller import PdFeedforwardController
 
 
 def test_my_controller_tracks_the_paper_circle(engraver_run) -> None:  # type: ignore[no-untyped-def]
