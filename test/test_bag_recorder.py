@@ -161,10 +161,57 @@ def test_refuses_bad_configuration(tmp_path: Path) -> None:
             make(**{'run.gains_json': '{kp: 1'})
         with pytest.raises(ParameterException, match='storage'):
             make(storage='rosbag1')
+        with pytest.raises(ValueError, match='run.replaced: plant_simulator cannot be'):
+            make(**{'run.replaced': 'controller,plant_simulator'})
         assert not (tmp_path / 'b').exists()
         (tmp_path / 'b').mkdir()
         with pytest.raises(BagError, match=str(tmp_path / 'b')):
             make(topics=['joint_states'])
+
+
+def test_qos_adapts_to_the_publishers_and_a_mismatch_is_an_error(tmp_path: Path) -> None:
+    """As rosbag2: a topic is read with what its first publishers offer (a plain rclpy
+    publisher: reliable volatile; a sensor-data one: best effort), so both are recorded; a
+    later publisher that offers less than the reader asks is counted and reported."""
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    topics = ['rod_forces/command', 'joint_states', 'sensors/tip_displacement']
+    with rosutil.ros_context() as (context, executor):
+        source = Node('user_node', context=context)
+        recorder = BagRecorder(context=context, parameter_overrides=[
+            Parameter('output_dir', value=str(tmp_path)), Parameter('bag_name', value='q'),
+            Parameter('topics', value=topics)])
+        executor.add_node(source)
+        executor.add_node(recorder)
+        plain = source.create_publisher(common.JointState, 'rod_forces/command',
+                                        QoSProfile(depth=10))
+        graph = source.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+        assert rosutil.spin_until(executor, lambda: plain.get_subscription_count() == 1
+                                  and graph.get_subscription_count() == 1)
+        for k in range(5):
+            plain.publish(common.joint_state(k * 1_000_000, efforts=[float(k)] * 5))
+            graph.publish(common.joint_state(k * 1_000_000, [0.4] * 5, [0.0] * 5))
+        assert rosutil.spin_until(executor, lambda: recorder.counts.get(
+            '/rod_forces/command') == 5 and recorder.counts.get('/joint_states') == 5)
+        values = recorder.diagnostics.values
+        assert values['qos /rod_forces/command'] == 'reliable volatile'
+        assert 'qos /joint_states' not in values  # transient local, as the graph's writers
+        assert recorder.diagnostics.counters['qos_adapted'] == 1
+        # a best-effort publisher on a topic already read reliable: never delivered to
+        # the recorder, and said so (not a DDS warning in one log only)
+        late = source.create_publisher(common.JointState, 'joint_states',
+                                       qos_profile_sensor_data)
+        assert rosutil.spin_until(
+            executor, lambda: recorder.diagnostics.counters.get('incompatible_qos', 0) >= 1)
+        assert recorder.diagnostics.level == 'ERROR'
+        assert 'incompatible QoS on joint_states' in recorder.diagnostics.message
+        assert 'reliability' in recorder.diagnostics.message
+        del late
+        recorder.close()
+        recorder.destroy_node()
+        source.destroy_node()
+    assert read_summary(tmp_path / 'q').counts == {'/rod_forces/command': 5,
+                                                   '/joint_states': 5}
 
 
 def test_unknown_topic_is_a_one_line_error(tmp_path: Path) -> None:

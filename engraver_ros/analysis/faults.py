@@ -35,7 +35,7 @@ __all__ = ['FAULT_PREFIXES', 'LEVEL_NAMES', 'fault_counters', 'fault_report', 'i
 FAULT_PREFIXES: tuple[str, ...] = (
     'dropped_', 'rejected_', 'clamped_', 'zero_', 'braked', 'saturated', 'late_', 'stale_',
     'missing_', 'foreign_', 'discarded_', 'write_errors', 'skipped', 'unanswered_',
-    'law_failures', 'liveness_',
+    'law_failures', 'liveness_', 'incompatible_',
 )
 #: diagnostic_msgs/DiagnosticStatus levels by value.
 LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}

@@ -15,7 +15,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rosbags.interfaces import (
@@ -61,9 +61,8 @@ DRAIN_SPIN_S = 0.05
 REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'}
 
 
-#: The topics each replaceable node publishes: with the node replaced by a user's own
-#: (``run.replaced``), the recorder reads them volatile, which matches the default QoS of
-#: a plain rclpy publisher as well as the graph's transient-local writers.
+#: The topics each replaceable node publishes (``run.replaced`` names the nodes a user's
+#: own node replaces in a run: recorded in custom_data).
 REPLACED_TOPICS: dict[str, tuple[str, ...]] = {
     'controller': ('rod_forces/command',),
     'inverse_kinematics': ('joint_reference',),
@@ -72,17 +71,32 @@ REPLACED_TOPICS: dict[str, tuple[str, ...]] = {
                     'sensors/tip_displacement', 'sensors/gantry_encoders', 'machine/markers'),
 }
 
+#: How often the recorder looks for the first publisher of a topic it does not read yet
+#: [s] (wall).
+DISCOVERY_PERIOD_S = 0.05
 
-def topic_qos(topic: str, replaced: bool = False) -> QoSProfile | int:
-    """The QoS the recorder reads ``topic`` with (a depth: the default QoS at that depth);
-    ``replaced``: its writer is a user's node (volatile, as deep as the graph's readers)."""
+
+def topic_qos(topic: str) -> QoSProfile | int:
+    """The QoS the recorder asks of ``topic``'s writers at most (a depth: the default QoS at
+    that depth); :func:`adapted_qos` lowers it to what the publishers offer."""
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
-    if replaced:
-        return common.LOCKSTEP_QOS
     if topic in USER_TOPICS:
         return common.LIVE_QOS  # written by users from a terminal: volatile writers
     return common.READER_QOS
+
+
+def adapted_qos(base: QoSProfile, offered: Sequence[QoSProfile]) -> QoSProfile:
+    """``base`` lowered to what every one of ``offered`` gives, as rosbag2 does: volatile
+    unless every publisher is transient local, best effort unless every one is reliable
+    (the depth stays: a lagging recorder still holds as many samples)."""
+    durability, reliability = base.durability, base.reliability
+    if any(q.durability != DurabilityPolicy.TRANSIENT_LOCAL for q in offered):
+        durability = DurabilityPolicy.VOLATILE
+    if any(q.reliability != ReliabilityPolicy.RELIABLE for q in offered):
+        reliability = ReliabilityPolicy.BEST_EFFORT
+    return QoSProfile(history=base.history, depth=base.depth, durability=durability,
+                      reliability=reliability)
 
 
 def _qos_time(ns: int) -> QosTime:
@@ -187,12 +201,10 @@ class BagRecorder(Node):
         elif name in ('.', '..') or '/' in name or '\\' in name:
             raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
         classes = {t: common.message_type(common.TOPIC_TYPES[t]) for t in topics}
-        replaced_nodes = [n for n in replaced.split(',') if n]
-        wrong = [n for n in replaced_nodes if n not in REPLACED_TOPICS]
+        wrong = [n for n in replaced.split(',') if n and n not in REPLACED_TOPICS]
         if wrong:
             raise ValueError(f'parameter run.replaced: {", ".join(wrong)} cannot be replaced '
                              f'(replaceable: {", ".join(REPLACED_TOPICS)})')
-        volatile = {t for n in replaced_nodes for t in REPLACED_TOPICS[n]}
 
         self.bag_path = Path(output_dir) / name
         self._types: dict[str, str] = {}
@@ -201,14 +213,18 @@ class BagRecorder(Node):
         self._data_received = 0  # messages of the data topics (drain's quiet test)
         self._received_at_stop: int | None = None  # _data_received at the stop signal
         self._subscriptions_by_topic: dict[str, Subscription] = {}
+        self._classes = classes
+        self._resolved = {t: self.resolve_topic_name(t) for t in topics}
         for topic in topics:
-            sub = self.create_subscription(classes[topic], topic,
-                                           partial(self._on_message, topic),
-                                           topic_qos(topic, topic in volatile), raw=True,
-                                           event_callbacks=common.qos_events(self, topic))
-            self._subscriptions_by_topic[topic] = sub
             self._types[topic] = common.TOPIC_TYPES[topic]
-        self._resolved = {t: s.topic_name for t, s in self._subscriptions_by_topic.items()}
+        #: data topics not read yet: each is subscribed once its first publisher is seen,
+        #: with the QoS the publishers then offer (a transient-local writer's history still
+        #: reaches the reader; a volatile one's first sample is published after the plant
+        #: starts, which waits for this reader). The status topics are read at once.
+        self._undiscovered = [t for t in topics if t not in SYSTEM_TOPICS]
+        for topic in topics:
+            if topic in SYSTEM_TOPICS:
+                self._subscribe(topic, topic_qos(topic))
 
         argv = list(sys.argv if process_args is None else process_args)
         argv += list(kwargs.get('cli_args') or [])
@@ -240,6 +256,9 @@ class BagRecorder(Node):
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         self.diagnostics = common.Diagnostics(self)
+        self._discovery_timer = self.create_timer(
+            DISCOVERY_PERIOD_S, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discover()
         self.diagnostics.values['bag'] = str(self.bag_path)
         self.diagnostics.values['storage'] = storage
         for topic in self._resolved.values():
@@ -479,6 +498,35 @@ class BagRecorder(Node):
         self.get_logger().info(f'drained {drained} messages in {time.monotonic() - start:.2f} '
                                f's; {after} data messages came in after the stop signal')
         return drained
+
+    def _subscribe(self, topic: str, qos: QoSProfile | int) -> None:
+        self._subscriptions_by_topic[topic] = self.create_subscription(
+            self._classes[topic], topic, partial(self._on_message, topic), qos, raw=True,
+            event_callbacks=common.qos_events(self, topic))
+
+    def _discover(self) -> None:
+        """Subscribe to each topic whose first publishers have appeared, adapted to them."""
+        for topic in list(self._undiscovered):
+            try:
+                infos = self.get_publishers_info_by_topic(self._resolved[topic])
+            except Exception:  # graph queries fail once the context is shut down
+                return
+            if not infos:
+                continue
+            base = topic_qos(topic)
+            assert isinstance(base, QoSProfile)
+            qos = adapted_qos(base, [info.qos_profile for info in infos])
+            self._subscribe(topic, qos)
+            self._undiscovered.remove(topic)
+            if (qos.durability, qos.reliability) != (base.durability, base.reliability):
+                self.diagnostics.count('qos_adapted')
+                self.diagnostics.values[f'qos {self._resolved[topic]}'] = (
+                    f'{qos.reliability.name.lower()} {qos.durability.name.lower()}')
+                self.get_logger().info(
+                    f'{self._resolved[topic]}: reading {qos.reliability.name.lower()} '
+                    f'{qos.durability.name.lower()}, as its publishers offer')
+        if not self._undiscovered:
+            self._discovery_timer.cancel()
 
     def _publishers_left(self) -> bool:
         """Whether a data topic still has a publisher (other than this node's)."""
