@@ -191,6 +191,7 @@ BRINGUP_SETS: dict[str, str] = {
     'wait_for_subscribers': 'engraver bringup (the graph it starts)',
     'wait_for_command_subscribers': 'engraver bringup (the graph it starts)',
     'wait_for_reference': 'engraver bringup (the graph it starts)',
+    'exit_when_finished': 'engraver bringup (it stops the graph in order)',
     'use_sim_time': 'engraver bringup (the recorder stamps in sim time)',
     'output_dir': '--output-dir', 'bag_name': '--name', 'storage': '--storage',
     'run.law': 'engraver bringup (--law and the files)', 'run.scenario': 'engraver bringup',
@@ -261,7 +262,7 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
         if name == 'plant_simulator':
             # controller, sensor_node and bag_recorder; the plant and the recorder
             cmd += ['-p', 'wait_for_subscribers:=3', '-p', 'wait_for_command_subscribers:=2',
-                    '-p', 'wait_for_reference:=true']
+                    '-p', 'wait_for_reference:=true', '-p', 'exit_when_finished:=false']
             if seed is not None:
                 cmd += ['-p', f'scenario.disturbance.seed:={seed}']
         if name == 'bag_recorder':

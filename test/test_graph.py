@@ -189,6 +189,8 @@ def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
                 s.message for s in msg.status if s.hardware_id == 'plant_simulator'
                 and s.message.startswith('finished')), 10)
             assert spin_until(executor, lambda: bool(finished), timeout_s=90.0)
+            # by hand the plant's process ends with its run (exit_when_finished)
+            assert procs['plant_simulator'].wait(timeout=30.0) == 0
             end = time.monotonic() + 1.0  # the recorder catches up
             spin_until(executor, lambda: time.monotonic() > end, timeout_s=2.0)
             node.destroy_node()

@@ -739,9 +739,14 @@ class StopRequest:
             if self.hook is not None:
                 self.hook()
 
+    def request(self) -> None:
+        """Stop as on a signal, without one (a node whose run is over asked for it)."""
+        if self.signum is None:
+            self.signum = 0
+
     @property
     def requested(self) -> bool:
-        """Whether a stop signal came."""
+        """Whether a stop signal came (or :meth:`request` was called)."""
         return self.signum is not None
 
 
@@ -823,6 +828,8 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
         profile = _start_profile()
         while not stop.requested and rclpy.ok():
             spin(min(serve_deadline(node, idle_s=STOP_POLL_S) for node in nodes))
+            if any(getattr(node, 'exit_requested', False) for node in nodes):
+                stop.request()  # the node's run is over (the plant's exit_when_finished)
         if profile is not None:
             profile.disable()
             profile.dump_stats(str(Path(os.environ[PROFILE_ENV]) /

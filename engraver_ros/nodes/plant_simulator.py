@@ -135,6 +135,14 @@ class PlantSimulator(Node):
         self.start_delay_s = declare(self, 'start_delay_s', 0.5, 'wall time between the '
                                      'graph being ready and the first step (lets every '
                                      'endpoint match) [s]', read_only=True, low=0.0)
+        #: a run by hand ends with the plant's process (run_node's stop sequence, exit 0);
+        #: bringup sets it false and stops the graph itself, in order
+        self.exit_when_finished = bool(declare(
+            self, 'exit_when_finished', True, 'true: the process ends (exit code 0, as on '
+            'Ctrl-C: after its readers acknowledged the last state) once the run has '
+            'finished or failed; false: it stays until stopped', read_only=True))
+        #: set when the run is over and exit_when_finished: run_node then stops the node
+        self.exit_requested = False
         self.command_timeout_s = declare(self, 'command_timeout_s', 1.0,
                                          'realtime: longest hold of the latest command '
                                          'before the rods are braked [s, wall]', low=1e-6,
@@ -258,6 +266,7 @@ class PlantSimulator(Node):
         self.diagnostics.stamp = stamp
         self.diagnostics.set(level, message)
         self.diagnostics.publish()
+        self.exit_requested = self.exit_when_finished
 
     # -- stepping ---------------------------------------------------------------------------
 
