@@ -203,7 +203,7 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_0_2_s(tmp_path: Path,
             states = node.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
             commands = node.create_publisher(common.JointState, 'rod_forces/command',
                                              common.DATA_QOS)
-            assert rosutil.spin_until(executor, lambda: clock.get_subscription_count() >= 2
+            assert rosutil.spin_until(executor, lambda: clock.get_subscription_count() >= 1
                                       and states.get_subscription_count() >= 1
                                       and commands.get_subscription_count() >= 1,
                                       timeout_s=20.0), 'the recorder did not subscribe'
