@@ -192,6 +192,7 @@ BRINGUP_SETS: dict[str, str] = {
     'wait_for_command_subscribers': 'engraver bringup (the graph it starts)',
     'wait_for_reference': 'engraver bringup (the graph it starts)',
     'exit_when_finished': 'engraver bringup (it stops the graph in order)',
+    'wait_for_readers': 'engraver bringup (the graph it starts)',
     'use_sim_time': 'engraver bringup (the recorder stamps in sim time)',
     'output_dir': '--output-dir', 'bag_name': '--name', 'storage': '--storage',
     'run.law': 'engraver bringup (--law and the files)', 'run.scenario': 'engraver bringup',
@@ -259,6 +260,11 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
         cmd += ['-p', f'rate_hz:={rate_hz!r}', '-p', f'mode:={mode}']
         if name == 'controller' and law is not None:
             cmd += ['-p', f'controller.law:={law}']
+        if name == 'trajectory_generator':
+            # its references go out live, not as history: to the IK (or its replacement),
+            # the sensor node (unless replaced: a user's may not read them), the recorder
+            readers = 2 + ('sensor_node' not in replace)
+            cmd += ['-p', f'wait_for_readers:={readers}']
         if name == 'plant_simulator':
             # controller, sensor_node and bag_recorder; the plant and the recorder
             cmd += ['-p', 'wait_for_subscribers:=3', '-p', 'wait_for_command_subscribers:=2',

@@ -217,14 +217,16 @@ class BagRecorder(Node):
         self._resolved = {t: self.resolve_topic_name(t) for t in topics}
         for topic in topics:
             self._types[topic] = common.TOPIC_TYPES[topic]
-        #: data topics not read yet: each is subscribed once its first publisher is seen,
-        #: with the QoS the publishers then offer (a transient-local writer's history still
-        #: reaches the reader; a volatile one's first sample is published after the plant
-        #: starts, which waits for this reader). The status topics are read at once.
-        self._undiscovered = [t for t in topics if t not in SYSTEM_TOPICS]
+        self._undiscovered: list[str] = []
         for topic in topics:
-            if topic in SYSTEM_TOPICS:
-                self._subscribe(topic, topic_qos(topic))
+            self._subscribe(topic, topic_qos(topic))
+        #: data topics whose first publishers have not been seen yet: once they are, a
+        #: topic whose publishers offer less than its reader asks (a user's node with
+        #: rclpy's default QoS) is read anew with what they offer, unless something came
+        #: already. Every reader exists from the start: a reader that matches a writer
+        #: only after it has published depends on the writer's history, which Fast DDS
+        #: does not always deliver to late joiners (eProsima/Fast-DDS#3822).
+        self._undiscovered = [t for t in topics if t not in SYSTEM_TOPICS]
 
         argv = list(sys.argv if process_args is None else process_args)
         argv += list(kwargs.get('cli_args') or [])
@@ -502,10 +504,13 @@ class BagRecorder(Node):
     def _subscribe(self, topic: str, qos: QoSProfile | int) -> None:
         self._subscriptions_by_topic[topic] = self.create_subscription(
             self._classes[topic], topic, partial(self._on_message, topic), qos, raw=True,
-            event_callbacks=common.qos_events(self, topic))
+            # a mismatch with the first publishers is adapted to (_discover), not reported
+            event_callbacks=common.qos_events(self, topic,
+                                              pending=lambda: topic in self._undiscovered))
 
     def _discover(self) -> None:
-        """Subscribe to each topic whose first publishers have appeared, adapted to them."""
+        """Read anew, with what they offer, each topic whose first publishers offer less
+        than its reader asks."""
         for topic in list(self._undiscovered):
             try:
                 infos = self.get_publishers_info_by_topic(self._resolved[topic])
@@ -513,18 +518,21 @@ class BagRecorder(Node):
                 return
             if not infos:
                 continue
+            self._undiscovered.remove(topic)
             base = topic_qos(topic)
             assert isinstance(base, QoSProfile)
             qos = adapted_qos(base, [info.qos_profile for info in infos])
+            if (qos.durability, qos.reliability) == (base.durability, base.reliability) \
+                    or self.writer.counts.get(self._resolved[topic], 0):
+                continue  # as asked; or it matched a writer already: a mismatch is reported
+            self.destroy_subscription(self._subscriptions_by_topic[topic])
             self._subscribe(topic, qos)
-            self._undiscovered.remove(topic)
-            if (qos.durability, qos.reliability) != (base.durability, base.reliability):
-                self.diagnostics.count('qos_adapted')
-                self.diagnostics.values[f'qos {self._resolved[topic]}'] = (
-                    f'{qos.reliability.name.lower()} {qos.durability.name.lower()}')
-                self.get_logger().info(
-                    f'{self._resolved[topic]}: reading {qos.reliability.name.lower()} '
-                    f'{qos.durability.name.lower()}, as its publishers offer')
+            self.diagnostics.count('qos_adapted')
+            self.diagnostics.values[f'qos {self._resolved[topic]}'] = (
+                f'{qos.reliability.name.lower()} {qos.durability.name.lower()}')
+            self.get_logger().info(
+                f'{self._resolved[topic]}: reading {qos.reliability.name.lower()} '
+                f'{qos.durability.name.lower()}, as its publishers offer')
         if not self._undiscovered:
             self._discovery_timer.cancel()
 

@@ -305,17 +305,20 @@ def read_joint_values(names: Sequence[str], values: Sequence[float], what: str) 
 _JOINT_LIST = list(JOINT_NAMES)
 
 
-def qos_events(node: Node, topic: str) -> Any:
+def qos_events(node: Node, topic: str, pending: Callable[[], bool] | None = None) -> Any:
     """Event callbacks of a subscription that report a QoS mismatch loudly: the node's
     Diagnostics (``node.diagnostics``, when it has one by then) counts
     ``incompatible_qos`` and goes to ERROR naming the topic and the policy, so that
     /diagnostics, the bag and bringup show it (rclpy alone only logs a warning). A writer
     that offers less than the reader asks (volatile against transient local, best effort
-    against reliable) never delivers to it."""
+    against reliable) never delivers to it. ``pending()`` true: the node adapts to it
+    (the recorder, to a topic's first publishers), nothing is reported."""
     from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.qos import QoSPolicyKind
 
     def on_incompatible(info: Any) -> None:
+        if pending is not None and pending():
+            return
         try:
             policy = QoSPolicyKind(info.last_policy_kind).name.lower()
         except ValueError:

@@ -236,7 +236,9 @@ class PlantSimulator(Node):
     def try_start(self) -> None:
         """Start once the controller (and the requested subscribers) are matched."""
         now = time.monotonic()
-        if self.count_subscribers('joint_states') < self.wait_for \
+        # matched by this writer, not only known to the graph: a reader that matches only
+        # after the first state depends on the writer's history (eProsima/Fast-DDS#3822)
+        if self.pub_state.get_subscription_count() < self.wait_for \
                 or self.count_subscribers('rod_forces/command') < self.wait_for_command \
                 or self.count_publishers('rod_forces/command') < 1 \
                 or (self.wait_for_reference

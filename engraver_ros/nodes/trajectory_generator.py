@@ -10,6 +10,8 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -117,6 +119,11 @@ class TrajectoryGenerator(Node):
         self.duration_s = float(declare(self, 'scenario.duration_s', 0.0,
                                         'run length [s]; references stop after it (0: never)',
                                         read_only=True, low=0.0))
+        self.wait_for_readers = int(declare(
+            self, 'wait_for_readers', 1, 'tip/reference readers matched before the first '
+            'reference goes out (one that matches later depends on the writer\'s history, '
+            'which Fast DDS does not always deliver to a late joiner: eProsima/Fast-DDS#3822)',
+            read_only=True, low=0, high=100))
         self.batch_period_s = float(declare(
             self, 'batch_period_s', 0.01, 'realtime: wall period of the reference batches [s]',
             read_only=True, low=1e-4, high=1.0))
@@ -173,7 +180,22 @@ class TrajectoryGenerator(Node):
         # run-time parameters (feed_override, feed_hold): once every parameter is declared
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.add_post_set_parameters_callback(self.on_parameters_set)
-        self.publish_until(self.lead_steps)
+        #: sim step of the newest accepted /clock (the first batch starts from it)
+        self.clock_step = 0
+        self.started = False
+        self.start_timer = self.create_timer(0.02, self.try_start,
+                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics.set('OK', f'waiting for {self.wait_for_readers} tip/reference '
+                             'reader(s)')
+        self.try_start()
+
+    def try_start(self) -> None:
+        """Publish the first batch once ``wait_for_readers`` readers are matched."""
+        if self.started or self.publisher.get_subscription_count() < self.wait_for_readers:
+            return
+        self.started = True
+        self.start_timer.cancel()
+        self.publish_until(self.clock_step + self.lead_steps)
         self.diagnostics.set('OK', f'{self.trajectory.kind} reference, {self.lead_steps} '
                              'steps ahead')
 
@@ -281,6 +303,9 @@ class TrajectoryGenerator(Node):
         self.clock_gate.accept(stamp)
         self.diagnostics.stamp = stamp
         step = step_of(stamp, self.rate_hz)
+        self.clock_step = step
+        if not self.started:
+            return  # try_start publishes from here on
         if self.mode == 'realtime':
             if self.wall_origin is None:
                 self.wall_origin = (time.monotonic(), step)
