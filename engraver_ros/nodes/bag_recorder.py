@@ -218,6 +218,9 @@ class BagRecorder(Node):
         for topic in topics:
             self._types[topic] = common.TOPIC_TYPES[topic]
         self._undiscovered: list[str] = []
+        #: readers replaced by an adapted one, and each topic's current reader's index
+        self._retired: list[Subscription] = []
+        self._current: dict[str, int] = {}
         for topic in topics:
             self._subscribe(topic, topic_qos(topic))
         #: data topics whose first publishers have not been seen yet: once they are, a
@@ -502,11 +505,26 @@ class BagRecorder(Node):
         return drained
 
     def _subscribe(self, topic: str, qos: QoSProfile | int) -> None:
+        """Read ``topic`` with ``qos``; a reader it had before is retired: it stays (an
+        rclpy subscription with event handlers cannot be destroyed safely while the
+        executor may hold one of its events) but what it takes is ignored."""
+        old = self._subscriptions_by_topic.get(topic)
+        if old is not None:
+            self._retired.append(old)
+
+        index = self._current[topic] = len(self._retired)
+
+        def take(raw: bytes) -> None:
+            if self._current[topic] == index:
+                self._on_message(topic, raw)
+
         self._subscriptions_by_topic[topic] = self.create_subscription(
-            self._classes[topic], topic, partial(self._on_message, topic), qos, raw=True,
-            # a mismatch with the first publishers is adapted to (_discover), not reported
-            event_callbacks=common.qos_events(self, topic,
-                                              pending=lambda: topic in self._undiscovered))
+            self._classes[topic], topic, take, qos, raw=True,
+            # a mismatch with the first publishers is adapted to (_discover), a retired
+            # reader's never reported
+            event_callbacks=common.qos_events(
+                self, topic, pending=lambda: topic in self._undiscovered
+                or self._current[topic] != index))
 
     def _discover(self) -> None:
         """Read anew, with what they offer, each topic whose first publishers offer less
@@ -525,7 +543,6 @@ class BagRecorder(Node):
             if (qos.durability, qos.reliability) == (base.durability, base.reliability) \
                     or self.writer.counts.get(self._resolved[topic], 0):
                 continue  # as asked; or it matched a writer already: a mismatch is reported
-            self.destroy_subscription(self._subscriptions_by_topic[topic])
             self._subscribe(topic, qos)
             self.diagnostics.count('qos_adapted')
             self.diagnostics.values[f'qos {self._resolved[topic]}'] = (
