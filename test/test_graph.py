@@ -40,7 +40,6 @@ def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     tmp = tmp_path_factory.mktemp('graph')
     return {'ct': bringup(tmp, 'ct', 'computed_torque.yaml'),
-            'ct_again': bringup(tmp, 'ct_again', 'computed_torque.yaml'),
             'pd': bringup(tmp, 'pd', 'pd.yaml')}
 
 
@@ -85,15 +84,14 @@ def test_computed_torque_converges_and_beats_pd(runs: dict[str, dict]) -> None:
     assert read_summary(Path(pd['bag'])).custom_data['law'] == 'pd'
 
 
-def test_two_lockstep_runs_are_identical(runs: dict[str, dict]) -> None:
+def test_a_lockstep_run_has_five_joints_and_the_gantry_clamped(runs: dict[str, dict]) -> None:
+    """(Two runs equal bit for bit, and equal to the core loop: test_faults, whose clean
+    run the concurrent and composed runs are compared with.)"""
     for topic, field in (('joint_states', 'position'), ('joint_states', 'velocity'),
                          ('rod_forces/command', 'effort')):
         a = np.array([getattr(m, field) for _, m in read_messages(Path(runs['ct']['bag']),
                                                                  topic)])
-        b = np.array([getattr(m, field) for _, m in read_messages(Path(runs['ct_again']['bag']),
-                                                                 topic)])
         assert a.shape == (STEPS, 5)  # gantry_x, gantry_y, rod_1..3
-        np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(a[:, :2], 0.0)  # head_only: the gantry clamped
 
 

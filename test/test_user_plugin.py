@@ -26,26 +26,32 @@ def user_pytest(folder: Path, *args: str) -> subprocess.CompletedProcess[str]:
 def test_the_example_runs_a_users_controller_in_the_loop_bit_for_bit(tmp_path: Path) -> None:
     """examples/ run as a user would (the plugin's engraver_run, no conftest); the user's
     PD node's bag equals the built-in pd controller's on every state and command."""
-    from engraver_ros.bringup import bringup
     from engraver_ros.testing import _duration_file
 
     user = tmp_path / 'user'
     user.mkdir()
     for f in ('pd_feedforward_controller.py', 'test_pd_feedforward.py'):
         shutil.copy(EXAMPLES / f, user / f)
+    # the built-in controller's run of the same scenario, at the same time (lockstep: the
+    # load changes nothing), on a domain of its own
+    scenario = _duration_file(None, None, 0.6, tmp_path)
+    builtin = subprocess.Popen(
+        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+         '--law', 'pd', '--output-dir', str(tmp_path / 'builtin'), '--name', 'pd', '--quiet'],
+        env=isolated_env(unique_domain()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
     out = user_pytest(user)
+    builtin_out, _ = builtin.communicate(timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     assert '1 passed' in out.stdout
+    assert builtin.returncode == 0, builtin_out
     replaced = next((user / 'tmp').glob('test_my_controller_tracks_*/run_1'))
-
-    scenario = _duration_file(None, None, 0.6, tmp_path)
-    builtin = bringup(scenario=str(scenario), law='pd', output_dir=tmp_path / 'builtin',
-                      name='pd', progress=None, domain_id=unique_domain())
+    builtin_bag = tmp_path / 'builtin' / 'pd'
     from engraver_ros.bagfile import read_summary
     assert read_summary(replaced).custom_data['replaced'] == 'controller'
     assert read_summary(replaced).custom_data['law'] == 'replaced'
     for topic in ('/joint_states', '/rod_forces/command', '/tip/state'):
-        mine, theirs = bag_messages(replaced, topic), bag_messages(builtin.bag_path, topic)
+        mine, theirs = bag_messages(replaced, topic), bag_messages(builtin_bag, topic)
         assert len(mine) == len(theirs) == 600, topic
         for field in ('position', 'velocity', 'effort'):
             if hasattr(mine[0], field):
