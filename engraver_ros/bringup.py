@@ -389,6 +389,29 @@ def _cpu_s(procs: dict[str, subprocess.Popen[bytes]]) -> dict[str, float]:
     return out
 
 
+def _wait_for_references(monitor: _Monitor, procs: dict[str, subprocess.Popen[bytes]],
+                         log_dir: Path, stops: _StopSignals, limit_s: float) -> None:
+    """Wait until the trajectory generator reports its first references published.
+
+    Raises:
+        BringupError: a node died, or no such report came within ``limit_s``.
+    """
+    start = time.monotonic()
+    while True:
+        status = monitor.statuses.get('trajectory_generator')
+        if status is not None and not status[1].startswith('waiting for'):
+            return
+        for node, proc in procs.items():
+            if proc.poll() is not None:
+                raise BringupError(f'{_death(node, proc.returncode)}:\n'
+                                   f'{_tail(log_dir / f"{node}.log")}')
+        if time.monotonic() - start > limit_s:
+            raise BringupError(f'the trajectory generator did not start within {limit_s:.0f} s '
+                               f'({status[1] if status else "never heard"}); logs in {log_dir}')
+        monitor.spin(0.05)
+        stops.check()
+
+
 def _tail(path: Path, lines: int = 8) -> str:
     try:
         return '\n'.join(path.read_text(errors='replace').splitlines()[-lines:])
@@ -556,7 +579,13 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         commands = {'composed': [sys.executable, '-m', 'engraver_ros.nodes.composed',
                                  str(node_args)]}
     try:
+        # the plant last, once the trajectory generator's first references are out: they
+        # wait for its readers to match (late joiners), and a plant stepping before them
+        # would count the wait as a late reference
+        hold_plant = 'plant_simulator' in commands and 'trajectory_generator' in commands
         for node in commands:
+            if node == 'plant_simulator' and hold_plant:
+                _wait_for_references(monitor, procs, log_dir, stops, limit)
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env,

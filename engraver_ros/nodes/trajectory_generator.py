@@ -198,6 +198,7 @@ class TrajectoryGenerator(Node):
         self.publish_until(self.clock_step + self.lead_steps)
         self.diagnostics.set('OK', f'{self.trajectory.kind} reference, {self.lead_steps} '
                              'steps ahead')
+        self.diagnostics.publish()  # at once: bringup starts the plant on it
 
     def _update_end(self) -> None:
         """A program run's last step: the program's end now (None while held)."""
