@@ -19,7 +19,12 @@ from typing import Any, TextIO
 from .analysis.faults import LEVEL_NAMES
 from .bagfile import BagError, bag_name, read_summary
 from .core import ConfigError
-from .core.parameter_files import RunFiles, resolve_run_files, write_parameter_file
+from .core.parameter_files import (
+    REPLACEABLE,
+    RunFiles,
+    resolve_run_files,
+    write_parameter_file,
+)
 from .core.sensors import decimation
 from .paths import config_file
 
@@ -29,10 +34,6 @@ __all__ = ['BRINGUP_SETS', 'NODES', 'REPLACEABLE', 'BringupError', 'BringupResul
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
          'trajectory_generator', 'plant_simulator')
-
-#: The nodes a user's own node may take the place of (``bringup --replace``): the plant
-#: owns sim time and the recorder the bag, so those two always run.
-REPLACEABLE = ('controller', 'inverse_kinematics', 'trajectory_generator', 'sensor_node')
 
 
 #: Nodes off the loop's critical path (lockstep: plant -> controller -> plant) run at a
@@ -389,6 +390,15 @@ def _cpu_s(procs: dict[str, subprocess.Popen[bytes]]) -> dict[str, float]:
     return out
 
 
+def _check_alive(procs: dict[str, subprocess.Popen[bytes]], log_dir: Path) -> None:
+    """Raise BringupError naming the first started process that has ended, with its log's
+    tail."""
+    for node, proc in procs.items():
+        if proc.poll() is not None:
+            raise BringupError(f'{_death(node, proc.returncode)}:\n'
+                               f'{_tail(log_dir / f"{node}.log")}')
+
+
 def _wait_for_references(monitor: _Monitor, procs: dict[str, subprocess.Popen[bytes]],
                          log_dir: Path, stops: _StopSignals, limit_s: float) -> None:
     """Wait until the trajectory generator reports its first references published.
@@ -401,10 +411,7 @@ def _wait_for_references(monitor: _Monitor, procs: dict[str, subprocess.Popen[by
         status = monitor.statuses.get('trajectory_generator')
         if status is not None and not status[1].startswith('waiting for'):
             return
-        for node, proc in procs.items():
-            if proc.poll() is not None:
-                raise BringupError(f'{_death(node, proc.returncode)}:\n'
-                                   f'{_tail(log_dir / f"{node}.log")}')
+        _check_alive(procs, log_dir)
         if time.monotonic() - start > limit_s:
             raise BringupError(f'the trajectory generator did not start within {limit_s:.0f} s '
                                f'({status[1] if status else "never heard"}); logs in {log_dir}')
@@ -600,10 +607,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         while True:
             monitor.spin(0.05)
             stops.check()
-            for node, proc in procs.items():
-                if proc.poll() is not None:
-                    raise BringupError(f'{_death(node, proc.returncode)}:\n'
-                                       f'{_tail(log_dir / f"{node}.log")}')
+            _check_alive(procs, log_dir)
             if not cpu_start and monitor.plant_steps > 0:
                 cpu_start, first_step = _cpu_s(procs), monitor.plant_steps
             if progress is not None:
@@ -644,7 +648,8 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
             # the plant, then the user's nodes, then the package's upstream of the recorder
             users = [n for n in procs if n.startswith('user_')]
             _stop(procs, ['plant_simulator', *users,
-                          *[n for n in reversed(NODES) if n != 'bag_recorder']], 15.0)
+                          *[n for n in reversed(NODES)
+                            if n not in ('plant_simulator', 'bag_recorder')]], 15.0)
             _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():

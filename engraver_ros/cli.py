@@ -20,7 +20,7 @@ from .core import (
     WorkspaceError,
     simulate,
 )
-from .core.parameter_files import resolve_run_files
+from .core.parameter_files import REPLACEABLE, resolve_run_files
 from .paths import config_file
 
 __all__ = ['main']
@@ -302,8 +302,7 @@ def _parser() -> argparse.ArgumentParser:
                     help='the six nodes in one process on one executor (ROS 2 composition): '
                          'the same topics and bag, less CPU per step')
     up.add_argument('--replace', action='append', metavar='NODE',
-                    choices=('controller', 'inverse_kinematics', 'trajectory_generator',
-                             'sensor_node'),
+                    choices=REPLACEABLE,
                     help="do not start NODE (repeatable): the graph waits for your own node "
                          'on the same topics and domain (start it with ros2 run; the domain '
                          'is printed)')

@@ -46,6 +46,7 @@ __all__ = [
     'NODE_PARAMETERS',
     'OWNED_NAMESPACES',
     'RCLPY_PARAMETERS',
+    'REPLACEABLE',
     'ParameterFile',
     'RunFiles',
     'namespace_of',
@@ -54,6 +55,11 @@ __all__ = [
     'resolve_run_files',
     'section_node',
 ]
+
+#: The nodes a user's own node may take the place of (``engraver bringup --replace``,
+#: the recorder's ``run.replaced``): the plant owns sim time and the recorder the bag, so
+#: those two always run.
+REPLACEABLE = ('controller', 'inverse_kinematics', 'trajectory_generator', 'sensor_node')
 
 #: Parameters rclpy declares on every node itself.
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')

@@ -30,6 +30,7 @@ from rosbags.interfaces import (
 import engraver_ros
 
 from .. import bagfile
+from ..core.parameter_files import REPLACEABLE
 from . import common
 
 __all__ = ['SYSTEM_TOPICS', 'BagRecorder', 'main']
@@ -61,18 +62,8 @@ DRAIN_SPIN_S = 0.05
 REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'}
 
 
-#: The topics each replaceable node publishes (``run.replaced`` names the nodes a user's
-#: own node replaces in a run: recorded in custom_data).
-REPLACED_TOPICS: dict[str, tuple[str, ...]] = {
-    'controller': ('rod_forces/command',),
-    'inverse_kinematics': ('joint_reference',),
-    'trajectory_generator': ('tip/reference', 'nc/status'),
-    'sensor_node': ('sensors/rod_1/wrench', 'sensors/rod_2/wrench', 'sensors/rod_3/wrench',
-                    'sensors/tip_displacement', 'sensors/gantry_encoders', 'machine/markers'),
-}
-
-#: How often the recorder looks for the first publisher of a topic it does not read yet
-#: [s] (wall).
+#: How often the recorder looks for the first publishers of a topic, to read it anew if
+#: they offer less than it asks [s] (wall).
 DISCOVERY_PERIOD_S = 0.05
 
 
@@ -201,10 +192,10 @@ class BagRecorder(Node):
         elif name in ('.', '..') or '/' in name or '\\' in name:
             raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
         classes = {t: common.message_type(common.TOPIC_TYPES[t]) for t in topics}
-        wrong = [n for n in replaced.split(',') if n and n not in REPLACED_TOPICS]
+        wrong = [n for n in replaced.split(',') if n and n not in REPLACEABLE]
         if wrong:
             raise ValueError(f'parameter run.replaced: {", ".join(wrong)} cannot be replaced '
-                             f'(replaceable: {", ".join(REPLACED_TOPICS)})')
+                             f'(replaceable: {", ".join(REPLACEABLE)})')
 
         self.bag_path = Path(output_dir) / name
         self._types: dict[str, str] = {}
@@ -215,14 +206,6 @@ class BagRecorder(Node):
         self._subscriptions_by_topic: dict[str, Subscription] = {}
         self._classes = classes
         self._resolved = {t: self.resolve_topic_name(t) for t in topics}
-        for topic in topics:
-            self._types[topic] = common.TOPIC_TYPES[topic]
-        self._undiscovered: list[str] = []
-        #: readers replaced by an adapted one, and each topic's current reader's index
-        self._retired: list[Subscription] = []
-        self._current: dict[str, int] = {}
-        for topic in topics:
-            self._subscribe(topic, topic_qos(topic))
         #: data topics whose first publishers have not been seen yet: once they are, a
         #: topic whose publishers offer less than its reader asks (a user's node with
         #: rclpy's default QoS) is read anew with what they offer, unless something came
@@ -230,6 +213,12 @@ class BagRecorder(Node):
         #: only after it has published depends on the writer's history, which Fast DDS
         #: does not always deliver to late joiners (eProsima/Fast-DDS#3822).
         self._undiscovered = [t for t in topics if t not in SYSTEM_TOPICS]
+        #: readers replaced by an adapted one, and each topic's current reader's index
+        self._retired: list[Subscription] = []
+        self._current: dict[str, int] = {}
+        for topic in topics:
+            self._types[topic] = common.TOPIC_TYPES[topic]
+            self._subscribe(topic, topic_qos(topic))
 
         argv = list(sys.argv if process_args is None else process_args)
         argv += list(kwargs.get('cli_args') or [])
