@@ -4,7 +4,7 @@ A plain rclpy node that knows only the topics of docs/graph.md, not the package:
 
 - joint_states (sensor_msgs/JointState: gantry_x, gantry_y, rod_1..3 [m, m/s]) in,
 - joint_reference (trajectory_msgs/JointTrajectory, one point per step: positions [m],
-  velocities [m/s], accelerations [m/s^2]) in,
+  velocities [m/s], accelerations [m/s^2]) in, read transient local (they run ahead),
 - rod_forces/command (sensor_msgs/JointState, effort [N], stamped like the state it
   answers) out.
 
@@ -28,7 +28,7 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -53,7 +53,12 @@ class PdFeedforwardController(Node):
         qos = QoSProfile(depth=1000)
         self.pub = self.create_publisher(JointState, 'rod_forces/command', qos)
         self.create_subscription(JointState, 'joint_states', self.on_state, qos)
-        self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference, qos)
+        # transient local: references the IK published before this reader matched come
+        # from its writer's history (a volatile reader would never get them, and the plant
+        # would wait for the first command forever)
+        self.create_subscription(JointTrajectory, 'joint_reference', self.on_reference,
+                                 QoSProfile(depth=1000,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.references: dict[int, tuple[list[float], list[float], list[float]]] = {}
         self.waiting: dict[int, JointState] = {}
 
