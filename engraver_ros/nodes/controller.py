@@ -246,7 +246,10 @@ class Controller(Node):
         """Put the law, every law's gains and the model in use into the /diagnostics values
         (the recorder writes the first ones it receives into the bag's metadata)."""
         values = self.diagnostics.values
-        values['law'] = self.law_name
+        # the law in use: a switch shows from its first command on, with law_since_step
+        # (set together in command(); a status between the two named the new law with the
+        # old step)
+        values.setdefault('law', self.law_name)
         values['gains_json'] = json.dumps(
             {law: {'kp': [float(v) for v in kp], 'kd': [float(v) for v in kd],
                    'gantry_kp': [float(v) for v in self.gantry_gains[law][0]],
