@@ -10,12 +10,13 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
+from . import dds
 from .analysis.faults import LEVEL_NAMES
 from .bagfile import BagError, bag_name, read_summary
 from .core import ConfigError
@@ -87,15 +88,6 @@ def _realtime_loop(priority: int) -> Any:
 #: Niceness added to the background nodes.
 BACKGROUND_NICE = 15
 
-#: Fast DDS transports of the graph (unless the user sets them): UDP on loopback, not
-#: shared memory. Fast DDS's shared-memory watchdog marks the port of a process that does
-#: not take its messages for about a second (stopped, or starved of CPU on a loaded
-#: machine) as broken, and the writers' traffic to it can stall for good: a recorder
-#: stopped for 3 s never got the plant's last 198 states (a UDP socket just drops what
-#: overflows, and reliable resends repair it). Measured no slower here: lockstep 0.78-0.99x
-#: against 0.73-0.80x real time for the 7 s paper run, in alternating runs.
-TRANSPORT_ENV = 'FASTDDS_BUILTIN_TRANSPORTS'
-DEFAULT_TRANSPORT = 'UDPv4'
 
 #: ROS domains bringup picks from when ROS_DOMAIN_ID is not set: above the test helpers'
 #: range (1..200), within what Fast DDS's default port mapping allows (<= 232).
@@ -193,6 +185,7 @@ BRINGUP_SETS: dict[str, str] = {
     'wait_for_command_subscribers': 'engraver bringup (the graph it starts)',
     'wait_for_reference': 'engraver bringup (the graph it starts)',
     'exit_when_finished': 'engraver bringup (it stops the graph in order)',
+    'hold_start': 'engraver bringup (it releases the plant once the references are out)',
     'wait_for_readers': 'engraver bringup (the graph it starts)',
     'use_sim_time': 'engraver bringup (the recorder stamps in sim time)',
     'output_dir': '--output-dir', 'bag_name': '--name', 'storage': '--storage',
@@ -279,8 +272,9 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
     return commands
 
 
-def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s: float) -> None:
-    """Stop the nodes ``names`` one after the other: SIGINT, wait; SIGKILL past the deadline.
+def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s: float,
+          together: bool = False) -> None:
+    """Stop the nodes ``names``: SIGINT, wait; SIGKILL past the deadline.
 
     A node stops on the first SIGINT (run_node: its loop ends, it waits until its readers
     have acknowledged what it published, the recorder drains and finalizes its bag) and
@@ -289,13 +283,19 @@ def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s
     ``engraver bag repair``). One at a time, in the order given (downstream readers
     last), every reader of a stopping node is alive and acknowledges at once; readers
     stopping at the same moment never acknowledge, and the writer would wait its bound.
+    ``together``: all signalled at once, for nodes whose readers among them have nothing
+    left to acknowledge (the plant has stopped: no step makes new data; the recorder,
+    stopped after them, acknowledges what they send it).
     """
     deadline = time.monotonic() + timeout_s
-    for name in names:
-        proc = procs.get(name)
-        if proc is None or proc.poll() is not None:
-            continue
-        proc.send_signal(signal.SIGINT)
+    live = [(name, proc) for name in names
+            if (proc := procs.get(name)) is not None and proc.poll() is None]
+    for name, proc in live:
+        if together:
+            proc.send_signal(signal.SIGINT)
+    for name, proc in live:
+        if not together:
+            proc.send_signal(signal.SIGINT)
         try:
             proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
@@ -545,11 +545,7 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                 'replaced': ','.join(replace)}}}}
     run_file = write_parameter_file(run, 'engraver_run_')
     files = list(resolved.files)
-    env = os.environ.copy()
-    # Fast DDS's asynchronous publication adds a thread hop per message: in lockstep the
-    # loop is latency-bound, so publish synchronously unless the user chose otherwise.
-    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
-    env.setdefault(TRANSPORT_ENV, DEFAULT_TRANSPORT)
+    env = dds.graph_env()
     # a graph of its own: a domain no other bringup here holds, discovery on this host
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -586,13 +582,15 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         commands = {'composed': [sys.executable, '-m', 'engraver_ros.nodes.composed',
                                  str(node_args)]}
     try:
-        # the plant last, once the trajectory generator's first references are out: they
-        # wait for its readers to match (late joiners), and a plant stepping before them
-        # would count the wait as a late reference
+        # the plant is held (hold_start) until the trajectory generator's first references
+        # are out: they wait for its readers to match (late joiners), and a plant stepping
+        # before them would count the wait as a late reference. It starts with the others
+        # (its start-up overlaps theirs) and is released then.
         hold_plant = 'plant_simulator' in commands and 'trajectory_generator' in commands
+        if hold_plant:
+            commands['plant_simulator'] = [*commands['plant_simulator'],
+                                           '-p', 'hold_start:=true']
         for node in commands:
-            if node == 'plant_simulator' and hold_plant:
-                _wait_for_references(monitor, procs, log_dir, stops, limit)
             logs[node] = open(log_dir / f'{node}.log', 'wb')
             procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
                                            stderr=subprocess.STDOUT, env=env,
@@ -604,6 +602,10 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                                            else _realtime_loop(
                                                max(1, rt_priority - REALTIME_LOOP[node]))
                                            if fifo and node in REALTIME_LOOP else None)
+        if hold_plant:
+            _wait_for_references(monitor, procs, log_dir, stops, limit)
+            monitor.release_plant(lambda: (_check_alive(procs, log_dir), stops.check()),
+                                  limit)
         while True:
             monitor.spin(0.05)
             stops.check()
@@ -625,18 +627,13 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         if progress is not None and progress.isatty():
             _progress(progress, duration_s, duration_s)
             progress.write('\n')
-        # the background nodes (sensors, recorder) may be behind: wait until the recorder
-        # has written every state and then has had nothing new for a second
+        # the recorder (niced) may be behind: wait until it has written every state, so
+        # that the plant's bounded wait for its readers' acknowledgements (ACK_WAIT_S)
+        # holds what is left; the sensors' backlog is drained when they stop
         deadline = time.monotonic() + 60.0
-        last, quiet_since = -1, time.monotonic()
-        while time.monotonic() < deadline:
-            monitor.spin(0.25)
+        while time.monotonic() < deadline and monitor.recorded_states < monitor.plant_steps:
+            monitor.spin(0.05)
             stops.check()
-            if monitor.recorded_total != last:
-                last, quiet_since = monitor.recorded_total, time.monotonic()
-            elif (monitor.recorded_states >= monitor.plant_steps
-                  and time.monotonic() - quiet_since > 1.0):
-                break
         cpu_end = _cpu_s(procs)
     except _Interrupted:
         pass  # the graph is stopped below, then the signal is reported
@@ -647,9 +644,10 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
         else:
             # the plant, then the user's nodes, then the package's upstream of the recorder
             users = [n for n in procs if n.startswith('user_')]
-            _stop(procs, ['plant_simulator', *users,
-                          *[n for n in reversed(NODES)
-                            if n not in ('plant_simulator', 'bag_recorder')]], 15.0)
+            _stop(procs, ['plant_simulator'], 15.0)
+            _stop(procs, [*users, *[n for n in reversed(NODES)
+                                    if n not in ('plant_simulator', 'bag_recorder')]],
+                  15.0, together=True)
             _stop(procs, ['bag_recorder'], 20.0)
         stops.restore()
         for f in logs.values():
@@ -733,11 +731,6 @@ def _progress(stream: TextIO, t: float, total: float) -> None:
     stream.flush()
 
 
-#: Recorder counters that go on after a run (status streams): not waited for.
-_STATUS_TOPICS = frozenset({'messages /diagnostics', 'messages /rosout',
-                            'messages /parameter_events'})
-
-
 class _Monitor:
     """A small rclpy node in this process: follows /clock and the plant's status."""
 
@@ -757,7 +750,6 @@ class _Monitor:
         self.plant_steps = -1
         self.real_time_factor = 0.0
         self.recorded_states = 0
-        self.recorded_total = 0
         self.finished = False
         self.failure = ''
         #: every node's last status: name -> (level, message)
@@ -780,10 +772,8 @@ class _Monitor:
                 self.finished, self.failure = True, f'{node}: {status.message}'
             if status.hardware_id == 'bag_recorder':
                 counts = {kv.key: int(kv.value) for kv in status.values
-                          if kv.key.startswith('messages /') and kv.value.isdigit()
-                          and kv.key not in _STATUS_TOPICS}
+                          if kv.key == 'messages /joint_states' and kv.value.isdigit()}
                 self.recorded_states = counts.get('messages /joint_states', 0)
-                self.recorded_total = sum(counts.values())
             if status.hardware_id != 'plant_simulator':
                 continue
             for kv in status.values:
@@ -795,6 +785,39 @@ class _Monitor:
                     self.real_time_factor = float(kv.value)
             if status.message.startswith('finished'):
                 self.finished = True
+
+    def release_plant(self, check: Callable[[], object], limit_s: float) -> None:
+        """Set the plant's ``hold_start`` false through its parameter service.
+
+        Args:
+            check: Called while waiting (raises if a node died or a signal came).
+            limit_s: Longest wait for the service and its answer [s].
+
+        Raises:
+            BringupError: no answer within ``limit_s``, or the plant refused (the reason).
+        """
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = AsyncParameterClient(self.node, 'plant_simulator')
+        deadline = time.monotonic() + limit_s
+        while not client.services_are_ready():
+            check()
+            if time.monotonic() > deadline:
+                raise BringupError(f"the plant's parameter service did not come within "
+                                   f'{limit_s:.0f} s: it was not released')
+            self.spin(0.05)
+        future = client.set_parameters([Parameter('hold_start', value=False)])
+        while not future.done():
+            check()
+            if time.monotonic() > deadline:
+                raise BringupError(f'the plant did not answer its release within {limit_s:.0f} s')
+            self.spin(0.05)
+        response = future.result()
+        result = response.results[0] if response is not None and response.results else None
+        if result is None or not result.successful:
+            raise BringupError('the plant refused its release: '
+                               f'{result.reason if result is not None else "no result"}')
 
     def describe(self) -> str:
         """Each node's last status, and how long ago it was heard (a stalled node is silent)."""

@@ -9,6 +9,8 @@ import sys
 import time
 from typing import Any
 
+from .dds import graph_env
+
 __all__ = ['measure_echo']
 
 #: Topics of the echo (on a private domain: see measure_echo).
@@ -120,9 +122,8 @@ def measure_echo(count: int = 3000, rate_hz: float | None = 1000.0) -> dict[str,
     Raises:
         RuntimeError: the two processes did not match or no round trip completed.
     """
-    env = dict(os.environ)
+    env = graph_env()  # as bringup's nodes
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
     pong = subprocess.Popen([sys.executable, '-m', 'engraver_ros.echo', 'pong'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:

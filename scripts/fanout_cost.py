@@ -21,6 +21,8 @@ import subprocess
 import sys
 import time
 
+from engraver_ros.dds import graph_env
+
 TOPIC = 'engraver_fanout'
 
 
@@ -108,9 +110,7 @@ def main() -> int:
         return 0
     k = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     count = int(sys.argv[2]) if len(sys.argv) > 2 else 3000
-    env = dict(os.environ)
-    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')  # as bringup
-    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    env = graph_env()  # as bringup's nodes
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.update(env)
     procs = [subprocess.Popen([sys.executable, __file__, 'reader'], env=env) for _ in range(k)]

@@ -5,10 +5,12 @@ from __future__ import annotations
 import itertools
 import os
 
-# Fast DDS over UDP on loopback in this process too, as bringup and scripts/env.sh set it
-# for the nodes (shared memory can stall for good towards a process that pauses a second);
-# read when the first participant is made, so before any test imports rclpy.
-os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+from engraver_ros.dds import graph_env
+
+# The DDS settings of bringup's nodes in this process too (UDP on loopback: shared memory
+# can stall for good towards a process that pauses a second; a 0.1 s heartbeat; synchronous
+# publication); read when the first participant is made, so before any test imports rclpy.
+os.environ.update(graph_env())
 
 import numpy as np
 import pytest

@@ -18,6 +18,7 @@ from rclpy.parameter import Parameter
 
 from engraver_ros.bringup import DomainLock
 from engraver_ros.core import load_machine_params
+from engraver_ros.dds import graph_env
 from engraver_ros.nodes.common import serve_deadline, stamp_ns
 
 _BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
@@ -58,10 +59,9 @@ def unique_domain() -> int:
 
 def isolated_env(domain: int) -> dict[str, str]:
     """Environment for a subprocess node on its own domain, discovery on this host only."""
-    env = dict(os.environ)
+    env = graph_env()  # the DDS settings of bringup's nodes
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')  # as bringup and scripts/env.sh
     env.pop('ROS_LOCALHOST_ONLY', None)
     return env
 

@@ -272,6 +272,38 @@ def test_status_messages_that_change_every_step_are_logged_once_per_period() -> 
         node.destroy_node()
 
 
+def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() -> None:
+    """hold_start (bringup's): ready, the plant still publishes no state until the hold is
+    released through its parameters; then it starts; holding it again is refused with
+    the reason."""
+    with ros_context() as (ctx, ex):
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, Parameter('start_delay_s', value=0.2),
+            Parameter('hold_start', value=True)])
+        tap = Node('tap', context=ctx)
+        states: list[JointState] = []
+        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+        tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+        ex.add_node(plant)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: plant.ready_since is not None)
+        spin_until(ex, lambda: False, timeout_s=1.0)  # five times start_delay_s
+        assert states == [] and not plant.running
+        assert plant.diagnostics.message.startswith('waiting for')
+        same = plant.set_parameters_atomically([Parameter('hold_start', value=True)])
+        assert same.successful  # held already: nothing changes
+        released = plant.set_parameters_atomically([Parameter('hold_start', value=False)])
+        assert released.successful and released.reason == ''
+        assert spin_until(ex, lambda: len(states) == 1)
+        assert stamp_ns(states[0].header.stamp) == 0 and plant.running
+        again = plant.set_parameters_atomically([Parameter('hold_start', value=True)])
+        assert not again.successful
+        assert again.reason == ('hold_start can only be released (set false): a hold is '
+                                'for the start only, and this plant is running')
+        plant.destroy_node()
+        tap.destroy_node()
+
+
 def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
@@ -502,7 +534,11 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         assert spin_until(ex, lambda: plant.plant.steps >= 100, timeout_s=20.0)
         ex.remove_node(ctrl)
         ctrl.destroy_node()
-        assert spin_until(ex, lambda: plant.braking, timeout_s=5.0)
+        # the brake that holds is the one after the last command ever taken: under load the
+        # plant may already be braking (a starved start) and a command the controller left
+        # queued releases it once more, so wait until no command has come for two timeouts
+        assert spin_until(ex, lambda: plant.braking and plant.latest is not None
+                          and time.monotonic() - plant.latest[2] > 2 * timeout, timeout_s=5.0)
         assert plant.diagnostics.level == 'ERROR' and 'braked' in plant.diagnostics.message
         # the states after the brake came on (some published before may still be queued)
         first = step_stamp(plant.plant.steps + 1, rate)

@@ -159,7 +159,6 @@ def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode
     files = [config_file('machine.yaml'), config_file('computed_torque.yaml'), scenario]
     commands = node_commands(files, run, None, 1000.0, mode, None)
     env = rosutil.isolated_env(domain)
-    env.setdefault('RMW_FASTRTPS_PUBLICATION_MODE', 'SYNCHRONOUS')
     procs: dict[str, subprocess.Popen[bytes]] = {}
     try:
         for name in NODES:

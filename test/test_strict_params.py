@@ -62,8 +62,10 @@ RUNTIME: dict[str, dict[str, Any]] = {
     },
     # a program's feed override and hold (the test's generator runs a program)
     'trajectory_generator': {'feed_override': 0.5, 'feed_hold': True, 'use_sim_time': True},
+    # bringup's release of a plant it started held (set false: applies, held or not)
+    'plant_simulator': {'hold_start': False, 'use_sim_time': True},
     **{name: {'use_sim_time': True} for name in NODES
-       if name not in ('controller', 'trajectory_generator')},
+       if name not in ('controller', 'trajectory_generator', 'plant_simulator')},
 }
 
 

@@ -47,8 +47,10 @@ USER_TOPICS = frozenset({'disturbance/wrench'})
 NS_PER_S = 1_000_000_000
 
 #: On a stop signal the recorder reads on until no data message (system topics aside)
-#: came for DRAIN_QUIET_S [s] of wall time, or for DRAIN_LIMIT_S at most.
-DRAIN_QUIET_S = 0.5
+#: came for DRAIN_QUIET_S [s] of wall time, or for DRAIN_LIMIT_S at most. Short: it is
+#: only so once no data topic has a publisher left, whose every sample was acknowledged
+#: (that is, is in this process's queues) before it went.
+DRAIN_QUIET_S = 0.2
 DRAIN_LIMIT_S = 10.0
 #: The quiet time while a data topic still has a publisher [s]: longer than the period
 #: (3 s) at which a Fast DDS reliable writer resends what a reader's full KEEP_ALL queue

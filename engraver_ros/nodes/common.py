@@ -691,13 +691,16 @@ STOP_POLL_S = 0.1
 ACK_WAIT_S = 5.0
 
 
-def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
+def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S,
+                      status: bool = False) -> list[str]:
     """Wait until the reliable readers have received what ``node`` published (bounded).
 
     A DDS writer that is destroyed drops the samples a reader has not acknowledged yet
     (a lagging recorder's): a stopping node waits for them first, so the recorder's
-    drain finds them in its own queues. The data topics only: the status topics'
-    readers include bringup's monitor, which does not read while it stops the graph.
+    drain finds them in its own queues. The data topics only, unless ``status``: the
+    status topics' readers include bringup's monitor, which does not read while it stops
+    the graph; a node that ends its own run (nobody stops the graph then) also waits
+    for its final /diagnostics, which carries what it ran to the recorder.
     A reader that does not take its samples (a KEEP_ALL queue full) or that stops at
     the same moment never acknowledges: hence the bound.
 
@@ -709,7 +712,8 @@ def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S) -> list[str]:
     deadline = time.monotonic() + timeout_s
     late = []
     for publisher in list(node.publishers):
-        if publisher.topic_name in ('/diagnostics', '/rosout', '/parameter_events'):
+        if publisher.topic_name in ('/rosout', '/parameter_events') or (
+                publisher.topic_name == '/diagnostics' and not status):
             continue
         left = max(0.0, deadline - time.monotonic())
         if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
@@ -852,7 +856,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
                 final.publish()
         for node in nodes:
             if stop.requested and rclpy.ok():
-                late = wait_acknowledged(node)
+                late = wait_acknowledged(node, status=getattr(node, 'exit_requested', False))
                 if late:
                     # a reader in a process stopping at the same moment never acknowledges
                     node.get_logger().info(f'not every reader acknowledged {", ".join(late)} '

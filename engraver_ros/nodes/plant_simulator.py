@@ -11,9 +11,11 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -135,6 +137,12 @@ class PlantSimulator(Node):
         self.start_delay_s = declare(self, 'start_delay_s', 0.5, 'wall time between the '
                                      'graph being ready and the first step (lets every '
                                      'endpoint match) [s]', read_only=True, low=0.0)
+        self.hold_start = bool(declare(
+            self, 'hold_start', False, 'true: the plant takes no step, however ready, until '
+            'this is set false (bringup starts it held with the other nodes and releases it '
+            'once the trajectory generator has its first references out); it can only be '
+            'released, and only before the first step'))
+        self.add_on_set_parameters_callback(self.on_hold_start)
         #: a run by hand ends with the plant's process (run_node's stop sequence, exit 0);
         #: bringup sets it false and stops the graph itself, in order
         self.exit_when_finished = bool(declare(
@@ -233,6 +241,19 @@ class PlantSimulator(Node):
 
     # -- life cycle -------------------------------------------------------------------------
 
+    def on_hold_start(self, params: Sequence[Any]) -> SetParametersResult:
+        """``hold_start`` can be released (set false), not set again: refused, with the
+        reason, unless the plant is held already (a hold is only for the start)."""
+        for p in params:
+            if p.name == 'hold_start' and p.value is True and not self.hold_start:
+                return SetParametersResult(successful=False, reason=(
+                    'hold_start can only be released (set false): a hold is for the start '
+                    'only, and this plant is ' + ('running' if self.running else 'not held')))
+        for p in params:
+            if p.name == 'hold_start' and p.value is False:
+                self.hold_start = False
+        return SetParametersResult(successful=True)
+
     def try_start(self) -> None:
         """Start once the controller (and the requested subscribers) are matched."""
         now = time.monotonic()
@@ -248,7 +269,7 @@ class PlantSimulator(Node):
             return
         if self.ready_since is None:
             self.ready_since = now
-        if now - self.ready_since < self.start_delay_s:
+        if now - self.ready_since < self.start_delay_s or self.hold_start:
             return
         self.start_timer.cancel()
         self.running = True

@@ -65,6 +65,9 @@ ENCODER_STREAMS = (6, 7)
 
 #: Drain after a stop signal: quiet time that ends it, and its longest time [s, wall].
 DRAIN_QUIET_S = 0.5
+#: The quiet time once joint_states and tip/state have no publisher left: what they
+#: sent was acknowledged before they went, so it is in this process's queues [s, wall].
+DRAIN_GONE_QUIET_S = 0.2
 DRAIN_LIMIT_S = 10.0
 
 #: Cap on references buffered ahead of the plant (the oldest go first beyond it).
@@ -332,12 +335,20 @@ class SensorNode(Node):
             now = time.monotonic()
             if self._inputs != last:
                 last, quiet_since = self._inputs, now
-            elif now - quiet_since >= quiet_s:
+            elif now - quiet_since >= min(quiet_s, DRAIN_GONE_QUIET_S) and (
+                    now - quiet_since >= quiet_s or not self._inputs_published()):
                 break
         else:
             self.get_logger().warning(f'stopped after draining {limit_s:g} s with input '
                                       'still coming')
         return last - first
+
+    def _inputs_published(self) -> bool:
+        """Whether joint_states or tip/state still has a publisher."""
+        try:
+            return bool(self.count_publishers('joint_states') + self.count_publishers('tip/state'))
+        except Exception:  # graph queries fail once the context is shut down
+            return False
 
     # -- output ------------------------------------------------------------------------------
 

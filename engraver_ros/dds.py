@@ -1,0 +1,38 @@
+"""The DDS settings every process of the graph runs with, unless the user sets them."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+
+from .paths import config_file
+
+#: Fast DDS transports of the graph (unless the user sets them): UDP on loopback, not
+#: shared memory. Fast DDS's shared-memory watchdog marks the port of a process that does
+#: not take its messages for about a second (stopped, or starved of CPU on a loaded
+#: machine) as broken, and the writers' traffic to it can stall for good: a recorder
+#: stopped for 3 s never got the plant's last 198 states (a UDP socket just drops what
+#: overflows, and reliable resends repair it). Measured no slower here: lockstep 0.78-0.99x
+#: against 0.73-0.80x real time for the 7 s paper run, in alternating runs.
+TRANSPORT_ENV = 'FASTDDS_BUILTIN_TRANSPORTS'
+DEFAULT_TRANSPORT = 'UDPv4'
+
+#: Fast DDS's XML profile file (2.x's name of the variable): config/fastdds_profile.xml,
+#: a reliable writer's heartbeat every 0.1 s instead of 3 s, so that a stopping node's
+#: wait for its readers' acknowledgements ends in a tenth of a second.
+PROFILES_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+PROFILE_FILE = 'fastdds_profile.xml'
+
+#: rmw_fastrtps' publication mode: Fast DDS's asynchronous publication adds a thread hop
+#: per message, and in lockstep the loop is latency-bound.
+PUBLICATION_MODE_ENV = 'RMW_FASTRTPS_PUBLICATION_MODE'
+
+
+def graph_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """``base`` (default: this process's environment) with the graph's DDS defaults
+    for what it does not set: UDP transport, the profile file, synchronous publication."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault(PUBLICATION_MODE_ENV, 'SYNCHRONOUS')
+    env.setdefault(TRANSPORT_ENV, DEFAULT_TRANSPORT)
+    env.setdefault(PROFILES_ENV, str(config_file(PROFILE_FILE)))
+    return env
