@@ -73,8 +73,9 @@ def clock_watch(ctx: Any, ex: Any) -> tuple[Any, list[float]]:
     return node, now
 
 
-def run_bringup(folder: Path, program: Path, name: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(bringup_command(folder, program, name), capture_output=True,
+def run_bringup(folder: Path, program: Path, name: str,
+                *extra: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(bringup_command(folder, program, name, *extra), capture_output=True,
                           text=True, env=isolated_env(unique_domain()), cwd=REPO, timeout=300)
 
 
@@ -268,8 +269,11 @@ def test_analyze_reports_the_contour_error_of_a_program_run(program_run: dict[st
 
 def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> None:
     """config/programs/paper_circle.ngc through the graph: its G2 block's references lie on
-    the built-in circle (r = 0.1 m about (0, 0, -0.5) m) and cruise at its speed."""
-    done = run_bringup(tmp_path, REPO / 'config' / 'programs' / 'paper_circle.ngc', 'circle')
+    the built-in circle (r = 0.1 m about (0, 0, -0.5) m) and cruise at its speed. At
+    250 Hz: the program's 7.2 s in 1,800 steps, not 7,200 (the references are the
+    planner's samples at the plant's steps, whatever the rate)."""
+    done = run_bringup(tmp_path, REPO / 'config' / 'programs' / 'paper_circle.ngc', 'circle',
+                       '--rate-hz', '250')
     assert done.returncode == 0, done.stderr
     bag = tmp_path / 'circle'
     statuses = messages(bag, '/nc/status')
