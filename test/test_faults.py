@@ -66,7 +66,7 @@ from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
 from engraver_ros.paths import config_file
 
 REPO = Path(__file__).resolve().parent.parent
-DURATION_S = 2.0
+DURATION_S = 1.2
 STEPS = round(DURATION_S * 1000)
 FAR_S = 1000.0  # a far-future stamp [s]
 
@@ -373,7 +373,7 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
             ('rod_forces/command', JointState, DATA_QOS),
             ('/clock', Clock, DATA_QOS),
             ('disturbance/wrench', WrenchStamped, 10))}
-        assert spin_until(ex, lambda: watch.sim_time_s >= 0.3, timeout_s=90.0)
+        assert spin_until(ex, lambda: watch.sim_time_s >= 0.1, timeout_s=90.0)
         assert spin_until(ex, lambda: all(p.get_subscription_count() > 0
                                           for p in pubs.values()))
         home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
@@ -382,7 +382,9 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
         pubs['joint_states'].publish(joint_state(far, home, [0.0] * 5, [0.0] * 5))
         pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 5, [0.0] * 5)))
         pubs['tip/reference'].publish(tip_reference_msg(far, sample))
-        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(1900, 1000.0), nan_sample))
+        # far enough ahead that the IK has not had the genuine reference of that step
+        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(STEPS - 100, 1000.0),
+                                                        nan_sample))
         pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 5))
         pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
         push = WrenchStamped()

@@ -23,24 +23,34 @@ STEPS = round(DURATION_S * 1000)
 SCENARIO = circle_scenario('graph_test', DURATION_S)
 
 
-def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict:
+def start(tmp: Path, name: str, law_file: str, mode: str = 'lockstep'
+          ) -> subprocess.Popen[str]:
     scenario = tmp / 'graph_test.yaml'
     scenario.write_text(SCENARIO)
-    out = subprocess.run(
+    return subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', law_file, '--output-dir', str(tmp), '--name', name, '--quiet',
          '--json', '--timeout-s', '150', '--mode', mode],
-        capture_output=True, text=True, timeout=200, env=isolated_env(unique_domain()),
-        cwd=REPO)
-    assert out.returncode == 0, out.stdout + out.stderr
-    return json.loads(out.stdout[out.stdout.index('{'):])
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=isolated_env(unique_domain()), cwd=REPO)
+
+
+def result(proc: subprocess.Popen[str]) -> dict:
+    out, err = proc.communicate(timeout=200)
+    assert proc.returncode == 0, out + err
+    return json.loads(out[out.index('{'):])
+
+
+def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict:
+    return result(start(tmp, name, law_file, mode))
 
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
-    tmp = tmp_path_factory.mktemp('graph')
-    return {'ct': bringup(tmp, 'ct', 'computed_torque.yaml'),
-            'pd': bringup(tmp, 'pd', 'pd.yaml')}
+    """The two laws' runs, at once (lockstep: neither depends on the other's load)."""
+    ct, pd = (start(tmp_path_factory.mktemp(name), name, law)
+              for name, law in (('ct', 'computed_torque.yaml'), ('pd', 'pd.yaml')))
+    return {'ct': result(ct), 'pd': result(pd)}
 
 
 def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) -> None:

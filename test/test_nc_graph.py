@@ -298,7 +298,12 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     assert p[0] == pytest.approx([0.0, 0.1, -0.5], abs=2e-4)
     turn = np.unwrap(np.arctan2(p[:, 0], p[:, 1]))
     # one whole turn, the last sample within a period of its end (where it stops)
-    assert np.all(np.diff(turn) >= 0.0) and turn[-1] == pytest.approx(2 * np.pi, abs=1e-6)
+    # short of it by at most the S-curve stop's travel in one period, j T^3 / 6 (over r)
+    period = 1.0 / 250.0
+    last_gap = load_machine_params(config_file('machine.yaml')).path_jerk_max_m_s3 \
+        * period ** 3 / 6.0 / 0.1
+    assert np.all(np.diff(turn) >= 0.0)
+    assert 0.0 <= 2 * np.pi - turn[-1] <= last_gap
     # the G2 block at the circle's speed takes one period plus its S-curve start and stop
     assert 7.0 < (end - start) * 1e-9 < 7.2
 

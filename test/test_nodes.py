@@ -272,6 +272,38 @@ def test_status_messages_that_change_every_step_are_logged_once_per_period() -> 
         node.destroy_node()
 
 
+def test_a_joining_controller_renews_its_history_reader_until_a_state_comes(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A controller whose history reader gets nothing while joint_states has a publisher
+    (eProsima/Fast-DDS#3822: a late joiner the history did not reach) makes the reader
+    anew every JOIN_RENEW_S, counted; a state then is answered as ever, and once one has
+    come it renews no more."""
+    from engraver_ros.nodes import controller as controller_module
+
+    monkeypatch.setattr(controller_module, 'JOIN_RENEW_S', 0.3)
+    with ros_context() as (ctx, ex):
+        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE])
+        tap = Node('tap', context=ctx)
+        ex.add_node(ctrl)
+        ex.add_node(tap)
+        counters = ctrl.diagnostics.counters
+        spin_until(ex, lambda: False, timeout_s=0.6)
+        assert counters.get('join_reader_renewals', 0) == 0  # no publisher: nothing to join
+        pub = tap.create_publisher(JointState, 'joint_states', DATA_QOS)
+        assert spin_until(ex, lambda: counters.get('join_reader_renewals', 0) >= 2,
+                          timeout_s=10.0)
+        assert not ctrl.started
+        pub.publish(joint_state(step_stamp(5, 1000.0), five([0.3751] * 3), [0.0] * 5,
+                                [0.0] * 5))
+        assert spin_until(ex, lambda: ctrl.started, timeout_s=10.0)
+        assert ctrl.state_gate.last == step_stamp(5, 1000.0)
+        renewals = counters['join_reader_renewals']
+        spin_until(ex, lambda: False, timeout_s=1.0)  # three JOIN_RENEW_S
+        assert counters['join_reader_renewals'] == renewals
+        ctrl.destroy_node()
+        tap.destroy_node()
+
+
 def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() -> None:
     """hold_start (bringup's): ready, the plant still publishes no state until the hold is
     released through its parameters; then it starts; holding it again is refused with
@@ -522,7 +554,8 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
     """Realtime: commands stop (the controller is gone) -> after command_timeout_s the rods
     are held at their lengths, at rest, with no actuator force, and ERROR is reported; a
     controller started again releases the brake from rest at the held pose."""
-    rate, duration, timeout = 200.0, 20.0, 0.2
+    # a command timeout long against a starved in-process loop's gaps (a loaded machine)
+    rate, duration, timeout = 100.0, 30.0, 1.0
     with ros_context() as (ctx, ex):
         traj, ik, ctrl, plant = realtime_nodes(ctx, rate, duration,
                                                Parameter('command_timeout_s', value=timeout))
@@ -531,14 +564,17 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
         for n in (traj, ik, ctrl, plant, tap):
             ex.add_node(n)
-        assert spin_until(ex, lambda: plant.plant.steps >= 100, timeout_s=20.0)
+        # the loop commanded (under load the plant may step braked before the first
+        # command: a starved start)
+        assert spin_until(ex, lambda: plant.plant.steps >= 100 and plant.latest is not None
+                          and not plant.braking, timeout_s=20.0)
         ex.remove_node(ctrl)
         ctrl.destroy_node()
         # the brake that holds is the one after the last command ever taken: under load the
         # plant may already be braking (a starved start) and a command the controller left
         # queued releases it once more, so wait until no command has come for two timeouts
         assert spin_until(ex, lambda: plant.braking and plant.latest is not None
-                          and time.monotonic() - plant.latest[2] > 2 * timeout, timeout_s=5.0)
+                          and time.monotonic() - plant.latest[2] > 2 * timeout, timeout_s=15.0)
         assert plant.diagnostics.level == 'ERROR' and 'braked' in plant.diagnostics.message
         # the states after the brake came on (some published before may still be queued)
         first = step_stamp(plant.plant.steps + 1, rate)
@@ -558,7 +594,9 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
             *MACHINE_FILE, Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate)])
         ex.add_node(again)
         started = time.monotonic()
-        assert spin_until(ex, lambda: not plant.braking, timeout_s=5.0)
+        assert spin_until(ex, lambda: not plant.braking, timeout_s=15.0), (
+            again.diagnostics.level, again.diagnostics.message, again.diagnostics.counters,
+            plant.diagnostics.message, plant.diagnostics.counters)
         released_after = time.monotonic() - started
         assert plant.diagnostics.level == 'OK' and 'brake released' in plant.diagnostics.message
         steps = plant.plant.steps

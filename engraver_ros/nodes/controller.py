@@ -66,6 +66,15 @@ State = tuple[Vec5, Vec5]
 #: (counted), and the newest is answered when it comes.
 JOIN_SETTLE_S = 0.25
 
+#: Wall time a joining controller's history reader may go without a sample while
+#: joint_states has a publisher before it is made anew [s]. Fast DDS does not always
+#: deliver a transient-local writer's history to a reader that matches late
+#: (eProsima/Fast-DDS#3822): a restarted controller once never got the state the plant
+#: waited at, and the run failed at the liveness deadline. A new reader is a new match,
+#: and gets the history again (counted ``join_reader_renewals``). A plant that has not
+#: stepped yet has no history, and the renewals then change nothing.
+JOIN_RENEW_S = 2.0
+
 #: Endings of the gain parameters (controller.<law>.<gain>).
 _GAINS = ('.kp', '.kd', '.gantry_kp', '.gantry_kd')
 
@@ -149,6 +158,8 @@ class Controller(Node):
         self.join_sub: Any = None
         self.join_candidate: Any = None
         self.join_due = 0.0
+        #: wall time since when the join reader has had a publisher and no sample [s]
+        self.join_quiet_since: float | None = None
         self.live = False
         if self.mode == 'lockstep':
             self.join_sub = subscribe_decoded(self, 'joint_states', self.on_join_state,
@@ -297,6 +308,7 @@ class Controller(Node):
         if not self.live:
             self.join_candidate = msg
             self.join_due = time.monotonic() + JOIN_SETTLE_S
+            self.join_quiet_since = None
 
     def on_state(self, msg: Any) -> None:
         """Answer each state with a command stamped like it.
@@ -397,6 +409,25 @@ class Controller(Node):
         for key, value in self.stats.summary().items():
             self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
 
+    def renew_join_reader(self, now: float) -> None:
+        """Make the history reader anew after JOIN_RENEW_S with a publisher and no sample
+        (before any state came: a late joiner the plant's history did not reach)."""
+        if self.join_sub is None or self.live or self.started \
+                or self.join_candidate is not None:
+            self.join_quiet_since = None
+            return
+        if self.count_publishers('joint_states') < 1:
+            self.join_quiet_since = None
+            return
+        if self.join_quiet_since is None:
+            self.join_quiet_since = now
+        elif now - self.join_quiet_since >= JOIN_RENEW_S:
+            self.destroy_subscription(self.join_sub)
+            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_join_state,
+                                              JOIN_QOS, self.diagnostics.drop)
+            self.diagnostics.count('join_reader_renewals')
+            self.join_quiet_since = now
+
     def watchdog(self) -> None:
         """Wall-clock checks: report (never replace) a reference that is late; no states."""
         now = time.monotonic()
@@ -406,6 +437,7 @@ class Controller(Node):
         if self.join_candidate is not None and now >= self.join_due:
             msg, self.join_candidate = self.join_candidate, None
             self.on_state(msg)
+        self.renew_join_reader(now)
         pending = self.pending
         if pending is not None and now - pending[2] > self.reference_timeout_s:
             if not pending[3]:
