@@ -288,12 +288,12 @@ def _stop(procs: dict[str, subprocess.Popen[bytes]], names: list[str], timeout_s
     stopped after them, acknowledges what they send it).
     """
     deadline = time.monotonic() + timeout_s
-    live = [(name, proc) for name in names
+    live = [proc for name in names
             if (proc := procs.get(name)) is not None and proc.poll() is None]
-    for name, proc in live:
+    for proc in live:
         if together:
             proc.send_signal(signal.SIGINT)
-    for name, proc in live:
+    for proc in live:
         if not together:
             proc.send_signal(signal.SIGINT)
         try:
@@ -604,8 +604,12 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                                            if fifo and node in REALTIME_LOOP else None)
         if hold_plant:
             _wait_for_references(monitor, procs, log_dir, stops, limit)
-            monitor.release_plant(lambda: (_check_alive(procs, log_dir), stops.check()),
-                                  limit)
+
+            def check() -> None:
+                _check_alive(procs, log_dir)
+                stops.check()
+
+            monitor.release_plant(check, limit)
         while True:
             monitor.spin(0.05)
             stops.check()
@@ -786,7 +790,7 @@ class _Monitor:
             if status.message.startswith('finished'):
                 self.finished = True
 
-    def release_plant(self, check: Callable[[], object], limit_s: float) -> None:
+    def release_plant(self, check: Callable[[], None], limit_s: float) -> None:
         """Set the plant's ``hold_start`` false through its parameter service.
 
         Args:
