@@ -304,6 +304,37 @@ def test_a_joining_controller_renews_its_history_reader_until_a_state_comes(
         tap.destroy_node()
 
 
+def test_a_late_command_is_counted_when_it_comes_though_the_watchdog_never_ran() -> None:
+    """Lockstep: a command that comes more than late_after_s after its state is counted
+    late when it is taken, also when the watchdog timer did not run meanwhile (a starved
+    process; here it is cancelled): late once, and the run goes on with it."""
+    with ros_context() as (ctx, ex):
+        plant = PlantSimulator(context=ctx, parameter_overrides=[
+            *MACHINE_FILE, Parameter('late_after_s', value=0.2),
+            Parameter('start_delay_s', value=0.0)])
+        watchdogs = [t for t in plant.timers if t.callback == plant.watchdog]
+        assert len(watchdogs) == 1
+        watchdogs[0].cancel()
+        tap = Node('tap', context=ctx)
+        states: list[JointState] = []
+        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+        ex.add_node(plant)
+        ex.add_node(tap)
+        assert spin_until(ex, lambda: len(states) == 1)
+        spin_until(ex, lambda: False, timeout_s=0.5)  # 2.5 late_after_s
+        counters = plant.diagnostics.counters
+        assert counters['late_commands'] == 0  # nobody looked
+        cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=five([0.0] * 3)))
+        assert spin_until(ex, lambda: len(states) == 2)
+        assert counters['late_commands'] == 1
+        cmd.publish(joint_state(step_stamp(1, 1000.0), efforts=five([0.0] * 3)))
+        assert spin_until(ex, lambda: len(states) == 3)
+        assert counters['late_commands'] == 1 and plant.diagnostics.level == 'OK'
+        plant.destroy_node()
+        tap.destroy_node()
+
+
 def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() -> None:
     """hold_start (bringup's): ready, the plant still publishes no state until the hold is
     released through its parameters; then it starts; holding it again is refused with

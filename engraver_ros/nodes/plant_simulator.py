@@ -432,6 +432,15 @@ class PlantSimulator(Node):
         if not self.running or stamp != current:
             return
         if self.mode == 'lockstep':
+            if sent is not None and now - sent > self.late_after_s and not self.late_counted:
+                # late, and the watchdog did not see it (its timer starved, or the
+                # state's publish itself took that long): counted and reported all the same
+                self.late_counted = True
+                self.diagnostics.count('late_commands')
+                self.diagnostics.set('WARN', f'waiting for rod_forces/command stamped t = '
+                                     f'{self.plant.time_s:.4f} s for more than '
+                                     f'{self.late_after_s:g} s (it came after '
+                                     f'{now - sent:.2f} s)')
             if self.diagnostics.level != 'OK':
                 self.diagnostics.set('OK', f'running ({self.mode}, {self.rate_hz:g} Hz): '
                                      'commands again')
