@@ -14,12 +14,14 @@ from typing import Any
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 from engraver_ros.bringup import DomainLock
 from engraver_ros.core import load_machine_params
 from engraver_ros.dds import graph_env
-from engraver_ros.nodes.common import serve_deadline, stamp_ns
+from engraver_ros.nodes.common import DATA_QOS, serve_deadline, stamp_ns
 
 _BASE = int(os.environ.get('ENGRAVER_TEST_DOMAIN_BASE', '40'))
 _DOMAINS = itertools.count(_BASE + os.getpid() % 50)
@@ -152,3 +154,15 @@ def bag_messages(bag: Path, topic: str, by_stamp: bool = True) -> list[Any]:
         out = [reader.deserialize(raw, c.msgtype)
                for c, _, raw in reader.messages(connections=connections)]
     return sorted(out, key=lambda m: stamp_ns(m.header.stamp)) if by_stamp else out
+
+
+def tap_plant(ctx: Any, ex: Any, plant: Node) -> tuple[Node, list[JointState], Any]:
+    """A node beside ``plant`` that keeps its joint_states and has a rod_forces/command
+    publisher (a stand-in controller); both nodes are added to ``ex``."""
+    tap = Node('tap', context=ctx)
+    states: list[JointState] = []
+    tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
+    cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
+    ex.add_node(plant)
+    ex.add_node(tap)
+    return tap, states, cmd

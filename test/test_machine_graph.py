@@ -20,6 +20,7 @@ from rosutil import (
     machine_overrides,
     ros_context,
     spin_until,
+    tap_plant,
     unique_domain,
 )
 from sensor_msgs.msg import JointState
@@ -350,12 +351,7 @@ def test_head_only_plant_refuses_a_gantry_effort() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
             *machine_overrides(), Parameter('start_delay_s', value=0.0)])
-        tap = Node('tap', context=ctx)
-        got: list[JointState] = []
-        tap.create_subscription(JointState, 'joint_states', got.append, DATA_QOS)
-        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        ex.add_node(plant)
-        ex.add_node(tap)
+        tap, got, cmd = tap_plant(ctx, ex, plant)
         assert spin_until(ex, lambda: len(got) == 1)
         cmd.publish(joint_state(0, efforts=[5.0, 0.0, -200.0, -200.0, -200.0]))
         counters = plant.diagnostics.counters

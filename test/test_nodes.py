@@ -13,7 +13,14 @@ import pytest
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosutil import isolated_env, machine_overrides, ros_context, spin_until, unique_domain
+from rosutil import (
+    isolated_env,
+    machine_overrides,
+    ros_context,
+    spin_until,
+    tap_plant,
+    unique_domain,
+)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -315,12 +322,7 @@ def test_a_late_command_is_counted_when_it_comes_though_the_watchdog_never_ran()
         watchdogs = [t for t in plant.timers if t.callback == plant.watchdog]
         assert len(watchdogs) == 1
         watchdogs[0].cancel()
-        tap = Node('tap', context=ctx)
-        states: list[JointState] = []
-        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
-        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        ex.add_node(plant)
-        ex.add_node(tap)
+        tap, states, cmd = tap_plant(ctx, ex, plant)
         assert spin_until(ex, lambda: len(states) == 1)
         spin_until(ex, lambda: False, timeout_s=0.5)  # 2.5 late_after_s
         counters = plant.diagnostics.counters
@@ -343,12 +345,7 @@ def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() ->
         plant = PlantSimulator(context=ctx, parameter_overrides=[
             *MACHINE_FILE, Parameter('start_delay_s', value=0.2),
             Parameter('hold_start', value=True)])
-        tap = Node('tap', context=ctx)
-        states: list[JointState] = []
-        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
-        tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        ex.add_node(plant)
-        ex.add_node(tap)
+        tap, states, _ = tap_plant(ctx, ex, plant)
         assert spin_until(ex, lambda: plant.ready_since is not None)
         spin_until(ex, lambda: False, timeout_s=1.0)  # five times start_delay_s
         assert states == [] and not plant.running
@@ -373,12 +370,7 @@ def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands
             *MACHINE_FILE,
             Parameter('late_after_s', value=0.2), Parameter('liveness_timeout_s', value=1.5),
             Parameter('start_delay_s', value=0.0)])
-        tap = Node('tap', context=ctx)
-        states: list[JointState] = []
-        tap.create_subscription(JointState, 'joint_states', states.append, DATA_QOS)
-        cmd = tap.create_publisher(JointState, 'rod_forces/command', DATA_QOS)
-        ex.add_node(plant)
-        ex.add_node(tap)
+        tap, states, cmd = tap_plant(ctx, ex, plant)
         assert spin_until(ex, lambda: len(states) == 1)
         hold = -228.22397814
         cmd.publish(joint_state(step_stamp(0, 1000.0), efforts=five([hold] * 3)))
