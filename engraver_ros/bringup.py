@@ -399,24 +399,26 @@ def _check_alive(procs: dict[str, subprocess.Popen[bytes]], log_dir: Path) -> No
                                f'{_tail(log_dir / f"{node}.log")}')
 
 
-def _wait_for_references(monitor: _Monitor, procs: dict[str, subprocess.Popen[bytes]],
-                         log_dir: Path, stops: _StopSignals, limit_s: float) -> None:
+def _wait_for_references(monitor: _Monitor, check: Callable[[], None], log_dir: Path,
+                         limit_s: float) -> None:
     """Wait until the trajectory generator reports its first references published.
 
+    Args:
+        check: Called while waiting (raises if a node died or a signal came).
+
     Raises:
-        BringupError: a node died, or no such report came within ``limit_s``.
+        BringupError: no such report came within ``limit_s``.
     """
     start = time.monotonic()
     while True:
         status = monitor.statuses.get('trajectory_generator')
         if status is not None and not status[1].startswith('waiting for'):
             return
-        _check_alive(procs, log_dir)
+        check()
         if time.monotonic() - start > limit_s:
             raise BringupError(f'the trajectory generator did not start within {limit_s:.0f} s '
                                f'({status[1] if status else "never heard"}); logs in {log_dir}')
         monitor.spin(0.05)
-        stops.check()
 
 
 def _tail(path: Path, lines: int = 8) -> str:
@@ -603,12 +605,11 @@ def bringup(params_files: list[str] | None = None, scenario: str | None = None,
                                                max(1, rt_priority - REALTIME_LOOP[node]))
                                            if fifo and node in REALTIME_LOOP else None)
         if hold_plant:
-            _wait_for_references(monitor, procs, log_dir, stops, limit)
-
             def check() -> None:
                 _check_alive(procs, log_dir)
                 stops.check()
 
+            _wait_for_references(monitor, check, log_dir, limit)
             monitor.release_plant(check, limit)
         while True:
             monitor.spin(0.05)
@@ -775,9 +776,9 @@ class _Monitor:
                 # a node that cannot go on without substituting a value ends the run
                 self.finished, self.failure = True, f'{node}: {status.message}'
             if status.hardware_id == 'bag_recorder':
-                counts = {kv.key: int(kv.value) for kv in status.values
-                          if kv.key == 'messages /joint_states' and kv.value.isdigit()}
-                self.recorded_states = counts.get('messages /joint_states', 0)
+                for kv in status.values:
+                    if kv.key == 'messages /joint_states' and kv.value.isdigit():
+                        self.recorded_states = int(kv.value)
             if status.hardware_id != 'plant_simulator':
                 continue
             for kv in status.values:

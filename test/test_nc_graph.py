@@ -272,8 +272,9 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     the built-in circle (r = 0.1 m about (0, 0, -0.5) m) and cruise at its speed. At
     250 Hz: the program's 7.2 s in 1,800 steps, not 7,200 (the references are the
     planner's samples at the plant's steps, whatever the rate)."""
+    rate_hz = 250.0
     done = run_bringup(tmp_path, REPO / 'config' / 'programs' / 'paper_circle.ngc', 'circle',
-                       '--rate-hz', '250')
+                       '--rate-hz', f'{rate_hz:g}')
     assert done.returncode == 0, done.stderr
     bag = tmp_path / 'circle'
     statuses = messages(bag, '/nc/status')
@@ -299,7 +300,7 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     turn = np.unwrap(np.arctan2(p[:, 0], p[:, 1]))
     # one whole turn, the last sample within a period of its end (where it stops)
     # short of it by at most the S-curve stop's travel in one period, j T^3 / 6 (over r)
-    period = 1.0 / 250.0
+    period = 1.0 / rate_hz
     last_gap = load_machine_params(config_file('machine.yaml')).path_jerk_max_m_s3 \
         * period ** 3 / 6.0 / 0.1
     assert np.all(np.diff(turn) >= 0.0)

@@ -476,13 +476,16 @@ class BagRecorder(Node):
         start = time.monotonic()
         first = last = self._data_received
         quiet_since = start
+        data_topics = [name for topic, name in self._resolved.items()
+                       if topic not in SYSTEM_TOPICS]
         while True:
             spin(DRAIN_SPIN_S)
             now = time.monotonic()
             if self._data_received != last:
                 last, quiet_since = self._data_received, now
             elif now - quiet_since >= quiet_s and (
-                    now - quiet_since >= DRAIN_LIVE_QUIET_S or not self._publishers_left()):
+                    now - quiet_since >= DRAIN_LIVE_QUIET_S
+                    or not common.has_publisher(self, data_topics)):
                 break
             if now - start >= limit_s:
                 self.get_logger().warning(
@@ -543,14 +546,6 @@ class BagRecorder(Node):
                 f'{qos.durability.name.lower()}, as its publishers offer')
         if not self._undiscovered:
             self._discovery_timer.cancel()
-
-    def _publishers_left(self) -> bool:
-        """Whether a data topic still has a publisher (other than this node's)."""
-        try:
-            return any(self.count_publishers(name) for topic, name in self._resolved.items()
-                       if topic not in SYSTEM_TOPICS)
-        except Exception:  # graph queries fail once the context is shut down
-            return False
 
     def _publisher_qos(self, topic: str) -> list[Qos]:
         """The QoS offered by the publishers of ``topic`` now (recorded as rosbag2 does)."""

@@ -691,6 +691,16 @@ STOP_POLL_S = 0.1
 ACK_WAIT_S = 5.0
 
 
+def has_publisher(node: Node, topics: Iterable[str]) -> bool:
+    """Whether any of ``topics`` has a publisher on the graph now (False once the
+    context is shut down, when graph queries fail): a draining node's test for writers
+    that may still send."""
+    try:
+        return any(node.count_publishers(topic) for topic in topics)
+    except Exception:  # graph queries fail once the context is shut down
+        return False
+
+
 def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S,
                       status: bool = False) -> list[str]:
     """Wait until the reliable readers have received what ``node`` published (bounded).

@@ -432,15 +432,11 @@ class PlantSimulator(Node):
         if not self.running or stamp != current:
             return
         if self.mode == 'lockstep':
-            if sent is not None and now - sent > self.late_after_s and not self.late_counted:
-                # late, and the watchdog did not see it (its timer starved, or the
+            if sent is not None and now - sent > self.late_after_s:
+                # late, and the watchdog may not have seen it (its timer starved, or the
                 # state's publish itself took that long): counted and reported all the same
-                self.late_counted = True
-                self.diagnostics.count('late_commands')
-                self.diagnostics.set('WARN', f'waiting for rod_forces/command stamped t = '
-                                     f'{self.plant.time_s:.4f} s for more than '
-                                     f'{self.late_after_s:g} s (it came after '
-                                     f'{now - sent:.2f} s)')
+                self.report_late(f'rod_forces/command stamped t = {self.plant.time_s:.4f} s',
+                                 'late_commands', f' (it came after {now - sent:.2f} s)')
             if self.diagnostics.level != 'OK':
                 self.diagnostics.set('OK', f'running ({self.mode}, {self.rate_hz:g} Hz): '
                                      'commands again')
@@ -518,14 +514,21 @@ class PlantSimulator(Node):
             counter = 'late_statuses'
         else:
             what, counter = f'rod_forces/command stamped t = {t:.4f} s', 'late_commands'
-        if waited > self.late_after_s and not self.late_counted:
-            self.late_counted = True
-            self.diagnostics.count(counter)
-            self.diagnostics.set('WARN', f'waiting for {what} for more than '
-                                 f'{self.late_after_s:g} s')
+        if waited > self.late_after_s:
+            self.report_late(what, counter)
         if self.liveness_timeout_s > 0 and waited > self.liveness_timeout_s:
             self.finish('ERROR', f'failed: no {what} within the liveness deadline of '
                         f'{self.liveness_timeout_s:g} s (wall); sim time stopped there')
+
+    def report_late(self, what: str, counter: str, detail: str = '') -> None:
+        """Count ``counter`` and report WARN, once per step, for a wait beyond
+        ``late_after_s`` for ``what``."""
+        if self.late_counted:
+            return
+        self.late_counted = True
+        self.diagnostics.count(counter)
+        self.diagnostics.set('WARN', f'waiting for {what} for more than '
+                             f'{self.late_after_s:g} s{detail}')
 
     def on_wrench(self, msg: Any) -> None:
         """A push from outside: acts for ``external_wrench_hold_s`` from the next step.

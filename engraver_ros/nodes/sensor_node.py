@@ -336,19 +336,13 @@ class SensorNode(Node):
             if self._inputs != last:
                 last, quiet_since = self._inputs, now
             elif now - quiet_since >= min(quiet_s, DRAIN_GONE_QUIET_S) and (
-                    now - quiet_since >= quiet_s or not self._inputs_published()):
+                    now - quiet_since >= quiet_s
+                    or not common.has_publisher(self, ('joint_states', 'tip/state'))):
                 break
         else:
             self.get_logger().warning(f'stopped after draining {limit_s:g} s with input '
                                       'still coming')
         return last - first
-
-    def _inputs_published(self) -> bool:
-        """Whether joint_states or tip/state still has a publisher."""
-        try:
-            return bool(self.count_publishers('joint_states') + self.count_publishers('tip/state'))
-        except Exception:  # graph queries fail once the context is shut down
-            return False
 
     # -- output ------------------------------------------------------------------------------
 
