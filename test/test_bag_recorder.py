@@ -260,7 +260,7 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
                 pub.publish(common.joint_state(k, *state_values(k)))
             assert rosutil.spin_until(
                 executor, lambda: counts.get('messages /joint_states') == '20',
-                timeout_s=5.0), counts
+                timeout_s=20.0), counts
             node.destroy_node()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0

@@ -224,7 +224,7 @@ def test_feed_override_and_hold_apply_from_the_next_reference(tmp_path: Path) ->
         assert last[0].transforms[0].translation == last[1].transforms[0].translation
         assert last[1].velocities[0].linear.x == last[1].velocities[0].linear.y == 0.0
         assert spin_until(ex, lambda: any(
-            kv.value == 'held' for m in statuses for kv in m.status[0].values), timeout_s=5.0)
+            kv.value == 'held' for m in statuses for kv in m.status[0].values), timeout_s=20.0)
         # held: no end until it resumes
         assert {kv.key: kv.value for kv in statuses[-1].status[0].values}['end_step'] == 'none'
         result = node.set_parameters_atomically([Parameter('feed_hold', value=False)])

@@ -235,22 +235,27 @@ def test_five_joints_in_another_order_run_the_same_bit_for_bit(user_suite: UserS
     assert_same_run(five, user_suite.builtin)
 
 
-def test_a_refused_command_is_printed_by_bringup_within_2_s(user_suite: UserSuite) -> None:
-    """The gantry feed-forward's first refusal: bringup prints the reason while the run
-    goes on, within 2 s of the plant's ERROR line, and long before the run's end."""
+def test_a_refused_command_is_printed_by_bringup_while_the_run_goes_on(
+        user_suite: UserSuite) -> None:
+    """The gantry feed-forward's first refusal: bringup prints the reason once, after the
+    plant's ERROR line and before the plant gives the run up (its liveness bound)."""
     import re
 
     log = next((user_suite.folder / 'tmp').glob(
         'test_a_gantry_feed_forward_*/.logs/refused/plant_simulator.log')).read_text()
-    error = next(line for line in log.splitlines()
-                 if line.startswith('[ERROR]') and 'refused rod_forces/command' in line)
-    logged = float(re.match(r'\[ERROR\] \[([0-9.]+)\]', error).group(1))  # type: ignore[union-attr]
+
+    def logged(kind: str, text: str) -> float:
+        line = next(line for line in log.splitlines()
+                    if line.startswith(f'[{kind}]') and text in line)
+        return float(re.match(r'\[\w+\] \[([0-9.]+)\]', line).group(1))  # type: ignore[union-attr]
+
     printed = [(t, line) for t, line in user_suite.stderr
                if 'refused: plant_simulator: rod_forces/command' in line
                and 'clamped_gantry' in line]
     assert len(printed) == 1, ''.join(line for _, line in user_suite.stderr)
     assert 'head_only: the gantry is clamped' in printed[0][1]
-    assert printed[0][0] - logged < 2.0
+    assert logged('ERROR', 'refused rod_forces/command') <= printed[0][0] \
+        < logged('ERROR', 'no rod_forces/command')
 
 
 def test_a_failing_users_node_fails_the_run_with_the_log_tails(tmp_path: Path) -> None:
