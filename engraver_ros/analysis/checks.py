@@ -96,8 +96,8 @@ class Sample:
 
 
 def _finite(values: Sequence[float], what: str) -> Vec:
-    out = tuple(float(v) for v in values)
-    if not all(math.isfinite(v) for v in out):
+    out = tuple(map(float, values))
+    if not all(map(math.isfinite, out)):
         raise Rejected('non_finite', f'{what}: non-finite value in {list(out)}')
     return out
 

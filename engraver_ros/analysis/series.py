@@ -9,14 +9,15 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
 from ..bagfile import BagError, check_bag_dir, read_messages, read_metadata
-from ..contract import NS_PER_S, stamp_ns
+from ..contract import JOINT_NAMES, NS_PER_S, stamp_ns
+from ..nodes.codec import JointStateCodec, NotThisLayout
 from .checks import Rejected, Rejections, Sample, decode, screen_stamps
 from .commands import CommandAccount, account_commands
 
@@ -167,6 +168,45 @@ def _diagnostics(streams: _Streams, msg: Any) -> None:
         streams.diagnostics[status.hardware_id] = values
 
 
+class _Stamp(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class _Header(NamedTuple):
+    stamp: _Stamp
+
+
+class _JointStateView(NamedTuple):
+    """The fields of a JointState the checks read, from its bytes (see _deserialize)."""
+
+    header: _Header
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+#: The graph's own JointState layout (the five joints, no frame): read by struct.
+_JOINT_STATE = JointStateCodec(JOINT_NAMES)
+
+
+def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
+    """One message: a JointState of the graph's layout unpacked directly (a third of the
+    analysis' time otherwise goes to rosbags' generic deserializer), any other by rosbags;
+    both give the checks the same fields and values."""
+    if msgtype == 'sensor_msgs/msg/JointState':
+        try:
+            stamp, position, velocity, effort = _JOINT_STATE.decode(raw)
+        except NotThisLayout:
+            pass
+        else:
+            sec, nanosec = divmod(stamp, NS_PER_S)
+            return _JointStateView(_Header(_Stamp(sec, nanosec)), _JOINT_STATE.names,
+                                   position, velocity, effort)
+    return reader.deserialize(raw, msgtype)
+
+
 def _read_streams(bag: Path) -> _Streams:
     """Every run topic of the bag in one pass (rosbags AnyReader), checked as the nodes do.
 
@@ -207,7 +247,7 @@ def _read_streams(bag: Path) -> _Streams:
                 topic = role[recorded]
                 n = index[recorded] = index.get(recorded, -1) + 1
                 try:
-                    msg = reader.deserialize(raw, connection.msgtype)
+                    msg = _deserialize(reader, raw, connection.msgtype)
                 except Exception as err:  # rosbags raises assorted errors for bad bytes
                     streams.rejections.add(topic, 'undecodable', f'message {n}: {err}')
                     continue
