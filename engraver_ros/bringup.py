@@ -18,7 +18,7 @@ from typing import Any, TextIO
 
 from . import dds
 from .analysis.faults import LEVEL_NAMES
-from .bagfile import BagError, bag_name, read_summary
+from .bag import BagError, bag_name, read_summary
 from .core import ConfigError
 from .core.parameter_files import (
     REPLACEABLE,
@@ -738,7 +738,7 @@ def _program_end_step(bag_path: Path) -> int:
     Raises:
         BringupError: the bag has no nc/status, or the last one is not the finish.
     """
-    from .bagfile import read_messages
+    from .bag import read_messages
 
     statuses = read_messages(bag_path, 'nc/status')
     if not statuses:

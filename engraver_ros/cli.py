@@ -186,7 +186,7 @@ def _bringup(args: argparse.Namespace) -> int:
 
 def _study(args: argparse.Namespace) -> int:
     from .bringup import BringupError
-    from .study import run_study, write_results
+    from .studies import run_study, write_results
 
     print(f'engraver {__version__}: the paper\'s study through the node graph')
     try:
@@ -299,7 +299,7 @@ def _workpiece(args: argparse.Namespace) -> int:
 
 
 def _bag_repair(args: argparse.Namespace) -> int:
-    from .bagrepair import repair_bag
+    from .bag import repair_bag
 
     print(repair_bag(args.bag, out=args.out).describe())
     return 0

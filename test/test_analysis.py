@@ -25,7 +25,7 @@ from engraver_ros.analysis import (
     run_metrics,
     time_inside,
 )
-from engraver_ros.bagfile import BagError, BagWriter
+from engraver_ros.bag import BagError, BagWriter
 from engraver_ros.cli import main
 
 TS = get_typestore(Stores.ROS2_JAZZY)

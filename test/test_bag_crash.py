@@ -16,8 +16,15 @@ import rosutil
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from engraver_ros.bagfile import BagError, BagWriter, read_messages, read_summary, typestore
-from engraver_ros.bagrepair import RepairError, repair_bag
+from engraver_ros.bag import (
+    BagError,
+    BagWriter,
+    RepairError,
+    read_messages,
+    read_summary,
+    repair_bag,
+    typestore,
+)
 from engraver_ros.nodes import common
 
 REPO = Path(__file__).resolve().parents[1]
@@ -120,7 +127,7 @@ WRITER_SCRIPT = textwrap.dedent('''
     import os, signal, sys
     sys.path.insert(0, sys.argv[3])
     from test_bag_crash import CLOCK, FLUSH_NS, NS_PER_MS, clock_bytes
-    from engraver_ros.bagfile import BagWriter
+    from engraver_ros.bag import BagWriter
     writer = BagWriter(sys.argv[1], sys.argv[2], {'law': 'pd'}, flush_period_ns=FLUSH_NS)
     for k in range(int(sys.argv[4])):
         writer.write('/clock', CLOCK, k * NS_PER_MS, clock_bytes(k * NS_PER_MS))

@@ -1,4 +1,4 @@
-"""bag_recorder and bagfile: round trips, sim-time stamps, refusals, SIGTERM, bag errors."""
+"""bag_recorder and the bag package: round trips, sim-time stamps, refusals, SIGTERM, errors."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from engraver_ros import __version__
-from engraver_ros.bagfile import (
+from engraver_ros.bag import (
     BagError,
     BagWriter,
     bag_name,

@@ -209,7 +209,7 @@ def test_echo_reports_round_trips_and_the_cpu_of_both_ends() -> None:
     from rosutil import isolated_env, unique_domain
 
     env = isolated_env(unique_domain())
-    code = ('import json, engraver_ros.echo as e; '
+    code = ('import json, engraver_ros.bench.echo as e; '
             'print(json.dumps(e.measure_echo(200, None)))')
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
                          timeout=90, check=True)

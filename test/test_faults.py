@@ -46,7 +46,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.analysis import last_status, run_metrics
-from engraver_ros.bagfile import read_messages
+from engraver_ros.bag import read_messages
 from engraver_ros.bringup import NODES, node_commands
 from engraver_ros.core import (
     TipSample,

@@ -13,7 +13,7 @@ import pytest
 from rosutil import circle_scenario, isolated_env, unique_domain
 
 from engraver_ros.analysis import last_status
-from engraver_ros.bagfile import read_messages, read_summary
+from engraver_ros.bag import read_messages, read_summary
 from engraver_ros.nodes.common import TOPIC_TYPES
 
 REPO = Path(__file__).resolve().parent.parent

@@ -417,7 +417,7 @@ def test_quaternions_of_the_tool_axis_round_trip() -> None:
 
 
 def test_the_5_axis_section_goes_before_reproduce_and_replaces_itself() -> None:
-    from engraver_ros.study_machine import MachineRun, machine_section, splice_section
+    from engraver_ros.studies.machine import MachineRun, machine_section, splice_section
 
     run = MachineRun('chamfer_lettering.ngc', 'pd', 35.5, 1e-4, 2e-3, 1e-5, 2e-4, 500.0,
                      -400.0, -20.0, (0.026, 0.18), 1.0)

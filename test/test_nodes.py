@@ -611,7 +611,7 @@ def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
 
 
 def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
-    from engraver_ros.bagfile import read_messages
+    from engraver_ros.bag import read_messages
     from engraver_ros.nodes.bag_recorder import BagRecorder
 
     duration = 0.4

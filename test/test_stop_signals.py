@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from engraver_ros.analysis import last_status
-from engraver_ros.bagfile import read_messages, read_summary
+from engraver_ros.bag import read_messages, read_summary
 from engraver_ros.bringup import NODES
 from engraver_ros.nodes.common import stamp_ns, step_of
 from engraver_ros.paths import config_file

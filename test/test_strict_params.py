@@ -412,7 +412,7 @@ def test_bringup_runs_at_500_hz_through_the_cli(tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=180, env=isolated_env(unique_domain()),
         cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr
-    from engraver_ros.bagfile import read_summary
+    from engraver_ros.bag import read_summary
 
     counts = read_summary(tmp_path / 'r500').counts
     assert counts['/joint_states'] == 100

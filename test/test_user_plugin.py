@@ -219,7 +219,7 @@ def test_the_example_runs_a_users_controller_in_the_loop_bit_for_bit(
         user_suite: UserSuite) -> None:
     """The user's PD node (in-process, the rods by name, rclpy's default QoS): its bag
     equals the built-in pd controller's on every state, command and tip."""
-    from engraver_ros.bagfile import read_summary
+    from engraver_ros.bag import read_summary
 
     replaced = user_suite.bag('test_my_controller_tracks_', 'run_1')
     assert read_summary(replaced).custom_data['replaced'] == 'controller'

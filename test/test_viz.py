@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from engraver_ros.analysis import animate
 from engraver_ros.analysis.animate import BagMotion, animate_bag, frame_times, load_motion
-from engraver_ros.bagfile import BagError, BagWriter
+from engraver_ros.bag import BagError, BagWriter
 from engraver_ros.core import MachineParams, WorkspaceError
 from engraver_ros.core.machine_kinematics import MachineKinematics
 from engraver_ros.viz import MachineGeometry, machine_geometry

@@ -25,7 +25,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
-from ..bagfile import BagError, check_bag_dir, read_metadata
+from ..bag import BagError, check_bag_dir, read_metadata
 from ..contract import NS_PER_S, stamp_ns
 from ..core.kinematics import WorkspaceError
 from ..core.machine_kinematics import MachineKinematics

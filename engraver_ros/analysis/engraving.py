@@ -342,7 +342,7 @@ def bag_surface(bag: str | Path) -> tuple[ZMap, WorkpieceSpec] | None:
         BagError: the bag cannot be read or lacks /tip/state; ValueError: a workpiece
             without a program, or a workpiece entry the code does not take (named).
     """
-    from ..bagfile import read_metadata
+    from ..bag import read_metadata
 
     path = Path(bag)
     custom = {str(k): str(v) for k, v in (read_metadata(path).get('custom_data') or {}).items()}
@@ -363,7 +363,7 @@ def _recorded_tool(bag: Path, tcp: bool) -> tuple[np.ndarray, list[Vec], list[Ve
     """Every /tip/state of the bag in stamp order: times [s], tips [m] and, in tcp, the
     axes of their orientations (as the plant cut: :func:`.core.machine_kinematics.
     cut_axis`)."""
-    from ..bagfile import read_messages
+    from ..bag import read_messages
 
     states = {stamp_ns(m.header.stamp): m.pose for _, m in read_messages(bag, '/tip/state')}
     stamps = sorted(states)

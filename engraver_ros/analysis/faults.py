@@ -20,7 +20,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..bagfile import BagError, read_messages
+from ..bag import BagError, read_messages
 from .checks import Rejections
 from .commands import CommandAccount
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bagfile import read_messages
+from ..bag import read_messages
 from ..core.params import MachineParams
 from ..nc.moves import Program
 from .series import status_line

@@ -15,7 +15,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
-from ..bagfile import BagError, check_bag_dir, read_messages, read_metadata
+from ..bag import BagError, check_bag_dir, read_messages, read_metadata
 from ..contract import NS_PER_S, stamp_ns
 from .checks import Rejected, Rejections, Sample, decode, screen_stamps
 from .commands import CommandAccount, account_commands

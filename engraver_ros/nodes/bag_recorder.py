@@ -29,7 +29,7 @@ from rosbags.interfaces import (
 
 import engraver_ros
 
-from .. import bagfile
+from .. import bag as bagfile
 from ..contract import NS_PER_S
 from ..core.parameter_files import REPLACEABLE
 from . import common

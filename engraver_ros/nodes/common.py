@@ -324,7 +324,7 @@ def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], q
     callback).
     """
     msgtype = TOPIC_TYPES[topic]
-    from ..bagfile import typestore  # rosbags: imported where a node first reads
+    from ..bag import typestore  # rosbags: imported where a node first reads
 
     deserialize = typestore().deserialize_cdr
     found = getattr(node, 'diagnostics', None)

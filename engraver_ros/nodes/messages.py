@@ -88,7 +88,7 @@ def nc_status_cdr(msg: DiagnosticArray) -> bytes:
     hold a former status's bytes and a run's bag would differ from a run's of the same
     statuses. rosbags' serializer writes zeros there.
     """
-    from ..bagfile import typestore
+    from ..bag import typestore
 
     store = typestore()
     types = store.types

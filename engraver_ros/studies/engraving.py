@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .analysis.engraving import (
+from ..analysis.engraving import (
     EngravingErrors,
     compare_surfaces,
     groove_widths,
@@ -22,13 +22,13 @@ from .analysis.engraving import (
     intended_surface,
     width_stats,
 )
-from .core import load_controller_config, load_machine_params, simulate
-from .core.cutter import CutAlarm
-from .core.scenario import load_scenario
-from .core.workpiece import WorkpieceSpec
-from .nc.run import cut_run, load_program_run
-from .paths import config_file
-from .study_machine import splice_section
+from ..core import load_controller_config, load_machine_params, simulate
+from ..core.cutter import CutAlarm
+from ..core.scenario import load_scenario
+from ..core.workpiece import WorkpieceSpec
+from ..nc.run import cut_run, load_program_run
+from ..paths import config_file
+from .machine import splice_section
 
 __all__ = ['ENGRAVING_PROGRAM', 'EngravingRun', 'engraving_runs', 'engraving_section']
 
@@ -138,8 +138,8 @@ def _verdict(runs: list[EngravingRun]) -> list[str]:
 
 def engraving_figures(runs: list[EngravingRun], folder: Path) -> list[Path]:
     """The deviation map of every run, ``engraving_<law>_<disturbance>.png``."""
-    from .analysis.engraving import surface_raster
-    from .analysis.figures import plot_engraving_deviation
+    from ..analysis.engraving import surface_raster
+    from ..analysis.figures import plot_engraving_deviation
 
     files = []
     for r in runs:
@@ -170,7 +170,7 @@ def engraving_section(runs: list[EngravingRun] | None = None,
         'programmed, unblended path) over the engraved area; gouge: cut too deep, excess:',
         'material left. Width: the groove\'s width at the top face minus the intended, at',
         'stations 0.5 mm apart across the strokes. A run that ends in an alarm is measured up',
-        'to the alarm. Computed by `engraver_ros.study_engraving` with the one-process loop,',
+        'to the alarm. Computed by `engraver_ros.studies.engraving` with the one-process loop,',
         'which the graph equals bit for bit (test_workpiece_graph); `engraver bringup',
         '--program engraving_text.ngc --params-file computed_torque.yaml` then `engraver',
         'analyze` gives the first row\'s figures.',
@@ -210,7 +210,7 @@ def _name(r: EngravingRun) -> str:
 
 
 def main(argv: Any = None) -> int:
-    """``python -m engraver_ros.study_engraving [docs/results.md]``: rewrite the section and
+    """``python -m engraver_ros.studies.engraving [docs/results.md]``: rewrite the section and
     its figures (docs/figures/ beside the document)."""
     import sys
 

@@ -9,12 +9,14 @@ import sys
 import time
 from typing import Any
 
-from .dds import graph_env
+from ..dds import graph_env
 
 __all__ = ['measure_echo']
 
 #: Topics of the echo (on a private domain: see measure_echo).
 PING, PONG = 'engraver_echo/ping', 'engraver_echo/pong'
+#: This module, as the two processes run it.
+ECHO_MODULE = 'engraver_ros.bench.echo'
 
 
 def _setup(name: str) -> tuple[Any, Any, Any]:
@@ -37,7 +39,7 @@ def _pong(duration_s: float) -> None:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from .nodes.common import LIVE_QOS
+    from ..nodes.common import LIVE_QOS
     node, executor, never = _setup('engraver_echo_pong')
     pub = node.create_publisher(JointState, PONG, LIVE_QOS)
     cpu: list[float] = []  # at the first ping, and after the latest echo
@@ -69,7 +71,7 @@ def _ping(count: int, rate_hz: float | None) -> tuple[list[float], float]:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from .nodes.common import LIVE_QOS, joint_state
+    from ..nodes.common import LIVE_QOS, joint_state
     node, executor, never = _setup('engraver_echo_ping')
     pub = node.create_publisher(JointState, PING, LIVE_QOS)
     back: list[float] = []
@@ -124,10 +126,10 @@ def measure_echo(count: int = 3000, rate_hz: float | None = 1000.0) -> dict[str,
     """
     env = graph_env()  # as bringup's nodes
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    pong = subprocess.Popen([sys.executable, '-m', 'engraver_ros.echo', 'pong'], env=env,
+    pong = subprocess.Popen([sys.executable, '-m', ECHO_MODULE, 'pong'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
-        ping = subprocess.run([sys.executable, '-m', 'engraver_ros.echo', 'ping', str(count),
+        ping = subprocess.run([sys.executable, '-m', ECHO_MODULE, 'ping', str(count),
                                str(rate_hz or 0.0)], env=env, capture_output=True, text=True,
                               timeout=60.0 + 0.01 * count)
         if ping.returncode == 0:  # the pong ends a second after the last ping
@@ -169,4 +171,4 @@ if __name__ == '__main__':
         trips, cpu_s = _ping(int(sys.argv[2]), rate if rate > 0 else None)
         print(json.dumps({**_summary(trips), 'ping_cpu_s': cpu_s}))
     else:
-        sys.exit('usage: python -m engraver_ros.echo pong | ping COUNT RATE_HZ (0: back to back)')
+        sys.exit(f'usage: python -m {ECHO_MODULE} pong | ping COUNT RATE_HZ (0: back to back)')

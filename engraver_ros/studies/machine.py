@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from .core import load_controller_config, load_machine_params
-from .core.machine_simulate import MachineSimulationResult, simulate_machine, tool_axis_angle
-from .nc.distance import path_distance, programmed_path
-from .nc.run import load_program_run
-from .paths import config_file, program_file
+from ..core import load_controller_config, load_machine_params
+from ..core.machine_simulate import MachineSimulationResult, simulate_machine, tool_axis_angle
+from ..nc.distance import path_distance, programmed_path
+from ..nc.run import load_program_run
+from ..paths import config_file, program_file
 
 __all__ = ['MACHINE_PROGRAMS', 'MachineRun', 'machine_runs', 'machine_section']
 
@@ -101,7 +101,7 @@ def machine_section(runs: list[MachineRun] | None = None) -> list[str]:
         'lockstep at 1 kHz with each law\'s gains from its law file (rods: the paper\'s; gantry:',
         '`gantry_kp`, `gantry_kd`), no disturbance. Contour error: the true tip\'s distance from',
         'the programmed path; tool axis: the angle between the programmed and the true tool',
-        'axis. Computed by `engraver_ros.study_machine` with the one-process loop, which the',
+        'axis. Computed by `engraver_ros.studies.machine` with the one-process loop, which the',
         'graph equals bit for bit in tcp (test_machine_graph); `engraver bringup --kinematics',
         'tcp --program chamfer_lettering.ngc` gives the computed-torque row\'s figures.',
         '',
@@ -142,7 +142,7 @@ def splice_section(text: str, section: list[str],
 
 
 def main(argv: Any = None) -> int:
-    """``python -m engraver_ros.study_machine [docs/results.md]``: rewrite the section."""
+    """``python -m engraver_ros.studies.machine [docs/results.md]``: rewrite the section."""
     import sys
     from pathlib import Path
 

@@ -30,15 +30,9 @@ from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import DECOMPRESSORS, get_qos
 
-from .bagfile import (
-    BAG_VERSION,
-    PROVISIONAL_KEY,
-    STORAGES,
-    BagError,
-    read_metadata,
-    typestore,
-)
-from .contract import NS_PER_S
+from ..contract import NS_PER_S
+from .errors import BagError
+from .metadata import BAG_VERSION, PROVISIONAL_KEY, STORAGES, read_metadata, typestore
 
 __all__ = ['RepairError', 'RepairResult', 'repair_bag']
 

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .core import (
+from ..core import (
     LAW_NAMES,
     ControllerConfig,
     Dynamics,
@@ -23,7 +23,7 @@ from .core import (
     make_disturbance,
     simulate,
 )
-from .paths import config_file
+from ..paths import config_file
 
 __all__ = ['StudyRun', 'experiment_stiffness', 'paper_runs', 'run_study', 'stability_table',
            'write_results']
@@ -162,7 +162,7 @@ def run_study(output_dir: str | Path = 'bags/study', progress: bool = True
     import shutil
     import sys
 
-    from .bringup import bringup
+    from ..bringup import bringup
 
     out = Path(output_dir)
     shutil.rmtree(out, ignore_errors=True)
@@ -219,9 +219,9 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
     import shutil
     from datetime import UTC, datetime
 
-    from .analysis import analyze_bag, compare_bags
-    from .study_engraving import engraving_section
-    from .study_machine import machine_section
+    from ..analysis import analyze_bag, compare_bags
+    from .engraving import engraving_section
+    from .machine import machine_section
 
     machine = machine or MachineParams()
     docs = Path(docs_path)
@@ -435,8 +435,9 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
         '',
         '`make paper` (about 10 minutes on 2 cores): runs the nine bags into `bags/study/`,',
         'analyzes them, runs the 5-axis programs (section 4) and the engraving (section 5)',
-        'and rewrites this file and `docs/figures/`. Section 4 alone: `python -m',
-        'engraver_ros.study_machine`; section 5 alone: `python -m engraver_ros.study_engraving`.',
+        'and rewrites this file and `docs/figures/`. Section 4 alone:',
+        '`python -m engraver_ros.studies.machine`; section 5 alone:',
+        '`python -m engraver_ros.studies.engraving`.',
         '',
     ]
     docs.write_text('\n'.join(lines), encoding='utf-8')
