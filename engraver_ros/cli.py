@@ -20,7 +20,8 @@ from .core import (
     WorkspaceError,
     simulate,
 )
-from .core.parameter_files import REPLACEABLE, resolve_run_files
+from .core.parameter_files import resolve_run_files
+from .launcher.options import DEFAULTS, MODES, REPLACEABLE, STORAGES
 from .paths import config_file
 
 __all__ = ['main']
@@ -30,11 +31,11 @@ def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Pat
     """The parameter files and scenario of a run, with ``--program``'s file (a temporary
     parameter file: the caller removes it)."""
     if not getattr(args, 'program', None):
-        return list(args.params_file), args.scenario, None
+        return list(args.params_files), args.scenario, None
     from .nc.run import PROGRAM_SCENARIO, program_parameter_file
 
     tmp = program_parameter_file(args.program)
-    return [*args.params_file, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
+    return [*args.params_files, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -133,18 +134,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _bringup(args: argparse.Namespace) -> int:
-    from .bringup import BringupError, bringup
+    from .launcher import BringupError, BringupOptions, bringup
 
-    print(f'engraver {__version__}: node graph, {args.mode} at {args.rate_hz:g} Hz')
+    options = BringupOptions.from_namespace(args, progress=None if args.quiet else sys.stderr)
+    print(f'engraver {__version__}: node graph, {options.mode} at {options.rate_hz:g} Hz')
     try:
-        result = bringup(params_files=args.params_file, scenario=args.scenario, law=args.law,
-                         machine=args.machine, rate_hz=args.rate_hz, mode=args.mode,
-                         seed=args.seed, output_dir=args.output_dir, storage=args.storage,
-                         name=args.name, timeout_s=args.timeout_s,
-                         progress=None if args.quiet else sys.stderr,
-                         rt_priority=args.rt_priority, program=args.program,
-                         kinematics=args.kinematics, composed=args.composed,
-                         replace=args.replace or ())
+        result = bringup(options)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -185,7 +180,7 @@ def _bringup(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from .bringup import BringupError
+    from .launcher import BringupError
     from .studies import run_study, write_results
 
     print(f'engraver {__version__}: the paper\'s study through the node graph')
@@ -336,14 +331,15 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``simulate`` and ``bringup`` share."""
     parser.add_argument('--machine', help='machine parameter file (default machine.yaml, '
                         'unless a --params-file holds machine.* keys)')
-    parser.add_argument('--params-file', action='append', default=[],
+    parser.add_argument('--params-file', action='append', default=[], dest='params_files',
+                        metavar='PARAMS_FILE',
                         help='parameter file(s), e.g. pd.yaml (repeatable, later files win); '
                              'a file holding machine.*, controller.* or scenario.* keys is '
                              'read as the machine, controller or scenario file')
     parser.add_argument('--law', choices=LAW_NAMES, help="override the files' controller.law")
     parser.add_argument('--scenario', help='scenario file (default paper_simulation.yaml, '
                         'unless a --params-file holds scenario.* keys)')
-    parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    parser.add_argument('--rate-hz', type=float, default=DEFAULTS.rate_hz, help='loop rate [Hz]')
     parser.add_argument('--kinematics', choices=('head_only', 'tcp'),
                         help="override the machine file's machine.kinematics: head_only (the "
                              'paper: gantry clamped at home) or tcp (5-axis: the gantry takes '
@@ -368,7 +364,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_simulate)
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
-    up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    up.add_argument('--mode', choices=MODES, default=DEFAULTS.mode)
     up.add_argument('--composed', action='store_true',
                     help='the six nodes in one process on one executor (ROS 2 composition): '
                          'the same topics and bag, less CPU per step')
@@ -377,12 +373,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="do not start NODE (repeatable): the graph waits for your own node "
                          'on the same topics and domain (start it with ros2 run; the domain '
                          'is printed)')
-    up.add_argument('--rt-priority', type=int, default=0, metavar='N',
+    up.add_argument('--rt-priority', type=int, default=DEFAULTS.rt_priority, metavar='N',
                     help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
                          'where permitted (default 0: normal scheduling)')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
-    up.add_argument('--output-dir', default='bags', help='folder of the bags')
-    up.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    up.add_argument('--output-dir', default=DEFAULTS.output_dir, help='folder of the bags')
+    up.add_argument('--storage', choices=STORAGES, default=DEFAULTS.storage)
     up.add_argument('--name', help='bag folder name (default <UTC time>_<law>_<scenario>)')
     up.add_argument('--timeout-s', type=float, help='wall-time bound of the run [s]')
     up.add_argument('--quiet', action='store_true', help='no progress bar')

@@ -37,6 +37,10 @@ TEST_DOMAINS = range(1, 201)
 #: time it has taken this many more).
 HELD_DOMAINS = 8
 
+#: The options of a run engraver_run sets itself (the test's folder, quiet, the user's
+#: command lines from ``nodes``, the run's domain).
+FIXTURE_OPTIONS = frozenset({'output_dir', 'progress', 'user_nodes', 'domain_id'})
+
 _HELD: deque[Any] = deque()
 _NEXT = itertools.count(os.getpid() % len(TEST_DOMAINS))
 
@@ -48,7 +52,7 @@ def unique_domain() -> int:
     Raises:
         RuntimeError: every domain of TEST_DOMAINS is held.
     """
-    from .bringup import DomainLock
+    from .launcher.domains import DomainLock
 
     start = next(_NEXT)
     order = [TEST_DOMAINS[(start + i) % len(TEST_DOMAINS)] for i in range(len(TEST_DOMAINS))]
@@ -255,9 +259,10 @@ def engraver_run(tmp_path: Path) -> Callable[..., EngraverRun]:
 
     Call it with keyword arguments (all optional):
 
-    - ``scenario``, ``program``, ``law``, ``machine``, ``params_files`` (list),
-      ``kinematics``, ``mode`` (lockstep | realtime), ``seed``, ``rate_hz``: as
-      ``engraver bringup``'s options;
+    - every option of :class:`~engraver_ros.launcher.BringupOptions` (``scenario``,
+      ``program``, ``law``, ``machine``, ``params_files``, ``kinematics``, ``mode``,
+      ``seed``, ``rate_hz``, ``timeout_s``, ...: as ``engraver bringup``'s options) but
+      those the fixture sets itself (:data:`FIXTURE_OPTIONS`);
     - ``duration_s``: the scenario's duration [s] for this run;
     - ``replace``: nodes of the graph not to start (controller, inverse_kinematics,
       trajectory_generator, sensor_node): yours take their place;
@@ -266,41 +271,38 @@ def engraver_run(tmp_path: Path) -> Callable[..., EngraverRun]:
       ``context=`` a context on the run's domain and spun in a background thread);
     - ``check`` (default True): raise EngraverRunError when the run fails; False returns
       the failed run with its ``returncode``;
-    - ``timeout_s``, ``name``.
+    - ``name``: the bag's folder name (default ``run_<n>``).
     """
     count = [0]
 
-    def run(*, scenario: str | None = None, program: str | None = None,
-            law: str | None = None, machine: str | None = None,
-            params_files: Sequence[str | Path] = (), kinematics: str | None = None,
-            mode: str = 'lockstep', seed: int | None = None, rate_hz: float = 1000.0,
-            duration_s: float | None = None, replace: Sequence[str] = (),
-            nodes: Sequence[Sequence[str] | type] = (), check: bool = True,
-            timeout_s: float | None = None, name: str | None = None) -> EngraverRun:
+    def run(*, duration_s: float | None = None, nodes: Sequence[Sequence[str] | type] = (),
+            check: bool = True, name: str | None = None, **options: Any) -> EngraverRun:
         from .analysis.report import analyze_bag
-        from .bringup import BringupError, bringup
+        from .launcher import BringupError, BringupOptions, bringup
 
+        own = FIXTURE_OPTIONS & options.keys()
+        if own:
+            raise TypeError(f'engraver_run sets {", ".join(sorted(own))} itself')
         count[0] += 1
         name = name or f'run_{count[0]}'
-        files = [str(f) for f in params_files]
         if duration_s is not None:
             if not duration_s > 0:
                 raise ValueError(f'duration_s must be > 0, got {duration_s}')
-            scenario = str(_duration_file(scenario, program, duration_s, tmp_path))
+            options['scenario'] = str(_duration_file(options.get('scenario'),
+                                                     options.get('program'), duration_s,
+                                                     tmp_path))
         argv_nodes = [list(n) for n in nodes if not isinstance(n, type)]
         class_nodes = [n for n in nodes if isinstance(n, type)]
         domain = unique_domain()
+        run_options = BringupOptions(**options, output_dir=tmp_path, name=name, progress=None,
+                                     user_nodes=argv_nodes, domain_id=domain)
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         close = None
         if class_nodes:
             _, close = _spin_in_background(class_nodes, domain)
         log_dir = tmp_path / '.logs' / name
         try:
-            result = bringup(params_files=files, scenario=scenario, law=law, machine=machine,
-                             rate_hz=rate_hz, mode=mode, seed=seed, output_dir=tmp_path,
-                             name=name, timeout_s=timeout_s, progress=None,
-                             program=program, kinematics=kinematics, replace=replace,
-                             user_nodes=argv_nodes, domain_id=domain)
+            result = bringup(run_options)
         except BringupError as err:
             code = int(getattr(err, 'exit_code', 1))
             failed = EngraverRun(bag=tmp_path / name, returncode=code, log_dir=log_dir,

@@ -21,7 +21,7 @@ import subprocess
 import sys
 import time
 
-from engraver_ros.dds import graph_env
+from engraver_ros.launcher.dds import graph_env
 
 TOPIC = 'engraver_fanout'
 
@@ -56,7 +56,7 @@ def reader() -> None:
     try:
         while True:
             executor.spin_until_future_complete(never, timeout_sec=0.1)
-    except BaseException:  # noqa: BLE001 - terminated
+    except BaseException:
         pass
 
 

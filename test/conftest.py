@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import os
 
-from engraver_ros.dds import graph_env
+from engraver_ros.launcher.dds import graph_env
 
 # The DDS settings of bringup's nodes in this process too (UDP on loopback: shared memory
 # can stall for good towards a process that pauses a second; a 0.1 s heartbeat; synchronous

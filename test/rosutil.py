@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from engraver_ros.core import load_machine_params
-from engraver_ros.dds import graph_env
+from engraver_ros.launcher.dds import graph_env
 from engraver_ros.nodes.common import DATA_QOS, stamp_ns
 
 # the plugin's helpers, for the suite too (spin_until serves the nodes' own deadlines)
@@ -95,7 +95,7 @@ def stop_in_order(procs: dict[str, Any], timeout_s: float = 60.0) -> dict[str, i
     and the recorder last (SIGINT, then wait); return each node's exit code."""
     import signal
 
-    from engraver_ros.bringup import NODES
+    from engraver_ros.launcher import NODES
 
     codes = {}
     for name in reversed(NODES):

@@ -47,7 +47,6 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.analysis import last_status, run_metrics
 from engraver_ros.bag import read_messages
-from engraver_ros.bringup import NODES, node_commands
 from engraver_ros.core import (
     TipSample,
     load_controller_config,
@@ -55,6 +54,7 @@ from engraver_ros.core import (
     load_scenario,
     simulate,
 )
+from engraver_ros.launcher import NODES, node_commands
 from engraver_ros.nodes.common import (
     DATA_QOS,
     REFERENCE_QOS,

@@ -145,12 +145,11 @@ def test_realtime_run_records_every_state_and_its_loop_figures(tmp_path: Path) -
 
 
 def test_realtime_priority_is_checked_and_probed() -> None:
-    from engraver_ros.bringup import bringup as run_bringup
-    from engraver_ros.bringup import fifo_permitted
+    from engraver_ros.launcher import BringupOptions, fifo_permitted
     assert fifo_permitted(0) is False
     assert isinstance(fifo_permitted(50), bool)  # root or CAP_SYS_NICE: True; else False
     with pytest.raises(ValueError, match='rt_priority must be 0..99, got 120'):
-        run_bringup(mode='realtime', rt_priority=120, progress=None)
+        BringupOptions(mode='realtime', rt_priority=120, progress=None)
 
 
 def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:

@@ -19,7 +19,7 @@ from rclpy.node import Node
 
 from engraver_ros.analysis import last_status
 from engraver_ros.bag import read_messages, read_summary
-from engraver_ros.bringup import NODES
+from engraver_ros.launcher import NODES
 from engraver_ros.nodes.common import stamp_ns, step_of
 from engraver_ros.paths import config_file
 
@@ -149,7 +149,7 @@ def test_bringup_stops_the_graph_in_order(tmp_path: Path, how: str, mode: str) -
 def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode: str) -> None:
     """The six-terminal graph, every node signalled at once (Ctrl-C in each terminal, or
     a SIGTERM from a supervisor): each exits 0 without a traceback; the bag is complete."""
-    from engraver_ros.bringup import node_commands
+    from engraver_ros.launcher import node_commands
 
     domain = rosutil.unique_domain()
     run = tmp_path / 'run.yaml'
@@ -187,8 +187,8 @@ def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode
 
 def test_a_dead_node_is_named_with_its_signal() -> None:
     """bringup's report of a node that died: the signal's name, not a negative code."""
-    from engraver_ros.bringup import _death
+    from engraver_ros.launcher.processes import death
 
-    assert _death('bag_recorder', -signal.SIGKILL) == 'bag_recorder was killed by SIGKILL'
-    assert _death('controller', -signal.SIGSEGV) == 'controller was killed by SIGSEGV'
-    assert _death('plant_simulator', 2) == 'plant_simulator exited with code 2'
+    assert death('bag_recorder', -signal.SIGKILL) == 'bag_recorder was killed by SIGKILL'
+    assert death('controller', -signal.SIGSEGV) == 'controller was killed by SIGSEGV'
+    assert death('plant_simulator', 2) == 'plant_simulator exited with code 2'

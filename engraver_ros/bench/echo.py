@@ -9,7 +9,7 @@ import sys
 import time
 from typing import Any
 
-from ..dds import graph_env
+from ..launcher.dds import graph_env
 
 __all__ = ['measure_echo']
 

@@ -37,7 +37,7 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     import statistics
 
     from ..analysis import last_status
-    from ..bringup import bringup, fifo_permitted
+    from ..launcher import BringupOptions, bringup, fifo_permitted
     from .echo import measure_echo
 
     shutil.rmtree(output_dir, ignore_errors=True)
@@ -58,9 +58,9 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     for kin, composed, prefix in lockstep_cases:
         runs = []
         for i in range(repeats):
-            lock = bringup(scenario='paper_simulation.yaml', output_dir=output_dir,
-                           name=f'{prefix}lockstep_{i}', progress=None, kinematics=kin,
-                           composed=composed)
+            lock = bringup(BringupOptions(scenario='paper_simulation.yaml',
+                                          output_dir=output_dir, name=f'{prefix}lockstep_{i}',
+                                          progress=None, kinematics=kin, composed=composed))
             runs.append((float(last_status(lock.bag_path, 'plant_simulator')[
                 'real_time_factor']), lock))
         runs.sort(key=lambda r: r[0])
@@ -84,10 +84,11 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     for rate, priority, kin in cases:
         tag = (f'{kin}_' if kin != kinematics[0] else '') + f'realtime_{rate:g}hz' \
             + (f'_fifo{priority}' if priority else '')
-        real = bringup(scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
-                       mode='realtime', rate_hz=rate, progress=None, check_counts=False,
-                       extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']},
-                       rt_priority=priority, kinematics=kin)
+        real = bringup(BringupOptions(
+            scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
+            mode='realtime', rate_hz=rate, progress=None, check_counts=False,
+            extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']},
+            rt_priority=priority, kinematics=kin))
         plant = last_status(real.bag_path, 'plant_simulator')
         for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
                     'missed_fraction', 'periods', 'skipped_periods'):

@@ -162,7 +162,7 @@ def run_study(output_dir: str | Path = 'bags/study', progress: bool = True
     import shutil
     import sys
 
-    from ..bringup import bringup
+    from ..launcher import BringupOptions, bringup
 
     out = Path(output_dir)
     shutil.rmtree(out, ignore_errors=True)
@@ -172,8 +172,9 @@ def run_study(output_dir: str | Path = 'bags/study', progress: bool = True
     for i, run in enumerate(runs, start=1):
         if progress:
             print(f'[{i}/{len(runs)}] {run.title}', file=sys.stderr, flush=True)
-        result = bringup(params_files=[run.law_file], scenario=str(run.scenario_file),
-                         output_dir=out, name=run.key, progress=None, extra=run.extra)
+        result = bringup(BringupOptions(params_files=[run.law_file],
+                                        scenario=str(run.scenario_file), output_dir=out,
+                                        name=run.key, progress=None, extra=run.extra))
         done.append((run, result.bag_path))
     return done
 

@@ -5,15 +5,11 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 
-from .paths import config_file
+from ..paths import config_file
 
-#: Fast DDS transports of the graph (unless the user sets them): UDP on loopback, not
-#: shared memory. Fast DDS's shared-memory watchdog marks the port of a process that does
-#: not take its messages for about a second (stopped, or starved of CPU on a loaded
-#: machine) as broken, and the writers' traffic to it can stall for good: a recorder
-#: stopped for 3 s never got the plant's last 198 states (a UDP socket just drops what
-#: overflows, and reliable resends repair it). Measured no slower here: lockstep 0.78-0.99x
-#: against 0.73-0.80x real time for the 7 s paper run, in alternating runs.
+#: Fast DDS transports of the graph (unless the user sets them): UDP on loopback, not shared
+#: memory, whose watchdog can stall a starved reader's traffic for good (docs/graph.md,
+#: "Transport", has the case and the speed measured).
 TRANSPORT_ENV = 'FASTDDS_BUILTIN_TRANSPORTS'
 #: sockets_size: the UDP sockets' buffers (within the kernel's net.core.rmem_max), so that
 #: a recorder starved of CPU finds more of its datagrams waiting rather than dropped (the
