@@ -1,3 +1,22 @@
-"""engraver_ros: ROS 2 emulator of the hybrid engraving robot's NC control system."""
+"""engraver_ros: ROS 2 emulator of the hybrid engraving robot's NC control system.
+
+The package, one line each (README.md, "Layout", says where a topic, a parameter and a
+law live):
+
+- ``core``: the numerical core, no rclpy: the machine's model, laws, plant, sensors,
+  scenarios, parameter files, the workpiece and the cut.
+- ``nc``: part programs: the G-code interpreter, the look-ahead planner, engraving text.
+- ``nodes``: the six rclpy nodes, one executable each, and their common runtime.
+- ``launcher``: ``engraver bringup``: the graph as processes, its options, run and stop.
+- ``bag``: rosbag2 bags without rclpy: writing, reading, repair.
+- ``analysis``: a run's metrics and figures from its bag (``engraver analyze``, ...).
+- ``studies``: the studies of docs/results.md (``engraver study paper``).
+- ``viz``: the machine's geometry and its markers.
+- ``bench``: ``engraver bench``: the core's and the graph's cost, and the platform's floor.
+- ``contract``: the graph's joints, and the rule joint messages are read by (no rclpy).
+- ``paths``: where the config files and programs are found.
+- ``cli``: the ``engraver`` command.
+- ``testing``: the pytest plugin (``ros_context``, ``engraver_run``).
+"""
 
 __version__ = '0.1.0'

@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 # Keep DDS traffic on this machine unless told otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # UDP on loopback, not shared memory: a node stalled for a second (stopped, or starved of
-# CPU) can break Fast DDS's shared-memory port for good (see bringup.DEFAULT_TRANSPORT).
+# CPU) can break Fast DDS's shared-memory port for good (see engraver_ros.launcher.dds.DEFAULT_TRANSPORT).
 export FASTDDS_BUILTIN_TRANSPORTS="${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4?sockets_size=4MB}"
 # Reliable writers' heartbeat every 0.1 s, not 3 s: a stopping node waits for its readers'
 # acknowledgements, which come only when a heartbeat asks (see config/fastdds_profile.xml).
