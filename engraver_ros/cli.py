@@ -350,10 +350,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                              'defaults to program.yaml, and the run ends with the program')
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
-    parser.add_argument('--version', action='version', version=f'engraver {__version__}')
-    sub = parser.add_subparsers(dest='command', required=True)
+def _add_simulate(sub: Any) -> None:
+    """The ``simulate`` subcommand."""
     sim = sub.add_parser('simulate', help='run the core loop of a scenario (no ROS graph)')
     _run_arguments(sim)
     sim.add_argument('--substeps', type=int, default=1, help='RK4 substeps per period')
@@ -362,6 +360,10 @@ def _parser() -> argparse.ArgumentParser:
                      help='time after which the settled error is measured [s]')
     sim.add_argument('--json', action='store_true', help='also print the summary as JSON')
     sim.set_defaults(func=_simulate)
+
+
+def _add_bringup(sub: Any) -> None:
+    """The ``bringup`` subcommand."""
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
     up.add_argument('--mode', choices=MODES, default=DEFAULTS.mode)
@@ -384,11 +386,19 @@ def _parser() -> argparse.ArgumentParser:
     up.add_argument('--quiet', action='store_true', help='no progress bar')
     up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
     up.set_defaults(func=_bringup)
+
+
+def _add_study(sub: Any) -> None:
+    """The ``study`` subcommand."""
     study = sub.add_parser('study', help="reproduce the paper's study (about 6 min)")
     study.add_argument('which', choices=('paper',), help='the study to run')
     study.add_argument('--output-dir', default='bags/study', help='folder of the bags')
     study.add_argument('--docs', default='docs/results.md', help='results document')
     study.set_defaults(func=_study)
+
+
+def _add_bench(sub: Any) -> None:
+    """The ``bench`` subcommand."""
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
     bench.add_argument('--graph', action='store_true',
@@ -398,6 +408,10 @@ def _parser() -> argparse.ArgumentParser:
                        help='with --graph: also write the graph figures and the targets met '
                             'as JSON (the printed names)')
     bench.set_defaults(func=_bench)
+
+
+def _add_analyze(sub: Any) -> None:
+    """The ``analyze`` subcommand."""
     ana = sub.add_parser(
         'analyze', help="a bag's metrics and figures",
         description='Read a bag (never the live graph), print its metrics, and write '
@@ -409,6 +423,10 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument('--bench', action='store_true',
                      help='only time the analysis of the bag (writes nothing)')
     ana.set_defaults(func=_analyze)
+
+
+def _add_compare(sub: Any) -> None:
+    """The ``compare`` subcommand."""
     cmp = sub.add_parser(
         'compare', help='one table and overlay figures of several bags',
         description='Analyze the bags and write compare.md, compare.csv (a row per bag), '
@@ -418,6 +436,10 @@ def _parser() -> argparse.ArgumentParser:
     _analysis_arguments(cmp)
     cmp.add_argument('--out', help='folder of the files (default the common parent of the bags)')
     cmp.set_defaults(func=_compare)
+
+
+def _add_bag(sub: Any) -> None:
+    """The ``bag`` subcommand."""
     bag = sub.add_parser('bag', help='bag tools (repair)')
     bag_sub = bag.add_subparsers(dest='bag_command', required=True)
     rep = bag_sub.add_parser(
@@ -436,8 +458,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--out', metavar='DIR',
                      help='write the repaired bag to DIR (a new folder) instead of in place')
     rep.set_defaults(func=_bag_repair)
-    from .analysis import animate
 
+
+def _add_workpiece(sub: Any) -> None:
+    """The ``workpiece`` subcommand."""
     piece = sub.add_parser(
         'workpiece', help="a bag's machined workpiece as an STL mesh",
         description='Rebuild the surface the run engraved from the bag (tip/state, the '
@@ -452,10 +476,20 @@ def _parser() -> argparse.ArgumentParser:
                        help='a vertex every N cells (default: the smallest N within 2 M '
                             'triangles)')
     piece.set_defaults(func=_workpiece)
+
+
+def _add_animate(sub: Any) -> None:
+    """The ``animate`` subcommand."""
+    from .analysis import animate
+
     anim = sub.add_parser('animate', help="a GIF (or MP4) of the machine and the tip path "
                           'from a bag', description=animate.DESCRIPTION)
     animate.add_arguments(anim)
     anim.set_defaults(func=animate.run)
+
+
+def _add_plan(sub: Any) -> None:
+    """The ``plan`` subcommand."""
     plan = sub.add_parser(
         'plan', help="a part program's plan: peaks against the limits, deviation, figure",
         description='Read, interpret and plan an NC program for the machine (no run), print '
@@ -475,6 +509,22 @@ def _parser() -> argparse.ArgumentParser:
                            'machine.kinematics): tcp also limits the gantry axes and takes '
                            'A and B words')
     plan.set_defaults(func=_plan)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
+    parser.add_argument('--version', action='version', version=f'engraver {__version__}')
+    sub = parser.add_subparsers(dest='command', required=True)
+    _add_simulate(sub)
+    _add_bringup(sub)
+    _add_study(sub)
+    _add_bench(sub)
+    _add_analyze(sub)
+    _add_compare(sub)
+    _add_bag(sub)
+    _add_workpiece(sub)
+    _add_animate(sub)
+    _add_plan(sub)
     return parser
 
 

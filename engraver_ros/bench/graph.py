@@ -34,10 +34,8 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     ``composed_`` (its CPU is one process's, ``..._cpu_us_per_step_composed``).
     """
     import shutil
-    import statistics
 
-    from ..analysis import last_status
-    from ..launcher import BringupOptions, bringup, fifo_permitted
+    from ..launcher import fifo_permitted
     from .echo import measure_echo
 
     shutil.rmtree(output_dir, ignore_errors=True)
@@ -56,26 +54,7 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     lockstep_cases += [(kin, True, 'composed_' if i == 0 else f'composed_{kin}_')
                        for i, kin in enumerate(kinematics)]
     for kin, composed, prefix in lockstep_cases:
-        runs = []
-        for i in range(repeats):
-            lock = bringup(BringupOptions(scenario='paper_simulation.yaml',
-                                          output_dir=output_dir, name=f'{prefix}lockstep_{i}',
-                                          progress=None, kinematics=kin, composed=composed))
-            runs.append((float(last_status(lock.bag_path, 'plant_simulator')[
-                'real_time_factor']), lock))
-        runs.sort(key=lambda r: r[0])
-        rtf, median = runs[len(runs) // 2]
-        figures[f'{prefix}lockstep_real_time_factor_median'] = rtf
-        figures[f'{prefix}lockstep_real_time_factor_best'] = runs[-1][0]
-        figures[f'{prefix}lockstep_real_time_factor_worst'] = runs[0][0]
-        figures[f'{prefix}lockstep_wall_s_incl_startup'] = statistics.median(
-            r[1].wall_s for r in runs)
-        per_step = max(median.cpu_steps, 1)
-        for node, cpu in sorted(median.cpu_s.items()):
-            figures[f'{prefix}lockstep_cpu_us_per_step_{node}'] = cpu / per_step * 1e6
-        if median.cpu_s:
-            figures[f'{prefix}lockstep_cpu_us_per_step_total'] = (
-                sum(median.cpu_s.values()) / per_step * 1e6)
+        figures.update(_lockstep_figures(output_dir, repeats, kin, composed, prefix))
     cases = [(rate, 0, kinematics[0]) for rate in realtime_rates_hz]
     if realtime_rates_hz and fifo_permitted(DEFAULT_FIFO_PRIORITY):
         cases.insert(1, (realtime_rates_hz[0], DEFAULT_FIFO_PRIORITY, kinematics[0]))
@@ -84,26 +63,70 @@ def run_graph_benchmark(output_dir: str = 'bags/bench', repeats: int = 3,
     for rate, priority, kin in cases:
         tag = (f'{kin}_' if kin != kinematics[0] else '') + f'realtime_{rate:g}hz' \
             + (f'_fifo{priority}' if priority else '')
-        real = bringup(BringupOptions(
-            scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
-            mode='realtime', rate_hz=rate, progress=None, check_counts=False,
-            extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']},
-            rt_priority=priority, kinematics=kin))
-        plant = last_status(real.bag_path, 'plant_simulator')
-        for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
-                    'missed_fraction', 'periods', 'skipped_periods'):
-            figures[f'{tag}_{key}'] = float(plant.get(key, 'nan'))
-        # the controller's side: states answered without their own reference (an older
-        # one), states not answered at all (no reference, or a stale one), and the plant's
-        # braked steps, as when the reference chain is starved of CPU
-        ctrl = last_status(real.bag_path, 'controller')
-        figures[f'{tag}_states_without_their_reference'] = float(
-            ctrl.get('compute_missed_fraction', 'nan'))
-        figures[f'{tag}_unanswered_states'] = float(ctrl.get('unanswered_states', 0))
-        figures[f'{tag}_braked_steps'] = float(plant.get('braked_steps', 0))
-        if real.cpu_s:
-            figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
-                                                         / max(real.cpu_steps, 1) * 1e6)
+        figures.update(_realtime_figures(output_dir, tag, rate, priority, kin))
+    return figures
+
+
+def _lockstep_figures(output_dir: str, repeats: int, kin: str, composed: bool,
+                      prefix: str) -> dict[str, float]:
+    """One lockstep case of run_graph_benchmark: ``repeats`` runs, the median's figures
+    prefixed ``prefix``."""
+    import statistics
+
+    from ..analysis import last_status
+    from ..launcher import BringupOptions, bringup
+
+    figures: dict[str, float] = {}
+    runs = []
+    for i in range(repeats):
+        lock = bringup(BringupOptions(scenario='paper_simulation.yaml',
+                                      output_dir=output_dir, name=f'{prefix}lockstep_{i}',
+                                      progress=None, kinematics=kin, composed=composed))
+        runs.append((float(last_status(lock.bag_path, 'plant_simulator')[
+            'real_time_factor']), lock))
+    runs.sort(key=lambda r: r[0])
+    rtf, median = runs[len(runs) // 2]
+    figures[f'{prefix}lockstep_real_time_factor_median'] = rtf
+    figures[f'{prefix}lockstep_real_time_factor_best'] = runs[-1][0]
+    figures[f'{prefix}lockstep_real_time_factor_worst'] = runs[0][0]
+    figures[f'{prefix}lockstep_wall_s_incl_startup'] = statistics.median(
+        r[1].wall_s for r in runs)
+    per_step = max(median.cpu_steps, 1)
+    for node, cpu in sorted(median.cpu_s.items()):
+        figures[f'{prefix}lockstep_cpu_us_per_step_{node}'] = cpu / per_step * 1e6
+    if median.cpu_s:
+        figures[f'{prefix}lockstep_cpu_us_per_step_total'] = (
+            sum(median.cpu_s.values()) / per_step * 1e6)
+    return figures
+
+
+def _realtime_figures(output_dir: str, tag: str, rate: float, priority: int,
+                      kin: str) -> dict[str, float]:
+    """One realtime run of run_graph_benchmark, its figures prefixed ``tag``."""
+    from ..analysis import last_status
+    from ..launcher import BringupOptions, bringup
+
+    figures: dict[str, float] = {}
+    real = bringup(BringupOptions(
+        scenario='paper_simulation.yaml', output_dir=output_dir, name=tag,
+        mode='realtime', rate_hz=rate, progress=None, check_counts=False,
+        extra={'sensor_node': ['-p', f'sensors.rate_hz:={rate!r}']},
+        rt_priority=priority, kinematics=kin))
+    plant = last_status(real.bag_path, 'plant_simulator')
+    for key in ('achieved_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_max_ms',
+                'missed_fraction', 'periods', 'skipped_periods'):
+        figures[f'{tag}_{key}'] = float(plant.get(key, 'nan'))
+    # the controller's side: states answered without their own reference (an older
+    # one), states not answered at all (no reference, or a stale one), and the plant's
+    # braked steps, as when the reference chain is starved of CPU
+    ctrl = last_status(real.bag_path, 'controller')
+    figures[f'{tag}_states_without_their_reference'] = float(
+        ctrl.get('compute_missed_fraction', 'nan'))
+    figures[f'{tag}_unanswered_states'] = float(ctrl.get('unanswered_states', 0))
+    figures[f'{tag}_braked_steps'] = float(plant.get('braked_steps', 0))
+    if real.cpu_s:
+        figures[f'{tag}_cpu_us_per_period_total'] = (sum(real.cpu_s.values())
+                                                     / max(real.cpu_steps, 1) * 1e6)
     return figures
 
 
