@@ -20,7 +20,8 @@ from .core import (
     WorkspaceError,
     simulate,
 )
-from .core.parameter_files import REPLACEABLE, resolve_run_files
+from .core.parameter_files import resolve_run_files
+from .launcher.options import DEFAULTS, MODES, REPLACEABLE, STORAGES
 from .paths import config_file
 
 __all__ = ['main']
@@ -30,11 +31,11 @@ def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Pat
     """The parameter files and scenario of a run, with ``--program``'s file (a temporary
     parameter file: the caller removes it)."""
     if not getattr(args, 'program', None):
-        return list(args.params_file), args.scenario, None
+        return list(args.params_files), args.scenario, None
     from .nc.run import PROGRAM_SCENARIO, program_parameter_file
 
     tmp = program_parameter_file(args.program)
-    return [*args.params_file, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
+    return [*args.params_files, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -133,18 +134,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _bringup(args: argparse.Namespace) -> int:
-    from .bringup import BringupError, bringup
+    from .launcher import BringupError, BringupOptions, bringup
 
-    print(f'engraver {__version__}: node graph, {args.mode} at {args.rate_hz:g} Hz')
+    options = BringupOptions.from_namespace(args, progress=None if args.quiet else sys.stderr)
+    print(f'engraver {__version__}: node graph, {options.mode} at {options.rate_hz:g} Hz')
     try:
-        result = bringup(params_files=args.params_file, scenario=args.scenario, law=args.law,
-                         machine=args.machine, rate_hz=args.rate_hz, mode=args.mode,
-                         seed=args.seed, output_dir=args.output_dir, storage=args.storage,
-                         name=args.name, timeout_s=args.timeout_s,
-                         progress=None if args.quiet else sys.stderr,
-                         rt_priority=args.rt_priority, program=args.program,
-                         kinematics=args.kinematics, composed=args.composed,
-                         replace=args.replace or ())
+        result = bringup(options)
     except BringupError as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return int(getattr(err, 'exit_code', 1))  # 130/143: stopped by SIGINT/SIGTERM
@@ -185,8 +180,8 @@ def _bringup(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from .bringup import BringupError
-    from .study import run_study, write_results
+    from .launcher import BringupError
+    from .studies import run_study, write_results
 
     print(f'engraver {__version__}: the paper\'s study through the node graph')
     try:
@@ -299,7 +294,7 @@ def _workpiece(args: argparse.Namespace) -> int:
 
 
 def _bag_repair(args: argparse.Namespace) -> int:
-    from .bagrepair import repair_bag
+    from .bag import repair_bag
 
     print(repair_bag(args.bag, out=args.out).describe())
     return 0
@@ -336,14 +331,15 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``simulate`` and ``bringup`` share."""
     parser.add_argument('--machine', help='machine parameter file (default machine.yaml, '
                         'unless a --params-file holds machine.* keys)')
-    parser.add_argument('--params-file', action='append', default=[],
+    parser.add_argument('--params-file', action='append', default=[], dest='params_files',
+                        metavar='PARAMS_FILE',
                         help='parameter file(s), e.g. pd.yaml (repeatable, later files win); '
                              'a file holding machine.*, controller.* or scenario.* keys is '
                              'read as the machine, controller or scenario file')
     parser.add_argument('--law', choices=LAW_NAMES, help="override the files' controller.law")
     parser.add_argument('--scenario', help='scenario file (default paper_simulation.yaml, '
                         'unless a --params-file holds scenario.* keys)')
-    parser.add_argument('--rate-hz', type=float, default=1000.0, help='loop rate [Hz]')
+    parser.add_argument('--rate-hz', type=float, default=DEFAULTS.rate_hz, help='loop rate [Hz]')
     parser.add_argument('--kinematics', choices=('head_only', 'tcp'),
                         help="override the machine file's machine.kinematics: head_only (the "
                              'paper: gantry clamped at home) or tcp (5-axis: the gantry takes '
@@ -354,10 +350,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                              'defaults to program.yaml, and the run ends with the program')
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
-    parser.add_argument('--version', action='version', version=f'engraver {__version__}')
-    sub = parser.add_subparsers(dest='command', required=True)
+def _add_simulate(sub: Any) -> None:
+    """The ``simulate`` subcommand."""
     sim = sub.add_parser('simulate', help='run the core loop of a scenario (no ROS graph)')
     _run_arguments(sim)
     sim.add_argument('--substeps', type=int, default=1, help='RK4 substeps per period')
@@ -366,9 +360,13 @@ def _parser() -> argparse.ArgumentParser:
                      help='time after which the settled error is measured [s]')
     sim.add_argument('--json', action='store_true', help='also print the summary as JSON')
     sim.set_defaults(func=_simulate)
+
+
+def _add_bringup(sub: Any) -> None:
+    """The ``bringup`` subcommand."""
     up = sub.add_parser('bringup', help='run a scenario through the six nodes, record a bag')
     _run_arguments(up)
-    up.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    up.add_argument('--mode', choices=MODES, default=DEFAULTS.mode)
     up.add_argument('--composed', action='store_true',
                     help='the six nodes in one process on one executor (ROS 2 composition): '
                          'the same topics and bag, less CPU per step')
@@ -377,22 +375,30 @@ def _parser() -> argparse.ArgumentParser:
                     help="do not start NODE (repeatable): the graph waits for your own node "
                          'on the same topics and domain (start it with ros2 run; the domain '
                          'is printed)')
-    up.add_argument('--rt-priority', type=int, default=0, metavar='N',
+    up.add_argument('--rt-priority', type=int, default=DEFAULTS.rt_priority, metavar='N',
                     help='realtime: SCHED_FIFO priority 1-99 of the plant and the controller '
                          'where permitted (default 0: normal scheduling)')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
-    up.add_argument('--output-dir', default='bags', help='folder of the bags')
-    up.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    up.add_argument('--output-dir', default=DEFAULTS.output_dir, help='folder of the bags')
+    up.add_argument('--storage', choices=STORAGES, default=DEFAULTS.storage)
     up.add_argument('--name', help='bag folder name (default <UTC time>_<law>_<scenario>)')
     up.add_argument('--timeout-s', type=float, help='wall-time bound of the run [s]')
     up.add_argument('--quiet', action='store_true', help='no progress bar')
     up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
     up.set_defaults(func=_bringup)
+
+
+def _add_study(sub: Any) -> None:
+    """The ``study`` subcommand."""
     study = sub.add_parser('study', help="reproduce the paper's study (about 6 min)")
     study.add_argument('which', choices=('paper',), help='the study to run')
     study.add_argument('--output-dir', default='bags/study', help='folder of the bags')
     study.add_argument('--docs', default='docs/results.md', help='results document')
     study.set_defaults(func=_study)
+
+
+def _add_bench(sub: Any) -> None:
+    """The ``bench`` subcommand."""
     bench = sub.add_parser('bench', help='benchmark the numerical core')
     bench.add_argument('--quick', action='store_true', help='fewer repetitions')
     bench.add_argument('--graph', action='store_true',
@@ -402,6 +408,10 @@ def _parser() -> argparse.ArgumentParser:
                        help='with --graph: also write the graph figures and the targets met '
                             'as JSON (the printed names)')
     bench.set_defaults(func=_bench)
+
+
+def _add_analyze(sub: Any) -> None:
+    """The ``analyze`` subcommand."""
     ana = sub.add_parser(
         'analyze', help="a bag's metrics and figures",
         description='Read a bag (never the live graph), print its metrics, and write '
@@ -413,6 +423,10 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument('--bench', action='store_true',
                      help='only time the analysis of the bag (writes nothing)')
     ana.set_defaults(func=_analyze)
+
+
+def _add_compare(sub: Any) -> None:
+    """The ``compare`` subcommand."""
     cmp = sub.add_parser(
         'compare', help='one table and overlay figures of several bags',
         description='Analyze the bags and write compare.md, compare.csv (a row per bag), '
@@ -422,6 +436,10 @@ def _parser() -> argparse.ArgumentParser:
     _analysis_arguments(cmp)
     cmp.add_argument('--out', help='folder of the files (default the common parent of the bags)')
     cmp.set_defaults(func=_compare)
+
+
+def _add_bag(sub: Any) -> None:
+    """The ``bag`` subcommand."""
     bag = sub.add_parser('bag', help='bag tools (repair)')
     bag_sub = bag.add_subparsers(dest='bag_command', required=True)
     rep = bag_sub.add_parser(
@@ -440,8 +458,10 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument('--out', metavar='DIR',
                      help='write the repaired bag to DIR (a new folder) instead of in place')
     rep.set_defaults(func=_bag_repair)
-    from .analysis import animate
 
+
+def _add_workpiece(sub: Any) -> None:
+    """The ``workpiece`` subcommand."""
     piece = sub.add_parser(
         'workpiece', help="a bag's machined workpiece as an STL mesh",
         description='Rebuild the surface the run engraved from the bag (tip/state, the '
@@ -456,10 +476,20 @@ def _parser() -> argparse.ArgumentParser:
                        help='a vertex every N cells (default: the smallest N within 2 M '
                             'triangles)')
     piece.set_defaults(func=_workpiece)
+
+
+def _add_animate(sub: Any) -> None:
+    """The ``animate`` subcommand."""
+    from .analysis import animate
+
     anim = sub.add_parser('animate', help="a GIF (or MP4) of the machine and the tip path "
                           'from a bag', description=animate.DESCRIPTION)
     animate.add_arguments(anim)
     anim.set_defaults(func=animate.run)
+
+
+def _add_plan(sub: Any) -> None:
+    """The ``plan`` subcommand."""
     plan = sub.add_parser(
         'plan', help="a part program's plan: peaks against the limits, deviation, figure",
         description='Read, interpret and plan an NC program for the machine (no run), print '
@@ -479,6 +509,22 @@ def _parser() -> argparse.ArgumentParser:
                            'machine.kinematics): tcp also limits the gantry axes and takes '
                            'A and B words')
     plan.set_defaults(func=_plan)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='engraver', description=__doc__)
+    parser.add_argument('--version', action='version', version=f'engraver {__version__}')
+    sub = parser.add_subparsers(dest='command', required=True)
+    _add_simulate(sub)
+    _add_bringup(sub)
+    _add_study(sub)
+    _add_bench(sub)
+    _add_analyze(sub)
+    _add_compare(sub)
+    _add_bag(sub)
+    _add_workpiece(sub)
+    _add_animate(sub)
+    _add_plan(sub)
     return parser
 
 

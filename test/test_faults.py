@@ -46,8 +46,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.analysis import last_status, run_metrics
-from engraver_ros.bagfile import read_messages
-from engraver_ros.bringup import NODES, node_commands
+from engraver_ros.bag import read_messages
 from engraver_ros.core import (
     TipSample,
     load_controller_config,
@@ -55,6 +54,7 @@ from engraver_ros.core import (
     load_scenario,
     simulate,
 )
+from engraver_ros.launcher import NODES, node_commands
 from engraver_ros.nodes.common import (
     DATA_QOS,
     REFERENCE_QOS,
