@@ -37,7 +37,7 @@ def _pong(duration_s: float) -> None:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from .nodes.common import LIVE_QOS
+    from .nodes.qos import LIVE_QOS
     node, executor, never = _setup('engraver_echo_pong')
     pub = node.create_publisher(JointState, PONG, LIVE_QOS)
     cpu: list[float] = []  # at the first ping, and after the latest echo
@@ -69,7 +69,8 @@ def _ping(count: int, rate_hz: float | None) -> tuple[list[float], float]:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from .nodes.common import LIVE_QOS, joint_state
+    from .nodes.messages import joint_state
+    from .nodes.qos import LIVE_QOS
     node, executor, never = _setup('engraver_echo_ping')
     pub = node.create_publisher(JointState, PING, LIVE_QOS)
     back: list[float] = []

@@ -73,7 +73,7 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout_s: float = 
     Raises:
         ValueError: ``timeout_s`` is negative.
     """
-    from .nodes.common import serve_deadline
+    from .nodes.runner import serve_deadline
 
     if timeout_s < 0:
         raise ValueError(f'timeout_s must be >= 0, got {timeout_s}')

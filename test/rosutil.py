@@ -14,9 +14,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from engraver_ros.contract import stamp_ns
 from engraver_ros.core import load_machine_params
 from engraver_ros.dds import graph_env
-from engraver_ros.nodes.common import DATA_QOS, stamp_ns
+from engraver_ros.nodes.qos import DATA_QOS
 
 # the plugin's helpers, for the suite too (spin_until serves the nodes' own deadlines)
 from engraver_ros.testing import RosContext, spin_until, unique_domain  # noqa: F401

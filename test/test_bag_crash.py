@@ -15,10 +15,14 @@ import pytest
 import rosutil
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from engraver_ros.bagfile import BagError, BagWriter, read_messages, read_summary, typestore
 from engraver_ros.bagrepair import RepairError, repair_bag
-from engraver_ros.nodes import common
+from engraver_ros.contract import stamp_ns
+from engraver_ros.nodes.messages import joint_state
+from engraver_ros.nodes.qos import DATA_QOS
+from engraver_ros.nodes.stamps import to_time
 
 REPO = Path(__file__).resolve().parents[1]
 NS_PER_MS = 1_000_000
@@ -147,7 +151,7 @@ def test_killed_writer_loses_less_than_its_flush_period(tmp_path: Path, storage:
     last_ns = (steps - 1) * NS_PER_MS
     assert summary.custom_data == {'law': 'pd'}
     assert last_ns - summary.end_ns < FLUSH_NS
-    stamps = [common.stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
+    stamps = [stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
     assert stamps == [k * NS_PER_MS for k in range(len(stamps))]  # a prefix, in order
     suffix = '.mcap' if storage == 'mcap' else '.db3'
     assert (bag / f'killed{suffix}.orig').is_file() and (bag / 'metadata.yaml.orig').is_file()
@@ -199,24 +203,24 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_0_2_s(tmp_path: Path,
         with rosutil.ros_context(domain) as (context, executor):
             node = Node('source', context=context)
             executor.add_node(node)
-            clock = node.create_publisher(Clock, '/clock', common.DATA_QOS)
-            states = node.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
-            commands = node.create_publisher(common.JointState, 'rod_forces/command',
-                                             common.DATA_QOS)
+            clock = node.create_publisher(Clock, '/clock', DATA_QOS)
+            states = node.create_publisher(JointState, 'joint_states', DATA_QOS)
+            commands = node.create_publisher(JointState, 'rod_forces/command',
+                                             DATA_QOS)
             assert rosutil.spin_until(executor, lambda: clock.get_subscription_count() >= 1
                                       and states.get_subscription_count() >= 1
                                       and commands.get_subscription_count() >= 1,
                                       timeout_s=20.0), 'the recorder did not subscribe'
             time.sleep(0.5)  # every endpoint matched both ways
-            state, command = common.joint_state(0), common.joint_state(0)
+            state, command = joint_state(0), joint_state(0)
             start = time.monotonic()
             for k in range(kill_step + 1):
                 stamp = k * NS_PER_MS
-                clock.publish(Clock(clock=common.to_time(stamp)))
-                common.joint_state(stamp, [0.4 + 1e-6 * k, 0.41, 0.42], [0.0] * 3,
-                                   [float(k)] * 3, msg=state)
+                clock.publish(Clock(clock=to_time(stamp)))
+                joint_state(stamp, [0.4 + 1e-6 * k, 0.41, 0.42], [0.0] * 3,
+                            [float(k)] * 3, msg=state)
                 states.publish(state)
-                common.joint_state(stamp, (), (), [-float(k)] * 3, msg=command)
+                joint_state(stamp, (), (), [-float(k)] * 3, msg=command)
                 commands.publish(command)
                 # 1 kHz of wall time: sim time runs as in a 1x lockstep run
                 time.sleep(max(0.0, start + (k + 1) * 1e-3 - time.monotonic()))
@@ -232,9 +236,9 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_0_2_s(tmp_path: Path,
     kill_ns = kill_step * NS_PER_MS
     for topic in ('/clock', '/joint_states', '/rod_forces/command'):
         if topic == '/clock':
-            stamps = [common.stamp_ns(m.clock) for _, m in read_messages(bag, topic)]
+            stamps = [stamp_ns(m.clock) for _, m in read_messages(bag, topic)]
         else:
-            stamps = [common.stamp_ns(m.header.stamp) for _, m in read_messages(bag, topic)]
+            stamps = [stamp_ns(m.header.stamp) for _, m in read_messages(bag, topic)]
         assert stamps == [k * NS_PER_MS for k in range(len(stamps))], topic  # no gap
         lost_ns = kill_ns - stamps[-1]
         print(f'{storage} {topic}: {len(stamps)} of {kill_step + 1} kept, the last '
@@ -258,9 +262,9 @@ def test_stop_signal_drains_the_backlog(tmp_path: Path, signum: int) -> None:
         with rosutil.ros_context(domain) as (context, executor):
             node = Node('source', context=context)
             executor.add_node(node)
-            states = node.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
-            commands = node.create_publisher(common.JointState, 'rod_forces/command',
-                                             common.DATA_QOS)
+            states = node.create_publisher(JointState, 'joint_states', DATA_QOS)
+            commands = node.create_publisher(JointState, 'rod_forces/command',
+                                             DATA_QOS)
             assert rosutil.spin_until(executor, lambda: states.get_subscription_count() >= 1
                                       and commands.get_subscription_count() >= 1,
                                       timeout_s=20.0), 'the recorder did not subscribe'
@@ -269,9 +273,9 @@ def test_stop_signal_drains_the_backlog(tmp_path: Path, signum: int) -> None:
             # behind, whatever the machine's speed (with the burst read before the signal,
             # nothing would be left to drain)
             proc.send_signal(signal.SIGSTOP)
-            msg = common.joint_state(0)
+            msg = joint_state(0)
             for k in range(burst):
-                common.joint_state(k * NS_PER_MS, [0.1] * 3, [0.0] * 3, [float(k)] * 3, msg=msg)
+                joint_state(k * NS_PER_MS, [0.1] * 3, [0.0] * 3, [float(k)] * 3, msg=msg)
                 states.publish(msg)
                 commands.publish(msg)
             proc.send_signal(signum)

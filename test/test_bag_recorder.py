@@ -19,6 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from engraver_ros import __version__
@@ -30,10 +31,12 @@ from engraver_ros.bagfile import (
     read_metadata,
     read_summary,
 )
+from engraver_ros.contract import JOINT_NAMES, stamp_ns, step_stamp
 from engraver_ros.core import MachineParams
-from engraver_ros.nodes import common
 from engraver_ros.nodes.bag_recorder import BagRecorder
-from engraver_ros.nodes.messages import joint_reference_msg
+from engraver_ros.nodes.messages import joint_reference_msg, joint_state
+from engraver_ros.nodes.qos import DATA_QOS
+from engraver_ros.nodes.stamps import to_time
 
 REPO = Path(__file__).resolve().parents[1]
 N_STATES = 50
@@ -73,10 +76,10 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
                                              'a.yaml', '--params-file', 'b.yaml'])
         executor.add_node(source)
         executor.add_node(recorder)
-        states = source.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+        states = source.create_publisher(JointState, 'joint_states', DATA_QOS)
         wrenches = source.create_publisher(WrenchStamped, 'disturbance/applied',
-                                           common.DATA_QOS)
-        clock = source.create_publisher(Clock, '/clock', common.DATA_QOS)
+                                           DATA_QOS)
+        clock = source.create_publisher(Clock, '/clock', DATA_QOS)
         assert rosutil.spin_until(executor, lambda: states.get_subscription_count() >= 1
                                   and wrenches.get_subscription_count() >= 1
                                   and clock.get_subscription_count() >= 1)
@@ -85,19 +88,19 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
         rosutil.spin_until(executor, lambda: False, timeout_s=0.3)
         assert clock.get_subscription_count() == 1
 
-        clock.publish(Clock(clock=common.to_time(5_000_000_000)))
+        clock.publish(Clock(clock=to_time(5_000_000_000)))
         assert rosutil.spin_until(executor, lambda: recorder.counts.get('/clock') == 1)
         for k in range(N_STATES):
-            states.publish(common.joint_state(common.step_stamp(k, 500.0), *state_values(k)))
+            states.publish(joint_state(step_stamp(k, 500.0), *state_values(k)))
         assert rosutil.spin_until(
             executor, lambda: recorder.counts.get('/joint_states') == N_STATES)
 
-        clock.publish(Clock(clock=common.to_time(5_750_000_000)))
+        clock.publish(Clock(clock=to_time(5_750_000_000)))
         assert rosutil.spin_until(executor, lambda: recorder.counts.get('/clock') == 2)
         for k in range(N_WRENCHES):
             msg = WrenchStamped()
             msg.header.frame_id = 'tool_tip'
-            msg.header.stamp = common.to_time(k)
+            msg.header.stamp = to_time(k)
             msg.wrench.force.x = 1000.0 * k + 0.125
             msg.wrench.torque.z = -0.1 * k
             wrenches.publish(msg)
@@ -133,8 +136,8 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     assert len(decoded) == N_STATES
     for k, (stamp, msg) in enumerate(decoded):
         assert stamp == 5_000_000_000  # receive time in sim time, not the header stamp
-        assert common.stamp_ns(msg.header.stamp) == common.step_stamp(k, 500.0)
-        assert list(msg.name) == list(common.JOINT_NAMES)
+        assert stamp_ns(msg.header.stamp) == step_stamp(k, 500.0)
+        assert list(msg.name) == list(JOINT_NAMES)
         positions, velocities, efforts = state_values(k)
         assert [float(v) for v in msg.position] == positions
         assert [float(v) for v in msg.velocity] == velocities
@@ -145,7 +148,7 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
                                                       for k in range(N_WRENCHES)]
     assert [m.wrench.torque.z for _, m in decoded] == [-0.1 * k for k in range(N_WRENCHES)]
     assert {m.header.frame_id for _, m in decoded} == {'tool_tip'}
-    clocks = [common.stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
+    clocks = [stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
     assert clocks == [5_000_000_000, 5_750_000_000]
 
 
@@ -188,12 +191,12 @@ def test_qos_adapts_to_the_publishers_and_a_mismatch_is_an_error(tmp_path: Path)
         # a user's IK with rclpy's default QoS (the graph's writer is transient local)
         plain = source.create_publisher(JointTrajectory, 'joint_reference',
                                         QoSProfile(depth=10))
-        graph = source.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+        graph = source.create_publisher(JointState, 'joint_states', DATA_QOS)
         assert rosutil.spin_until(executor, lambda: plain.get_subscription_count() == 1
                                   and graph.get_subscription_count() == 1)
         for k in range(5):
             plain.publish(joint_reference_msg(k * 1_000_000, ([float(k)] * 5,) * 3))
-            graph.publish(common.joint_state(k * 1_000_000, [0.4] * 5, [0.0] * 5))
+            graph.publish(joint_state(k * 1_000_000, [0.4] * 5, [0.0] * 5))
         assert rosutil.spin_until(executor, lambda: recorder.counts.get(
             '/joint_reference') == 5 and recorder.counts.get('/joint_states') == 5)
         values = recorder.diagnostics.values
@@ -202,7 +205,7 @@ def test_qos_adapts_to_the_publishers_and_a_mismatch_is_an_error(tmp_path: Path)
         assert recorder.diagnostics.counters['qos_adapted'] == 1
         # a best-effort publisher on a topic already read reliable: never delivered to
         # the recorder, and said so (not a DDS warning in one log only)
-        late = source.create_publisher(common.JointState, 'joint_states',
+        late = source.create_publisher(JointState, 'joint_states',
                                        qos_profile_sensor_data)
         assert rosutil.spin_until(
             executor, lambda: recorder.diagnostics.counters.get('incompatible_qos', 0) >= 1)
@@ -253,11 +256,11 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
             node = Node('bag_source', context=context)
             executor.add_node(node)
             node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-            pub = node.create_publisher(common.JointState, 'joint_states', common.DATA_QOS)
+            pub = node.create_publisher(JointState, 'joint_states', DATA_QOS)
             assert rosutil.spin_until(executor, lambda: node.count_subscribers(
                 'joint_states') >= 1, timeout_s=15.0), 'recorder did not subscribe'
             for k in range(20):
-                pub.publish(common.joint_state(k, *state_values(k)))
+                pub.publish(joint_state(k, *state_values(k)))
             assert rosutil.spin_until(
                 executor, lambda: counts.get('messages /joint_states') == '20',
                 timeout_s=5.0), counts
@@ -376,7 +379,7 @@ def test_bag_writer_counts_and_topics(tmp_path: Path) -> None:
     summary = read_summary(tmp_path / 'w')
     assert (summary.start_ns, summary.end_ns, summary.duration_ns) == (10, 20, 10)
     assert summary.custom_data == {'law': 'pd'} and summary.message_count == 2
-    assert [common.stamp_ns(m.clock) for _, m in read_messages(tmp_path / 'w', 'clock')] == [
+    assert [stamp_ns(m.clock) for _, m in read_messages(tmp_path / 'w', 'clock')] == [
         1_500_000_000] * 2
     with pytest.raises(BagError, match='no topic joint_states'):
         read_messages(tmp_path / 'w', 'joint_states')

@@ -11,8 +11,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from engraver_ros.contract import GANTRY_NAMES, JOINT_NAMES
 from engraver_ros.nodes.codec import JointStateCodec, NotThisLayout, decode_clock, encode_clock
-from engraver_ros.nodes.common import GANTRY_NAMES, JOINT_NAMES, joint_state
+from engraver_ros.nodes.messages import joint_state
 
 RNG = np.random.default_rng(11)
 

@@ -48,6 +48,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from engraver_ros.analysis import last_status, run_metrics
 from engraver_ros.bagfile import read_messages
 from engraver_ros.bringup import NODES, node_commands
+from engraver_ros.contract import stamp_ns, step_of, step_stamp
 from engraver_ros.core import (
     TipSample,
     load_controller_config,
@@ -55,15 +56,8 @@ from engraver_ros.core import (
     load_scenario,
     simulate,
 )
-from engraver_ros.nodes.common import (
-    DATA_QOS,
-    REFERENCE_QOS,
-    joint_state,
-    stamp_ns,
-    step_of,
-    step_stamp,
-)
-from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
+from engraver_ros.nodes.messages import joint_reference_msg, joint_state, tip_reference_msg
+from engraver_ros.nodes.qos import DATA_QOS, REFERENCE_QOS
 from engraver_ros.paths import config_file
 
 REPO = Path(__file__).resolve().parent.parent

@@ -14,7 +14,7 @@ from rosutil import circle_scenario, isolated_env, unique_domain
 
 from engraver_ros.analysis import last_status
 from engraver_ros.bagfile import read_messages, read_summary
-from engraver_ros.nodes.common import TOPIC_TYPES
+from engraver_ros.nodes.topics import TOPIC_TYPES
 
 REPO = Path(__file__).resolve().parent.parent
 DURATION_S = 1.5

@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from engraver_ros.analysis.series import load_run
+from engraver_ros.contract import stamp_ns, step_stamp
 from engraver_ros.core import TipSample, load_controller_config, load_machine_params
 from engraver_ros.core.machine_kinematics import (
     MachineKinematics,
@@ -37,18 +38,11 @@ from engraver_ros.core.machine_kinematics import (
 from engraver_ros.core.machine_simulate import simulate_machine, tool_axis_angle
 from engraver_ros.core.scenario import load_scenario
 from engraver_ros.nc.run import load_program_run
-from engraver_ros.nodes.common import (
-    DATA_QOS,
-    LOCKSTEP_QOS,
-    REFERENCE_QOS,
-    joint_state,
-    stamp_ns,
-    step_stamp,
-)
 from engraver_ros.nodes.controller import Controller
 from engraver_ros.nodes.inverse_kinematics import InverseKinematics
-from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
+from engraver_ros.nodes.messages import joint_reference_msg, joint_state, tip_reference_msg
 from engraver_ros.nodes.plant_simulator import PlantSimulator
+from engraver_ros.nodes.qos import DATA_QOS, LOCKSTEP_QOS, REFERENCE_QOS
 from engraver_ros.nodes.sensor_node import SensorNode
 from engraver_ros.paths import config_file
 

@@ -24,9 +24,10 @@ from rosutil import (
 )
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from engraver_ros.contract import stamp_ns
 from engraver_ros.core import load_controller_config, load_machine_params, simulate
 from engraver_ros.nc.run import load_program_run
-from engraver_ros.nodes.common import LOCKSTEP_QOS, READER_QOS, stamp_ns
+from engraver_ros.nodes.qos import LOCKSTEP_QOS, READER_QOS
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 from engraver_ros.paths import config_file
 

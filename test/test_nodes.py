@@ -24,6 +24,7 @@ from rosutil import (
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+from engraver_ros.contract import stamp_ns, step_stamp
 from engraver_ros.core import (
     Circle,
     ControllerConfig,
@@ -35,21 +36,14 @@ from engraver_ros.core import (
     UniformRandom,
     simulate,
 )
-from engraver_ros.nodes.common import (
-    DATA_QOS,
-    LOCKSTEP_QOS,
-    REFERENCE_QOS,
-    Diagnostics,
-    joint_state,
-    serve_deadline,
-    stamp_ns,
-    step_stamp,
-    to_time,
-)
 from engraver_ros.nodes.controller import Controller
+from engraver_ros.nodes.diagnostics import Diagnostics
 from engraver_ros.nodes.inverse_kinematics import InverseKinematics
-from engraver_ros.nodes.messages import joint_reference_msg, tip_reference_msg
+from engraver_ros.nodes.messages import joint_reference_msg, joint_state, tip_reference_msg
 from engraver_ros.nodes.plant_simulator import PlantSimulator
+from engraver_ros.nodes.qos import DATA_QOS, LOCKSTEP_QOS, REFERENCE_QOS
+from engraver_ros.nodes.runner import serve_deadline
+from engraver_ros.nodes.stamps import to_time
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 
 REPO = Path(__file__).resolve().parent.parent

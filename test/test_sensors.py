@@ -20,14 +20,17 @@ from rosutil import machine_overrides, ros_context, spin_until, unique_domain
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from engraver_ros.contract import JOINT_NAMES, ROD_NAMES, stamp_ns, step_of, step_stamp
 from engraver_ros.core.sensors import SensorChannel, decimation
-from engraver_ros.nodes import common, sensor_node
+from engraver_ros.nodes import sensor_node
+from engraver_ros.nodes.qos import DATA_QOS, REFERENCE_QOS
 from engraver_ros.nodes.sensor_node import (
     DISPLACEMENT_STREAMS,
     ENCODER_STREAMS,
     FORCE_STREAMS,
     SensorNode,
 )
+from engraver_ros.nodes.stamps import to_time
 
 # -- SensorChannel ---------------------------------------------------------------------------
 
@@ -174,10 +177,10 @@ class Harness:
         0.5 m each), the gantry at ``gantry`` [m] with no effort; with ``names`` the
         values go as given (a malformed message)."""
         msg = JointState()
-        msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
+        msg.header.stamp = to_time(step_stamp(k, RATE))
         rods = [0.5] * len(efforts) if positions is None else list(positions)
         if names is None:
-            msg.name = list(common.JOINT_NAMES)
+            msg.name = list(JOINT_NAMES)
             msg.position = [float(gantry[0]), float(gantry[1]), *rods]
             msg.effort = [0.0, 0.0, *(float(e) for e in efforts)]
         else:
@@ -189,7 +192,7 @@ class Harness:
 
     def send_state(self, k: int, point: Sequence[float]) -> None:
         msg = PoseStamped()
-        msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
+        msg.header.stamp = to_time(step_stamp(k, RATE))
         msg.header.frame_id = 'world'
         p = msg.pose.position
         p.x, p.y, p.z = (float(v) for v in point)
@@ -198,7 +201,7 @@ class Harness:
 
     def send_reference(self, k: int, point: Sequence[float]) -> None:
         msg = MultiDOFJointTrajectory()
-        msg.header.stamp = common.to_time(common.step_stamp(k, RATE))
+        msg.header.stamp = to_time(step_stamp(k, RATE))
         msg.header.frame_id = 'world'
         msg.joint_names = ['tool_tip']
         transform = Transform()
@@ -213,7 +216,7 @@ class Harness:
     def steps(self, topic: str) -> list[int]:
         msgs: Sequence[Any] = (self.displacements if topic == 'displacement'
                                else self.wrenches[topic])
-        return [common.step_of(common.stamp_ns(m.header.stamp), RATE) for m in msgs]
+        return [step_of(stamp_ns(m.header.stamp), RATE) for m in msgs]
 
 
 @contextmanager
@@ -226,20 +229,20 @@ def harness(**params: Any) -> Iterator[Harness]:
         node = SensorNode(context=context, parameter_overrides=overrides)
         test = Node('sensor_test', context=context)
         h = Harness(executor, node, test,
-                    test.create_publisher(JointState, 'joint_states', common.DATA_QOS),
-                    test.create_publisher(PoseStamped, 'tip/state', common.DATA_QOS),
+                    test.create_publisher(JointState, 'joint_states', DATA_QOS),
+                    test.create_publisher(PoseStamped, 'tip/state', DATA_QOS),
                     test.create_publisher(MultiDOFJointTrajectory, 'tip/reference',
-                                          common.REFERENCE_QOS))
+                                          REFERENCE_QOS))
         subs = []
-        for name in common.ROD_NAMES:
+        for name in ROD_NAMES:
             h.wrenches[name] = []
             subs.append(test.create_subscription(
                 WrenchStamped, f'sensors/{name}/wrench', h.wrenches[name].append,
-                common.DATA_QOS))
+                DATA_QOS))
         subs.append(test.create_subscription(Vector3Stamped, 'sensors/tip_displacement',
-                                             h.displacements.append, common.DATA_QOS))
+                                             h.displacements.append, DATA_QOS))
         subs.append(test.create_subscription(JointState, 'sensors/gantry_encoders',
-                                             h.encoders.append, common.DATA_QOS))
+                                             h.encoders.append, DATA_QOS))
         subs.append(test.create_subscription(DiagnosticArray, '/diagnostics',
                                              h.diagnostics.append, 10))
         executor.add_node(node)
@@ -275,10 +278,10 @@ def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
         h.spin_until(lambda: len(h.displacements) == n and len(h.encoders) == n
                      and all(len(w) == n for w in h.wrenches.values()))
         for k, m in enumerate(h.encoders):  # ideal encoders read the gantry exactly
-            assert common.step_of(common.stamp_ns(m.header.stamp), RATE) == k
+            assert step_of(stamp_ns(m.header.stamp), RATE) == k
             assert list(m.name) == ['gantry_x', 'gantry_y']
             assert list(m.position) == [0.01 * k, -0.002 * k]
-        for i, name in enumerate(common.ROD_NAMES):
+        for i, name in enumerate(ROD_NAMES):
             msgs = h.wrenches[name]
             assert h.steps(name) == list(range(n))
             for k, m in enumerate(msgs):
@@ -321,7 +324,7 @@ def test_decimation_outputs_every_tenth_sample() -> None:
         h.spin_until(lambda: len(h.displacements) == 4
                      and all(len(w) == 4 for w in h.wrenches.values()))
         h.settle()                              # nothing else arrives
-        for name in common.ROD_NAMES:
+        for name in ROD_NAMES:
             assert h.steps(name) == [0, 10, 20, 30]
         assert h.steps('displacement') == [0, 10, 20, 30]
         assert h.node.decimation == 10
@@ -358,7 +361,7 @@ def test_head_only_joint_states_are_read_by_name_with_the_gantry_absent() -> Non
         h.send_joints(1, [0.0, 2.0, 1.0, 3.0], names=['gantry_y', 'rod_2', 'rod_1', 'rod_3'])
         h.spin_until(lambda: all(len(w) == 2 for w in h.wrenches.values()))
         for k in (0, 1):
-            forces = [h.wrenches[n][k].wrench.force.z for n in common.ROD_NAMES]
+            forces = [h.wrenches[n][k].wrench.force.z for n in ROD_NAMES]
             assert forces == [1.0, 2.0, 3.0]  # by name, whatever the order
         assert not any(k.startswith('dropped_') and v for k, v in
                        h.node.diagnostics.counters.items())
@@ -388,7 +391,7 @@ def test_bad_joint_states_are_dropped(bad: dict[str, Any], reason: str) -> None:
         h.send_joints(2, EFFORTS)
         h.spin_until(lambda: all(len(w) == 3 for w in h.wrenches.values()))
         h.settle()
-        for name in common.ROD_NAMES:
+        for name in ROD_NAMES:
             assert h.steps(name) == [0, 1, 2]
         assert h.wrenches['rod_1'][1].wrench.force.z == EFFORTS[0]
         counters = h.node.diagnostics.counters
@@ -435,9 +438,9 @@ def test_noisy_sensors_are_reproducible_channels() -> None:
         for j, stream in enumerate(ENCODER_STREAMS):
             ch = SensorChannel(1e-6, 3e-6, 1e-6, 11, stream)
             assert [m.position[j] for m in h.encoders] == [ch.read(gantry[j]) for _ in range(n)]
-        for name, stream in zip(common.ROD_NAMES, FORCE_STREAMS, strict=True):
+        for name, stream in zip(ROD_NAMES, FORCE_STREAMS, strict=True):
             ch = SensorChannel(5.0, -2.0, 0.5, 11, stream)
-            i = common.ROD_NAMES.index(name)
+            i = ROD_NAMES.index(name)
             assert [m.wrench.force.z for m in h.wrenches[name]] == [
                 ch.read(EFFORTS[i]) for _ in range(n)]
         for axis, stream in zip('xyz', DISPLACEMENT_STREAMS, strict=True):

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from engraver_ros.analysis import last_status
 from engraver_ros.bagfile import read_messages, read_summary
 from engraver_ros.bringup import NODES
-from engraver_ros.nodes.common import stamp_ns, step_of
+from engraver_ros.contract import stamp_ns, step_of
 from engraver_ros.paths import config_file
 
 REPO = Path(__file__).resolve().parent.parent

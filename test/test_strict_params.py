@@ -31,9 +31,9 @@ from engraver_ros.core.parameter_files import (
 )
 from engraver_ros.core.scenario import GAIN_MAX
 from engraver_ros.nodes.bag_recorder import BagRecorder
-from engraver_ros.nodes.common import check_overrides, check_params_files
 from engraver_ros.nodes.controller import Controller
 from engraver_ros.nodes.inverse_kinematics import InverseKinematics
+from engraver_ros.nodes.parameters import check_overrides, check_params_files
 from engraver_ros.nodes.plant_simulator import PlantSimulator
 from engraver_ros.nodes.sensor_node import SensorNode
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator

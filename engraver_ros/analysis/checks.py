@@ -2,8 +2,9 @@
 
 A message that fails a check is skipped by the analysis and counted per topic and reason
 (:class:`Rejections`), never used and never silently lost. The checks mirror the nodes'
-(``read_joint_values``, ``read_tip_reference``, ``StampGate`` in
-:mod:`engraver_ros.nodes.common`), without importing rclpy:
+(``read_joint_values`` in :mod:`engraver_ros.contract`, ``read_tip_reference`` in
+:mod:`engraver_ros.nodes.messages`, ``StampGate`` in :mod:`engraver_ros.nodes.stamps`),
+without importing rclpy:
 
 - content (:func:`decode`): ``bad_length`` (a wrong count of joints, values, points or
   transforms), ``bad_names`` (joint names other than gantry_x, gantry_y, rod_1..3 in

@@ -1,7 +1,7 @@
 """Fault counters and final statuses from /diagnostics, and the warnings of a run's report.
 
 Every node publishes its counters on /diagnostics (``Diagnostics`` in
-:mod:`engraver_ros.nodes.common`). The analysis takes the last status of each node
+:mod:`engraver_ros.nodes.diagnostics`). The analysis takes the last status of each node
 (by hardware_id) and, of its values, every whole number whose key starts with one of
 :data:`FAULT_PREFIXES`: those are the run's fault counters, reported all (zeros too) in
 metrics.json's ``faults`` (node -> counter -> value) with their sum ``faults_total``; each

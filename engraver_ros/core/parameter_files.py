@@ -14,7 +14,7 @@ The rules (docs/graph.md, "Parameter files are strict"):
 - A section named after a node (``controller``, ``/controller``, ``/ns/controller``) reaches
   that node only: each key must be one of that node's parameters. A section naming no
   node of the graph is an error.
-- Each node also checks its own overrides at start-up (``common.check_overrides``): a key
+- Each node also checks its own overrides at start-up (``nodes.parameters.check_overrides``): a key
   under a namespace the node owns (:data:`OWNED_NAMESPACES`) that it did not declare, or a
   key no node declares, is an error. That covers ``-p name:=value`` too.
 - Every ``machine.*`` value must come from a file: a node, ``load_machine_params`` and the

@@ -30,9 +30,15 @@ from rosbags.interfaces import (
 import engraver_ros
 
 from .. import bagfile
-from ..contract import NS_PER_S
+from ..contract import NS_PER_S, BadMessage
 from ..core.parameter_files import REPLACEABLE
-from . import common
+from .diagnostics import Diagnostics
+from .parameters import declare, declare_rate_and_mode, declare_stamp_window, params_files
+from .qos import LIVE_QOS, LIVE_TOPICS, LOCKSTEP_QOS, READER_QOS, qos_events
+from .readers import has_publisher
+from .runner import NodeHooks, run_node
+from .stamps import StampGate
+from .topics import TOPIC_TYPES, message_type
 
 __all__ = ['SYSTEM_TOPICS', 'BagRecorder', 'main']
 
@@ -75,10 +81,10 @@ def topic_qos(topic: str) -> QoSProfile | int:
     if topic in SYSTEM_TOPICS:
         return SYSTEM_QOS_DEPTH
     if topic in USER_TOPICS:
-        return common.LIVE_QOS  # written by users from a terminal: volatile writers
-    if topic in common.LIVE_TOPICS:
-        return common.LOCKSTEP_QOS  # volatile writers that wait for their readers
-    return common.READER_QOS
+        return LIVE_QOS  # written by users from a terminal: volatile writers
+    if topic in LIVE_TOPICS:
+        return LOCKSTEP_QOS  # volatile writers that wait for their readers
+    return READER_QOS
 
 
 def adapted_qos(base: QoSProfile, offered: Sequence[QoSProfile]) -> QoSProfile:
@@ -112,7 +118,7 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
                avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
-class BagRecorder(Node):
+class BagRecorder(Node, NodeHooks):
     """Subscribes raw to every topic of ``topics`` and writes the bytes into one bag.
 
     Each message is stamped with its receive time: with use_sim_time (as ``ros2 bag record
@@ -135,36 +141,36 @@ class BagRecorder(Node):
             rclpy.exceptions.ParameterException: A parameter's type or value is invalid.
         """
         super().__init__('bag_recorder', **kwargs)
-        output_dir = str(common.declare(
+        output_dir = str(declare(
             self, 'output_dir', 'bags', 'folder that receives the bag folder', read_only=True))
-        storage = str(common.declare(
+        storage = str(declare(
             self, 'storage', 'mcap', 'rosbag2 storage plugin', read_only=True,
             choices=tuple(bagfile.STORAGES)))
-        name = str(common.declare(
+        name = str(declare(
             self, 'bag_name', '', "bag folder name; '' = <UTC time>_<law>_<scenario>",
             read_only=True))
-        topics = [str(t) for t in common.declare(
-            self, 'topics', list(common.TOPIC_TYPES),
+        topics = [str(t) for t in declare(
+            self, 'topics', list(TOPIC_TYPES),
             'topics to record (names as in the node graph)', read_only=True)]
-        law = str(common.declare(self, 'run.law', '', 'control law of the run',
-                                 read_only=True))
-        scenario = str(common.declare(self, 'run.scenario', '', 'scenario of the run',
-                                      read_only=True))
-        seed = int(common.declare(self, 'run.seed', 0, 'random seed of the run',
-                                  read_only=True, low=0))
-        gains = str(common.declare(self, 'run.gains_json', '',
-                                   'controller gains of the run, as JSON text',
-                                   read_only=True))
-        replaced = str(common.declare(
+        law = str(declare(self, 'run.law', '', 'control law of the run',
+                          read_only=True))
+        scenario = str(declare(self, 'run.scenario', '', 'scenario of the run',
+                               read_only=True))
+        seed = int(declare(self, 'run.seed', 0, 'random seed of the run',
+                           read_only=True, low=0))
+        gains = str(declare(self, 'run.gains_json', '',
+                            'controller gains of the run, as JSON text',
+                            read_only=True))
+        replaced = str(declare(
             self, 'run.replaced', '', "nodes of the graph a user's own nodes replace in "
             "this run, comma-separated ('': none)", read_only=True))
-        flush_s = float(common.declare(
+        flush_s = float(declare(
             self, 'flush_period_s', 0.1,
             'crash safety: longest span of receive stamps [s] (sim time with use_sim_time) '
             'kept in memory; a killed recorder loses no more (engraver bag repair reads '
             'the rest); also flushed every flush_period_s of wall time',
             read_only=True, low=0.001, high=10.0))
-        rate_hz, mode = common.declare_rate_and_mode(self)
+        rate_hz, mode = declare_rate_and_mode(self)
         #: receive stamps in sim time: read from the recorded /clock through a stamp gate
         #: (not rclpy's sim clock, which a stray /clock publisher would move: a far-future
         #: stamp once put every later message at 1000 s and broke the bag's order)
@@ -174,17 +180,17 @@ class BagRecorder(Node):
             # needs, and nothing here reads the node clock) goes: it took a second copy
             # of every /clock, one more delivery per step (issue 11)
             self._time_source.ros_time_is_active = False
-        self._clock_gate = common.StampGate('/clock', rate_hz,
-                                            common.declare_stamp_window(self))
+        self._clock_gate = StampGate('/clock', rate_hz,
+                                     declare_stamp_window(self))
         self._sim_now = 0
 
         topics = list(dict.fromkeys(topics))
         if not topics:
             raise ValueError('parameter topics: must name at least one topic')
-        unknown = [t for t in topics if t not in common.TOPIC_TYPES]
+        unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ValueError(f'parameter topics: unknown topic {", ".join(unknown)} '
-                             f'(known: {", ".join(common.TOPIC_TYPES)})')
+                             f'(known: {", ".join(TOPIC_TYPES)})')
         if gains:
             try:
                 json.loads(gains)
@@ -195,7 +201,7 @@ class BagRecorder(Node):
             name = bagfile.bag_name(law, scenario, started)
         elif name in ('.', '..') or '/' in name or '\\' in name:
             raise ValueError(f'parameter bag_name: must be one folder name, got {name!r}')
-        classes = {t: common.message_type(common.TOPIC_TYPES[t]) for t in topics}
+        classes = {t: message_type(TOPIC_TYPES[t]) for t in topics}
         wrong = [n for n in replaced.split(',') if n and n not in REPLACEABLE]
         if wrong:
             raise ValueError(f'parameter run.replaced: {", ".join(wrong)} cannot be replaced '
@@ -221,7 +227,7 @@ class BagRecorder(Node):
         self._retired: list[Subscription] = []
         self._current: dict[str, int] = {}
         for topic in topics:
-            self._types[topic] = common.TOPIC_TYPES[topic]
+            self._types[topic] = TOPIC_TYPES[topic]
             self._subscribe(topic, topic_qos(topic))
 
         argv = list(sys.argv if process_args is None else process_args)
@@ -236,7 +242,7 @@ class BagRecorder(Node):
         custom = {
             'engraver_ros.version': engraver_ros.__version__,
             **self._run_params,
-            'params_files': ','.join(common.params_files(argv)),
+            'params_files': ','.join(params_files(argv)),
             'started_utc': started.strftime('%Y-%m-%dT%H:%M:%S.%fZ'),
             'ros_domain_id': str(self.context.get_domain_id()),
         }
@@ -253,7 +259,7 @@ class BagRecorder(Node):
         self._flush_timer = self.create_timer(flush_s, self._flush_pending,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-        self.diagnostics = common.Diagnostics(self)
+        self.diagnostics = Diagnostics(self)
         self._discovery_timer = self.create_timer(
             DISCOVERY_PERIOD_S, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._discover()
@@ -314,8 +320,8 @@ class BagRecorder(Node):
             offset = values['work_offset_m']
         except (IndexError, KeyError, RuntimeError, ValueError) as err:
             self.diagnostics.receiving = ('nc/status', None)  # a refusal names the topic
-            self.diagnostics.drop('nc/status', common.BadMessage(f'nc/status: {err}',
-                                                                 'undecodable'))
+            self.diagnostics.drop('nc/status', BadMessage(f'nc/status: {err}',
+                                                          'undecodable'))
             return
         self._program_seen = True
         custom = {'program': file, 'program_sha256': digest, 'work_offset_m': offset}
@@ -344,11 +350,11 @@ class BagRecorder(Node):
         """Advance the recorder's sim time to a /clock the gate accepts (others counted)."""
         try:
             if len(raw) < 12:
-                raise common.BadMessage(f'/clock: {len(raw)} bytes', 'undecodable')
+                raise BadMessage(f'/clock: {len(raw)} bytes', 'undecodable')
             sec, nanosec = struct.unpack_from('<iI' if raw[1] == 1 else '>iI', raw, 4)
             stamp = sec * NS_PER_S + nanosec
             self._clock_gate.check(stamp)
-        except common.BadMessage as err:
+        except BadMessage as err:
             self.diagnostics.receiving = ('/clock', None)  # a refusal names the topic
             self.diagnostics.drop('clock', err)
             return
@@ -362,7 +368,7 @@ class BagRecorder(Node):
                 raw, 'diagnostic_msgs/msg/DiagnosticArray')
         except Exception as err:  # rosbags raises several types on bad bytes
             self.diagnostics.receiving = ('/diagnostics', None)  # a refusal names the topic
-            self.diagnostics.drop('diagnostics', common.BadMessage(
+            self.diagnostics.drop('diagnostics', BadMessage(
                 f'/diagnostics: {err}', 'undecodable'))
             return
         new = False
@@ -492,7 +498,7 @@ class BagRecorder(Node):
                 last, quiet_since = self._data_received, now
             elif now - quiet_since >= quiet_s and (
                     now - quiet_since >= DRAIN_LIVE_QUIET_S
-                    or not common.has_publisher(self, data_topics)):
+                    or not has_publisher(self, data_topics)):
                 break
             if now - start >= limit_s:
                 self.get_logger().warning(
@@ -523,7 +529,7 @@ class BagRecorder(Node):
             self._classes[topic], topic, take, qos, raw=True,
             # a mismatch with the first publishers is adapted to (_discover), a retired
             # reader's never reported
-            event_callbacks=common.qos_events(
+            event_callbacks=qos_events(
                 self, topic, pending=lambda: topic in self._undiscovered
                 or self._current[topic] != index))
 
@@ -603,7 +609,7 @@ def main(args: Sequence[str] | None = None) -> int:
     run_node spins rclpy's EventsExecutor; on SIGINT or SIGTERM it calls drain() (read
     on until the data topics are quiet), then close() finalizes the bag (metadata.yaml).
     """
-    return common.run_node(partial(BagRecorder, process_args=args), args)
+    return run_node(partial(BagRecorder, process_args=args), args)
 
 
 if __name__ == '__main__':

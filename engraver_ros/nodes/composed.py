@@ -23,10 +23,11 @@ from typing import Any
 from rclpy.node import Node
 
 from .bag_recorder import BagRecorder
-from .common import check_params_files, run_nodes
 from .controller import Controller
 from .inverse_kinematics import InverseKinematics
+from .parameters import check_params_files
 from .plant_simulator import PlantSimulator
+from .runner import run_nodes
 from .sensor_node import SensorNode
 from .trajectory_generator import TrajectoryGenerator
 

@@ -20,6 +20,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from ..contract import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns, step_of
 from ..core import (
     DEFAULT_GAINS,
     LAW_NAMES,
@@ -31,28 +32,20 @@ from ..core.machine_control import MachineLaw
 from ..core.scenario import GAIN_MAX, GANTRY_DEFAULT_GAINS
 from ..core.stats import LoopStats
 from .codec import JointStateCodec
-from .common import (
-    JOIN_QOS,
-    JOINT_NAMES,
-    LIVE_DATA_QOS,
-    READER_QOS,
-    BadMessage,
-    Diagnostics,
-    ReadersGate,
-    StampGate,
+from .diagnostics import Diagnostics
+from .messages import read_joint_reference
+from .parameters import (
     check_value,
-    control_qos,
     declare,
     declare_machine,
     declare_rate_and_mode,
     declare_stamp_window,
-    read_joint_values,
-    run_node,
-    stamp_ns,
-    step_of,
-    subscribe_decoded,
 )
-from .messages import read_joint_reference
+from .qos import JOIN_QOS, LIVE_DATA_QOS, READER_QOS, control_qos
+from .readers import ReadersGate
+from .runner import NodeHooks, run_node
+from .stamps import StampGate
+from .topics import subscribe_decoded
 
 __all__ = ['Controller', 'main']
 
@@ -84,7 +77,7 @@ _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
 
 
-class Controller(Node):
+class Controller(Node, NodeHooks):
     """Computes the rod forces for each measured state, with the reference of its stamp.
 
     lockstep: the command for the state stamped t uses the reference stamped t (it is

@@ -9,24 +9,18 @@ import numpy as np
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
+from ..contract import BadMessage
 from ..core import Kinematics, WorkspaceError
 from ..core.kernel import Vec
 from ..core.machine_kinematics import MachineKinematics
-from .common import (
-    READER_QOS,
-    REFERENCE_QOS,
-    BadMessage,
-    Diagnostics,
-    ReadersGate,
-    StampGate,
-    declare,
-    declare_machine,
-    declare_rate_and_mode,
-    declare_stamp_window,
-    run_node,
-    subscribe_decoded,
-)
+from .diagnostics import Diagnostics
 from .messages import ToolTilts, joint_reference_msg, read_tool_reference, tool_tilts
+from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
+from .qos import READER_QOS, REFERENCE_QOS
+from .readers import ReadersGate
+from .runner import NodeHooks, run_node
+from .stamps import StampGate
+from .topics import subscribe_decoded
 
 __all__ = ['InverseKinematics', 'main']
 
@@ -39,7 +33,7 @@ Held = tuple[Vec, tuple[float, float] | None]
 _ZERO5 = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-class InverseKinematics(Node):
+class InverseKinematics(Node, NodeHooks):
     """Maps each tool reference to the five joints' positions, rates and accelerations.
 
     ``machine.kinematics`` head_only (the paper): the gantry stays at home (joints 0), the

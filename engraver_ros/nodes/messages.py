@@ -9,6 +9,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, Transform, Twist, WrenchStamped
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (
     JointTrajectory,
     JointTrajectoryPoint,
@@ -16,10 +17,11 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
+from ..contract import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns
 from ..core import TipSample
 from ..core.kernel import Vec
 from ..core.machine_kinematics import tilts_of_quaternion, tool_quaternion
-from .common import JOINT_NAMES, BadMessage, read_joint_values, set_stamp, stamp_ns
+from .stamps import set_stamp
 
 __all__ = [
     'TIP_JOINT',
@@ -27,6 +29,7 @@ __all__ = [
     'ToolPart',
     'ToolTilts',
     'joint_reference_msg',
+    'joint_state',
     'nc_status_cdr',
     'nc_status_msg',
     'point_msg',
@@ -227,6 +230,23 @@ def tool_tilts(part: ToolPart, mode: str) -> ToolTilts | None:
     except ValueError as err:
         raise BadMessage(f'tip/reference: {err}', 'bad_rotation') from err
     return (alpha, beta, rates[0], rates[1], taccs[0], taccs[1])
+
+
+def joint_state(stamp: int, positions: Iterable[float] = (), velocities: Iterable[float] = (),
+                efforts: Iterable[float] = (), msg: JointState | None = None) -> JointState:
+    """A JointState of the five joints (:data:`JOINT_NAMES`) stamped ``stamp`` [ns] (m, m/s, N).
+
+    Args:
+        msg: a message to fill instead of a new one (saves its construction on hot paths).
+    """
+    if msg is None:
+        msg = JointState()
+        msg.name = list(JOINT_NAMES)
+    set_stamp(msg.header, stamp)
+    msg.position = [float(v) for v in positions]
+    msg.velocity = [float(v) for v in velocities]
+    msg.effort = [float(v) for v in efforts]
+    return msg
 
 
 def pose_msg(stamp: int, position: Iterable[float], alpha: float, beta: float,

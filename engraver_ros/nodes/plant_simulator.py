@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..contract import BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
 from ..core import (
     Disturbance,
     Kinematics,
@@ -40,31 +41,20 @@ from ..core.stats import LoopStats
 from ..core.workpiece import WORKPIECE_DOCS, WORKPIECE_KEYS, workpiece_spec
 from ..nc.run import cut_run, load_program_run
 from ..viz.surface import surface_markers
-from .common import (
-    DATA_QOS,
-    LIVE_DATA_QOS,
-    LOCKSTEP_QOS,
-    BadMessage,
-    Diagnostics,
-    StampGate,
-    control_qos,
+from .diagnostics import Diagnostics
+from .messages import joint_state, pose_msg, read_wrench, wrench_msg
+from .parameters import (
     declare,
     declare_machine,
     declare_rate_and_mode,
     declare_stamp_window,
     declare_typed_section,
-    joint_state,
-    read_joint_values,
-    readers_matched,
-    run_node,
-    stamp_ns,
-    step_of,
-    step_stamp,
-    subscribe_decoded,
-    subscriber_nodes,
-    to_time,
 )
-from .messages import pose_msg, read_wrench, wrench_msg
+from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, control_qos
+from .readers import readers_matched, subscriber_nodes
+from .runner import NodeHooks, run_node
+from .stamps import StampGate, to_time
+from .topics import subscribe_decoded
 from .trajectory_generator import declare_trajectory_spec
 
 __all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
@@ -120,7 +110,7 @@ def declare_disturbance(node: Node) -> Disturbance:
     return make_disturbance(declare_disturbance_spec(node))
 
 
-class PlantSimulator(Node):
+class PlantSimulator(Node, NodeHooks):
     """Integrates the machine (RK4) from the commanded efforts and the disturbance.
 
     lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1

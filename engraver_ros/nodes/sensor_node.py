@@ -48,12 +48,19 @@ from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..contract import GANTRY_NAMES, ROD_NAMES, BadMessage, read_joint_values, stamp_ns, step_of
 from ..core.kinematics import WorkspaceError
 from ..core.machine_kinematics import MachineKinematics
 from ..core.sensors import SensorChannel, decimation
 from ..viz.geometry import machine_geometry
 from ..viz.markers import PathTrail, machine_markers
-from . import common
+from .diagnostics import Diagnostics
+from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
+from .qos import DATA_QOS, READER_QOS
+from .readers import ReadersGate, has_publisher
+from .runner import NodeHooks, run_node
+from .stamps import StampGate, to_time
+from .topics import subscribe_decoded
 
 __all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
 
@@ -79,7 +86,7 @@ BASE_FRAME = 'world'
 Point = tuple[float, float, float]
 
 
-class SensorNode(Node):
+class SensorNode(Node, NodeHooks):
     """Tension sensors on the three rods, a tool tip displacement sensor, gantry encoders.
 
     Attributes:
@@ -106,38 +113,38 @@ class SensorNode(Node):
 
         self._wrench_msgs: list[WrenchStamped] = []
         self._wrench_pubs: list[Publisher] = []
-        for name in common.ROD_NAMES:
+        for name in ROD_NAMES:
             msg = WrenchStamped()
             msg.header.frame_id = name
             self._wrench_msgs.append(msg)
             self._wrench_pubs.append(self.create_publisher(
-                WrenchStamped, f'sensors/{name}/wrench', common.DATA_QOS))
+                WrenchStamped, f'sensors/{name}/wrench', DATA_QOS))
         self._disp_msg = Vector3Stamped()
         self._disp_msg.header.frame_id = BASE_FRAME
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
-                                               common.DATA_QOS)
+                                               DATA_QOS)
         self._encoder_msg = JointState()
-        self._encoder_msg.name = list(common.GANTRY_NAMES)
+        self._encoder_msg.name = list(GANTRY_NAMES)
         self._encoder_pub = self.create_publisher(JointState, 'sensors/gantry_encoders',
-                                                  common.DATA_QOS)
+                                                  DATA_QOS)
         self._marker_pub = self.create_publisher(MarkerArray, 'machine/markers',
-                                                 common.DATA_QOS)
+                                                 DATA_QOS)
 
         self._inputs = 0  # messages received (the drain watches it)
-        window_s = common.declare_stamp_window(self)
-        self._joint_gate = common.StampGate('joint_states', self.rate_hz, window_s)
-        self._state_gate = common.StampGate('tip/state', self.rate_hz, window_s)
-        self._reference_gate = common.StampGate('tip/reference', self.rate_hz, window_s)
+        window_s = declare_stamp_window(self)
+        self._joint_gate = StampGate('joint_states', self.rate_hz, window_s)
+        self._state_gate = StampGate('tip/state', self.rate_hz, window_s)
+        self._reference_gate = StampGate('tip/reference', self.rate_hz, window_s)
         self._references: dict[int, Point] = {}
         #: output states whose reference has not come yet, by stamp (oldest first)
         self._pending: dict[int, Point] = {}
         self._started = False
 
-        self.diagnostics = common.Diagnostics(self)
+        self.diagnostics = Diagnostics(self)
         # its inputs only once its outputs' readers have matched (the recorder: what it
         # publishes then reaches it live, not by a late joiner's history)
         outputs = (*self._wrench_pubs, self._disp_pub, self._encoder_pub, self._marker_pub)
-        self._inputs_gate = common.ReadersGate(
+        self._inputs_gate = ReadersGate(
             self, [(pub, self.wait_for_readers) for pub in outputs], self._subscribe)
         self.diagnostics.values.update({
             'rate_hz': f'{self.rate_hz:g}', 'sensors.rate_hz': f'{self.sensor_rate_hz:g}',
@@ -150,21 +157,21 @@ class SensorNode(Node):
     def _subscribe(self) -> None:
         """Subscribe to the inputs (once every output has its readers)."""
         drop = self.diagnostics.drop
-        common.subscribe_decoded(self, 'joint_states', self._on_joint_states,
-                                 common.READER_QOS, drop)
-        common.subscribe_decoded(self, 'tip/state', self._on_tip_state, common.READER_QOS, drop)
-        common.subscribe_decoded(self, 'tip/reference', self._on_tip_reference,
-                                 common.READER_QOS, drop)
+        subscribe_decoded(self, 'joint_states', self._on_joint_states,
+                          READER_QOS, drop)
+        subscribe_decoded(self, 'tip/state', self._on_tip_state, READER_QOS, drop)
+        subscribe_decoded(self, 'tip/reference', self._on_tip_reference,
+                          READER_QOS, drop)
 
     # -- parameters --------------------------------------------------------------------------
 
     def _declare(self) -> None:
-        self.rate_hz, self.mode = common.declare_rate_and_mode(self)
-        self.wait_for_readers = int(common.declare(
+        self.rate_hz, self.mode = declare_rate_and_mode(self)
+        self.wait_for_readers = int(declare(
             self, 'wait_for_readers', 0, 'readers each output topic has matched before the '
             'node reads its inputs (bringup: 1, the recorder); every reader the graph knows '
             'of must have matched as well', read_only=True, low=0, high=100))
-        given_rate_hz = float(common.declare(
+        given_rate_hz = float(declare(
             self, 'sensors.rate_hz', 0.0,
             'output rate of the sensors [Hz]; 0 (default): every plant sample, at rate_hz; '
             'otherwise it must divide rate_hz (the output is every '
@@ -178,7 +185,7 @@ class SensorNode(Node):
                 'sensors.rate_hz', self.sensor_rate_hz,
                 f'{err} (sensors.rate_hz is {self.sensor_rate_hz:g} Hz, rate_hz is '
                 f'{self.rate_hz:g} Hz)') from err
-        seed = int(common.declare(
+        seed = int(declare(
             self, 'sensors.seed', 0, 'seed of the sensor noise (>= 0); the same seed gives '
             'the same readings', read_only=True, low=0))
 
@@ -187,11 +194,11 @@ class SensorNode(Node):
                                                     seed, DISPLACEMENT_STREAMS)
         self.encoder_channels = self._channels('encoder', 'm', 'gantry encoder', seed,
                                                ENCODER_STREAMS)
-        self.machine = common.declare_machine(self)
-        self.marker_rate_hz = float(common.declare(
+        self.machine = declare_machine(self)
+        self.marker_rate_hz = float(declare(
             self, 'markers.rate_hz', 30.0, 'rate of machine/markers in sim time [Hz] (0: '
             'none); at most rate_hz', read_only=True, low=0.0, high=self.rate_hz))
-        trail = int(common.declare(
+        trail = int(declare(
             self, 'markers.path_points', 300, 'tip positions kept in the tool_path marker',
             read_only=True, low=2, high=100000))
         self.kinematics = MachineKinematics(self.machine, self.machine.kinematics)
@@ -200,15 +207,15 @@ class SensorNode(Node):
     def _channels(self, group: str, unit: str, what: str, seed: int,
                   streams: Sequence[int]) -> tuple[SensorChannel, ...]:
         """Declare ``sensors.<group>.*`` and build one channel per stream from them."""
-        noise = common.declare(
+        noise = declare(
             self, f'sensors.{group}.noise_std_{unit}', 0.0,
             f'standard deviation of the {what} sensors\' Gaussian noise [{unit}] (>= 0)',
             read_only=True, low=0.0)
-        bias = common.declare(
+        bias = declare(
             self, f'sensors.{group}.bias_{unit}', 0.0,
             f'constant offset of the {what} sensors\' readings [{unit}] (finite)',
             read_only=True)
-        resolution = common.declare(
+        resolution = declare(
             self, f'sensors.{group}.resolution_{unit}', 0.0,
             f'quantization step of the {what} sensors [{unit}] (>= 0; 0 = ideal)',
             read_only=True, low=0.0)
@@ -217,27 +224,27 @@ class SensorNode(Node):
     # -- callbacks ---------------------------------------------------------------------------
 
     def _output_step(self, stamp: int) -> bool:
-        return common.step_of(stamp, self.rate_hz) % self.decimation == 0
+        return step_of(stamp, self.rate_hz) % self.decimation == 0
 
     def _on_joint_states(self, msg: Any) -> None:
         self._inputs += 1
-        stamp = common.stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         try:  # every field is checked, though only the rod efforts and gantry positions
             mode = self.machine.kinematics
-            positions = common.read_joint_values(msg.name, msg.position,
-                                                 'joint_states.position', mode)
-            common.read_joint_values(msg.name, msg.velocity, 'joint_states.velocity', mode)
-            efforts = common.read_joint_values(msg.name, msg.effort, 'joint_states.effort',
-                                               mode)
+            positions = read_joint_values(msg.name, msg.position,
+                                          'joint_states.position', mode)
+            read_joint_values(msg.name, msg.velocity, 'joint_states.velocity', mode)
+            efforts = read_joint_values(msg.name, msg.effort, 'joint_states.effort',
+                                        mode)
             self._joint_gate.check(stamp)
-        except common.BadMessage as err:
+        except BadMessage as err:
             self.diagnostics.drop('bad_joint_states', err)
             return
         self._joint_gate.accept(stamp)
         self.diagnostics.stamp = stamp
         if not self._output_step(stamp):
             return
-        time = common.to_time(stamp)
+        time = to_time(stamp)
         for value, channel, out, pub in zip(efforts[2:], self.force_channels,
                                             self._wrench_msgs, self._wrench_pubs, strict=True):
             out.header.stamp = time
@@ -258,14 +265,14 @@ class SensorNode(Node):
 
     def _on_tip_state(self, msg: Any) -> None:
         self._inputs += 1
-        stamp = common.stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         p = msg.pose.position
         point = (float(p.x), float(p.y), float(p.z))
         try:
             if not all(map(math.isfinite, point)):
-                raise common.BadMessage(f'tip/state: non-finite point {list(point)}')
+                raise BadMessage(f'tip/state: non-finite point {list(point)}')
             self._state_gate.check(stamp)
-        except common.BadMessage as err:
+        except BadMessage as err:
             self.diagnostics.drop('bad_tip_state', err)
             return
         self._state_gate.accept(stamp)
@@ -290,11 +297,11 @@ class SensorNode(Node):
 
     def _on_tip_reference(self, msg: Any) -> None:
         self._inputs += 1
-        stamp = common.stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         try:
             reference = _reference_point(msg.joint_names, msg.points)
             self._reference_gate.check(stamp)
-        except common.BadMessage as err:
+        except BadMessage as err:
             self.diagnostics.drop('bad_tip_reference', err)
             return
         self._reference_gate.accept(stamp)
@@ -350,7 +357,7 @@ class SensorNode(Node):
                 last, quiet_since = self._inputs, now
             elif now - quiet_since >= min(quiet_s, DRAIN_GONE_QUIET_S) and (
                     now - quiet_since >= quiet_s
-                    or not common.has_publisher(self, ('joint_states', 'tip/state'))):
+                    or not has_publisher(self, ('joint_states', 'tip/state'))):
                 break
         else:
             self.get_logger().warning(f'stopped after draining {limit_s:g} s with input '
@@ -365,7 +372,7 @@ class SensorNode(Node):
         the load)."""
         if self.marker_rate_hz <= 0.0:
             return False
-        k = common.step_of(stamp, self.rate_hz)
+        k = step_of(stamp, self.rate_hz)
         ratio = self.marker_rate_hz / self.rate_hz
         return k == 0 or math.floor(k * ratio) > math.floor((k - 1) * ratio)
 
@@ -391,7 +398,7 @@ class SensorNode(Node):
 
     def _publish_displacement(self, stamp: int, point: Point, reference: Point) -> None:
         out = self._disp_msg
-        out.header.stamp = common.to_time(stamp)
+        out.header.stamp = to_time(stamp)
         cx, cy, cz = self.displacement_channels
         dx, dy, dz = point[0] - reference[0], point[1] - reference[1], point[2] - reference[2]
         v = out.vector
@@ -407,26 +414,26 @@ def _reference_point(names: Sequence[str], points: Sequence[Any]) -> Point:
     """The reference tip position [m] of a tip/reference message.
 
     Raises:
-        common.BadMessage: no ``tool_tip`` joint, no point or transform for it, or a
+        BadMessage: no ``tool_tip`` joint, no point or transform for it, or a
             non-finite translation.
     """
     try:
         index = list(names).index(TIP_JOINT)
     except ValueError as err:
-        raise common.BadMessage(f'tip/reference: joint_names {list(names)} lack '
-                                f'{TIP_JOINT!r}') from err
+        raise BadMessage(f'tip/reference: joint_names {list(names)} lack '
+                         f'{TIP_JOINT!r}') from err
     if not points or len(points[0].transforms) <= index:
-        raise common.BadMessage(f'tip/reference: no point with a transform for {TIP_JOINT!r}')
+        raise BadMessage(f'tip/reference: no point with a transform for {TIP_JOINT!r}')
     t = points[0].transforms[index].translation
     point = (float(t.x), float(t.y), float(t.z))
     if not all(map(math.isfinite, point)):
-        raise common.BadMessage(f'tip/reference: non-finite translation {list(point)}')
+        raise BadMessage(f'tip/reference: non-finite translation {list(point)}')
     return point
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the sensor node until shutdown; exit code 2 on an invalid parameter."""
-    return common.run_node(SensorNode, args)
+    return run_node(SensorNode, args)
 
 
 if __name__ == '__main__':

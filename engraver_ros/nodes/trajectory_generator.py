@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from ..contract import BadMessage, stamp_ns, step_of, step_stamp
 from ..core import Kinematics, MachineParams, TipSample, Trajectory, make_trajectory
 from ..nc.planner import FEED_SCALE_RANGE
 from ..nc.run import (
@@ -23,27 +24,20 @@ from ..nc.run import (
     ProgramRun,
     load_program_run,
 )
-from .common import (
-    LIVE_DATA_QOS,
-    READER_QOS,
-    REFERENCE_QOS,
-    BadMessage,
-    Diagnostics,
-    ReadersGate,
-    StampGate,
-    control_qos,
+from .diagnostics import Diagnostics
+from .messages import nc_status_cdr, nc_status_msg, tip_reference_msg
+from .parameters import (
     declare,
     declare_machine,
     declare_rate_and_mode,
     declare_stamp_window,
     declare_typed_section,
-    run_node,
-    stamp_ns,
-    step_of,
-    step_stamp,
-    subscribe_decoded,
 )
-from .messages import nc_status_cdr, nc_status_msg, tip_reference_msg
+from .qos import LIVE_DATA_QOS, READER_QOS, REFERENCE_QOS, control_qos
+from .readers import ReadersGate
+from .runner import NodeHooks, run_node
+from .stamps import StampGate
+from .topics import subscribe_decoded
 
 __all__ = ['TRAJECTORY_PARAMETERS', 'TrajectoryGenerator', 'declare_trajectory',
            'declare_trajectory_spec', 'main']
@@ -101,7 +95,7 @@ def declare_trajectory(node: Node, machine: MachineParams, rate_hz: float
     return make_trajectory(spec, start_m=kin.pose_to_tip(kin.home_pose()))
 
 
-class TrajectoryGenerator(Node):
+class TrajectoryGenerator(Node, NodeHooks):
     """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant.
 
     lockstep: follows /clock (sim time): every /clock keeps ``lead_steps`` references
@@ -269,7 +263,7 @@ class TrajectoryGenerator(Node):
         self.diagnostics.values['state'] = status.state
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Refuse a feed override or hold without a program (range checks: common.declare)."""
+        """Refuse a feed override or hold without a program (range checks: parameters.declare)."""
         for p in params:
             if p.name in ('feed_override', 'feed_hold') and self.program is None:
                 return SetParametersResult(successful=False, reason=(

@@ -1,0 +1,139 @@
+"""The other end of a node's topics: matched readers, publishers, acknowledgements."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, ClassVar
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    'ACK_WAIT_S',
+    'ReadersGate',
+    'has_publisher',
+    'readers_matched',
+    'subscriber_nodes',
+    'wait_acknowledged',
+]
+
+#: Longest wait of a stopping node for its readers to acknowledge what it published [s]:
+#: a lagging recorder (niced, behind by a second of a 1 kHz run) must get everything; the
+#: wait ends as soon as every reader has it (readers that stop at the same moment never
+#: acknowledge, and then it costs this long once).
+ACK_WAIT_S = 5.0
+
+
+def readers_matched(node: Node, publishers: Iterable[Any], at_least: int = 0) -> bool:
+    """Whether each of ``publishers`` has matched ``at_least`` readers and every reader
+    of its topic the graph knows of that its QoS can serve: what it publishes from now on
+    reaches them all, history or not (eProsima/Fast-DDS#3822: a transient-local writer's
+    history does not always reach a reader that matches late)."""
+    for publisher in publishers:
+        matched = publisher.get_subscription_count()
+        if matched < at_least:
+            return False
+        offered = publisher.qos_profile
+        try:
+            known = sum(1 for info in node.get_subscriptions_info_by_topic(
+                publisher.topic_name) if _serves(offered, info.qos_profile))
+        except Exception:  # graph queries fail once the context is shut down
+            return False
+        if matched < known:
+            return False
+    return True
+
+
+class ReadersGate:
+    """Calls ``then()`` once, when each publisher has matched its readers
+    (:func:`readers_matched` with its own minimum): at once if they have, else from a
+    steady-clock timer polling every POLL_S. A writer that starts a stream keeps its
+    first samples (or its start) behind it.
+
+    Attributes:
+        open: whether ``then()`` has run.
+    """
+
+    #: How often the readers are looked at until they have matched [s] (wall).
+    POLL_S: ClassVar[float] = 0.02
+
+    def __init__(self, node: Node, publishers: Sequence[tuple[Any, int]],
+                 then: Callable[[], None]) -> None:
+        """``publishers``: (publisher, the readers it must have matched at least)."""
+        self.node, self.publishers, self.then = node, tuple(publishers), then
+        self.open = False
+        self._timer = node.create_timer(self.POLL_S, self.poll,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.poll()
+
+    def poll(self) -> None:
+        """Open, and call ``then()``, if every publisher has its readers."""
+        if self.open or not all(readers_matched(self.node, (publisher,), at_least)
+                                for publisher, at_least in self.publishers):
+            return
+        self.open = True
+        self._timer.cancel()
+        self.then()
+
+
+def subscriber_nodes(node: Node, topic: str) -> int:
+    """How many nodes of the graph (other than ``node``) subscribe to ``topic``."""
+    try:
+        infos = node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
+    except Exception:  # graph queries fail once the context is shut down
+        return 0
+    me = (node.get_namespace(), node.get_name())
+    return len({(i.node_namespace, i.node_name) for i in infos} - {me})
+
+
+def _serves(offered: QoSProfile, requested: QoSProfile) -> bool:
+    """Whether a writer offering ``offered`` matches a reader requesting ``requested``."""
+    if requested.durability == DurabilityPolicy.TRANSIENT_LOCAL \
+            and offered.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+        return False
+    return not (requested.reliability == ReliabilityPolicy.RELIABLE
+                and offered.reliability != ReliabilityPolicy.RELIABLE)
+
+
+def has_publisher(node: Node, topics: Iterable[str]) -> bool:
+    """Whether any of ``topics`` has a publisher on the graph now (False once the
+    context is shut down, when graph queries fail): a draining node's test for writers
+    that may still send."""
+    try:
+        return any(node.count_publishers(topic) for topic in topics)
+    except Exception:  # graph queries fail once the context is shut down
+        return False
+
+
+def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S,
+                      status: bool = False) -> list[str]:
+    """Wait until the reliable readers have received what ``node`` published (bounded).
+
+    A DDS writer that is destroyed drops the samples a reader has not acknowledged yet
+    (a lagging recorder's): a stopping node waits for them first, so the recorder's
+    drain finds them in its own queues. The data topics only, unless ``status``: then
+    /diagnostics too, whose final sample carries what the node ran to the recorder (else a
+    plant stopped while the recorder lags can leave the bag's last status short of its
+    last steps). Reliable readers acknowledge on receipt, bringup's monitor included, whether
+    or not they take the sample.
+    A reader that does not take its samples (a KEEP_ALL queue full) or that stops at
+    the same moment never acknowledges: hence the bound.
+
+    Returns:
+        The topics still unacknowledged after ``timeout_s`` in all.
+    """
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for publisher in list(node.publishers):
+        if publisher.topic_name in ('/rosout', '/parameter_events') or (
+                publisher.topic_name == '/diagnostics' and not status):
+            continue
+        left = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(publisher.topic_name)
+    return late
+
