@@ -36,7 +36,7 @@ from .diagnostics import Diagnostics
 from .parameters import declare, declare_rate_and_mode, declare_stamp_window, params_files
 from .qos import LIVE_QOS, LIVE_TOPICS, LOCKSTEP_QOS, READER_QOS, qos_events
 from .readers import has_publisher
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate
 from .topics import TOPIC_TYPES, message_type
 
@@ -118,7 +118,7 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
                avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
-class BagRecorder(Node, NodeHooks):
+class BagRecorder(Node, WithHooks):
     """Subscribes raw to every topic of ``topics`` and writes the bytes into one bag.
 
     Each message is stamped with its receive time: with use_sim_time (as ``ros2 bag record

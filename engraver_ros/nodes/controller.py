@@ -43,7 +43,7 @@ from .parameters import (
 )
 from .qos import JOIN_QOS, LIVE_DATA_QOS, READER_QOS, control_qos
 from .readers import ReadersGate
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate
 from .topics import subscribe_decoded
 
@@ -77,7 +77,7 @@ _UNITS = {'pd': ('N/m', 'N s/m'), 'pd_gravity': ('N/m', 'N s/m'),
           'computed_torque': ('1/s^2', '1/s')}
 
 
-class Controller(Node, NodeHooks):
+class Controller(Node, WithHooks):
     """Computes the rod forces for each measured state, with the reference of its stamp.
 
     lockstep: the command for the state stamped t uses the reference stamped t (it is

@@ -18,7 +18,7 @@ from .messages import ToolTilts, joint_reference_msg, read_tool_reference, tool_
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import READER_QOS, REFERENCE_QOS
 from .readers import ReadersGate
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate
 from .topics import subscribe_decoded
 
@@ -33,7 +33,7 @@ Held = tuple[Vec, tuple[float, float] | None]
 _ZERO5 = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-class InverseKinematics(Node, NodeHooks):
+class InverseKinematics(Node, WithHooks):
     """Maps each tool reference to the five joints' positions, rates and accelerations.
 
     ``machine.kinematics`` head_only (the paper): the gantry stays at home (joints 0), the

@@ -52,7 +52,7 @@ from .parameters import (
 )
 from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, control_qos
 from .readers import readers_matched, subscriber_nodes
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate, to_time
 from .topics import subscribe_decoded
 from .trajectory_generator import declare_trajectory_spec
@@ -110,7 +110,7 @@ def declare_disturbance(node: Node) -> Disturbance:
     return make_disturbance(declare_disturbance_spec(node))
 
 
-class PlantSimulator(Node, NodeHooks):
+class PlantSimulator(Node, WithHooks):
     """Integrates the machine (RK4) from the commanded efforts and the disturbance.
 
     lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1

@@ -10,7 +10,7 @@ import textwrap
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Protocol, cast
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -31,6 +31,7 @@ __all__ = [
     'NodeHooks',
     'Spin',
     'StopRequest',
+    'WithHooks',
     'node_help',
     'run_node',
     'run_nodes',
@@ -44,10 +45,9 @@ Spin = Callable[[float], None]
 class NodeHooks(Protocol):
     """What the runner looks up on a node, by name; every member is optional.
 
-    A node of this package that has any of them subclasses NodeHooks (``class
-    Plant(Node, NodeHooks)``), so that mypy checks them against these; its class then
-    inherits the defaults below, which do what a missing member does. Any other node is
-    run the same: the runner finds the members it has by name.
+    A node of this package that has any of them lists :data:`WithHooks` as a base, so that
+    mypy checks them against these. Any node is run the same: the runner takes the
+    members a node has, and for the others does what the defaults here do (nothing).
     """
 
     #: The node's status: published once more after the drains, its final counters.
@@ -72,6 +72,15 @@ class NodeHooks(Protocol):
     def close(self) -> None:
         """Release what the node holds (the recorder's bag), before destroy_node."""
         return None
+
+
+# The base a node lists to declare NodeHooks: the protocol for mypy, which checks the
+# node's members against it; nothing at run time (a Protocol base, an ABC metaclass, made
+# the nodes' callbacks slower).
+if TYPE_CHECKING:
+    WithHooks = NodeHooks
+else:
+    WithHooks = object
 
 
 def _hook(node: Node, name: str) -> NodeHooks | None:

@@ -58,7 +58,7 @@ from .diagnostics import Diagnostics
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import DATA_QOS, READER_QOS
 from .readers import ReadersGate, has_publisher
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate, to_time
 from .topics import subscribe_decoded
 
@@ -86,7 +86,7 @@ BASE_FRAME = 'world'
 Point = tuple[float, float, float]
 
 
-class SensorNode(Node, NodeHooks):
+class SensorNode(Node, WithHooks):
     """Tension sensors on the three rods, a tool tip displacement sensor, gantry encoders.
 
     Attributes:

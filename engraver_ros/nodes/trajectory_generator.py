@@ -35,7 +35,7 @@ from .parameters import (
 )
 from .qos import LIVE_DATA_QOS, READER_QOS, REFERENCE_QOS, control_qos
 from .readers import ReadersGate
-from .runner import NodeHooks, run_node
+from .runner import WithHooks, run_node
 from .stamps import StampGate
 from .topics import subscribe_decoded
 
@@ -95,7 +95,7 @@ def declare_trajectory(node: Node, machine: MachineParams, rate_hz: float
     return make_trajectory(spec, start_m=kin.pose_to_tip(kin.home_pose()))
 
 
-class TrajectoryGenerator(Node, NodeHooks):
+class TrajectoryGenerator(Node, WithHooks):
     """Samples the trajectory at every step k, ``lead_steps`` ahead of the plant.
 
     lockstep: follows /clock (sim time): every /clock keeps ``lead_steps`` references
