@@ -21,4 +21,6 @@ Support modules:
 - diagnostics: a node's counters and status on /diagnostics.
 - messages: conversions between the core's values and the messages.
 - codec: CDR bytes of the fixed-layout messages, without rclpy's message classes.
+- plant_scenario: the plant's disturbance and workpiece parameters, program run and cut.
+- custom_data: the bag's custom_data from the nodes' reports (the recorder's).
 """

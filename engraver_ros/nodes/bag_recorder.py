@@ -32,6 +32,7 @@ import engraver_ros
 from .. import bagfile
 from ..contract import NS_PER_S, BadMessage
 from ..core.parameter_files import REPLACEABLE
+from .custom_data import REPORTING_NODES, custom_data_of
 from .diagnostics import Diagnostics
 from .parameters import declare, declare_rate_and_mode, declare_stamp_window, params_files
 from .qos import LIVE_QOS, LIVE_TOPICS, LOCKSTEP_QOS, READER_QOS, qos_events
@@ -64,10 +65,6 @@ DRAIN_LIMIT_S = 10.0
 DRAIN_LIVE_QUIET_S = 3.5
 #: Wall time between two looks of the drain at the subscriptions [s].
 DRAIN_SPIN_S = 0.05
-
-#: The nodes whose first /diagnostics report of what they run goes into the bag's
-#: custom_data: node name -> the value that marks such a report.
-REPORTING_NODES = {'plant_simulator': 'machine_json', 'controller': 'gains_json'}
 
 
 #: How often the recorder looks for the first publishers of a topic, to read it anew if
@@ -384,42 +381,8 @@ class BagRecorder(Node, WithHooks):
             self._write_reports(final=False)
 
     def reported_custom_data(self, final: bool = True) -> dict[str, str]:
-        """The custom_data keys from the nodes' reports (see docs/graph.md).
-
-        ``run_parameters_disagree`` names the keys whose given run.* parameter (or the
-        recorder's rate_hz, mode) differs from the report; ``final``: also
-        ``missing_reports``, the nodes that never reported.
-        """
-        custom: dict[str, str] = {}
-        plant = self._reports.get('plant_simulator')
-        if plant is not None:
-            for key, name in (('machine', 'machine_json'), ('disturbance', 'disturbance_json'),
-                              ('scenario', 'scenario'), ('duration_s', 'duration_s'),
-                              ('rate_hz', 'rate_hz'), ('mode', 'mode')):
-                if name in plant:
-                    custom[key] = plant[name]
-            if plant.get('workpiece_json', '{}') != '{}':  # the keys the files gave
-                custom['workpiece'] = plant['workpiece_json']
-            if 'disturbance_json' in plant:
-                try:
-                    seed = json.loads(plant['disturbance_json']).get('seed')
-                except (ValueError, AttributeError):
-                    seed = None
-                custom['seed'] = 'none' if seed is None else str(seed)
-        controller = self._reports.get('controller')
-        if controller is not None:
-            for key, name in (('law', 'law'), ('gains', 'gains_json'),
-                              ('controller_model', 'model_json')):
-                if name in controller:
-                    custom[key] = controller[name]
-        disagree = [key for key, given in self._run_params.items()
-                    if key in custom and not _same(key, given, custom[key])]
-        if disagree:
-            custom['run_parameters_disagree'] = ','.join(disagree)
-        missing = [node for node in REPORTING_NODES if node not in self._reports]
-        if final and missing:
-            custom['missing_reports'] = ','.join(missing)
-        return custom
+        """The custom_data keys from the nodes' reports (:func:`.custom_data.custom_data_of`)."""
+        return custom_data_of(self._reports, self._run_params, final)
 
     def _write_reports(self, final: bool) -> None:
         """Set the reported custom_data; before close, also into the provisional
@@ -587,20 +550,6 @@ class BagRecorder(Node, WithHooks):
         """Finalize the bag, then destroy the node."""
         self.close()
         super().destroy_node()
-
-
-def _same(key: str, given: str, reported: str) -> bool:
-    """Whether a run parameter's text and a node's reported one say the same."""
-    try:
-        if key == 'gains':
-            return bool(json.loads(given) == json.loads(reported))
-        if key == 'rate_hz':
-            return float(given) == float(reported)
-    except ValueError:
-        return False
-    if key == 'seed' and reported == 'none':
-        return True  # the disturbance has no seed: a run.seed has nothing to say
-    return given == reported
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -27,7 +27,6 @@ from visualization_msgs.msg import MarkerArray
 
 from ..contract import BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
 from ..core import (
-    Disturbance,
     Kinematics,
     PlantDivergedError,
     make_disturbance,
@@ -36,10 +35,7 @@ from ..core.cutter import CutAlarm, CutRun
 from ..core.kernel import Vec
 from ..core.machine_kinematics import cut_axis
 from ..core.machine_plant import Vec5, make_machine_plant
-from ..core.params import ConfigError
 from ..core.stats import LoopStats
-from ..core.workpiece import WORKPIECE_DOCS, WORKPIECE_KEYS, workpiece_spec
-from ..nc.run import cut_run, load_program_run
 from ..viz.surface import surface_markers
 from .diagnostics import Diagnostics
 from .messages import joint_state, pose_msg, read_wrench, wrench_msg
@@ -48,8 +44,8 @@ from .parameters import (
     declare_machine,
     declare_rate_and_mode,
     declare_stamp_window,
-    declare_typed_section,
 )
+from .plant_scenario import declare_disturbance_spec, declare_workpiece, program_cut
 from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, control_qos
 from .readers import readers_matched, subscriber_nodes
 from .runner import WithHooks, run_node
@@ -57,58 +53,10 @@ from .stamps import StampGate, to_time
 from .topics import subscribe_decoded
 from .trajectory_generator import declare_trajectory_spec
 
-__all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
-           'declare_disturbance_spec', 'main']
+__all__ = ['PlantSimulator', 'main']
 
 #: How often the workpiece's surface is published, in sim time [Hz].
 SURFACE_RATE_HZ = 2.0
-
-#: scenario.disturbance.* parameters: name -> (default, description).
-DISTURBANCE_PARAMETERS: dict[str, tuple[Any, str]] = {
-    'type': ('none', 'disturbance: none, uniform_random, step, pulse or sinusoid'),
-    'min_n': (0.0, 'uniform_random: smallest magnitude [N]'),
-    'max_n': (1000.0, 'uniform_random: largest magnitude [N]'),
-    'hold_s': (0.1, 'uniform_random: time each draw is held [s]'),
-    'seed': (0, 'uniform_random: generator seed'),
-    'direction': ([1.0, 0.0, 0.0], 'force direction, base_link axes (normalized)'),
-    'magnitude_n': (1000.0, 'step, pulse: force magnitude [N]'),
-    'start_s': (1.0, 'step, pulse, sinusoid: start time [s]'),
-    'duration_s': (0.1, 'pulse: duration [s]'),
-    'amplitude_n': (100.0, 'sinusoid: amplitude [N]'),
-    'frequency_hz': (1.0, 'sinusoid: frequency [Hz]'),
-    'phase_rad': (0.0, 'sinusoid: phase [rad]'),
-    'offset_n': (0.0, 'sinusoid: offset [N]'),
-}
-
-_ARGS = {'none': (), 'uniform_random': ('min_n', 'max_n', 'direction', 'hold_s', 'seed'),
-         'step': ('magnitude_n', 'direction', 'start_s'),
-         'pulse': ('magnitude_n', 'direction', 'start_s', 'duration_s'),
-         'sinusoid': ('amplitude_n', 'frequency_hz', 'direction', 'phase_rad', 'offset_n',
-                      'start_s')}
-
-
-def declare_disturbance_spec(node: Node) -> dict[str, Any]:
-    """Declare ``scenario.disturbance.*`` (read-only); return the spec (type and its
-    arguments) that make_disturbance builds from."""
-    return declare_typed_section(node, 'scenario.disturbance', DISTURBANCE_PARAMETERS, _ARGS)
-
-
-def declare_workpiece(node: Node) -> dict[str, Any]:
-    """Declare ``scenario.workpiece.*`` (read-only); return the keys the files gave (see
-    :func:`.core.workpiece.workpiece_spec`; the defaults are WorkpieceSpec's own)."""
-    given = {}
-    for key, default in WORKPIECE_KEYS.items():
-        value = declare(node, f'scenario.workpiece.{key}', '' if default is None else default,
-                        WORKPIECE_DOCS[key], read_only=True)
-        if f'scenario.workpiece.{key}' in node._parameter_overrides:
-            given[key] = value
-    return given
-
-
-def declare_disturbance(node: Node) -> Disturbance:
-    """Declare ``scenario.disturbance.*`` (read-only) and build the disturbance."""
-    return make_disturbance(declare_disturbance_spec(node))
-
 
 class PlantSimulator(Node, WithHooks):
     """Integrates the machine (RK4) from the commanded efforts and the disturbance.
@@ -204,23 +152,10 @@ class PlantSimulator(Node, WithHooks):
         #: the workpiece's cut (None: nothing is cut); its lines from nc/status
         self.cut: CutRun | None = None
         self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
-        try:
-            piece = workpiece_spec(workpiece)
-        except ValueError as err:
-            raise ConfigError(f'scenario.workpiece.{err}') from err
-        if piece is not None and spec['type'] != 'program':
-            raise ConfigError('scenario.workpiece needs a part program (scenario.trajectory.'
-                              'type: program): the tool and the spindle come from it')
-        if self.follows_program or piece is not None:
-            spec.pop('ramp_s', None)
-            run = load_program_run(spec, machine, self.rate_hz, mode=machine.kinematics)
-            if self.follows_program:
-                self.duration_s = run.end_s
-            if piece is not None:
-                try:
-                    self.cut = cut_run(piece, run, machine, self.rate_hz, self.line_at_step)
-                except ValueError as err:
-                    raise ConfigError(f'scenario.workpiece: {err}') from err
+        end_s, self.cut, piece = program_cut(spec, workpiece, machine, self.rate_hz,
+                                             self.follows_program, self.line_at_step)
+        if end_s is not None:
+            self.duration_s = end_s
         self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
         #: program runs: the newest nc/status's step (the end is known up to it), and
         #: whether the plant waits at a step for it (lockstep)
