@@ -5,7 +5,7 @@
 
      heartbeatPeriod [s]: how often a reliable writer with unacknowledged samples asks its
      readers to acknowledge (Fast DDS default 3 s). A stopping node waits until its readers
-     have acknowledged what it published (nodes.common.wait_acknowledged), and a reader
+     have acknowledged what it published (nodes.readers.wait_acknowledged), and a reader
      acknowledges a sample only when a heartbeat asks: with 3 s, the last sample of a
      stopping node took 2.7-3.0 s to be acknowledged, so every stop of the graph waited
      about that long per node. 0.1 s: measured 0.106 s. The heartbeats go only while a
