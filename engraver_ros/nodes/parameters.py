@@ -230,8 +230,6 @@ def check_params_files(argv: Sequence[str]) -> None:
             raise ConfigError(f'{arg} {args[i + 1]}: unknown parameter {name} ({whose})')
 
 
-
-
 def declare_rate_and_mode(node: Node) -> tuple[float, str]:
     """Declare the loop rate [Hz] and the run mode, shared by every node of a graph."""
     rate = declare(node, 'rate_hz', 1000.0, 'loop rate of the plant and controller [Hz]',
@@ -246,7 +244,6 @@ def declare_stamp_window(node: Node) -> float:
     return float(declare(node, 'stamp_window_s', 1.0, 'largest step of sim time from the '
                          'newest accepted stamp to the next; a message stamped beyond it is '
                          'dropped and counted [s]', read_only=True, low=1e-6, high=1e6))
-
 
 
 def params_files(args: Sequence[str]) -> list[str]:

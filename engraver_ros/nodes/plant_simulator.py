@@ -88,6 +88,86 @@ class PlantSimulator(Node, WithHooks):
         pose = declare(self, 'initial_pose', home, 'initial pose of the head (alpha [rad], '
                        'beta [rad], zp [m]); default: home (the gantry starts at home)',
                        read_only=True)
+        self._declare_run_parameters()
+        self.external_force_max_n = machine.external_force_max_n
+        #: which joints a command must name (contract.driven_joints)
+        self.kinematics = machine.kinematics
+        self.plant = make_machine_plant(machine, 1.0 / self.rate_hz, substeps=substeps,
+                                        pose=pose)
+        # 0 s with a program trajectory: the run ends with the program, where nc/status
+        # says (a feed override or hold moves it); until the first, where it is planned
+        spec = declare_trajectory_spec(self)
+        self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
+        workpiece = declare_workpiece(self)
+        #: the workpiece's cut (None: nothing is cut); its lines from nc/status
+        self.cut: CutRun | None = None
+        self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
+        end_s, self.cut, piece = program_cut(spec, workpiece, machine, self.rate_hz,
+                                             self.follows_program, self.line_at_step)
+        if end_s is not None:
+            self.duration_s = end_s
+        self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
+        #: program runs: the newest nc/status's step (the end is known up to it), and
+        #: whether the plant waits at a step for it (lockstep)
+        self.status_through = -1
+        self.waiting_status = False
+        self.status_gate = StampGate('nc/status', self.rate_hz, self.stamp_window_s,
+                                     first_max_ns=round(self.stamp_window_s * 1e9))
+
+        self._create_publishers(machine.kinematics)
+        self.diagnostics = Diagnostics(self, refresh=self.update_values)
+        # what this plant runs, as built (the recorder writes it into the bag's metadata)
+        self.diagnostics.values.update({
+            'machine_json': json.dumps(machine.as_parameters(), default=list),
+            'disturbance_json': json.dumps(disturbance_spec, default=list),
+            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
+            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
+            'kinematics': machine.kinematics,
+            'workpiece_json': json.dumps(workpiece if piece is not None else {},
+                                         default=list)})
+        subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
+                          self.diagnostics.drop, forward=self.pub_received)
+        if self.follows_program or self.cut is not None:
+            subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
+                              self.diagnostics.drop)
+        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
+                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+                          self.diagnostics.drop)
+        self.stats = LoopStats()
+        # messages filled in place each step (no construction on the critical path)
+        self._msgs: tuple[Any, Any, Any, Any] = (
+            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
+            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
+        self.published_wall: dict[int, float] = {}
+        self.external: Vec = (0.0, 0.0, 0.0)
+        self.external_until = -1
+        self.running = False
+        self.finished = False
+        self.braking = False
+        self.late_counted = False
+        self.waiting_since = 0.0
+        self.started_wall = 0.0
+        self.finished_wall = 0.0
+        #: stamp, efforts (five) [N], wall time [s]
+        self.latest: tuple[int, Vec5, float] | None = None
+        self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
+        self.period_s = 1.0 / self.rate_hz
+        #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
+        #: on_deadline() then); None: no tick scheduled
+        self.deadline: float | None = None
+        #: realtime: the period after the current state, integrated with its command
+        self.prepared: Any = None
+        self.ready_since: float | None = None
+        for key in ('braked_steps', 'late_commands', 'foreign_publishers',
+                    'external_wrenches'):
+            self.diagnostics.count(key, 0)
+        self.start_timer = self.create_timer(0.05, self.try_start)
+        self.create_timer(0.05, self.watchdog)
+        self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
+                             'and a command publisher')
+
+    def _declare_run_parameters(self) -> None:
+        """Declare the start, stop, timeout and stamp parameters (part of __init__)."""
         self.wait_for = declare(self, 'wait_for_subscribers', 1,
                                 'nodes subscribing to joint_states to wait for before the '
                                 'first step (each reader matched)', read_only=True, low=0,
@@ -139,31 +219,10 @@ class PlantSimulator(Node, WithHooks):
                                      'sim time a disturbance/wrench message acts [s]',
                                      low=0.0, read_only=True)
         self.stamp_window_s = declare_stamp_window(self)
-        self.external_force_max_n = machine.external_force_max_n
-        #: which joints a command must name (contract.driven_joints)
-        self.kinematics = machine.kinematics
-        self.plant = make_machine_plant(machine, 1.0 / self.rate_hz, substeps=substeps,
-                                        pose=pose)
-        # 0 s with a program trajectory: the run ends with the program, where nc/status
-        # says (a feed override or hold moves it); until the first, where it is planned
-        spec = declare_trajectory_spec(self)
-        self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
-        workpiece = declare_workpiece(self)
-        #: the workpiece's cut (None: nothing is cut); its lines from nc/status
-        self.cut: CutRun | None = None
-        self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
-        end_s, self.cut, piece = program_cut(spec, workpiece, machine, self.rate_hz,
-                                             self.follows_program, self.line_at_step)
-        if end_s is not None:
-            self.duration_s = end_s
-        self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
-        #: program runs: the newest nc/status's step (the end is known up to it), and
-        #: whether the plant waits at a step for it (lockstep)
-        self.status_through = -1
-        self.waiting_status = False
-        self.status_gate = StampGate('nc/status', self.rate_hz, self.stamp_window_s,
-                                     first_max_ns=round(self.stamp_window_s * 1e9))
 
+    def _create_publishers(self, kinematics: str) -> None:
+        """Create the writers of the state, the disturbance, the commands and the cut
+        (part of __init__)."""
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
         self.pub_tip = self.create_publisher(PoseStamped, 'tip/state', DATA_QOS)
@@ -179,58 +238,8 @@ class PlantSimulator(Node, WithHooks):
         #: steps between two surface markers (SURFACE_RATE_HZ of sim time); the stock sent
         self.surface_every = max(1, round(self.rate_hz / SURFACE_RATE_HZ))
         #: head_only cuts with the axis vertical, tcp with the tool's true axis
-        self.cut_axis_vertical = machine.kinematics != 'tcp'
+        self.cut_axis_vertical = kinematics != 'tcp'
         self.stock_sent = False
-        self.diagnostics = Diagnostics(self, refresh=self.update_values)
-        # what this plant runs, as built (the recorder writes it into the bag's metadata)
-        self.diagnostics.values.update({
-            'machine_json': json.dumps(machine.as_parameters(), default=list),
-            'disturbance_json': json.dumps(disturbance_spec, default=list),
-            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
-            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
-            'kinematics': machine.kinematics,
-            'workpiece_json': json.dumps(workpiece if piece is not None else {},
-                                         default=list)})
-        subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
-                          self.diagnostics.drop, forward=self.pub_received)
-        if self.follows_program or self.cut is not None:
-            subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
-                              self.diagnostics.drop)
-        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
-                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
-                          self.diagnostics.drop)
-        self.stats = LoopStats()
-        # messages filled in place each step (no construction on the critical path)
-        self._msgs: tuple[Any, Any, Any, Any] = (
-            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
-            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
-        self.published_wall: dict[int, float] = {}
-        self.external: Vec = (0.0, 0.0, 0.0)
-        self.external_until = -1
-        self.running = False
-        self.finished = False
-        self.braking = False
-        self.late_counted = False
-        self.waiting_since = 0.0
-        self.started_wall = 0.0
-        self.finished_wall = 0.0
-        #: stamp, efforts (five) [N], wall time [s]
-        self.latest: tuple[int, Vec5, float] | None = None
-        self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
-        self.period_s = 1.0 / self.rate_hz
-        #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
-        #: on_deadline() then); None: no tick scheduled
-        self.deadline: float | None = None
-        #: realtime: the period after the current state, integrated with its command
-        self.prepared: Any = None
-        self.ready_since: float | None = None
-        for key in ('braked_steps', 'late_commands', 'foreign_publishers',
-                    'external_wrenches'):
-            self.diagnostics.count(key, 0)
-        self.start_timer = self.create_timer(0.05, self.try_start)
-        self.create_timer(0.05, self.watchdog)
-        self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
-                             'and a command publisher')
 
     # -- life cycle -------------------------------------------------------------------------
 

@@ -16,7 +16,6 @@ def to_time(stamp: int) -> Time:
     return Time(sec=stamp // NS_PER_S, nanosec=stamp % NS_PER_S)
 
 
-
 class StampGate:
     """Which stamps a reader accepts: on the step grid, newer than the last accepted one,
     and at most ``window_s`` of sim time after it.
