@@ -25,8 +25,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from ..contract import BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
 from ..core import (
-    Disturbance,
     Kinematics,
     PlantDivergedError,
     make_disturbance,
@@ -35,92 +35,30 @@ from ..core.cutter import CutAlarm, CutRun
 from ..core.kernel import Vec
 from ..core.machine_kinematics import cut_axis
 from ..core.machine_plant import Vec5, make_machine_plant
-from ..core.params import ConfigError
 from ..core.stats import LoopStats
-from ..core.workpiece import WORKPIECE_DOCS, WORKPIECE_KEYS, workpiece_spec
-from ..nc.run import cut_run, load_program_run
 from ..viz.surface import surface_markers
-from .common import (
-    DATA_QOS,
-    LIVE_DATA_QOS,
-    LOCKSTEP_QOS,
-    BadMessage,
-    Diagnostics,
-    StampGate,
-    control_qos,
+from .diagnostics import Diagnostics
+from .messages import joint_state, pose_msg, read_wrench, wrench_msg
+from .parameters import (
     declare,
     declare_machine,
     declare_rate_and_mode,
     declare_stamp_window,
-    declare_typed_section,
-    joint_state,
-    read_joint_values,
-    readers_matched,
-    run_node,
-    stamp_ns,
-    step_of,
-    step_stamp,
-    subscribe_decoded,
-    subscriber_nodes,
-    to_time,
 )
-from .messages import pose_msg, read_wrench, wrench_msg
+from .plant_scenario import declare_disturbance_spec, declare_workpiece, program_cut
+from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, control_qos
+from .readers import readers_matched, subscriber_nodes
+from .runner import WithHooks, run_node
+from .stamps import StampGate, to_time
+from .topics import subscribe_decoded
 from .trajectory_generator import declare_trajectory_spec
 
-__all__ = ['DISTURBANCE_PARAMETERS', 'PlantSimulator', 'declare_disturbance',
-           'declare_disturbance_spec', 'main']
+__all__ = ['PlantSimulator', 'main']
 
 #: How often the workpiece's surface is published, in sim time [Hz].
 SURFACE_RATE_HZ = 2.0
 
-#: scenario.disturbance.* parameters: name -> (default, description).
-DISTURBANCE_PARAMETERS: dict[str, tuple[Any, str]] = {
-    'type': ('none', 'disturbance: none, uniform_random, step, pulse or sinusoid'),
-    'min_n': (0.0, 'uniform_random: smallest magnitude [N]'),
-    'max_n': (1000.0, 'uniform_random: largest magnitude [N]'),
-    'hold_s': (0.1, 'uniform_random: time each draw is held [s]'),
-    'seed': (0, 'uniform_random: generator seed'),
-    'direction': ([1.0, 0.0, 0.0], 'force direction, base_link axes (normalized)'),
-    'magnitude_n': (1000.0, 'step, pulse: force magnitude [N]'),
-    'start_s': (1.0, 'step, pulse, sinusoid: start time [s]'),
-    'duration_s': (0.1, 'pulse: duration [s]'),
-    'amplitude_n': (100.0, 'sinusoid: amplitude [N]'),
-    'frequency_hz': (1.0, 'sinusoid: frequency [Hz]'),
-    'phase_rad': (0.0, 'sinusoid: phase [rad]'),
-    'offset_n': (0.0, 'sinusoid: offset [N]'),
-}
-
-_ARGS = {'none': (), 'uniform_random': ('min_n', 'max_n', 'direction', 'hold_s', 'seed'),
-         'step': ('magnitude_n', 'direction', 'start_s'),
-         'pulse': ('magnitude_n', 'direction', 'start_s', 'duration_s'),
-         'sinusoid': ('amplitude_n', 'frequency_hz', 'direction', 'phase_rad', 'offset_n',
-                      'start_s')}
-
-
-def declare_disturbance_spec(node: Node) -> dict[str, Any]:
-    """Declare ``scenario.disturbance.*`` (read-only); return the spec (type and its
-    arguments) that make_disturbance builds from."""
-    return declare_typed_section(node, 'scenario.disturbance', DISTURBANCE_PARAMETERS, _ARGS)
-
-
-def declare_workpiece(node: Node) -> dict[str, Any]:
-    """Declare ``scenario.workpiece.*`` (read-only); return the keys the files gave (see
-    :func:`.core.workpiece.workpiece_spec`; the defaults are WorkpieceSpec's own)."""
-    given = {}
-    for key, default in WORKPIECE_KEYS.items():
-        value = declare(node, f'scenario.workpiece.{key}', '' if default is None else default,
-                        WORKPIECE_DOCS[key], read_only=True)
-        if f'scenario.workpiece.{key}' in node._parameter_overrides:
-            given[key] = value
-    return given
-
-
-def declare_disturbance(node: Node) -> Disturbance:
-    """Declare ``scenario.disturbance.*`` (read-only) and build the disturbance."""
-    return make_disturbance(declare_disturbance_spec(node))
-
-
-class PlantSimulator(Node):
+class PlantSimulator(Node, WithHooks):
     """Integrates the machine (RK4) from the commanded efforts and the disturbance.
 
     lockstep: publishes /clock = t_k and the state stamped t_k, then integrates to t_k+1
@@ -150,6 +88,86 @@ class PlantSimulator(Node):
         pose = declare(self, 'initial_pose', home, 'initial pose of the head (alpha [rad], '
                        'beta [rad], zp [m]); default: home (the gantry starts at home)',
                        read_only=True)
+        self._declare_run_parameters()
+        self.external_force_max_n = machine.external_force_max_n
+        #: which joints a command must name (contract.driven_joints)
+        self.kinematics = machine.kinematics
+        self.plant = make_machine_plant(machine, 1.0 / self.rate_hz, substeps=substeps,
+                                        pose=pose)
+        # 0 s with a program trajectory: the run ends with the program, where nc/status
+        # says (a feed override or hold moves it); until the first, where it is planned
+        spec = declare_trajectory_spec(self)
+        self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
+        workpiece = declare_workpiece(self)
+        #: the workpiece's cut (None: nothing is cut); its lines from nc/status
+        self.cut: CutRun | None = None
+        self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
+        end_s, self.cut, piece = program_cut(spec, workpiece, machine, self.rate_hz,
+                                             self.follows_program, self.line_at_step)
+        if end_s is not None:
+            self.duration_s = end_s
+        self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
+        #: program runs: the newest nc/status's step (the end is known up to it), and
+        #: whether the plant waits at a step for it (lockstep)
+        self.status_through = -1
+        self.waiting_status = False
+        self.status_gate = StampGate('nc/status', self.rate_hz, self.stamp_window_s,
+                                     first_max_ns=round(self.stamp_window_s * 1e9))
+
+        self._create_publishers(machine.kinematics)
+        self.diagnostics = Diagnostics(self, refresh=self.update_values)
+        # what this plant runs, as built (the recorder writes it into the bag's metadata)
+        self.diagnostics.values.update({
+            'machine_json': json.dumps(machine.as_parameters(), default=list),
+            'disturbance_json': json.dumps(disturbance_spec, default=list),
+            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
+            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
+            'kinematics': machine.kinematics,
+            'workpiece_json': json.dumps(workpiece if piece is not None else {},
+                                         default=list)})
+        subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
+                          self.diagnostics.drop, forward=self.pub_received)
+        if self.follows_program or self.cut is not None:
+            subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
+                              self.diagnostics.drop)
+        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
+                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+                          self.diagnostics.drop)
+        self.stats = LoopStats()
+        # messages filled in place each step (no construction on the critical path)
+        self._msgs: tuple[Any, Any, Any, Any] = (
+            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
+            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
+        self.published_wall: dict[int, float] = {}
+        self.external: Vec = (0.0, 0.0, 0.0)
+        self.external_until = -1
+        self.running = False
+        self.finished = False
+        self.braking = False
+        self.late_counted = False
+        self.waiting_since = 0.0
+        self.started_wall = 0.0
+        self.finished_wall = 0.0
+        #: stamp, efforts (five) [N], wall time [s]
+        self.latest: tuple[int, Vec5, float] | None = None
+        self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
+        self.period_s = 1.0 / self.rate_hz
+        #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
+        #: on_deadline() then); None: no tick scheduled
+        self.deadline: float | None = None
+        #: realtime: the period after the current state, integrated with its command
+        self.prepared: Any = None
+        self.ready_since: float | None = None
+        for key in ('braked_steps', 'late_commands', 'foreign_publishers',
+                    'external_wrenches'):
+            self.diagnostics.count(key, 0)
+        self.start_timer = self.create_timer(0.05, self.try_start)
+        self.create_timer(0.05, self.watchdog)
+        self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
+                             'and a command publisher')
+
+    def _declare_run_parameters(self) -> None:
+        """Declare the start, stop, timeout and stamp parameters (part of __init__)."""
         self.wait_for = declare(self, 'wait_for_subscribers', 1,
                                 'nodes subscribing to joint_states to wait for before the '
                                 'first step (each reader matched)', read_only=True, low=0,
@@ -201,44 +219,10 @@ class PlantSimulator(Node):
                                      'sim time a disturbance/wrench message acts [s]',
                                      low=0.0, read_only=True)
         self.stamp_window_s = declare_stamp_window(self)
-        self.external_force_max_n = machine.external_force_max_n
-        #: which joints a command must name (contract.driven_joints)
-        self.kinematics = machine.kinematics
-        self.plant = make_machine_plant(machine, 1.0 / self.rate_hz, substeps=substeps,
-                                        pose=pose)
-        # 0 s with a program trajectory: the run ends with the program, where nc/status
-        # says (a feed override or hold moves it); until the first, where it is planned
-        spec = declare_trajectory_spec(self)
-        self.follows_program = float(self.duration_s) == 0.0 and spec['type'] == 'program'
-        workpiece = declare_workpiece(self)
-        #: the workpiece's cut (None: nothing is cut); its lines from nc/status
-        self.cut: CutRun | None = None
-        self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
-        try:
-            piece = workpiece_spec(workpiece)
-        except ValueError as err:
-            raise ConfigError(f'scenario.workpiece.{err}') from err
-        if piece is not None and spec['type'] != 'program':
-            raise ConfigError('scenario.workpiece needs a part program (scenario.trajectory.'
-                              'type: program): the tool and the spindle come from it')
-        if self.follows_program or piece is not None:
-            spec.pop('ramp_s', None)
-            run = load_program_run(spec, machine, self.rate_hz, mode=machine.kinematics)
-            if self.follows_program:
-                self.duration_s = run.end_s
-            if piece is not None:
-                try:
-                    self.cut = cut_run(piece, run, machine, self.rate_hz, self.line_at_step)
-                except ValueError as err:
-                    raise ConfigError(f'scenario.workpiece: {err}') from err
-        self.total_steps = round(self.duration_s * self.rate_hz) if self.duration_s else None
-        #: program runs: the newest nc/status's step (the end is known up to it), and
-        #: whether the plant waits at a step for it (lockstep)
-        self.status_through = -1
-        self.waiting_status = False
-        self.status_gate = StampGate('nc/status', self.rate_hz, self.stamp_window_s,
-                                     first_max_ns=round(self.stamp_window_s * 1e9))
 
+    def _create_publishers(self, kinematics: str) -> None:
+        """Create the writers of the state, the disturbance, the commands and the cut
+        (part of __init__)."""
         self.pub_clock = self.create_publisher(Clock, '/clock', DATA_QOS)
         self.pub_state = self.create_publisher(JointState, 'joint_states', DATA_QOS)
         self.pub_tip = self.create_publisher(PoseStamped, 'tip/state', DATA_QOS)
@@ -254,58 +238,8 @@ class PlantSimulator(Node):
         #: steps between two surface markers (SURFACE_RATE_HZ of sim time); the stock sent
         self.surface_every = max(1, round(self.rate_hz / SURFACE_RATE_HZ))
         #: head_only cuts with the axis vertical, tcp with the tool's true axis
-        self.cut_axis_vertical = machine.kinematics != 'tcp'
+        self.cut_axis_vertical = kinematics != 'tcp'
         self.stock_sent = False
-        self.diagnostics = Diagnostics(self, refresh=self.update_values)
-        # what this plant runs, as built (the recorder writes it into the bag's metadata)
-        self.diagnostics.values.update({
-            'machine_json': json.dumps(machine.as_parameters(), default=list),
-            'disturbance_json': json.dumps(disturbance_spec, default=list),
-            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
-            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
-            'kinematics': machine.kinematics,
-            'workpiece_json': json.dumps(workpiece if piece is not None else {},
-                                         default=list)})
-        subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
-                          self.diagnostics.drop, forward=self.pub_received)
-        if self.follows_program or self.cut is not None:
-            subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
-                              self.diagnostics.drop)
-        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
-                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
-                          self.diagnostics.drop)
-        self.stats = LoopStats()
-        # messages filled in place each step (no construction on the critical path)
-        self._msgs: tuple[Any, Any, Any, Any] = (
-            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
-            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
-        self.published_wall: dict[int, float] = {}
-        self.external: Vec = (0.0, 0.0, 0.0)
-        self.external_until = -1
-        self.running = False
-        self.finished = False
-        self.braking = False
-        self.late_counted = False
-        self.waiting_since = 0.0
-        self.started_wall = 0.0
-        self.finished_wall = 0.0
-        #: stamp, efforts (five) [N], wall time [s]
-        self.latest: tuple[int, Vec5, float] | None = None
-        self.step_force: list[float] = [0.0, 0.0, 0.0]  # disturbance of this step [N]
-        self.period_s = 1.0 / self.rate_hz
-        #: realtime: wall time of the next tick [s, time.monotonic()] (run_node calls
-        #: on_deadline() then); None: no tick scheduled
-        self.deadline: float | None = None
-        #: realtime: the period after the current state, integrated with its command
-        self.prepared: Any = None
-        self.ready_since: float | None = None
-        for key in ('braked_steps', 'late_commands', 'foreign_publishers',
-                    'external_wrenches'):
-            self.diagnostics.count(key, 0)
-        self.start_timer = self.create_timer(0.05, self.try_start)
-        self.create_timer(0.05, self.watchdog)
-        self.diagnostics.set('OK', f'waiting for {self.wait_for} joint_states subscriber(s) '
-                             'and a command publisher')
 
     # -- life cycle -------------------------------------------------------------------------
 
