@@ -2,7 +2,7 @@
 
 Everything here reads the bag only (rosbags), never the live graph. A run is read in one
 pass over the bag (:func:`load_run`, :mod:`.series`); :func:`analyze_run`
-(:mod:`.metrics`) computes the metrics of issue 4 from it (tip error per axis and in norm,
+(:mod:`.metrics`) computes the run's metrics from it (tip error per axis and in norm,
 convergence, rod force range and rate, the disturbance's effect and the recovery from it,
 loop timing; rejected messages (:mod:`.checks`), the commands the plant applied
 (:mod:`.commands`), fault counters and statuses (:mod:`.faults`: :func:`fault_report`));

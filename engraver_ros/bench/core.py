@@ -152,7 +152,7 @@ def run_benchmark(quick: bool = False) -> dict[str, float]:
 
     figures['plant_step_us'] = _best_us(plant_step, n * 2)
     figures['plant_steps_per_s'] = 1.0e6 / figures['plant_step_us']
-    # the whole 5-DOF machine (gantry + head, issue 10): one RK4 step of the coupled model
+    # the whole 5-DOF machine (gantry + head): one RK4 step of the coupled model
     from ..core.gantry_dynamics import GantryPlant
 
     state5 = (0.0, 0.0, *pose)

@@ -1,5 +1,5 @@
 """Benchmark of the node graph: lockstep and realtime runs of six processes, the echo's
-floor beside them, and the targets (issue 11)."""
+floor beside them, and the targets (docs/graph.md)."""
 
 from __future__ import annotations
 
@@ -159,7 +159,7 @@ def graph_verdicts(figures: dict[str, float]) -> dict[str, bool]:
 
 
 def print_graph_benchmark(figures: dict[str, float]) -> None:
-    """Print the graph figures with the targets (issue 11)."""
+    """Print the graph figures with their targets."""
     for key, value in figures.items():
         print(f'{key:<52} {value:12.4f}')
     t = GRAPH_TARGETS

@@ -61,7 +61,7 @@ DRAIN_QUIET_S = 0.2
 DRAIN_LIMIT_S = 10.0
 #: The quiet time while a data topic still has a publisher [s]: longer than the period
 #: (3 s) at which a Fast DDS reliable writer resends what a reader's full KEEP_ALL queue
-#: refused (measured: 305 of 4000 commands of a burst came only so).
+#: refused (docs/graph.md, "Measured": a burst's commands came only so).
 DRAIN_LIVE_QUIET_S = 3.5
 #: Wall time between two looks of the drain at the subscriptions [s].
 DRAIN_SPIN_S = 0.05
@@ -175,7 +175,7 @@ class BagRecorder(Node, WithHooks):
         if self._sim_time:
             # so rclpy's own /clock reader (its TimeSource's, which only this node clock
             # needs, and nothing here reads the node clock) goes: it took a second copy
-            # of every /clock, one more delivery per step (issue 11)
+            # of every /clock, one more delivery per step
             self._time_source.ros_time_is_active = False
         self._clock_gate = StampGate('/clock', rate_hz,
                                      declare_stamp_window(self))

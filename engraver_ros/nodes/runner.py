@@ -94,8 +94,8 @@ def serve_deadline(node: Node, idle_s: float = 0.5) -> float:
     A node may keep ``deadline`` (``time.monotonic()`` seconds, or None) and
     ``on_deadline()`` (NodeHooks): this calls ``on_deadline()`` once the deadline has passed and
     returns the time left until the next one (at most ``idle_s``), for the executor to
-    serve callbacks meanwhile. Measured here at 1 kHz: 17 us p99 lateness when idle,
-    against 0.2-0.7 ms p99 period jitter of an rclpy timer under the EventsExecutor.
+    serve callbacks meanwhile: far less lateness than an rclpy timer's period jitter under
+    the EventsExecutor (docs/graph.md, "Measured").
     """
     deadline = getattr(node, 'deadline', None)
     if deadline is not None and deadline <= time.monotonic():
@@ -212,10 +212,9 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
 def _spin_until_stop(nodes: Sequence[Node], stop: StopRequest, events_executor: bool) -> Spin:
     """Spin ``nodes`` on one executor until a stop is requested; return the spin function."""
     if events_executor:
-        # About 5x the message throughput of SingleThreadedExecutor here (1.1k vs
-        # 5.9k ping-pong round trips/s). Its spin() runs no timers in rclpy 7.1.x;
-        # spin_until_future_complete() with a timeout does, and it stays in C++
-        # between callbacks (spin_once() costs about 8 us more per message).
+        # Several times SingleThreadedExecutor's message throughput (docs/graph.md). Its
+        # spin() runs no timers in rclpy 7.1.x; spin_until_future_complete() with a
+        # timeout does, and it stays in C++ between callbacks (unlike spin_once()).
         from rclpy.experimental.events_executor import EventsExecutor
         executor: Any = EventsExecutor()
     else:

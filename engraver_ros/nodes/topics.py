@@ -48,9 +48,9 @@ def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], q
     """Subscribe to ``topic`` (a key of TOPIC_TYPES) and decode each message with rosbags.
 
     The message arrives as CDR bytes (``raw=True``) and rosbags' generated deserializer
-    turns it into a dataclass with the message's field names: about half the cost of
-    rclpy's conversion to its Python message classes for nested types (measured 26 + 25 us
-    against 104 us for a MultiDOFJointTrajectory). Float arrays arrive as numpy arrays.
+    turns it into a dataclass with the message's field names, at about half the cost of
+    rclpy's conversion for nested types (docs/graph.md, "Measured"). Float arrays arrive
+    as numpy arrays.
     Bytes that do not decode are passed to ``on_bad('undecodable', error)``. ``forward``:
     a writer that publishes every message's bytes as received, accepted or not (after the
     callback).
