@@ -37,12 +37,20 @@ DPI = 100
 SHADE_MAX_SHARE = 0.5
 
 
-def _figure(rows: int = 1) -> tuple[Any, list[Any]]:
-    """A new Agg figure of FIGSIZE_IN at DPI with ``rows`` axes sharing x."""
+#: Fixed margins of a plain one-axes figure (fractions of the figure): room for the title,
+#: the axis labels and the tick labels at FIGSIZE_IN, without a layout engine's solve.
+PLAIN_MARGINS = {'left': 0.08, 'right': 0.985, 'bottom': 0.085, 'top': 0.93}
+
+
+def _figure(rows: int = 1, *, plain: bool = False) -> tuple[Any, list[Any]]:
+    """A new Agg figure of FIGSIZE_IN at DPI with ``rows`` axes sharing x; ``plain``: one
+    axes at PLAIN_MARGINS (else matplotlib's constrained layout places everything)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout='constrained')
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout=None if plain else 'constrained')
+    if plain:
+        fig.subplots_adjust(**PLAIN_MARGINS)
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     return fig, list(axes)
@@ -89,7 +97,7 @@ def plot_tip_error(run: RunData, path: str | Path, *, title: str = '',
     Returns:
         ``path``.
     """
-    fig, (ax,) = _figure()
+    fig, (ax,) = _figure(plain=True)
     error_mm = run.tip_error * 1e3
     for i, (axis, color) in enumerate(zip('xyz', ('tab:blue', 'tab:orange', 'tab:green'),
                                           strict=True)):
@@ -114,7 +122,7 @@ def plot_rod_forces(run: RunData, path: str | Path, *, title: str = '',
     Returns:
         ``path``.
     """
-    fig, (ax,) = _figure()
+    fig, (ax,) = _figure(plain=True)
     for i in range(run.rod_forces.shape[1]):
         ax.plot(run.time_s, run.rod_forces[:, i], lw=1.0, label=f'F{i + 1}')
     _shade(ax, spans, run.time_s)
@@ -134,7 +142,7 @@ def plot_tip_path(run: RunData, path: str | Path, *, title: str = '') -> Path:
     Returns:
         ``path``.
     """
-    fig, (ax,) = _figure()
+    fig, (ax,) = _figure(plain=True)
     ref, tip = run.tip_reference * 1e3, run.tip * 1e3
     ax.plot(ref[:, 0], ref[:, 1], '--', color='0.3', lw=1.2, label='reference')
     ax.plot(tip[:, 0], tip[:, 1], color='tab:blue', lw=1.0, label='tool tip')
