@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
 from .dynamics import Dynamics
 from .kernel import Vec, saturate
-from .validate import FloatArray, finite_array, positive, vec3
+from .validate import FloatArray, finite_array, positive
 
 __all__ = [
     'LAW_NAMES',
     'PD',
     'ComputedTorque',
     'ControlLaw',
+    'MotionReference',
+    'MotionState',
     'PDGravity',
     'RodReference',
     'RodState',
@@ -29,35 +31,49 @@ LAW_NAMES = ('pd', 'pd_gravity', 'computed_torque')
 
 
 @dataclass(frozen=True)
-class RodReference:
-    """Desired rod motion: lengths [m], rates [m/s], accelerations [m/s^2]."""
+class MotionReference:
+    """Desired motion of SIZE joints: positions [m], rates [m/s], accelerations [m/s^2]."""
 
     positions: FloatArray
     velocities: FloatArray
     accelerations: FloatArray
+    SIZE: ClassVar[int] = 3
 
     @classmethod
     def of(cls, positions: Any, velocities: Any = None, accelerations: Any = None
-           ) -> RodReference:
+           ) -> Self:
         """Build a validated reference; missing rates and accelerations are zero."""
-        zero = np.zeros(3)
-        return cls(vec3(positions, 'reference.positions'),
-                   zero if velocities is None else vec3(velocities, 'reference.velocities'),
+        shape = (cls.SIZE,)
+        zero = np.zeros(shape)
+        return cls(finite_array(positions, 'reference.positions', shape),
+                   zero if velocities is None
+                   else finite_array(velocities, 'reference.velocities', shape),
                    zero if accelerations is None
-                   else vec3(accelerations, 'reference.accelerations'))
+                   else finite_array(accelerations, 'reference.accelerations', shape))
 
 
 @dataclass(frozen=True)
-class RodState:
-    """Measured rod motion: lengths [m] and rates [m/s]."""
+class MotionState:
+    """Measured motion of SIZE joints: positions [m] and rates [m/s]."""
 
     positions: FloatArray
     velocities: FloatArray
+    SIZE: ClassVar[int] = 3
 
     @classmethod
-    def of(cls, positions: Any, velocities: Any) -> RodState:
+    def of(cls, positions: Any, velocities: Any) -> Self:
         """Build a validated state."""
-        return cls(vec3(positions, 'state.positions'), vec3(velocities, 'state.velocities'))
+        shape = (cls.SIZE,)
+        return cls(finite_array(positions, 'state.positions', shape),
+                   finite_array(velocities, 'state.velocities', shape))
+
+
+class RodReference(MotionReference):
+    """Desired rod motion: lengths [m], rates [m/s], accelerations [m/s^2]."""
+
+
+class RodState(MotionState):
+    """Measured rod motion: lengths [m] and rates [m/s]."""
 
 
 def _gains(value: Any, name: str) -> FloatArray:

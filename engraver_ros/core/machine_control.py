@@ -37,12 +37,11 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from .control import LAW_NAMES, ControlLaw, make_law
+from .control import LAW_NAMES, ControlLaw, MotionReference, MotionState, make_law
 from .gantry_dynamics import GantryDynamics
 from .params import MachineParams
 from .validate import FloatArray, finite_array
@@ -80,10 +79,6 @@ MACHINE_DEFAULT_GAINS: dict[str, tuple[Vec5, Vec5]] = {
                    (GANTRY_PD_GAINS[1],) * 2 + (6000.0,) * 3),
     'computed_torque': ((_CT_KP,) * 5, (_CT_KD,) * 5),
 }
-
-
-def _vec5(value: Any, name: str) -> FloatArray:
-    return finite_array(value, name, (5,))
 
 
 def _tuple5(arr: FloatArray) -> Vec5:
@@ -126,36 +121,16 @@ def saturate_joints(efforts: Any, limits: Any) -> Vec5:
     return (out[0], out[1], out[2], out[3], out[4])
 
 
-@dataclass(frozen=True)
-class JointReference:
+class JointReference(MotionReference):
     """Desired joint motion q_d, q_d', q_d'' (5 each) [m, m/s, m/s^2]."""
 
-    positions: FloatArray
-    velocities: FloatArray
-    accelerations: FloatArray
-
-    @classmethod
-    def of(cls, positions: Any, velocities: Any = None, accelerations: Any = None
-           ) -> JointReference:
-        """Build a validated reference; missing rates and accelerations are zero."""
-        zero = np.zeros(5)
-        return cls(_vec5(positions, 'reference.positions'),
-                   zero if velocities is None else _vec5(velocities, 'reference.velocities'),
-                   zero if accelerations is None
-                   else _vec5(accelerations, 'reference.accelerations'))
+    SIZE: ClassVar[int] = 5
 
 
-@dataclass(frozen=True)
-class JointState:
+class JointState(MotionState):
     """Measured joint motion q, q' (5 each) [m, m/s]."""
 
-    positions: FloatArray
-    velocities: FloatArray
-
-    @classmethod
-    def of(cls, positions: Any, velocities: Any) -> JointState:
-        """Build a validated state."""
-        return cls(_vec5(positions, 'state.positions'), _vec5(velocities, 'state.velocities'))
+    SIZE: ClassVar[int] = 5
 
 
 class MachineLaw(abc.ABC):
