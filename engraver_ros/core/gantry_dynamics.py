@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from .dynamics import Dynamics
-from .integrator import PlantDivergedError
+from .integrator import PlantDivergedError, check_proposed
 from .kernel import HeadKernel, Vec, solve3, solve_spd3
 from .kinematics import WorkspaceError
 from .params import MachineParams
@@ -507,9 +507,7 @@ class GantryPlant:
         Raises:
             ValueError: the step was proposed from another state (another step count).
         """
-        if step.from_step != self.steps:
-            raise ValueError(f'step proposed at step {step.from_step}, the plant is at '
-                             f'{self.steps}')
+        check_proposed(step.from_step, self.steps)
         self._s, self._sd = step.state, step.rate
         self.applied_axis_forces, self.applied_rod_forces = step.axis_forces, step.rod_forces
         self.saturated_steps += 1 if step.saturated else 0

@@ -12,11 +12,21 @@ from .kernel import HeadKernel, Vec, saturate
 from .params import MachineParams
 from .validate import FloatArray, positive, vec3
 
-__all__ = ['Plant', 'PlantDivergedError', 'PlantStep']
+__all__ = ['Plant', 'PlantDivergedError', 'PlantStep', 'check_proposed']
 
 
 class PlantDivergedError(RuntimeError):
     """The integrated state left the range where the model holds (NaN, inf, or tilt)."""
+
+
+def check_proposed(from_step: int, steps: int) -> None:
+    """Refuse a step to commit that was proposed at another step count than ``steps``.
+
+    Raises:
+        ValueError: ``from_step`` is not ``steps``.
+    """
+    if from_step != steps:
+        raise ValueError(f'step proposed at step {from_step}, the plant is at {steps}')
 
 
 #: Tilt beyond which the pose parametrization (Hooke joint) is no longer meaningful [rad].
@@ -181,9 +191,7 @@ class Plant:
         Raises:
             ValueError: the step was proposed from another state (another step count).
         """
-        if step.from_step != self.steps:
-            raise ValueError(f'step proposed at step {step.from_step}, the plant is at '
-                             f'{self.steps}')
+        check_proposed(step.from_step, self.steps)
         self.applied_forces = step.forces
         self.saturated_steps += 1 if step.saturated else 0
         self._x, self._v = step.pose, step.pose_rate
