@@ -84,51 +84,35 @@ def _shade(ax: Any, spans: Sequence[tuple[float, float]], time_s: np.ndarray) ->
                    label='disturbance' if i == 0 else None)
 
 
+def _against_time(run: RunData, values: np.ndarray, labels: Sequence[str], ylabel: str,
+                  heading: str, path: str | Path, title: str,
+                  spans: Sequence[tuple[float, float]], *, zero_line: bool = False) -> Path:
+    """One line per column of ``values`` against the run's time, the disturbance shaded."""
+    fig, (ax,) = _figure(plain=True)
+    for column, label in zip(values.T, labels, strict=True):
+        ax.plot(run.time_s, column, lw=1.0, label=label)
+    _shade(ax, spans, run.time_s)
+    if zero_line:
+        ax.axhline(0.0, color='0.5', lw=0.5)
+    _label(ax, 'time [s]', ylabel, f'{heading}: {title}' if title else heading)
+    return _save(fig, path)
+
+
 def plot_tip_error(run: RunData, path: str | Path, *, title: str = '',
                    spans: Sequence[tuple[float, float]] = ()) -> Path:
-    """Tool tip error (reference minus tip) along x, y, z against time [mm].
-
-    Args:
-        run: The run.
-        path: PNG file to write.
-        title: Law and scenario, appended to the figure's title.
-        spans: Disturbance intervals [s] to shade.
-
-    Returns:
-        ``path``.
-    """
-    fig, (ax,) = _figure(plain=True)
-    error_mm = run.tip_error * 1e3
-    for i, (axis, color) in enumerate(zip('xyz', ('tab:blue', 'tab:orange', 'tab:green'),
-                                          strict=True)):
-        ax.plot(run.time_s, error_mm[:, i], color=color, lw=1.0, label=f'e_{axis}')
-    _shade(ax, spans, run.time_s)
-    ax.axhline(0.0, color='0.5', lw=0.5)
-    _label(ax, 'time [s]', 'tip error [mm]',
-           f'Tool tip error x, y, z: {title}' if title else 'Tool tip error x, y, z')
-    return _save(fig, path)
+    """Tool tip error (reference minus tip) along x, y, z against time [mm], into the PNG
+    ``path``; ``title``: the law and scenario; ``spans``: disturbance intervals [s]."""
+    return _against_time(run, run.tip_error * 1e3, ('e_x', 'e_y', 'e_z'), 'tip error [mm]',
+                         'Tool tip error x, y, z', path, title, spans, zero_line=True)
 
 
 def plot_rod_forces(run: RunData, path: str | Path, *, title: str = '',
                     spans: Sequence[tuple[float, float]] = ()) -> Path:
-    """Commanded rod forces F1..F3 against time [N].
-
-    Args:
-        run: The run.
-        path: PNG file to write.
-        title: Law and scenario, appended to the figure's title.
-        spans: Disturbance intervals [s] to shade.
-
-    Returns:
-        ``path``.
-    """
-    fig, (ax,) = _figure(plain=True)
-    for i in range(run.rod_forces.shape[1]):
-        ax.plot(run.time_s, run.rod_forces[:, i], lw=1.0, label=f'F{i + 1}')
-    _shade(ax, spans, run.time_s)
-    _label(ax, 'time [s]', 'rod force, commanded [N]',
-           f'Rod driving forces: {title}' if title else 'Rod driving forces')
-    return _save(fig, path)
+    """Commanded rod forces F1..F3 against time [N], into the PNG ``path``; ``title``: the
+    law and scenario; ``spans``: disturbance intervals [s]."""
+    labels = [f'F{i + 1}' for i in range(run.rod_forces.shape[1])]
+    return _against_time(run, run.rod_forces, labels, 'rod force, commanded [N]',
+                         'Rod driving forces', path, title, spans)
 
 
 def plot_tip_path(run: RunData, path: str | Path, *, title: str = '') -> Path:
