@@ -18,6 +18,14 @@ import pytest
 from engraver_ros.core import Kinematics, MachineParams
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line('markers', 'graph: runs ROS 2 nodes, in the test process or as '
+                            'processes (-m "not graph": the unit tests alone)')
+    config.addinivalue_line('markers', 'realtime: the nodes on the wall clock (mode realtime): '
+                            'make test runs these apart, after the others, on a machine not '
+                            'loaded by its own tests')
+
+
 @pytest.fixture(scope='session')
 def params() -> MachineParams:
     """The default machine (config/machine.yaml's values)."""

@@ -139,6 +139,7 @@ WRITER_SCRIPT = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_killed_writer_loses_less_than_its_flush_period(tmp_path: Path, storage: str) -> None:
     """BagWriter killed mid-stream: repaired in place, < flush_period of stamps lost."""
@@ -197,6 +198,7 @@ def recorder_process(tmp_path: Path, domain: int, storage: str, topics: list[str
         stderr=subprocess.STDOUT)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_sigkill_of_the_recorder_loses_at_most_the_last_0_2_s(tmp_path: Path,
                                                              storage: str) -> None:
@@ -256,6 +258,7 @@ def test_sigkill_of_the_recorder_loses_at_most_the_last_0_2_s(tmp_path: Path,
     assert [float(m.effort[0]) for _, m in messages] == [float(k) for k in range(len(messages))]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_stop_signal_drains_the_backlog(tmp_path: Path, signum: int) -> None:
     """Signalled while behind a burst, the recorder writes every message, then

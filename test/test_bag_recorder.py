@@ -64,6 +64,7 @@ def overrides(tmp_path: Path, storage: str, topics: list[str]) -> list[Parameter
             Parameter('use_sim_time', value=True)]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     """Published values come back exactly, stamped with the sim time of /clock."""
@@ -152,6 +153,7 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     assert clocks == [5_000_000_000, 5_750_000_000]
 
 
+@pytest.mark.graph
 def test_refuses_bad_configuration(tmp_path: Path) -> None:
     """Unknown topics, a bag that exists, bad JSON or storage: the node does not start."""
     with rosutil.ros_context() as (context, _):
@@ -174,6 +176,7 @@ def test_refuses_bad_configuration(tmp_path: Path) -> None:
             make(topics=['joint_states'])
 
 
+@pytest.mark.graph
 def test_qos_adapts_to_the_publishers_and_a_mismatch_is_an_error(tmp_path: Path) -> None:
     """As rosbag2: a topic is read with what its first publishers offer (a plain rclpy
     publisher: reliable volatile; a sensor-data one: best effort), so both are recorded; a
@@ -223,6 +226,7 @@ def test_qos_adapts_to_the_publishers_and_a_mismatch_is_an_error(tmp_path: Path)
                                                    '/joint_states': 5}
 
 
+@pytest.mark.graph
 def test_unknown_topic_is_a_one_line_error(tmp_path: Path) -> None:
     """The executable exits with code 2 and one line naming the topic."""
     proc = subprocess.run(
@@ -236,6 +240,7 @@ def test_unknown_topic_is_a_one_line_error(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.graph
 def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
     """A recorder process stopped by SIGTERM finalizes its bag with every message."""
     domain = rosutil.unique_domain()
@@ -284,6 +289,7 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path: Path) -> None:
     assert abs(decoded[0][0] / 1e9 - time.time()) < 300
 
 
+@pytest.mark.graph
 def test_bag_metadata_holds_what_the_nodes_reported(tmp_path: Path) -> None:
     """The plant's first /diagnostics report goes into custom_data (also the provisional
     metadata.yaml while open); a given run.* parameter that differs is named; no

@@ -203,6 +203,7 @@ def test_graph_benchmark_verdicts_name_each_target_per_mode() -> None:
         'tcp_cpu_us_per_step': False, 'tcp_lockstep_real_time_factor': True}
 
 
+@pytest.mark.graph
 def test_echo_reports_round_trips_and_the_cpu_of_both_ends() -> None:
     """The benchmark's platform floor: every ping comes back, and both processes' CPU is
     counted (the pong's from its first ping to its last, then it exits by itself)."""

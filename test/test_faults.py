@@ -60,6 +60,9 @@ from engraver_ros.nodes.messages import joint_reference_msg, joint_state, tip_re
 from engraver_ros.nodes.qos import DATA_QOS, REFERENCE_QOS
 from engraver_ros.paths import config_file
 
+#: Every test here runs ROS 2 nodes (``-m "not graph"`` leaves them out).
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parent.parent
 DURATION_S = 1.2
 STEPS = round(DURATION_S * 1000)

@@ -53,6 +53,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     return {'ct': result(ct), 'pd': result(pd)}
 
 
+@pytest.mark.graph
 def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) -> None:
     bag = Path(runs['ct']['bag'])
     summary = read_summary(bag)
@@ -78,6 +79,7 @@ def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) ->
         assert len(read_messages(bag, topic)) == summary.counts[topic]
 
 
+@pytest.mark.graph
 def test_one_state_and_one_command_per_step(runs: dict[str, dict]) -> None:
     bag = Path(runs['ct']['bag'])
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
@@ -88,6 +90,7 @@ def test_one_state_and_one_command_per_step(runs: dict[str, dict]) -> None:
     assert commands == stamps
 
 
+@pytest.mark.graph
 def test_computed_torque_converges_and_beats_pd(runs: dict[str, dict]) -> None:
     ct, pd = runs['ct'], runs['pd']
     assert ct['tip_error_max_m'] == pytest.approx(0.1, abs=1e-9)  # starts at home: 0.1 m off
@@ -96,6 +99,7 @@ def test_computed_torque_converges_and_beats_pd(runs: dict[str, dict]) -> None:
     assert read_summary(Path(pd['bag'])).custom_data['law'] == 'pd'
 
 
+@pytest.mark.graph
 def test_a_lockstep_run_has_five_joints_and_the_gantry_clamped(runs: dict[str, dict]) -> None:
     """(Two runs equal bit for bit, and equal to the core loop: test_faults, whose clean
     run the concurrent and composed runs are compared with.)"""
@@ -107,6 +111,7 @@ def test_a_lockstep_run_has_five_joints_and_the_gantry_clamped(runs: dict[str, d
         np.testing.assert_array_equal(a[:, :2], 0.0)  # head_only: the gantry clamped
 
 
+@pytest.mark.graph
 def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
     """End to end: the bags of the graph through `engraver analyze` and `engraver compare`."""
     from engraver_ros.cli import main
@@ -126,6 +131,8 @@ def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
+@pytest.mark.graph
+@pytest.mark.realtime
 def test_realtime_run_records_every_state_and_its_loop_figures(tmp_path: Path) -> None:
     """Realtime through the real executables: the plant's wall schedule and its figures."""
     run = bringup(tmp_path, 'rt', 'computed_torque.yaml', mode='realtime')
@@ -152,6 +159,7 @@ def test_realtime_priority_is_checked_and_probed() -> None:
         BringupOptions(mode='realtime', rt_priority=120, progress=None)
 
 
+@pytest.mark.graph
 def test_graph_by_hand_records_what_the_nodes_ran(tmp_path: Path) -> None:
     """The README's six commands (the recorder without bringup's run.* parameters but
     run.law and a stale run.scenario): the bag's custom_data holds the machine, the

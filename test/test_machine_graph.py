@@ -111,6 +111,7 @@ def head_only(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return {'bag': Path(result['bag']), 'result': result}
 
 
+@pytest.mark.graph
 def test_head_only_run_reproduces_the_bag_of_the_head_alone(head_only: dict[str, Any]) -> None:
     """test/data/legacy_head_only_bag was recorded at a741f7a, before the 5-DOF machine
     (joint_states of rod_1..3, tip/state a PointStamped): the same scenario now gives the
@@ -128,6 +129,7 @@ def test_head_only_run_reproduces_the_bag_of_the_head_alone(head_only: dict[str,
     assert list(states[0].name) == ['gantry_x', 'gantry_y', 'rod_1', 'rod_2', 'rod_3']
 
 
+@pytest.mark.graph
 def test_head_only_bag_holds_the_encoders_and_the_markers_at_30_hz(
         head_only: dict[str, Any]) -> None:
     bag = head_only['bag']
@@ -181,6 +183,7 @@ def core_run(tcp_run: dict[str, Any]) -> Any:
                             disturbance=scenario.make_disturbance())
 
 
+@pytest.mark.graph
 def test_a_tcp_run_through_the_graph_equals_the_core_loop_bit_for_bit(
         tcp_run: dict[str, Any]) -> None:
     core = core_run(tcp_run)
@@ -212,6 +215,7 @@ def test_a_tcp_run_through_the_graph_equals_the_core_loop_bit_for_bit(
     assert tcp_run['result']['warnings'] == []
 
 
+@pytest.mark.graph
 def test_a_tcp_run_keeps_every_limit(tcp_run: dict[str, Any]) -> None:
     bag = tcp_run['bag']
     m = TCP
@@ -234,6 +238,7 @@ def test_a_tcp_run_keeps_every_limit(tcp_run: dict[str, Any]) -> None:
     assert np.all(accs <= np.array(amax) * (1 + 1e-9))
 
 
+@pytest.mark.graph
 def test_analyze_reports_the_tool_axis_error_of_a_tcp_run(tcp_run: dict[str, Any],
                                                           tmp_path: Path) -> None:
     from engraver_ros.analysis import analyze_bag
@@ -256,6 +261,7 @@ def test_analyze_reports_the_tool_axis_error_of_a_tcp_run(tcp_run: dict[str, Any
         float(core.efforts[:, 0].max()))
 
 
+@pytest.mark.graph
 def test_animate_draws_the_tcp_run(tcp_run: dict[str, Any], tmp_path: Path) -> None:
     from PIL import Image
 
@@ -269,6 +275,7 @@ def test_animate_draws_the_tcp_run(tcp_run: dict[str, Any], tmp_path: Path) -> N
 
 # -- the nodes in tcp, one process ---------------------------------------------------------------
 
+@pytest.mark.graph
 def test_inverse_kinematics_takes_the_tilts_in_tcp_and_refuses_them_in_head_only() -> None:
     sample = TipSample(0.0, np.array([0.02, -0.01, -0.49]), np.array([0.01, 0.02, -0.003]),
                        np.array([0.1, -0.2, 0.05]))
@@ -313,6 +320,7 @@ def ik_converts(machine: Any, expect_ok: bool, sample: TipSample,
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_controller_in_tcp_is_the_five_joint_law() -> None:
     with ros_context() as (ctx, ex):
         node = Controller(context=ctx, parameter_overrides=[
@@ -348,6 +356,7 @@ def test_controller_in_tcp_is_the_five_joint_law() -> None:
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_head_only_plant_refuses_a_gantry_effort() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
@@ -365,6 +374,7 @@ def test_head_only_plant_refuses_a_gantry_effort() -> None:
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_sensor_node_markers_follow_the_joints_at_their_steps() -> None:
     with ros_context() as (ctx, ex):
         node = SensorNode(context=ctx, parameter_overrides=[

@@ -31,6 +31,9 @@ from engraver_ros.nodes.qos import LOCKSTEP_QOS, READER_QOS
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 from engraver_ros.paths import config_file
 
+#: Every test here runs ROS 2 nodes (``-m "not graph"`` leaves them out).
+pytestmark = pytest.mark.graph
+
 REPO = Path(__file__).resolve().parent.parent
 RATE_HZ = 1000.0
 

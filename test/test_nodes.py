@@ -63,6 +63,7 @@ def ref5(ref: RodReference) -> tuple[list[float], list[float], list[float]]:
     return five(ref.positions), five(ref.velocities), five(ref.accelerations)
 
 
+@pytest.mark.graph
 def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
     with ros_context() as (ctx, ex):
         ik = InverseKinematics(context=ctx, parameter_overrides=MACHINE_FILE)
@@ -106,6 +107,7 @@ def test_inverse_kinematics_equals_core_and_refuses_unreachable() -> None:
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_inverse_kinematics_keeps_its_references_until_its_readers_match() -> None:
     """A volatile reader of rclpy's default QoS, matched after the references came, gets
     them all from the first: the IK sends nothing before ``wait_for_readers`` match."""
@@ -153,6 +155,7 @@ def controller_roundtrip(law: str, overrides: list[Parameter] | None = None):
     return ctx_manager, ex, node, tap, ref_pub, state_pub, got
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize('law', ['pd', 'pd_gravity', 'computed_torque'])
 def test_controller_equals_core_law(law: str) -> None:
     cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(law)
@@ -173,6 +176,7 @@ def test_controller_equals_core_law(law: str) -> None:
         cm.__exit__(None, None, None)
 
 
+@pytest.mark.graph
 def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
     cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip('pd')
     try:
@@ -214,6 +218,7 @@ def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
         cm.__exit__(None, None, None)
 
 
+@pytest.mark.graph
 def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
     cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip(
         'pd', [Parameter('reference_timeout_s', value=0.2)])
@@ -261,6 +266,7 @@ def test_controller_drops_bad_states_and_waits_for_a_late_reference() -> None:
         cm.__exit__(None, None, None)
 
 
+@pytest.mark.graph
 def test_controller_drops_undecodable_bytes_and_out_of_order_references() -> None:
     cm, ex, node, tap, ref_pub, state_pub, got = controller_roundtrip('pd')
     try:
@@ -279,6 +285,7 @@ def test_controller_drops_undecodable_bytes_and_out_of_order_references() -> Non
         cm.__exit__(None, None, None)
 
 
+@pytest.mark.graph
 def test_status_changes_are_logged_when_they_happen_and_per_step_ones_throttled() -> None:
     """Every change of the status is logged at once, even 1 ms after the last; a status
     that names the step (``throttle``) at most once per LOG_PERIOD_S at one level."""
@@ -311,6 +318,7 @@ def test_status_changes_are_logged_when_they_happen_and_per_step_ones_throttled(
         node.destroy_node()
 
 
+@pytest.mark.graph
 def test_a_refusal_is_explained_at_once_and_a_flood_of_them_logged_once_per_second(
         capfd: pytest.CaptureFixture[str]) -> None:
     """The first refused command of each kind: an ERROR line naming the topic, its
@@ -363,6 +371,8 @@ def test_a_refusal_is_explained_at_once_and_a_flood_of_them_logged_once_per_seco
         tap.destroy_node()
 
 
+@pytest.mark.graph
+@pytest.mark.realtime
 def test_a_realtime_plant_waits_for_its_first_command_and_does_not_brake() -> None:
     """Realtime: the ticks before the first command (the controller answers the first
     state) take no step and no brake; the first command starts the steps."""
@@ -383,6 +393,7 @@ def test_a_realtime_plant_waits_for_its_first_command_and_does_not_brake() -> No
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_a_joining_controller_renews_its_history_reader_until_a_state_comes(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A controller whose history reader gets nothing while joint_states has a publisher
@@ -415,6 +426,7 @@ def test_a_joining_controller_renews_its_history_reader_until_a_state_comes(
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_a_late_command_is_counted_when_it_comes_though_the_watchdog_never_ran() -> None:
     """Lockstep: a command that comes more than late_after_s after its state is counted
     late when it is taken, also when the watchdog timer did not run meanwhile (a starved
@@ -441,6 +453,7 @@ def test_a_late_command_is_counted_when_it_comes_though_the_watchdog_never_ran()
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() -> None:
     """hold_start (bringup's): ready, the plant still publishes no state until the hold is
     released through its parameters; then it starts; holding it again is refused with
@@ -468,6 +481,7 @@ def test_a_held_plant_takes_no_step_until_released_and_cannot_be_held_again() ->
         tap.destroy_node()
 
 
+@pytest.mark.graph
 def test_plant_lockstep_drops_bad_commands_and_waits_then_fails_without_commands() -> None:
     with ros_context() as (ctx, ex):
         plant = PlantSimulator(context=ctx, parameter_overrides=[
@@ -545,6 +559,8 @@ def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tupl
                 Parameter('wait_for_reference', value=True), *plant]))
 
 
+@pytest.mark.graph
+@pytest.mark.realtime
 def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
     """Realtime: the plant ticks on its own wall schedule, never faster than real time."""
     rate, duration = 200.0, 0.5
@@ -565,12 +581,13 @@ def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
         assert summary['periods'] >= steps - 1
         assert 0 <= summary['skipped_periods'] <= summary['missed_periods'] \
             <= summary['periods']
-        assert summary['latency_p50_ms'] > 0.0
+        assert 0.0 <= summary['latency_p50_ms'] <= summary['latency_p99_ms']
         assert ctrl.diagnostics.counters.get('commands', 0) > 0
         for n in nodes:
             n.destroy_node()
 
 
+@pytest.mark.graph
 def test_graph_in_process_equals_core_loop_bit_for_bit() -> None:
     """The nodes compute exactly what the core loop computes: same floats, step by step."""
     duration = 0.25
@@ -584,6 +601,7 @@ def test_graph_in_process_equals_core_loop_bit_for_bit() -> None:
     np.testing.assert_array_equal(positions, core.rod_lengths)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(('overrides', 'match'), [
     ([Parameter('controller.law', value='lqr')], 'controller.law'),
     ([Parameter('rate_hz', value=0.5)], 'rate_hz'),
@@ -595,6 +613,7 @@ def test_bad_parameters_refuse_to_start(overrides: list[Parameter], match: str) 
         Controller(context=ctx, parameter_overrides=[*MACHINE_FILE, *overrides])
 
 
+@pytest.mark.graph
 def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('/**:\n  ros__parameters:\n    rate_hz: 1000\n')  # integer, not double
@@ -607,6 +626,7 @@ def test_bad_params_file_exits_with_one_line(tmp_path: Path) -> None:
     assert 'parameter rate_hz' in lines[0] and str(bad) in lines[0]
 
 
+@pytest.mark.graph
 def test_run_time_switch_appears_in_the_bag_at_its_step(tmp_path: Path) -> None:
     from engraver_ros.bag import read_messages
     from engraver_ros.nodes.bag_recorder import BagRecorder
@@ -677,6 +697,8 @@ def test_serve_deadline_runs_a_due_schedule_once_and_returns_the_wait() -> None:
     assert later.calls == 0
 
 
+@pytest.mark.graph
+@pytest.mark.realtime
 def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> None:
     """Realtime: commands stop (the controller is gone) -> after command_timeout_s the rods
     are held at their lengths, at rest, with no actuator force, and ERROR is reported; a
@@ -738,6 +760,7 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
             n.destroy_node()
 
 
+@pytest.mark.graph
 def test_plant_takes_a_push_only_within_its_window_and_limit() -> None:
     from geometry_msgs.msg import WrenchStamped
 

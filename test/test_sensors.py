@@ -267,6 +267,7 @@ def ref(k: int) -> tuple[float, float, float]:
     return (0.1 * math.sin(0.0101 * k), 0.1 * math.cos(0.0099 * k), -0.5)
 
 
+@pytest.mark.graph
 def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
     n = 8
     with harness() as h:
@@ -313,6 +314,7 @@ def test_ideal_sensors_reproduce_effort_and_deviation_exactly() -> None:
         assert values['decimation'] == '1'
 
 
+@pytest.mark.graph
 def test_decimation_outputs_every_tenth_sample() -> None:
     with harness(sensors__rate_hz=100.0) as h:
         last = 30
@@ -330,6 +332,7 @@ def test_decimation_outputs_every_tenth_sample() -> None:
         assert h.node.decimation == 10
 
 
+@pytest.mark.graph
 def test_a_missing_reference_is_counted_and_a_late_one_still_matches() -> None:
     with harness() as h:
         h.send_reference(0, ref(0))
@@ -353,6 +356,7 @@ def test_a_missing_reference_is_counted_and_a_late_one_still_matches() -> None:
         assert h.node.diagnostics.level == 'WARN'
 
 
+@pytest.mark.graph
 def test_head_only_joint_states_are_read_by_name_with_the_gantry_absent() -> None:
     """head_only: the rods alone, in any order, are a whole state (the gantry reads 0);
     with a gantry joint among them, likewise."""
@@ -367,6 +371,7 @@ def test_head_only_joint_states_are_read_by_name_with_the_gantry_absent() -> Non
                        h.node.diagnostics.counters.items())
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(('bad', 'reason'), [
     ({'efforts': [1.0, math.nan, 2.0]}, 'dropped_bad_joint_states_non_finite'),
     ({'efforts': [1.0, math.inf, 2.0]}, 'dropped_bad_joint_states_non_finite'),
@@ -400,6 +405,7 @@ def test_bad_joint_states_are_dropped(bad: dict[str, Any], reason: str) -> None:
         assert counters['published_wrenches'] == 9
 
 
+@pytest.mark.graph
 def test_bad_tip_state_and_reference_are_dropped() -> None:
     with harness() as h:
         h.send_reference(0, (math.nan, 0.0, -0.5))
@@ -417,6 +423,7 @@ def test_bad_tip_state_and_reference_are_dropped() -> None:
         assert counters['dropped_bad_tip_state_old_stamp'] == 1
 
 
+@pytest.mark.graph
 def test_noisy_sensors_are_reproducible_channels() -> None:
     """The node's readings are those of SensorChannel(seed, stream) for each rod and axis."""
     params = {'sensors__seed': 11, 'sensors__force__noise_std_n': 5.0,
@@ -450,6 +457,7 @@ def test_noisy_sensors_are_reproducible_channels() -> None:
                 ch.read(tip(k)[j] - ref(k)[j]) for k in range(n)]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize(('params', 'name'), [
     ({'sensors.rate_hz': 300.0}, 'sensors.rate_hz'),
     ({'sensors.rate_hz': 2000.0}, 'sensors.rate_hz'),
@@ -466,6 +474,7 @@ def test_bad_parameters_raise_at_construction(params: dict[str, Any], name: str)
             SensorNode(context=context, parameter_overrides=overrides)
 
 
+@pytest.mark.graph
 def test_main_exits_2_on_a_bad_parameter(monkeypatch: pytest.MonkeyPatch,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setenv('ROS_DOMAIN_ID', str(unique_domain()))

@@ -105,7 +105,9 @@ def bringup_process(tmp_path: Path, domain: int, mode: str) -> subprocess.Popen[
         stderr=subprocess.STDOUT, text=True, start_new_session=True)  # its own group
 
 
-@pytest.mark.parametrize(('how', 'mode'), [('ctrl-c', 'lockstep'), ('sigterm', 'realtime')])
+@pytest.mark.graph
+@pytest.mark.parametrize(('how', 'mode'), [('ctrl-c', 'lockstep'), pytest.param(
+    'sigterm', 'realtime', marks=pytest.mark.realtime)])
 def test_bringup_stops_the_graph_in_order(tmp_path: Path, how: str, mode: str) -> None:
     """Ctrl-C in bringup's terminal (SIGINT to its process group) or SIGTERM to bringup:
     every node stops, the bag is complete, no orphan, no traceback; exit 130 / 143."""
@@ -144,8 +146,9 @@ def test_bringup_stops_the_graph_in_order(tmp_path: Path, how: str, mode: str) -
     print(f'{how} {mode}: stopped in {stop_s:.2f} s, {states} states, {commands} commands')
 
 
-@pytest.mark.parametrize(('signum', 'mode'), [(signal.SIGINT, 'lockstep'),
-                                              (signal.SIGTERM, 'realtime')])
+@pytest.mark.graph
+@pytest.mark.parametrize(('signum', 'mode'), [(signal.SIGINT, 'lockstep'), pytest.param(
+    signal.SIGTERM, 'realtime', marks=pytest.mark.realtime)])
 def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode: str) -> None:
     """The six-terminal graph, every node signalled at once (Ctrl-C in each terminal, or
     a SIGTERM from a supervisor): each exits 0 without a traceback; the bag is complete."""

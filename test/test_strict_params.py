@@ -105,6 +105,7 @@ def close(node: Node) -> None:
 
 # -- the static table ---------------------------------------------------------------------
 
+@pytest.mark.graph
 def test_static_table_is_every_nodes_declared_parameters(tmp_path: Path) -> None:
     """core.parameter_files.NODE_PARAMETERS is what each node declares, exactly."""
     with ros_context() as (ctx, _):
@@ -183,6 +184,7 @@ def test_minus_p_names_are_checked() -> None:
 
 # -- nodes ----------------------------------------------------------------------------------
 
+@pytest.mark.graph
 def test_a_node_refuses_an_undeclared_override_and_a_missing_machine_key(tmp_path: Path) -> None:
     with ros_context() as (ctx, _):
         node = make('controller', ctx, tmp_path, [Parameter('controller.pd.kpp', value=[1.0])])
@@ -205,6 +207,7 @@ def test_a_node_refuses_an_undeclared_override_and_a_missing_machine_key(tmp_pat
 
 # -- run-time parameters ------------------------------------------------------------------
 
+@pytest.mark.graph
 def test_every_runtime_parameter_applies_and_read_only_ones_are_refused(tmp_path: Path) -> None:
     with ros_context() as (ctx, _):
         for name in NODES:
@@ -228,6 +231,7 @@ def test_every_runtime_parameter_applies_and_read_only_ones_are_refused(tmp_path
                 close(node)
 
 
+@pytest.mark.graph
 def test_controller_changes_apply_to_its_laws(tmp_path: Path) -> None:
     with ros_context() as (ctx, _):
         node = make('controller', ctx, tmp_path)
@@ -255,6 +259,7 @@ def test_controller_changes_apply_to_its_laws(tmp_path: Path) -> None:
 
 # -- ranges -------------------------------------------------------------------------------
 
+@pytest.mark.graph
 def test_gain_and_force_ranges_are_in_the_descriptors_and_enforced(tmp_path: Path) -> None:
     machine = MachineParams()
     with ros_context() as (ctx, _):
@@ -371,6 +376,7 @@ def test_simulate_and_bringup_classify_files_alike(tmp_path: Path,
     assert json.loads(out[out.index('{'):])['scenario'] == 'short'
 
 
+@pytest.mark.graph
 def test_by_hand_bad_files_exit_2_with_one_line(tmp_path: Path) -> None:
     """The node executables themselves (as in six terminals)."""
     typo = params_file(tmp_path, BAD_FILES['machine_typo'][0], 'typo.yaml')
@@ -400,6 +406,7 @@ def test_by_hand_bad_files_exit_2_with_one_line(tmp_path: Path) -> None:
         assert expect in line and ': error: ' in line, (name, line)
 
 
+@pytest.mark.graph
 def test_bringup_runs_at_500_hz_through_the_cli(tmp_path: Path) -> None:
     """--rate-hz reaches every node: the sensors follow the plant (sensors.rate_hz 0)."""
     short = params_file(tmp_path, '    scenario:\n      name: short\n      duration_s: 0.2\n'

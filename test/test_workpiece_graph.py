@@ -88,6 +88,7 @@ def wrenches(bag: Path, topic: str) -> np.ndarray:
                      for m in bag_messages(bag, topic)])
 
 
+@pytest.mark.graph
 def test_the_graph_cuts_as_the_core_loop_bit_for_bit(groove_run: dict[str, Any]) -> None:
     bag, core = groove_run['bag'], groove_run['core']
     states = bag_messages(bag, '/joint_states')
@@ -100,6 +101,7 @@ def test_the_graph_cuts_as_the_core_loop_bit_for_bit(groove_run: dict[str, Any])
     assert np.abs(core.tip_force).max() > 0.0
 
 
+@pytest.mark.graph
 def test_the_groove_pushes_back_with_the_law_s_force(groove_run: dict[str, Any]) -> None:
     """Along the groove (tip below the top, moving at the programmed 20 mm/s): the force
     against the motion (-x), to its left (+y, M3) and up is the law's for the groove's
@@ -121,6 +123,7 @@ def test_the_groove_pushes_back_with_the_law_s_force(groove_run: dict[str, Any])
                                     rel=0.03)
 
 
+@pytest.mark.graph
 def test_the_offline_surface_is_the_plant_s_and_analyze_measures_it(
         groove_run: dict[str, Any]) -> None:
     """``engraver analyze`` rebuilds the surface from the bag alone, equal bit for bit to
@@ -155,6 +158,7 @@ def test_the_offline_surface_is_the_plant_s_and_analyze_measures_it(
     assert {'engraving.png', 'engraving_deviation.png'} <= names
 
 
+@pytest.mark.graph
 def test_the_stl_of_the_bag_is_the_plant_s_surface_closed(groove_run: dict[str, Any],
                                                           capsys: pytest.CaptureFixture[str]
                                                           ) -> None:
@@ -181,6 +185,7 @@ def test_the_stl_of_the_bag_is_the_plant_s_surface_closed(groove_run: dict[str, 
     assert mesh.volume == pytest.approx(stock - plant.removed_volume_m3(), rel=1e-5)
 
 
+@pytest.mark.graph
 def test_the_surface_grows_on_its_markers_to_the_plant_s_last_one(
         groove_run: dict[str, Any]) -> None:
     """workpiece/markers: the stock block first, then every 0.5 s of sim time the tiles cut
@@ -215,6 +220,7 @@ def test_the_surface_grows_on_its_markers_to_the_plant_s_last_one(
                                       expected)
 
 
+@pytest.mark.graph
 def test_the_animation_draws_the_engraving_as_it_grows(groove_run: dict[str, Any],
                                                        tmp_path: Path) -> None:
     from engraver_ros.analysis.animate import animate_bag, load_motion
@@ -231,6 +237,7 @@ def test_the_animation_draws_the_engraving_as_it_grows(groove_run: dict[str, Any
     assert out.stat().st_size > 0
 
 
+@pytest.mark.graph
 def test_cutting_with_the_spindle_stopped_ends_the_run_with_the_line(tmp_path: Path) -> None:
     (tmp_path / 'stopped.ngc').write_text(STOPPED)
     with pytest.raises(CutAlarm, match=r'alarm at t = [0-9.]+ s, program line 7: cutting '
@@ -245,6 +252,7 @@ def test_cutting_with_the_spindle_stopped_ends_the_run_with_the_line(tmp_path: P
 TILTED = GROOVE.replace('G0 X-5 Y5 Z1\n', 'G0 X-5 Y5 Z1\nG0 A20\n')
 
 
+@pytest.mark.graph
 def test_a_tilted_tool_cuts_through_the_graph_as_in_the_core_loop(tmp_path: Path) -> None:
     """tcp, the V-bit tilted 20 degrees across its groove: the graph and the one-process
     loop cut alike bit for bit (states, forces, the surface rebuilt from the bag); the
