@@ -15,12 +15,16 @@ from . import __version__
 from .core import (
     LAW_NAMES,
     ConfigError,
+    ControlLaw,
+    Disturbance,
+    MachineParams,
     PlantDivergedError,
+    Scenario,
     Trajectory,
     WorkspaceError,
     simulate,
 )
-from .core.parameter_files import resolve_run_files
+from .core.parameter_files import RunFiles, resolve_run_files
 from .launcher.options import DEFAULTS, MODES, REPLACEABLE, STORAGES
 from .paths import config_file
 
@@ -38,32 +42,32 @@ def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Pat
     return [*args.params_files, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
 
 
-def _simulate(args: argparse.Namespace) -> int:
+def _simulate_run(args: argparse.Namespace) -> RunFiles:
+    """The run's resolved machine, controller and scenario files (``resolve_run_files``)."""
     files, scenario_file, tmp = _program_files(args)
     try:
-        run = resolve_run_files(files, find=config_file, machine=args.machine,
-                                scenario=scenario_file, law=args.law, command='simulate',
-                                set_by={'rate_hz': '--rate-hz', 'substeps': '--substeps'})
+        return resolve_run_files(files, find=config_file, machine=args.machine,
+                                 scenario=scenario_file, law=args.law, command='simulate',
+                                 set_by={'rate_hz': '--rate-hz', 'substeps': '--substeps'})
     finally:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
-    machine, config, scenario = run.machine, run.controller, run.scenario
-    if args.kinematics is not None:
-        machine = dataclasses.replace(machine, kinematics=args.kinematics)
-    machine_file = ', '.join(str(f) for f in run.machine_files)
-    law_files = run.controller_files
-    law = config.make_law(machine, args.law)
+
+
+def _simulate_path(args: argparse.Namespace, machine: MachineParams, scenario: Scenario
+                   ) -> tuple[Trajectory, Any, Any, float]:
+    """The reference, the tool reference (a program's tilts, else None: a vertical tool),
+    the workpiece's cut (None without one) and the duration [s] of the run."""
     duration_s = scenario.duration_s
-    trajectory: Trajectory
-    tool: Any = None  # tcp: the tool reference (a program's tilts, else a vertical tool)
-    cut: Any = None  # the workpiece's cut
+    tool: Any = None
+    cut: Any = None
     spec = scenario.workpiece_spec
     if scenario.is_program:
         from .nc.run import cut_run, load_program_run
 
         program = load_program_run(scenario.trajectory, machine, args.rate_hz,
                                    mode=machine.kinematics)
-        trajectory = program.path
+        trajectory: Trajectory = program.path
         tool = program.path.tool_sample
         duration_s = duration_s or program.end_s
         if spec is not None:
@@ -74,10 +78,18 @@ def _simulate(args: argparse.Namespace) -> int:
     else:
         kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
         trajectory = scenario.make_trajectory(start_m=kin_tip)
-    disturbance = scenario.make_disturbance(seed=args.seed)
+    return trajectory, tool, cut, duration_s
+
+
+def _print_simulate_header(args: argparse.Namespace, run: RunFiles, machine: MachineParams,
+                           law: ControlLaw, trajectory: Trajectory, disturbance: Disturbance,
+                           duration_s: float) -> None:
+    """The run's banner: the machine, law and scenario files, the kinematics, the stock."""
+    scenario, spec = run.scenario, run.scenario.workpiece_spec
+    machine_file = ', '.join(str(f) for f in run.machine_files)
     print(f'engraver {__version__}: core loop (no ROS graph), lockstep at {args.rate_hz:g} Hz')
     print(f'  machine   {machine_file}')
-    print(f'  law       {law.describe()}  ({", ".join(str(f) for f in law_files)})')
+    print(f'  law       {law.describe()}  ({", ".join(str(f) for f in run.controller_files)})')
     print(f'  scenario  {scenario.name}: {duration_s:g} s, '
           f'{trajectory.kind}, disturbance {disturbance.kind}')
     if machine.kinematics != 'head_only':
@@ -86,26 +98,13 @@ def _simulate(args: argparse.Namespace) -> int:
         sx, sy, depth = spec.stock_size_m
         print(f'  workpiece {spec.material.name}: {sx * 1e3:g} x {sy * 1e3:g} x '
               f'{depth * 1e3:g} mm stock, {spec.cell_m * 1e3:g} mm cells')
-    t0 = time.perf_counter()
-    result: Any
-    from .core.cutter import CutAlarm
 
-    try:
-        if machine.kinematics == 'head_only':
-            result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
-                              disturbance=disturbance, substeps=args.substeps, cut=cut)
-        else:
-            from .core.machine_simulate import simulate_machine, tool_trajectory
 
-            result = simulate_machine(machine, config.make_machine_law(machine, args.law),
-                                      tool or tool_trajectory(trajectory), duration_s,
-                                      rate_hz=args.rate_hz, mode=machine.kinematics,
-                                      substeps=args.substeps, disturbance=disturbance,
-                                      cut=cut)
-    except CutAlarm as err:
-        print(f'engraver: error: the run stopped: {err}', file=sys.stderr)
-        return 1
-    wall = time.perf_counter() - t0
+def _print_simulate_summary(args: argparse.Namespace, result: Any, cut: Any,
+                            duration_s: float, wall: float
+                            ) -> tuple[dict[str, float], dict[str, float]]:
+    """The run's figures: steps and wall time, tip error, forces, tool axis, workpiece;
+    returns the summaries after ``--settle-s`` and of the whole run."""
     summary = result.summary(settle_s=args.settle_s)
     summary_all = result.summary()
     print(f'  ran {len(result.time_s)} steps in {wall:.2f} s wall '
@@ -127,6 +126,39 @@ def _simulate(args: argparse.Namespace) -> int:
         removed = cut.cutter.zmap.removed_volume_m3()
         print(f'  workpiece: {removed * 1e9:.4g} mm^3 removed, '
               f'{cut.cutter.zmap.touched_bytes / 1e6:.1f} MB of Z-map')
+    return summary, summary_all
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    run = _simulate_run(args)
+    machine, config, scenario = run.machine, run.controller, run.scenario
+    if args.kinematics is not None:
+        machine = dataclasses.replace(machine, kinematics=args.kinematics)
+    law = config.make_law(machine, args.law)
+    trajectory, tool, cut, duration_s = _simulate_path(args, machine, scenario)
+    disturbance = scenario.make_disturbance(seed=args.seed)
+    _print_simulate_header(args, run, machine, law, trajectory, disturbance, duration_s)
+    t0 = time.perf_counter()
+    result: Any
+    from .core.cutter import CutAlarm
+
+    try:
+        if machine.kinematics == 'head_only':
+            result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
+                              disturbance=disturbance, substeps=args.substeps, cut=cut)
+        else:
+            from .core.machine_simulate import simulate_machine, tool_trajectory
+
+            result = simulate_machine(machine, config.make_machine_law(machine, args.law),
+                                      tool or tool_trajectory(trajectory), duration_s,
+                                      rate_hz=args.rate_hz, mode=machine.kinematics,
+                                      substeps=args.substeps, disturbance=disturbance,
+                                      cut=cut)
+    except CutAlarm as err:
+        print(f'engraver: error: the run stopped: {err}', file=sys.stderr)
+        return 1
+    wall = time.perf_counter() - t0
+    summary, summary_all = _print_simulate_summary(args, result, cut, duration_s, wall)
     if args.json:
         print(json.dumps({'law': law.name, 'scenario': scenario.name, 'whole_run': summary_all,
                           'after_settle': summary, 'settle_s': args.settle_s}, indent=2))
