@@ -190,6 +190,8 @@ class HeadKernel:
                db: float, dz: float, moment: list[float] | None = None) -> Terms:
         """M, c, G and the rods' lengths, Jacobian rows, rates and bias accelerations.
 
+        Not split: M, c, G and the moment share each rod's scalars in one hot loop (docs/model.md).
+
         Args:
             moment: a list to fill with the rods' share of the head's first moment for the
                 5-DOF machine (``GantryDynamics.head_moment_values``): [p_x, p_y, dp_x/dx
