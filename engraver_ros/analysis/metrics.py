@@ -121,7 +121,19 @@ def _intervals(time_s: np.ndarray, active: np.ndarray, period_s: float) -> list[
 
 def _disturbance_metrics(run: RunData, norm: np.ndarray, band_m: float,
                          period_s: float) -> dict[str, Any] | None:
-    """The effect of the pushes in /disturbance/applied, None without any."""
+    """The effect of the pushes in /disturbance/applied, None without any.
+
+    The pushes' intervals (a sample's push lasts to the next sample), ``peak_deviation_m``
+    (largest error norm from the first push to the end), ``peak_change_m`` (largest norm of
+    the error's change from the pre-disturbance error), ``error_during``/``error_after`` per
+    axis (min..max from the first push to the end of the last, and after it),
+    ``rod_force_change`` (command minus the pre-disturbance command, min..max, from the
+    first push to the end), ``recovery_time_s`` (from the end of the last push until the
+    error norm is back <= pre-disturbance norm + ``band_m`` and stays; None if it never is
+    or the push lasts to the end). The pre-disturbance values are those of the first
+    pushed sample: its state and the command answering it precede the push, which acts
+    over [t_k, t_k+1).
+    """
     if run.disturbance_force is None:
         return None
     magnitude = np.linalg.norm(run.disturbance_force, axis=1)
@@ -196,7 +208,16 @@ def _rate_hz(run: RunData) -> float | None:
 
 
 def _timing(run: RunData, rate_hz: float | None) -> dict[str, Any]:
-    """Sample period statistics from the /joint_states stamps, and the plant's timing."""
+    """Sample period statistics from the /joint_states stamps, and the plant's timing.
+
+    Sample period mean, jitter (std of the stamp differences), min, max; missing samples
+    and gaps (against ``rate_hz`` of custom_data, else the median period);
+    ``unaligned_samples`` (states without a reference or tip state, or before the first
+    command), ``held_commands`` (samples without their own command), ``out_of_order``
+    (joint_states rejected for a duplicate or older stamp); the plant's and controller's
+    last /diagnostics timing values if present (latency p50/p99/max in both modes;
+    achieved rate and missed periods in realtime).
+    """
     received = run.state_stamps_ns
     stamps = np.unique(received)
     steps_ns = np.diff(stamps).astype(float)  # whole ns: exact sums, no round-off jitter
@@ -251,6 +272,73 @@ def _tool_axis(run: RunData, late: np.ndarray) -> dict[str, float] | None:
     return {'max_rad': mx, 'rms_rad': rms, 'settled_max_rad': smx, 'settled_rms_rad': srms}
 
 
+def _settled(time_s: np.ndarray, settle_s: float) -> np.ndarray:
+    """The settled window's mask: the samples from ``settle_s`` [s] on, else the last one."""
+    late = time_s >= settle_s
+    if not late.any():
+        late = np.zeros(time_s.size, dtype=bool)
+        late[-1] = True
+    return late
+
+
+def _tip_error(error: np.ndarray, norm: np.ndarray, late: np.ndarray
+               ) -> dict[str, dict[str, float]]:
+    """Per axis and for the norm: max, min and RMS [m], whole run and ``settled_*``."""
+    tip_error: dict[str, dict[str, float]] = {}
+    for name, values in (*((a, error[:, i]) for i, a in enumerate(AXES)), ('norm', norm)):
+        whole, settled = _stats(values), _stats(values[late])
+        tip_error[name] = {**whole, **{f'settled_{k}': v for k, v in settled.items()}}
+    return tip_error
+
+
+def _rod_forces(run: RunData) -> dict[str, dict[str, float | None]]:
+    """Per rod (``rod_1``..) and ``all``: the commanded ``min_n``, ``max_n``,
+    ``peak_rate_n_s`` (largest |dF/dt| between consecutive commands, the difference over
+    their stamps' interval, one sample period in lockstep [N/s]) and its time, over every
+    command in the bag (the states' rod forces when the bag has no commands)."""
+    if run.commands is None or run.command_time_s is None:
+        command_t, commands = run.time_s, run.rod_forces
+    else:
+        command_t, commands = run.command_time_s, run.commands
+    command_dt = np.diff(command_t)
+    rates = (np.abs(np.diff(commands, axis=0)) / command_dt[:, None] if command_dt.size
+             else np.zeros((0, commands.shape[1])))
+    rod_forces: dict[str, dict[str, float | None]] = {}
+    for i in range(commands.shape[1]):
+        k = int(np.argmax(rates[:, i])) if rates.size else None
+        rod_forces[f'rod_{i + 1}'] = {
+            'min_n': float(np.min(commands[:, i])), 'max_n': float(np.max(commands[:, i])),
+            'peak_rate_n_s': None if k is None else float(rates[k, i]),
+            'peak_rate_time_s': None if k is None else float(command_t[k + 1])}
+    peak = max((r for r in rod_forces.values() if r['peak_rate_n_s'] is not None),
+               key=lambda r: float(r['peak_rate_n_s'] or 0.0), default=None)
+    rod_forces['all'] = {'min_n': float(np.min(commands)), 'max_n': float(np.max(commands)),
+                         'peak_rate_n_s': None if peak is None else peak['peak_rate_n_s'],
+                         'peak_rate_time_s': None if peak is None else peak['peak_rate_time_s']}
+    return rod_forces
+
+
+def _gantry_forces(run: RunData) -> dict[str, dict[str, float]] | None:
+    """Per gantry axis the commanded ``min_n`` and ``max_n`` [N]; None without gantry forces."""
+    if not run.gantry_forces.size:
+        return None
+    return {name: {'min_n': float(np.min(run.gantry_forces[:, i])),
+                   'max_n': float(np.max(run.gantry_forces[:, i]))}
+            for i, name in enumerate(('gantry_x', 'gantry_y'))}
+
+
+def _identity(run: RunData) -> dict[str, Any]:
+    """The bag's path and the run's law, scenario, mode and seed (custom_data)."""
+    data = run.custom_data
+    return {
+        'bag': '' if run.path is None else str(run.path),
+        'law': data.get('law', ''),
+        'scenario': data.get('scenario', ''),
+        'mode': data.get('mode', ''),
+        'seed': data.get('seed', ''),
+    }
+
+
 def analyze_run(run: RunData, *, settle_s: float | None = None,
                 band_m: float = DEFAULT_BAND_M,
                 engraving: Engraving | Literal[False] | None = False) -> dict[str, Any]:
@@ -259,28 +347,12 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
     - ``tip_error``: per axis ``x``, ``y``, ``z`` (signed) and for the ``norm``: ``max_m``,
       ``min_m``, ``rms_m`` over the whole run and ``settled_*`` from ``settle_s`` on.
     - ``convergence_time_s``: first time after which the error norm stays <= ``band_m``.
-    - ``rod_forces``: per rod (``rod_1``..) and ``all``: commanded ``min_n``, ``max_n``,
-      ``peak_rate_n_s`` (largest |dF/dt| between consecutive commands, the difference over
-      their stamps' interval, one sample period in lockstep [N/s]) and its time, over
-      every command in the bag.
-    - ``disturbance`` (None without a push in /disturbance/applied): the pushes' intervals
-      (a sample's push lasts to the next sample), ``peak_deviation_m`` (largest error norm
-      from the first push to the end), ``peak_change_m`` (largest norm of the error's change
-      from the pre-disturbance error), ``error_during``/``error_after`` per axis (min..max
-      from the first push to the end of the last, and after it), ``rod_force_change``
-      (command minus the pre-disturbance command, min..max, from the first push to the
-      end), ``recovery_time_s`` (from the end of the last push until the error norm is
-      back <= pre-disturbance norm + ``band_m`` and stays; None if it never is or the
-      push lasts to the end). The pre-disturbance values are those of the first pushed
-      sample: its state and the command answering it precede the push, which acts over
-      [t_k, t_k+1).
-    - ``timing``: sample period mean, jitter (std of the stamp differences), min, max;
-      missing samples and gaps (against ``rate_hz`` of custom_data, else the median
-      period); ``unaligned_samples`` (states without a reference or tip state, or before
-      the first command), ``held_commands`` (samples without their own command),
-      ``out_of_order`` (joint_states rejected for a duplicate or older stamp); the
-      plant's and controller's last /diagnostics timing values if present (latency
-      p50/p99/max in both modes; achieved rate and missed periods in realtime).
+    - ``rod_forces``: per rod and ``all``, the commanded range and peak rate
+      (:func:`_rod_forces`).
+    - ``disturbance`` (None without a push in /disturbance/applied): the pushes, the
+      deviation and force change they cause and the recovery (:func:`_disturbance_metrics`).
+    - ``timing``: the sample period's statistics, missing, unaligned and held samples, and
+      the plant's and controller's /diagnostics timing (:func:`_timing`).
     - ``rejected_messages`` (topic -> reason -> count of the messages the nodes would
       have dropped, skipped here; see :mod:`.checks`) and ``rejected_total``;
       ``commands`` (:class:`~.commands.CommandAccount`: applied, not applied, unverified,
@@ -312,65 +384,31 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
     check_settings(settle_s, band_m)
     if engraving is False:
         engraving = run_engraving(run)
-    t, error, forces = run.time_s, run.tip_error, run.rod_forces
+    t, error = run.time_s, run.tip_error
     end = float(t[-1])
     settle = settle_default_s(end) if settle_s is None else float(settle_s)
     norm = np.linalg.norm(error, axis=1)
-    late = t >= settle
-    if not late.any():
-        late = np.zeros(t.size, dtype=bool)
-        late[-1] = True
-    tip_error: dict[str, dict[str, float]] = {}
-    for name, values in (*((a, error[:, i]) for i, a in enumerate(AXES)), ('norm', norm)):
-        whole, settled = _stats(values), _stats(values[late])
-        tip_error[name] = {**whole, **{f'settled_{k}': v for k, v in settled.items()}}
+    late = _settled(t, settle)
     rate_hz = _rate_hz(run)
     dt = np.diff(t)
     period = (1.0 / rate_hz if rate_hz else float(np.median(dt)) if dt.size else math.nan)
-    if run.commands is None or run.command_time_s is None:
-        command_t, commands = t, forces
-    else:
-        command_t, commands = run.command_time_s, run.commands
-    command_dt = np.diff(command_t)
-    rates = (np.abs(np.diff(commands, axis=0)) / command_dt[:, None] if command_dt.size
-             else np.zeros((0, commands.shape[1])))
-    rod_forces: dict[str, dict[str, float | None]] = {}
-    for i in range(commands.shape[1]):
-        k = int(np.argmax(rates[:, i])) if rates.size else None
-        rod_forces[f'rod_{i + 1}'] = {
-            'min_n': float(np.min(commands[:, i])), 'max_n': float(np.max(commands[:, i])),
-            'peak_rate_n_s': None if k is None else float(rates[k, i]),
-            'peak_rate_time_s': None if k is None else float(command_t[k + 1])}
-    peak = max((r for r in rod_forces.values() if r['peak_rate_n_s'] is not None),
-               key=lambda r: float(r['peak_rate_n_s'] or 0.0), default=None)
-    rod_forces['all'] = {'min_n': float(np.min(commands)), 'max_n': float(np.max(commands)),
-                         'peak_rate_n_s': None if peak is None else peak['peak_rate_n_s'],
-                         'peak_rate_time_s': None if peak is None else peak['peak_rate_time_s']}
-    data = run.custom_data
     return {
-        'bag': '' if run.path is None else str(run.path),
-        'law': data.get('law', ''),
-        'scenario': data.get('scenario', ''),
-        'mode': data.get('mode', ''),
-        'seed': data.get('seed', ''),
+        **_identity(run),
         'rate_hz': rate_hz,
         'samples': int(t.size),
         'start_s': float(t[0]),
         'end_s': end,
         'settle_s': settle,
         'band_m': float(band_m),
-        'tip_error': tip_error,
+        'tip_error': _tip_error(error, norm, late),
         'convergence_time_s': time_inside(t, norm, band_m),
-        'rod_forces': rod_forces,
+        'rod_forces': _rod_forces(run),
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
         'contour': contour_metrics(run, settle),
         'engraving': None if engraving is None else engraving_metrics(engraving),
         'kinematics': run.kinematics,
         'tool_axis': _tool_axis(run, late),
-        'gantry_forces': {name: {'min_n': float(np.min(run.gantry_forces[:, i])),
-                                 'max_n': float(np.max(run.gantry_forces[:, i]))}
-                          for i, name in enumerate(('gantry_x', 'gantry_y'))}
-        if run.gantry_forces.size else None,
+        'gantry_forces': _gantry_forces(run),
         **run_faults(run),
     }
