@@ -330,21 +330,11 @@ def animate_bag(bag_dir: str | Path, out_path: str | Path | None = None, fps: fl
     return out
 
 
-def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[MachineGeometry],
-            out: Path, suffix: str, fps: float, dpi: float,
-            figsize_in: tuple[float, float]) -> None:
-    """Draw the frames into ``out`` (FuncAnimation, PillowWriter or FFMpegWriter)."""
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _machine_axes(ax: Any, geoms: list[MachineGeometry], motion: BagMotion) -> None:
+    """The 3D axes' limits, labels and view, and what does not move: frame, rails, travel,
+    the reference path."""
     from matplotlib.ticker import MaxNLocator
 
-    fig = Figure(figsize=figsize_in, dpi=dpi)
-    FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(1, 2, width_ratios=(3.0, 2.0), left=0.0, right=0.97,
-                            bottom=0.1, top=0.88, wspace=0.3)
-    ax = fig.add_subplot(grid[0, 0], projection='3d')
-    top = fig.add_subplot(grid[0, 1])
     (x0, x1), (y0, y1), (z0, z1) = _limits(geoms, motion)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
@@ -361,26 +351,57 @@ def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[Machine
     for rail in g0.rails:
         ax.plot(*rail.T, color='0.35', lw=2.0)
     ax.plot(*g0.travel.T, color='0.7', lw=0.8, ls=':')
-    ref = motion.reference
-    ax.plot(*ref.T, color='tab:blue', lw=0.8, ls='--', label='reference')
-    tips_at_frames = np.array([g.tool_tip for g in geoms])
-    tip_t, tip_xyz = ((motion.tip_time_s, motion.tip) if motion.tip is not None
-                      and motion.tip_time_s is not None else (times, tips_at_frames))
+    ax.plot(*motion.reference.T, color='tab:blue', lw=0.8, ls='--', label='reference')
 
-    def line(**kw: Any) -> Any:
-        return ax.plot([], [], [], **kw)[0]
 
-    bridge = line(color='tab:gray', lw=3.0)
-    carriage = line(color='tab:blue', lw=1.5)
-    static = line(color='0.25', lw=1.5)
-    rods = [line(color='tab:orange', lw=3.0) for _ in range(3)]
-    chain = line(color='0.5', lw=1.5)
-    moving = line(color='tab:green', lw=1.5)
-    tool = line(color='tab:red', lw=2.0)
-    trail = line(color='tab:purple', lw=1.0, label='tip')
-    ax.legend(loc='upper left', fontsize='small')
-    title = fig.suptitle('')
+@dataclass(frozen=True)
+class _MachineLines:
+    """The 3D lines that move: the machine's parts and the tip's trail."""
 
+    bridge: Any
+    carriage: Any
+    static: Any
+    rods: list[Any]
+    chain: Any
+    moving: Any
+    tool: Any
+    trail: Any
+
+    @classmethod
+    def add(cls, ax: Any) -> _MachineLines:
+        """Empty lines on ``ax``, in drawing order."""
+
+        def line(**kw: Any) -> Any:
+            return ax.plot([], [], [], **kw)[0]
+
+        return cls(bridge=line(color='tab:gray', lw=3.0),
+                   carriage=line(color='tab:blue', lw=1.5),
+                   static=line(color='0.25', lw=1.5),
+                   rods=[line(color='tab:orange', lw=3.0) for _ in range(3)],
+                   chain=line(color='0.5', lw=1.5),
+                   moving=line(color='tab:green', lw=1.5),
+                   tool=line(color='tab:red', lw=2.0),
+                   trail=line(color='tab:purple', lw=1.0, label='tip'))
+
+    def show(self, g: MachineGeometry) -> None:
+        """The machine's parts at one frame (the trail is the caller's)."""
+        self.bridge.set_data_3d(*g.bridge.T)
+        self.carriage.set_data_3d(*g.carriage.T)
+        self.static.set_data_3d(*g.static_circle.T)
+        for i, rod in enumerate(self.rods):
+            rod.set_data_3d(*g.rods[i].T)
+        self.chain.set_data_3d(*g.chain.T)
+        self.moving.set_data_3d(*g.platform_circle.T)
+        self.tool.set_data_3d(*g.tool.T)
+
+    def artists(self) -> list[Any]:
+        return [self.bridge, self.carriage, self.static, *self.rods, self.chain, self.moving,
+                self.tool, self.trail]
+
+
+def _top_axes(top: Any, ref: np.ndarray, tip_xyz: np.ndarray) -> tuple[Any, Any]:
+    """The view from above: the reference path, limits around it and the tip's path,
+    labels; returns the tip's trail and its marker (empty)."""
     top.plot(ref[:, 0], ref[:, 1], color='tab:blue', lw=0.8, ls='--', label='reference')
     top_trail = top.plot([], [], color='tab:purple', lw=1.0, label='tip')[0]
     top_tip = top.plot([], [], 'o', color='tab:red', ms=4)[0]
@@ -395,47 +416,74 @@ def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[Machine
     top.set_title('tip path, from above', fontsize='medium')
     top.legend(loc='upper right', fontsize='small')
     top.grid(True, lw=0.3)
+    return top_trail, top_tip
+
+
+class _Engraving:
+    """The engraving in the view from above, under the path, as the patches arrive."""
+
+    def __init__(self, fig: Any, top: Any, surface: Sequence[SurfacePatch]) -> None:
+        deepest = max(float(p.depth.max()) for p in surface if p.depth.size) \
+            if any(p.depth.size for p in surface) else 1e-3
+        self.cut = top.scatter(np.zeros(0), np.zeros(0), c=np.zeros(0), s=1.0, marker='s',
+                               cmap='copper_r', vmin=0.0, vmax=deepest * 1e3, linewidths=0,
+                               zorder=0)
+        fig.colorbar(self.cut, ax=top, shrink=0.6, label='cut depth [mm]')
+        self.surface = surface
+        self.shown: dict[int, SurfacePatch] = {}  # the latest patch of each tile
+        self.sent = 0  # patches drawn so far
+
+    def show(self, time_s: float) -> Any:
+        """Add the patches sent by ``time_s`` [s]; returns the scatter."""
+        start = self.sent
+        while self.sent < len(self.surface) and self.surface[self.sent].time_s <= time_s:
+            patch = self.surface[self.sent]
+            self.shown[patch.tile] = patch
+            self.sent += 1
+        if self.sent != start and self.shown:
+            self.cut.set_offsets(np.vstack([p.xy for p in self.shown.values()]))
+            self.cut.set_array(np.concatenate([p.depth for p in self.shown.values()]) * 1e3)
+        return self.cut
+
+
+def _render(bag: Path, motion: BagMotion, times: np.ndarray, geoms: list[MachineGeometry],
+            out: Path, suffix: str, fps: float, dpi: float,
+            figsize_in: tuple[float, float]) -> None:
+    """Draw the frames into ``out`` (FuncAnimation, PillowWriter or FFMpegWriter)."""
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize_in, dpi=dpi)
+    FigureCanvasAgg(fig)
+    grid = fig.add_gridspec(1, 2, width_ratios=(3.0, 2.0), left=0.0, right=0.97,
+                            bottom=0.1, top=0.88, wspace=0.3)
+    ax = fig.add_subplot(grid[0, 0], projection='3d')
+    top = fig.add_subplot(grid[0, 1])
+    _machine_axes(ax, geoms, motion)
+    tips_at_frames = np.array([g.tool_tip for g in geoms])
+    tip_t, tip_xyz = ((motion.tip_time_s, motion.tip) if motion.tip is not None
+                      and motion.tip_time_s is not None else (times, tips_at_frames))
+    lines = _MachineLines.add(ax)
+    ax.legend(loc='upper left', fontsize='small')
+    title = fig.suptitle('')
+    top_trail, top_tip = _top_axes(top, motion.reference, tip_xyz)
     gantry_note = '' if motion.has_gantry else ' (no gantry joints: gantry at home)'
     t_start = float(times[0])
-    cut = None
-    if motion.surface:  # the engraving, drawn under the path as it grows
-        deepest = max(float(p.depth.max()) for p in motion.surface if p.depth.size) \
-            if any(p.depth.size for p in motion.surface) else 1e-3
-        cut = top.scatter(np.zeros(0), np.zeros(0), c=np.zeros(0), s=1.0, marker='s',
-                          cmap='copper_r', vmin=0.0, vmax=deepest * 1e3, linewidths=0,
-                          zorder=0)
-        fig.colorbar(cut, ax=top, shrink=0.6, label='cut depth [mm]')
-    shown: dict[int, SurfacePatch] = {}
-    sent = [0]  # patches drawn so far
+    engraving = _Engraving(fig, top, motion.surface) if motion.surface else None
 
     def draw(k: int) -> list[Any]:
         g = geoms[k]
-        bridge.set_data_3d(*g.bridge.T)
-        carriage.set_data_3d(*g.carriage.T)
-        static.set_data_3d(*g.static_circle.T)
-        for i, rod in enumerate(rods):
-            rod.set_data_3d(*g.rods[i].T)
-        chain.set_data_3d(*g.chain.T)
-        moving.set_data_3d(*g.platform_circle.T)
-        tool.set_data_3d(*g.tool.T)
+        lines.show(g)
         n = int(np.searchsorted(tip_t, times[k], side='right'))
         path = tip_xyz[:max(n, 1)]
-        trail.set_data_3d(*path.T)
+        lines.trail.set_data_3d(*path.T)
         top_trail.set_data(path[:, 0], path[:, 1])
         top_tip.set_data([g.tool_tip[0]], [g.tool_tip[1]])
         title.set_text(f'{bag.name}   t = {times[k] - t_start:6.3f} s{gantry_note}')
-        artists = [bridge, carriage, static, *rods, chain, moving, tool, trail, top_trail,
-                   top_tip, title]
-        if cut is not None:
-            start = sent[0]
-            while sent[0] < len(motion.surface) and motion.surface[sent[0]].time_s <= times[k]:
-                patch = motion.surface[sent[0]]
-                shown[patch.tile] = patch
-                sent[0] += 1
-            if sent[0] != start and shown:
-                cut.set_offsets(np.vstack([p.xy for p in shown.values()]))
-                cut.set_array(np.concatenate([p.depth for p in shown.values()]) * 1e3)
-            artists.append(cut)
+        artists = [*lines.artists(), top_trail, top_tip, title]
+        if engraving is not None:
+            artists.append(engraving.show(times[k]))
         return artists
 
     anim = FuncAnimation(fig, draw, frames=len(times), blit=False, repeat=False)
