@@ -61,9 +61,9 @@ def overrides(tmp_path: Path, storage: str, topics: list[str]) -> list[Parameter
             Parameter('use_sim_time', value=True)]
 
 
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
-    """Published values come back exactly, stamped with the sim time of /clock."""
+def record_round_trip(tmp_path: Path, storage: str) -> Path:
+    """Publish N_STATES states at sim time 5 s and N_WRENCHES wrenches at 5.75 s into a
+    bag_recorder; the bag written."""
     topics = ['joint_states', 'disturbance/applied', '/clock']
     with rosutil.ros_context() as (context, executor):
         source = Node('bag_source', context=context)
@@ -109,8 +109,11 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
         recorder.close()  # idempotent
         recorder.destroy_node()
         source.destroy_node()
+    return bag
 
-    assert bag == tmp_path / f'round_trip_{storage}'
+
+def check_round_trip_summary(bag: Path, storage: str) -> None:
+    """The round trip's counts, types, end stamp and custom_data."""
     summary = read_summary(bag)
     assert summary.storage == storage
     assert summary.counts == {'/clock': 2, '/joint_states': N_STATES,
@@ -129,6 +132,9 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     started = datetime.strptime(summary.custom_data['started_utc'], '%Y-%m-%dT%H:%M:%S.%fZ')
     assert abs(started.replace(tzinfo=UTC) - datetime.now(UTC)) < timedelta(minutes=5)
 
+
+def check_round_trip_messages(bag: Path) -> None:
+    """The round trip's messages: values exact, receive stamps in sim time."""
     decoded = read_messages(bag, 'joint_states')
     assert len(decoded) == N_STATES
     for k, (stamp, msg) in enumerate(decoded):
@@ -147,6 +153,15 @@ def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
     assert {m.header.frame_id for _, m in decoded} == {'tool_tip'}
     clocks = [common.stamp_ns(m.clock) for _, m in read_messages(bag, '/clock')]
     assert clocks == [5_000_000_000, 5_750_000_000]
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_round_trip_with_sim_time_stamps(tmp_path: Path, storage: str) -> None:
+    """Published values come back exactly, stamped with the sim time of /clock."""
+    bag = record_round_trip(tmp_path, storage)
+    assert bag == tmp_path / f'round_trip_{storage}'
+    check_round_trip_summary(bag, storage)
+    check_round_trip_messages(bag)
 
 
 def test_refuses_bad_configuration(tmp_path: Path) -> None:
