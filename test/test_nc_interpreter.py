@@ -11,13 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engraver_ros.nc.interpreter import (
-    DEFAULT_CONFIG,
-    InterpreterConfig,
-    ProgramError,
-    load_program,
-    parse_program,
-)
+from engraver_ros.nc.config import DEFAULT_CONFIG, InterpreterConfig
+from engraver_ros.nc.interpreter import load_program, parse_program
+from engraver_ros.nc.lexer import ProgramError
 from engraver_ros.nc.moves import (
     ArcFeed,
     Dwell,

@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 
 from engraver_ros.core.kinematics import Kinematics
 from engraver_ros.core.params import MachineParams
-from engraver_ros.nc.interpreter import InterpreterConfig, parse_program
+from engraver_ros.nc.config import InterpreterConfig
+from engraver_ros.nc.interpreter import parse_program
 from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
 from engraver_ros.nc.planner import PlanError, plan_program
 

@@ -6,7 +6,8 @@ import math
 
 from engraver_ros.core import MachineParams
 from engraver_ros.core.cutter import Spindle
-from engraver_ros.nc.interpreter import InterpreterConfig, parse_program
+from engraver_ros.nc.config import InterpreterConfig
+from engraver_ros.nc.interpreter import parse_program
 from engraver_ros.nc.run import load_program_run
 from engraver_ros.nc.spindle import STOPPED, SpindleTimeline
 

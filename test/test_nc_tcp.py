@@ -22,9 +22,11 @@ import pytest
 from engraver_ros.core.kinematics import Kinematics
 from engraver_ros.core.machine_kinematics import MachineKinematics
 from engraver_ros.core.params import MachineParams
+from engraver_ros.nc.config import InterpreterConfig
 from engraver_ros.nc.engrave import chamfer_program, wide_program
 from engraver_ros.nc.geometry import Arc, Line, Still
-from engraver_ros.nc.interpreter import InterpreterConfig, ProgramError, load_program, parse_program
+from engraver_ros.nc.interpreter import load_program, parse_program
+from engraver_ros.nc.lexer import ProgramError
 from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
 from engraver_ros.nc.planner import PlanError, PlannedPath, plan_program
 from engraver_ros.nc.report import format_report, plan_report, sample_plan

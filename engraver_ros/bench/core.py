@@ -43,8 +43,9 @@ def planning_figures(repeats: int = 3, samples: int = 5000) -> dict[str, float]:
     control rate (successive 1 ms steps, as the trajectory generator asks; best of 5)."""
     import statistics
 
+    from ..nc.config import InterpreterConfig
     from ..nc.engrave import long_program
-    from ..nc.interpreter import InterpreterConfig, parse_program
+    from ..nc.interpreter import parse_program
     from ..nc.planner import plan_program
     from ..nc.run import DEFAULT_WORK_OFFSET_M
 

@@ -16,7 +16,9 @@ from ..core.params import MachineParams
 from ..core.validate import positive, vec3
 from ..core.workpiece import WorkpieceSpec, ZMap
 from ..paths import program_file
-from .interpreter import InterpreterConfig, ProgramError, load_program
+from .config import InterpreterConfig
+from .interpreter import load_program
+from .lexer import ProgramError
 from .moves import Dwell, Program
 from .planner import PlanError, PlannedPath, plan_program
 from .spindle import SpindleTimeline
