@@ -54,7 +54,6 @@ from ..core.machine_simulate import ToolSample
 from ..core.params import MachineParams
 from ..core.trajectory import TipSample, Trajectory
 from ..core.validate import FloatArray, finite_float
-from .geometry import Vec3
 from .moves import Program, Source, Vec2
 from .profile import (
     Limits,
@@ -78,6 +77,7 @@ from .segments import (
     build_segments,
     where,
 )
+from .vectors import Vec3
 
 # FD_STEP_M, ROD_MARGIN, SAMPLE_STEP_*, Segment: re-exported from .segments
 __all__ = ['FD_STEP_M', 'FEED_SCALE_RANGE', 'ROD_MARGIN', 'SAMPLE_STEP_M', 'SAMPLE_STEP_RAD',

@@ -14,7 +14,7 @@ corner speeds, stops and rests.
    inside of the turn (its centre where the curves' offsets by rho meet), rho the
    largest (bisection) whose deviation from the programmed curves stays within
    0.999 P (measured along the blend, zoomed in on its largest value:
-   :func:`~engraver_ros.nc.geometry.blend_corner`). Other corners keep their point: G61,
+   :func:`~engraver_ros.nc.blend.blend_corner`). Other corners keep their point: G61,
    a helix or a line leaving the arc's plane, corners that reverse or turn less than
    1e-7 rad, corners without room; they pass at the corner speed below; under G61.1
    every block ends at rest;
@@ -52,20 +52,12 @@ import numpy as np
 from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
 from ..core.validate import FloatArray
-from .geometry import (
-    Arc,
-    Line,
-    Primitive,
-    Still,
-    Vec3,
-    blend_corner,
-    corner_fillet,
-    eval_arcs,
-    eval_lines,
-)
+from .blend import blend_corner, corner_fillet
+from .geometry import Arc, Line, Primitive, Still, eval_arcs, eval_lines
 from .joints import OUTSIDE_GANTRY, JointModel
 from .moves import VERTICAL, ArcFeed, Dwell, Program, Source, StraightFeed, Traverse, Vec2
 from .profile import PlanError
+from .vectors import Vec3
 
 __all__ = [
     'FD_STEP_M',
