@@ -23,7 +23,8 @@ from engraver_ros.core.params import MachineParams
 from engraver_ros.nc.config import InterpreterConfig
 from engraver_ros.nc.interpreter import parse_program
 from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
-from engraver_ros.nc.planner import PlanError, plan_program
+from engraver_ros.nc.planner import plan_program
+from engraver_ros.nc.profile import PlanError
 
 MACHINE = MachineParams()
 #: The same machine with rods that never bind: only the path limits shape the motion.

@@ -28,7 +28,8 @@ from engraver_ros.nc.geometry import Arc, Line, Still
 from engraver_ros.nc.interpreter import load_program, parse_program
 from engraver_ros.nc.lexer import ProgramError
 from engraver_ros.nc.moves import ArcFeed, StraightFeed, Traverse
-from engraver_ros.nc.planner import PlanError, PlannedPath, plan_program
+from engraver_ros.nc.planner import PlannedPath, plan_program
+from engraver_ros.nc.profile import PlanError
 from engraver_ros.nc.report import format_report, plan_report, sample_plan
 from engraver_ros.nc.run import load_program_run
 

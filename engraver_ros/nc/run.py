@@ -20,7 +20,8 @@ from .config import InterpreterConfig
 from .interpreter import load_program
 from .lexer import ProgramError
 from .moves import Dwell, Program
-from .planner import PlanError, PlannedPath, plan_program
+from .planner import PlannedPath, plan_program
+from .profile import PlanError
 from .spindle import SpindleTimeline
 
 __all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'PROGRAM_SCENARIO',

@@ -25,7 +25,8 @@ corner speeds, stops and rests.
    lengths along the path at samples every 2 mm (and 0.05 rad), short planar arcs (the
    blends) from the rods' gradient and Hessian in their plane at their middle (a bound
    over every direction of the plane); the same samples check the workspace before the
-   run, and the first block whose planned path leaves it is named (file:line).
+   run, and the first block whose planned path leaves it is named (file:line)
+   (:mod:`engraver_ros.nc.bounds`).
 
 Then the layout of the junctions (junction j is before segment j, junction len: the
 end): a dwell rests at its junction, which is a stop like the start, the end and the end
@@ -45,7 +46,6 @@ import math
 from collections.abc import Mapping
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -53,35 +53,22 @@ from ..core.kinematics import Kinematics
 from ..core.params import MachineParams
 from ..core.validate import FloatArray
 from .blend import blend_corner, corner_fillet
-from .geometry import Arc, Line, Primitive, Still, eval_arcs, eval_lines
+from .bounds import (
+    FD_STEP_M,
+    ROD_MARGIN,
+    IntArray,
+    Tips,
+    joint_derivatives,
+    sample_kinds,
+    speed_bounds,
+)
+from .geometry import Arc, Line, Primitive, Still
 from .joints import OUTSIDE_GANTRY, JointModel
 from .moves import VERTICAL, ArcFeed, Dwell, Program, Source, StraightFeed, Traverse, Vec2
 from .profile import PlanError
 from .vectors import Vec3
 
-__all__ = [
-    'FD_STEP_M',
-    'ROD_MARGIN',
-    'SAMPLE_STEP_M',
-    'SAMPLE_STEP_RAD',
-    'Segment',
-    'SegmentPlan',
-    'build_segments',
-    'where',
-]
-
-#: Share of each rod limit the planner plans to: the bounds are sampled along each
-#: primitive, the margin covers what lies between the samples.
-ROD_MARGIN = 0.98
-#: Sample spacing along a primitive for its rod bounds and the workspace check [m, rad].
-SAMPLE_STEP_M = 0.002
-SAMPLE_STEP_RAD = 0.05
-#: Step of the finite differences that give the rods' derivatives along the path [m].
-FD_STEP_M = 1.0e-4
-#: Shares of the acceleration bound tried for the tangential part (the rest is left to
-#: the speed-squared terms of curvature and of the IK).
-_TANGENTIAL_SHARES = (1.0, 0.7, 0.5, 0.3, 0.15)
-
+__all__ = ['Segment', 'SegmentPlan', 'build_segments', 'where']
 
 class Segment:
     """A primitive with its bounds: what the junction passes and the profiles need.
@@ -157,7 +144,6 @@ class SegmentPlan:
     """... and programmed feed [m/s] (inf: a rapid), as arrays (empty without motion)."""
 
 
-IntArray = np.ndarray[Any, np.dtype[np.int64]]
 # prim, move, feed, mode, tolerance, tilts at start and end
 _Raw = tuple[Primitive | None, int, float, str, float, Vec2, Vec2]
 # prim, move, feed, mode, tangent in, tilts at start and end
@@ -320,64 +306,35 @@ def _bound(motion: list[_Motion], program: Program, machine: MachineParams,
     """Each primitive's speed, acceleration and jerk bounds, as segments and as arrays
     (lengths, acc, jerk, hard, feed); the workspace check."""
     m = machine
-    count = len(motion)
-    # samples: lines and long arcs along their length (direction derivatives), short
-    # planar arcs (the blends) at their middle (bounds over every direction of their
-    # plane)
-    line_ix: list[int] = []
-    arc_ix: list[int] = []
-    arc_n: list[int] = []
-    small_ix: list[int] = []
-    lengths = [p.length for p, _, _, _, _ in motion]
-    speed = np.ones(count)
-    curv = np.zeros(count)
-    step, step_rad = SAMPLE_STEP_M, SAMPLE_STEP_RAD
-    for k, (prim, _, _, _, _) in enumerate(motion):
-        if isinstance(prim, Line):
-            line_ix.append(k)
-            if type(prim) is Still:
-                speed[k] = 0.0
-            continue
-        assert isinstance(prim, Arc)
-        speed[k] = prim.speed_max
-        curv[k] = prim.curvature_max
-        if prim.length <= step and prim.planar:
-            small_ix.append(k)
-        else:
-            arc_ix.append(k)
-            arc_n.append(max(math.ceil(prim.length / step), math.ceil(prim.angle / step_rad),
-                             4))
-    length_arr = np.array(lengths)
+    prims = [p for p, _, _, _, _ in motion]
+    kinds = sample_kinds(prims)
+    speed = kinds.speed
+    length_arr = np.array([p.length for p, _, _, _, _ in motion])
     # the tilts: tilt0 + s dtilt along each primitive
     tilt0 = np.array([t0 for _, _, _, t0, _ in motion], dtype=float)
     tilt1 = np.array([t1 for _, _, _, _, t1 in motion], dtype=float)
     dtilt = (tilt1 - tilt0) / length_arr[:, None]
     dtilt[np.all(tilt1 == tilt0, axis=1)] = 0.0
-    tilts = (tilt0, dtilt) if model.tcp else None
-    joints = len(model.names)
-    g1 = np.zeros((count, joints))
-    g2 = np.zeros((count, joints))
-    first_bad = np.full(count, -1, dtype=np.int64)  # a sample outside, per primitive
-    tips: dict[int, tuple[FloatArray, FloatArray | None, int]] = {}
-    if line_ix:
-        lines = [motion[k][0] for k in line_ix]
-        which = np.array(line_ix)
-        line_len = length_arr[which]
-        step_of = np.array([step_rad if type(p) is Still else step for p in lines])
-        idx, s = _sample_params(line_len, np.maximum(np.ceil(line_len / step_of), 1.0)
-                                .astype(np.int64))
-        p, d1, d2 = eval_lines(np.array([p.start_m for p in lines]),  # type: ignore[attr-defined]
-                               np.array([p.direction for p in lines]), idx, s)  # type: ignore[attr-defined]
-        _sampled_bounds(model, which, idx, s, p, d1, d2, tilts, g1, g2, first_bad, tips)
-    if arc_ix:
-        arcs = [motion[k][0] for k in arc_ix]
-        which = np.array(arc_ix)
-        idx, s = _sample_params(length_arr[which], np.array(arc_n))
-        p, d1, d2 = eval_arcs(arcs, idx, s)  # type: ignore[arg-type]
-        _sampled_bounds(model, which, idx, s, p, d1, d2, tilts, g1, g2, first_bad, tips)
-    if small_ix:
-        _planar_bounds(model, [motion[k][0] for k in small_ix], np.array(small_ix),  # type: ignore[misc]
-                       tilt0, g1, g2, first_bad, tips)
+    g1, g2, first_bad, tips = joint_derivatives(model, prims, kinds, length_arr, tilt0,
+                                                dtilt)
+    _refuse_outside(motion, program, model, first_bad, tips)
+    feed = np.array([f for _, _, f, _, _ in motion])
+    hard, acc = speed_bounds(m, model, speed, kinds.curv, g1, g2, feed)
+    if model.tcp:
+        # the joints' jerk (its first-order term |q'| jerk) within the path's jerk limit
+        # too; a pure rotary move has no tip speed to bound it otherwise
+        jerk = m.path_jerk_max_m_s3 / np.maximum(speed, np.max(g1, axis=1))
+    else:
+        jerk = m.path_jerk_max_m_s3 / speed
+    segs = [Segment(prim, mv, f, h, a, j, t0, (float(d[0]), float(d[1])), t1)
+            for (prim, mv, f, t0, t1), h, a, j, d
+            in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), dtilt, strict=True)]
+    return segs, (length_arr, acc, jerk, hard, feed)
+
+
+def _refuse_outside(motion: list[_Motion], program: Program, model: JointModel,
+                    first_bad: IntArray, tips: Tips) -> None:
+    """The first primitive with a sample outside the workspace is an error at its move."""
     bad = np.flatnonzero(first_bad >= 0)
     if len(bad):
         k = int(bad[0])
@@ -392,101 +349,6 @@ def _bound(motion: list[_Motion], program: Program, machine: MachineParams,
         raise PlanError(f'{where(move.source)}: the path leaves the {what} (tcp) at tip '
                         f'{where_tip} m in world, tilts A {math.degrees(tilt[0]):.6g} deg, '
                         f'B {math.degrees(tilt[1]):.6g} deg ({model.why(tip, tilt)})')
-    feed = np.array([f for _, _, f, _, _ in motion])
-    hard, acc = _speed_bounds(m, model, speed, curv, g1, g2, feed)
-    if model.tcp:
-        # the joints' jerk (its first-order term |q'| jerk) within the path's jerk limit
-        # too; a pure rotary move has no tip speed to bound it otherwise
-        jerk = m.path_jerk_max_m_s3 / np.maximum(speed, np.max(g1, axis=1))
-    else:
-        jerk = m.path_jerk_max_m_s3 / speed
-    segs = [Segment(prim, mv, f, h, a, j, t0, (float(d[0]), float(d[1])), t1)
-            for (prim, mv, f, t0, t1), h, a, j, d
-            in zip(motion, hard.tolist(), acc.tolist(), jerk.tolist(), dtilt, strict=True)]
-    return segs, (length_arr, acc, jerk, hard, feed)
-
-
-def _sampled_bounds(model: JointModel, which: IntArray, idx: IntArray, s: FloatArray,
-                    p: FloatArray, d1: FloatArray, d2: FloatArray,
-                    tilts: tuple[FloatArray, FloatArray] | None, g1: FloatArray,
-                    g2: FloatArray, first_bad: IntArray,
-                    tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
-    """|dq/ds|, |d2q/ds2| of the joints at samples p (derivatives d1, d2 along the path,
-    parameters s) maximised per primitive into g1, g2 (rows ``which``); the workspace at
-    each sample. ``tilts``: per primitive (tilt0, dtilt) in tcp, None in head_only.
-
-    Finite differences along the second-order Taylor curve p + e p' + e^2/2 p'' (the
-    first and second derivatives of q along it are q' and q''); the tilts are linear in
-    s.
-    """
-    h = FD_STEP_M
-    n = len(p)
-    pts = np.concatenate((p, p + h * d1 + 0.5 * h * h * d2, p - h * d1 + 0.5 * h * h * d2))
-    tl: FloatArray | None = None
-    if tilts is not None:
-        rows = which[idx]
-        t0, dt = tilts[0][rows], tilts[1][rows]
-        tl = t0 + s[:, None] * dt
-        tl = np.concatenate((tl, tl + h * dt, tl - h * dt))
-    q, poses, gantry = model.joints(pts, tl)
-    q0, qp, qm = q[:n], q[n:2 * n], q[2 * n:]
-    dq = np.abs(qp - qm) / (2.0 * h)
-    ddq = np.abs(qp - 2.0 * q0 + qm) / (h * h)
-    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
-    g1[which] = np.maximum.reduceat(dq, starts, axis=0)
-    g2[which] = np.maximum.reduceat(ddq, starts, axis=0)
-    _check_workspace(model, which, idx, p, None if tl is None else tl[:n], poses[:n],
-                     gantry[:n], first_bad, tips)
-
-
-def _planar_bounds(model: JointModel, arcs: list[Arc], which: IntArray, tilt0: FloatArray,
-                   g1: FloatArray, g2: FloatArray, first_bad: IntArray,
-                   tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
-    """Bounds of short planar arcs from the joints' first and second derivatives in the
-    arc's plane at its middle: |q'| <= |grad q in the plane|, |q''| <= the largest
-    |eigenvalue| of the plane's Hessian + curvature |grad q in the plane|. The arcs are
-    blends, of constant tilts (``tilt0``, per primitive, used in tcp)."""
-    h = FD_STEP_M
-    n = len(arcs)
-    ea = np.array([a.e1 for a in arcs])
-    eb = np.array([a.e2 for a in arcs])
-    mid = eval_arcs(arcs, np.arange(n), 0.5 * np.array([a.length for a in arcs]))[0]
-    r2 = 1.0 / math.sqrt(2.0)
-    offsets = [np.zeros_like(ea), h * ea, -h * ea, h * eb, -h * eb,
-               h * r2 * (ea + eb), -h * r2 * (ea + eb), h * r2 * (ea - eb),
-               -h * r2 * (ea - eb)]
-    pts = np.concatenate([mid + o for o in offsets])
-    tl = np.tile(tilt0[which], (9, 1)) if model.tcp else None
-    q, poses, gantry = model.joints(pts, tl)
-    q = q.reshape(9, n, q.shape[1])
-    q0 = q[0]
-    ja = (q[1] - q[2]) / (2.0 * h)
-    jb = (q[3] - q[4]) / (2.0 * h)
-    haa = (q[1] - 2.0 * q0 + q[2]) / (h * h)
-    hbb = (q[3] - 2.0 * q0 + q[4]) / (h * h)
-    # second derivative along (ea + eb)/sqrt2 and (ea - eb)/sqrt2: (haa + hbb)/2 +- hab
-    hab = ((q[5] - 2.0 * q0 + q[6]) - (q[7] - 2.0 * q0 + q[8])) / (2.0 * h * h)
-    grad = np.hypot(ja, jb)
-    spectral = np.abs(0.5 * (haa + hbb)) + np.hypot(0.5 * (haa - hbb), hab)
-    curv = np.array([a.curvature_max for a in arcs])[:, None]
-    g1[which] = grad
-    g2[which] = spectral + curv * grad
-    _check_workspace(model, which, np.arange(n), mid, None if tl is None else tl[:n],
-                     poses[:n], gantry[:n], first_bad, tips)
-
-
-def _check_workspace(model: JointModel, which: IntArray, idx: IntArray, p: FloatArray,
-                     tl: FloatArray | None, poses: FloatArray, gantry: FloatArray,
-                     first_bad: IntArray,
-                     tips: dict[int, tuple[FloatArray, FloatArray | None, int]]) -> None:
-    code = model.violations(poses, gantry)
-    if not np.any(code):
-        return
-    for i in np.flatnonzero(code):
-        k = int(which[idx[i]])
-        if first_bad[k] < 0:
-            first_bad[k] = i
-            tips[k] = (p[i], None if tl is None else tl[i], int(code[i]))
 
 
 def _layout(prims: list[_Prim], segs: list[Segment], machine: MachineParams,
@@ -563,45 +425,3 @@ def _corner_speed(machine: MachineParams, model: JointModel, dt: float, a: Segme
     return cap
 
 
-def _sample_params(lengths: FloatArray, intervals: IntArray) -> tuple[IntArray, FloatArray]:
-    """(primitive index, parameter) of every sample: intervals + 1 per primitive, evenly
-    spaced over its length, ends included."""
-    counts = intervals + 1
-    idx = np.repeat(np.arange(len(lengths)), counts)
-    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    local = np.arange(int(counts.sum())) - first[idx]
-    return idx, lengths[idx] * local / intervals[idx]
-
-
-def _speed_bounds(m: MachineParams, model: JointModel, speed: FloatArray, curv: FloatArray,
-                  g1: FloatArray, g2: FloatArray, feed: FloatArray
-                  ) -> tuple[FloatArray, FloatArray]:
-    """Each primitive's speed cap and tangential acceleration bound [m/s, m/s^2].
-
-    Speed: |p'| v <= path speed, |q'| v <= rod rate. Acceleration of the path parameter
-    a: |p'| |a| + |p''| v^2 <= path acceleration and |q'| |a| + |q''| v^2 <= rod
-    acceleration, the tangential share of the bound taken from _TANGENTIAL_SHARES (the
-    largest that leaves the speed at its cap or the feed).
-    """
-    v_rod = model.velocity_max * ROD_MARGIN  # per joint
-    a_rod = model.acceleration_max * ROD_MARGIN
-    with np.errstate(divide='ignore', invalid='ignore'):
-        v_caps = np.minimum(m.path_velocity_max_m_s / speed, np.min(v_rod / g1, axis=1))
-        a_full = np.minimum(m.path_acceleration_max_m_s2 / speed, np.min(a_rod / g1, axis=1))
-        best_v = np.full(len(speed), -1.0)
-        best_a = np.zeros(len(speed))
-        done = np.zeros(len(speed), dtype=bool)
-        want = np.minimum(v_caps, feed)
-        for share in _TANGENTIAL_SHARES:
-            acc = share * a_full
-            room = np.where(curv > 0, (m.path_acceleration_max_m_s2 - speed * acc) / curv,
-                            np.inf)
-            rod_room = np.where(g2 > 0, (a_rod - g1 * acc[:, None]) / g2, np.inf)
-            room = np.minimum(room, np.min(rod_room, axis=1))
-            v_acc = np.sqrt(np.maximum(room, 0.0))
-            v = np.minimum(v_caps, v_acc)
-            better = ~done & ((best_v < 0) | (v > best_v * 1.0001))
-            best_v = np.where(better, v, best_v)
-            best_a = np.where(better, acc, best_a)
-            done |= v_acc >= want
-    return best_v, best_a
