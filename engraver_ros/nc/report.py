@@ -229,6 +229,14 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
         time), the largest deviation from the programmed path and where, the path modes.
     """
     smp = samples if samples is not None else sample_plan(run, machine, rate_hz)
+    limits, extra = _limit_peaks(smp, machine)
+    return {**_program_figures(run, smp, rate_hz), **limits,
+            'deviation': _deviation(run, smp), **extra}
+
+
+def _program_figures(run: ProgramRun, smp: PlanSamples, rate_hz: float) -> dict[str, Any]:
+    """The report's program and plan: file, moves, segments, path modes, feeds, duration
+    and lengths."""
     prog, path = run.program, run.path
     moves = {name: sum(isinstance(m, cls) for m in prog.moves) for cls, name in _KINDS}
     moves['total'] = len(prog.moves)
@@ -241,31 +249,6 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
     modes = sorted({m.path.mode for m in motion})
     tolerances = sorted({m.path.tolerance_m for m in motion if m.path.mode == 'G64'})
     feeds = [m.feed_m_s for m in motion if not isinstance(m, Traverse) and m.feed_m_s]
-    speed = np.linalg.norm(smp.velocity_m_s, axis=1)
-    accel = np.linalg.norm(smp.acceleration_m_s2, axis=1)
-    rods: dict[str, Any] = {}
-    for i in range(3):
-        rods[f'rod{i + 1}'] = {
-            'length_min_m': float(smp.rod_length_m[:, i].min()),
-            'length_max_m': float(smp.rod_length_m[:, i].max()),
-            'velocity': _peak(np.abs(smp.rod_velocity_m_s[:, i]),
-                              machine.rod_velocity_max_m_s, smp, 'm_s'),
-            'acceleration': _peak(np.abs(smp.rod_acceleration_m_s2[:, i]),
-                                  machine.rod_acceleration_max_m_s2, smp, 'm_s2'),
-        }
-    path_v = _peak(speed, machine.path_velocity_max_m_s, smp, 'm_s')
-    path_a = _peak(accel, machine.path_acceleration_max_m_s2, smp, 'm_s2')
-    rod_v = max(r['velocity']['ratio'] for r in rods.values())
-    rod_a = max(r['acceleration']['ratio'] for r in rods.values())
-    j = int(np.argmax(smp.deviation_m))
-    texts = {m.source.line: m.source.text for m in prog.moves}
-    dev_line = int(smp.line[j])
-    ratio_max = max(path_v['ratio'], path_a['ratio'], rod_v, rod_a)
-    extra: dict[str, Any] = {}
-    if smp.mode == 'tcp':
-        extra = _tcp_report(smp, machine)
-        ratio_max = max(ratio_max, extra['gantry_velocity_ratio'],
-                        extra['gantry_acceleration_ratio'])
     return {
         'program_file': prog.file,
         'program_sha256': prog.sha256,
@@ -286,17 +269,54 @@ def plan_report(run: ProgramRun, machine: MachineParams, rate_hz: float,
         'programmed_length_m': lengths['traverse'] + lengths['feed'],
         'traverse_length_m': lengths['traverse'],
         'feed_length_m': lengths['feed'],
+    }
+
+
+def _limit_peaks(smp: PlanSamples, machine: MachineParams
+                 ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The path's and each rod's peaks against the limits, the largest ratio; and in tcp
+    the gantry's and the tilts' figures (:func:`_tcp_report`)."""
+    speed = np.linalg.norm(smp.velocity_m_s, axis=1)
+    accel = np.linalg.norm(smp.acceleration_m_s2, axis=1)
+    rods: dict[str, Any] = {}
+    for i in range(3):
+        rods[f'rod{i + 1}'] = {
+            'length_min_m': float(smp.rod_length_m[:, i].min()),
+            'length_max_m': float(smp.rod_length_m[:, i].max()),
+            'velocity': _peak(np.abs(smp.rod_velocity_m_s[:, i]),
+                              machine.rod_velocity_max_m_s, smp, 'm_s'),
+            'acceleration': _peak(np.abs(smp.rod_acceleration_m_s2[:, i]),
+                                  machine.rod_acceleration_max_m_s2, smp, 'm_s2'),
+        }
+    path_v = _peak(speed, machine.path_velocity_max_m_s, smp, 'm_s')
+    path_a = _peak(accel, machine.path_acceleration_max_m_s2, smp, 'm_s2')
+    rod_v = max(r['velocity']['ratio'] for r in rods.values())
+    rod_a = max(r['acceleration']['ratio'] for r in rods.values())
+    ratio_max = max(path_v['ratio'], path_a['ratio'], rod_v, rod_a)
+    extra: dict[str, Any] = {}
+    if smp.mode == 'tcp':
+        extra = _tcp_report(smp, machine)
+        ratio_max = max(ratio_max, extra['gantry_velocity_ratio'],
+                        extra['gantry_acceleration_ratio'])
+    return {
         'path_velocity': path_v,
         'path_acceleration': path_a,
         'rods': rods,
         'rod_velocity_ratio': rod_v,
         'rod_acceleration_ratio': rod_a,
         'limit_ratio_max': ratio_max,
-        'deviation': {'max_m': _f(smp.deviation_m[j]), 'time_s': float(smp.time_s[j]),
-                      'line': dev_line, 'text': texts.get(dev_line, ''),
-                      'position_m': [float(x) for x in smp.position_m[j]]},
-        **extra,
-    }
+    }, extra
+
+
+def _deviation(run: ProgramRun, smp: PlanSamples) -> dict[str, Any]:
+    """The largest deviation from the programmed path: its time, line and position."""
+    prog = run.program
+    j = int(np.argmax(smp.deviation_m))
+    texts = {m.source.line: m.source.text for m in prog.moves}
+    dev_line = int(smp.line[j])
+    return {'max_m': _f(smp.deviation_m[j]), 'time_s': float(smp.time_s[j]),
+            'line': dev_line, 'text': texts.get(dev_line, ''),
+            'position_m': [float(x) for x in smp.position_m[j]]}
 
 
 def _tcp_report(smp: PlanSamples, machine: MachineParams) -> dict[str, Any]:
