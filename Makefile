@@ -18,9 +18,12 @@ $(STAMP): $(SOURCES)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation .
 	touch $(STAMP)
 
-## test: the whole test suite (what CI runs)
+## test: the whole test suite (what CI runs): every file but the wall-clock (realtime)
+## tests on TEST_WORKERS processes, then those alone, on a machine its own tests do not load
+TEST_WORKERS ?= 2
 test: install
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not realtime' test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m realtime test
 
 ## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six
 ## nodes, recorded to a bag under bags/
