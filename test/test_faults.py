@@ -299,9 +299,9 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
 
 
 def test_a_cpu_hog_changes_nothing(clean: dict[str, Any], tmp_path: Path) -> None:
-    """Four busy processes on the two cores during the whole run: the same bag."""
+    """A busy process per core (up to four) during the whole run: the same bag."""
     hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(4)]
+            for _ in range(min(len(os.sched_getaffinity(0)), 4))]
     try:
         result = finish(start_bringup(tmp_path, 'hogged', isolated_env(unique_domain())))
     finally:

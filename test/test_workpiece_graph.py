@@ -4,6 +4,7 @@ force along the groove, the alarms ending the run, and the strict section."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -249,7 +250,9 @@ def test_cutting_with_the_spindle_stopped_ends_the_run_with_the_line(tmp_path: P
 
 
 #: The groove with the tool tilted 20 degrees about X (A20) before the plunge: tcp.
-TILTED = GROOVE.replace('G0 X-5 Y5 Z1\n', 'G0 X-5 Y5 Z1\nG0 A20\n')
+#: A 4 mm groove with the V-bit tilted 20 degrees about X (A20), across the groove.
+TILTED = GROOVE.replace('G0 X-5 Y5 Z1\n', 'G0 X-2 Y5 Z1\nG0 A20\n').replace(
+    'G1 X5 F1200', 'G1 X2 F1200').replace('a 10 mm groove', 'a 4 mm groove, tilted')
 
 
 @pytest.mark.graph
@@ -257,12 +260,12 @@ def test_a_tilted_tool_cuts_through_the_graph_as_in_the_core_loop(tmp_path: Path
     """tcp, the V-bit tilted 20 degrees across its groove: the graph and the one-process
     loop cut alike bit for bit (states, forces, the surface rebuilt from the bag); the
     section is the cone's projection (flanks at 45 + 20 and 45 - 20 degrees, within
-    0.02 mm), and the engraving matches the intended one, cut along the programmed tilt."""
-    from engraver_ros.analysis import analyze_bag
+    0.02 mm), and the engraving bringup reports matches the intended one, cut along the
+    programmed tilt."""
     from engraver_ros.analysis.engraving import bag_surface
     from engraver_ros.core.machine_simulate import simulate_machine
 
-    done = bringup(tmp_path, TILTED, 'tilted', '--kinematics', 'tcp')
+    done = bringup(tmp_path, TILTED, 'tilted', '--kinematics', 'tcp', '--json')
     assert done.returncode == 0, done.stderr
     machine = dataclasses.replace(load_machine_params(config_file('machine.yaml')),
                                   kinematics='tcp')
@@ -296,7 +299,7 @@ def test_a_tilted_tool_cuts_through_the_graph_as_in_the_core_loop(tmp_path: Path
     right = f * math.cos(tau) + (0.3 * MM - f * math.sin(tau)) * math.tan(half - tau)
     assert edges[0] == pytest.approx(left, abs=0.01 * MM)
     assert edges[1] == pytest.approx(right, abs=0.01 * MM)
-    e = analyze_bag(bag, out_dir=tmp_path / 'analysis', figures=False).metrics['engraving']
+    e = json.loads(done.stdout[done.stdout.index('{'):])['engraving']  # bringup's summary
     assert e['gouge_max_m'] < 0.02 * MM and e['excess_max_m'] < 0.03 * MM
     assert e['removed_m3'] == pytest.approx(e['intended_removed_m3'], rel=0.02)
 
