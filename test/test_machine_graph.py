@@ -89,9 +89,11 @@ def scenario_text(program: Path) -> str:
 
 
 def bringup(folder: Path, name: str, *args: str) -> dict[str, Any]:
+    """bringup's JSON of a run of the six nodes in one process (``--composed``: their bag
+    holds the six processes' messages, test_faults; a third of the CPU)."""
     out = subprocess.run(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--output-dir', str(folder),
-         '--name', name, '--quiet', '--json', '--timeout-s', '200', *args],
+         '--name', name, '--quiet', '--json', '--timeout-s', '200', '--composed', *args],
         capture_output=True, text=True, timeout=300, env=isolated_env(unique_domain()),
         cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr

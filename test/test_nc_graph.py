@@ -93,6 +93,9 @@ def program_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     folder = tmp_path_factory.mktemp('nc_graph')
     program = folder / 'square_arc.ngc'
     program.write_text(PROGRAM)
+    # six processes: the stopped-generator run's bytes are compared with these (a run of
+    # the six nodes in one process, --composed, records strings without DDS's trailing
+    # padding)
     done = run_bringup(folder, program, 'program')
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout[done.stdout.index('{'):])
@@ -291,7 +294,7 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     planner's samples at the plant's steps, whatever the rate)."""
     rate_hz = 250.0
     done = run_bringup(tmp_path, REPO / 'config' / 'programs' / 'paper_circle.ngc', 'circle',
-                       '--rate-hz', f'{rate_hz:g}')
+                       '--rate-hz', f'{rate_hz:g}', '--composed')
     assert done.returncode == 0, done.stderr
     bag = tmp_path / 'circle'
     statuses = messages(bag, '/nc/status')
@@ -346,7 +349,7 @@ def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -
     program = tmp_path / 'p.ngc'
     program.write_text(PROGRAM)
     domain = unique_domain()
-    proc = start_bringup(tmp_path, program, 'retimed', domain)
+    proc = start_bringup(tmp_path, program, 'retimed', domain, '--composed')
     with ros_context(domain) as (ctx, ex):
         node, now = clock_watch(ctx, ex)
         assert spin_until(ex, lambda: now[0] >= 0.3, timeout_s=120.0)

@@ -55,13 +55,15 @@ SPEC = WorkpieceSpec.from_mapping({'material': 'mdf', 'stock_size_m': [0.05, 0.0
 
 def bringup(folder: Path, program: str, name: str, *extra: str
             ) -> subprocess.CompletedProcess[str]:
+    """``program`` through the six nodes in one process (``--composed``: its bag holds
+    the six processes' messages, test_faults; a third of the CPU), cutting SPEC's stock."""
     (folder / f'{name}.ngc').write_text(program)
     (folder / 'workpiece.yaml').write_text(WORKPIECE)
     return subprocess.run(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--program',
          str(folder / f'{name}.ngc'), '--params-file', 'computed_torque.yaml', '--params-file',
          str(folder / 'workpiece.yaml'), '--output-dir', str(folder), '--name', name,
-         '--quiet', '--timeout-s', '240', *extra],
+         '--quiet', '--timeout-s', '240', '--composed', *extra],
         capture_output=True, text=True, env=isolated_env(unique_domain()), cwd=REPO, timeout=300)
 
 
@@ -249,7 +251,6 @@ def test_cutting_with_the_spindle_stopped_ends_the_run_with_the_line(tmp_path: P
     assert 'program line 7: cutting with the spindle stopped' in done.stderr, done.stderr
 
 
-#: The groove with the tool tilted 20 degrees about X (A20) before the plunge: tcp.
 #: A 4 mm groove with the V-bit tilted 20 degrees about X (A20), across the groove.
 TILTED = GROOVE.replace('G0 X-5 Y5 Z1\n', 'G0 X-2 Y5 Z1\nG0 A20\n').replace(
     'G1 X5 F1200', 'G1 X2 F1200').replace('a 10 mm groove', 'a 4 mm groove, tilted')
