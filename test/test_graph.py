@@ -23,14 +23,14 @@ STEPS = round(DURATION_S * 1000)
 SCENARIO = circle_scenario('graph_test', DURATION_S)
 
 
-def start(tmp: Path, name: str, law_file: str, mode: str = 'lockstep'
+def start(tmp: Path, name: str, law_file: str, mode: str = 'lockstep', *extra: str
           ) -> subprocess.Popen[str]:
     scenario = tmp / 'graph_test.yaml'
     scenario.write_text(SCENARIO)
     return subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', law_file, '--output-dir', str(tmp), '--name', name, '--quiet',
-         '--json', '--timeout-s', '150', '--mode', mode],
+         '--json', '--timeout-s', '150', '--mode', mode, *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=isolated_env(unique_domain()), cwd=REPO)
 
@@ -47,9 +47,10 @@ def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
-    """The two laws' runs, at once (lockstep: neither depends on the other's load)."""
-    ct, pd = (start(tmp_path_factory.mktemp(name), name, law)
-              for name, law in (('ct', 'computed_torque.yaml'), ('pd', 'pd.yaml')))
+    """The two laws' runs, at once (lockstep: neither depends on the other's load): six
+    processes, and pd's six nodes in one process (--composed, a third of the CPU)."""
+    ct = start(tmp_path_factory.mktemp('ct'), 'ct', 'computed_torque.yaml')
+    pd = start(tmp_path_factory.mktemp('pd'), 'pd', 'pd.yaml', 'lockstep', '--composed')
     return {'ct': result(ct), 'pd': result(pd)}
 
 
