@@ -18,12 +18,12 @@ $(STAMP): $(SOURCES)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation .
 	touch $(STAMP)
 
-## test: the whole test suite (what CI runs): every file but the wall-clock (realtime)
-## tests on TEST_WORKERS processes, then those alone, on a machine its own tests do not load
+## test: the whole test suite (what CI runs): every test but those marked alone on
+## TEST_WORKERS processes (a file per worker), then those alone (from the files that mark any)
 TEST_WORKERS ?= 2
 test: install
-	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not realtime' test
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m realtime test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m alone $$(grep -l 'mark\.alone' test/test_*.py)
 
 ## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six
 ## nodes, recorded to a bag under bags/

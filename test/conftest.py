@@ -21,9 +21,10 @@ from engraver_ros.core import Kinematics, MachineParams
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line('markers', 'graph: runs ROS 2 nodes, in the test process or as '
                             'processes (-m "not graph": the unit tests alone)')
-    config.addinivalue_line('markers', 'realtime: the nodes on the wall clock (mode realtime): '
-                            'make test runs these apart, after the others, on a machine not '
-                            'loaded by its own tests')
+    config.addinivalue_line('markers', 'realtime: the nodes on the wall clock (mode realtime)')
+    config.addinivalue_line('markers', 'alone: needs the machine to itself (an in-process '
+                            'realtime graph, whose one executor a loaded machine starves): '
+                            'make test runs these after the others, one at a time')
 
 
 @pytest.fixture(scope='session')

@@ -373,6 +373,7 @@ def test_a_refusal_is_explained_at_once_and_a_flood_of_them_logged_once_per_seco
 
 @pytest.mark.graph
 @pytest.mark.realtime
+@pytest.mark.alone
 def test_a_realtime_plant_waits_for_its_first_command_and_does_not_brake() -> None:
     """Realtime: the ticks before the first command (the controller answers the first
     state) take no step and no brake; the first command starts the steps."""
@@ -561,6 +562,7 @@ def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tupl
 
 @pytest.mark.graph
 @pytest.mark.realtime
+@pytest.mark.alone
 def test_realtime_graph_in_process_steps_on_the_wall_clock() -> None:
     """Realtime: the plant ticks on its own wall schedule, never faster than real time."""
     rate, duration = 200.0, 0.5
@@ -699,6 +701,7 @@ def test_serve_deadline_runs_a_due_schedule_once_and_returns_the_wait() -> None:
 
 @pytest.mark.graph
 @pytest.mark.realtime
+@pytest.mark.alone
 def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> None:
     """Realtime: commands stop (the controller is gone) -> after command_timeout_s the rods
     are held at their lengths, at rest, with no actuator force, and ERROR is reported; a

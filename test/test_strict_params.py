@@ -415,7 +415,7 @@ def test_bringup_runs_at_500_hz_through_the_cli(tmp_path: Path) -> None:
     out = subprocess.run(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(short),
          '--rate-hz', '500', '--output-dir', str(tmp_path), '--name', 'r500', '--quiet',
-         '--json', '--timeout-s', '120'],
+         '--json', '--timeout-s', '120', '--composed'],  # the nodes' own arguments, one process
         capture_output=True, text=True, timeout=180, env=isolated_env(unique_domain()),
         cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr

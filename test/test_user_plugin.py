@@ -163,7 +163,8 @@ def user_suite(tmp_path_factory: pytest.TempPathFactory) -> UserSuite:
     scenario = _duration_file(None, None, 0.6, root)
     builtin = subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
-         '--law', 'pd', '--output-dir', str(root / 'builtin'), '--name', 'pd', '--quiet'],
+         '--law', 'pd', '--output-dir', str(root / 'builtin'), '--name', 'pd', '--quiet',
+         '--composed'],  # the six nodes in one process: a third of the CPU, the same values
         env=isolated_env(unique_domain()), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     env = isolated_env(unique_domain())
