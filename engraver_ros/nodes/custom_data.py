@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from typing import Any
 
-__all__ = ['REPORTING_NODES', 'custom_data_of']
+__all__ = ['REPORTING_NODES', 'custom_data_of', 'plant_report']
 
 #: The nodes whose first /diagnostics report of what they run goes into the bag's
 #: custom_data: node name -> the value that marks such a report.
@@ -66,3 +67,16 @@ def _same(key: str, given: str, reported: str) -> bool:
     if key == 'seed' and reported == 'none':
         return True  # the disturbance has no seed: a run.seed has nothing to say
     return given == reported
+
+
+def plant_report(machine: Any, disturbance: Mapping[str, Any], scenario: str,
+                 duration_s: float, rate_hz: float, mode: str,
+                 workpiece: Mapping[str, Any] | None) -> dict[str, str]:
+    """What the plant runs, as built, for its /diagnostics (the values custom_data_of reads
+    into the bag): the machine's parameters, the disturbance, the scenario, its length
+    [s], the rate [Hz], the mode, the kinematics and the workpiece (``{}``: none)."""
+    return {'machine_json': json.dumps(machine.as_parameters(), default=list),
+            'disturbance_json': json.dumps(disturbance, default=list),
+            'scenario': str(scenario), 'duration_s': repr(float(duration_s)),
+            'rate_hz': repr(rate_hz), 'mode': mode, 'kinematics': machine.kinematics,
+            'workpiece_json': json.dumps(workpiece or {}, default=list)}

@@ -35,6 +35,7 @@ __all__ = [
     'point_msg',
     'pose_msg',
     'read_joint_reference',
+    'read_push',
     'read_tip_reference',
     'read_tool_reference',
     'read_wrench',
@@ -348,4 +349,24 @@ def read_wrench(msg: Any) -> Vec:
         raise BadMessage(f'disturbance/wrench: non-finite value {list(force)}')
     if any(v != 0.0 for v in torque):
         raise BadMessage('disturbance/wrench: a torque is not supported (force at the tip only)')
+    return force
+
+
+def read_push(msg: Any, current_ns: int, window_s: float, max_n: float) -> Vec:
+    """A push from outside (disturbance/wrench): its force [N] (:func:`read_wrench`),
+    unstamped (stamp 0, as from a terminal) or stamped within ``window_s`` [s] of the
+    plant's step ``current_ns`` [ns], and no larger than ``max_n`` [N].
+
+    Raises:
+        BadMessage: what read_wrench refuses, a stamp out of the window, or too large.
+    """
+    force = read_wrench(msg)
+    stamp = stamp_ns(msg.header.stamp)
+    if stamp != 0 and abs(stamp - current_ns) > window_s * 1e9:
+        raise BadMessage(f'disturbance/wrench stamped {stamp} ns, more than '
+                         f'{window_s:g} s from the plant\'s {current_ns} ns', 'out_of_window')
+    magnitude = math.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2)
+    if magnitude > max_n:
+        raise BadMessage(f'disturbance/wrench of {magnitude:.6g} N exceeds '
+                         f'machine.external_force_max_n = {max_n:g} N', 'too_large')
     return force

@@ -9,9 +9,6 @@ workpiece/markers at SURFACE_RATE_HZ of sim time; docs/workpiece.md).
 
 from __future__ import annotations
 
-import bisect
-import json
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -20,33 +17,25 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from ..contract import BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
-from ..core import (
-    Kinematics,
-    PlantDivergedError,
-    make_disturbance,
-)
+from ..core import Kinematics, PlantDivergedError, make_disturbance
 from ..core.cutter import CutAlarm, CutRun
 from ..core.kernel import Vec
 from ..core.machine_kinematics import cut_axis
 from ..core.machine_plant import Vec5, make_machine_plant
 from ..core.stats import LoopStats
 from ..viz.surface import surface_markers
+from .custom_data import plant_report
 from .diagnostics import Diagnostics
-from .messages import joint_state, pose_msg, read_wrench, wrench_msg
-from .parameters import (
-    declare,
-    declare_machine,
-    declare_rate_and_mode,
-    declare_stamp_window,
-)
+from .messages import joint_state, pose_msg, read_push, wrench_msg
+from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .plant_scenario import declare_disturbance_spec, declare_workpiece, program_cut
-from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, control_qos
+from .program_status import ProgramLines, read_nc_status
+from .qos import DATA_QOS, LIVE_DATA_QOS, LOCKSTEP_QOS, PUSH_QOS, control_qos
 from .readers import readers_matched, subscriber_nodes
 from .runner import WithHooks, run_node
 from .stamps import StampGate, to_time
@@ -101,7 +90,7 @@ class PlantSimulator(Node, WithHooks):
         workpiece = declare_workpiece(self)
         #: the workpiece's cut (None: nothing is cut); its lines from nc/status
         self.cut: CutRun | None = None
-        self.status_lines: tuple[list[int], list[int]] = ([], [])  # steps, lines
+        self.status_lines = ProgramLines()
         end_s, self.cut, piece = program_cut(spec, workpiece, machine, self.rate_hz,
                                              self.follows_program, self.line_at_step)
         if end_s is not None:
@@ -117,21 +106,15 @@ class PlantSimulator(Node, WithHooks):
         self._create_publishers(machine.kinematics)
         self.diagnostics = Diagnostics(self, refresh=self.update_values)
         # what this plant runs, as built (the recorder writes it into the bag's metadata)
-        self.diagnostics.values.update({
-            'machine_json': json.dumps(machine.as_parameters(), default=list),
-            'disturbance_json': json.dumps(disturbance_spec, default=list),
-            'scenario': str(scenario_name), 'duration_s': repr(float(self.duration_s)),
-            'rate_hz': repr(self.rate_hz), 'mode': self.mode,
-            'kinematics': machine.kinematics,
-            'workpiece_json': json.dumps(workpiece if piece is not None else {},
-                                         default=list)})
+        self.diagnostics.values.update(plant_report(
+            machine, disturbance_spec, scenario_name, self.duration_s, self.rate_hz,
+            self.mode, workpiece if piece is not None else None))
         subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop, forward=self.pub_received)
         if self.follows_program or self.cut is not None:
             subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
                               self.diagnostics.drop)
-        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench,
-                          QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+        subscribe_decoded(self, 'disturbance/wrench', self.on_wrench, PUSH_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()
         # messages filled in place each step (no construction on the critical path)
@@ -407,20 +390,14 @@ class PlantSimulator(Node, WithHooks):
 
     def line_at_step(self, k: int) -> int:
         """The program line at step ``k``: the newest nc/status's at or before it."""
-        steps, lines = self.status_lines
-        i = bisect.bisect_right(steps, k)
-        return lines[i - 1] if i else 0
+        return self.status_lines.at(k)
 
     def on_nc_status(self, msg: Any) -> None:
         """A program's status: the run's end (its last step) as known up to its stamp."""
         try:
-            values = {kv.key: kv.value for kv in msg.status[0].values}
-            end = values['end_step']
-            stamp = stamp_ns(msg.header.stamp)
-            end_step = None if end == 'none' else int(end)
-        except (IndexError, KeyError, ValueError) as err:
-            self.diagnostics.drop('bad_nc_status', BadMessage(f'nc/status: {err!r}',
-                                                              'undecodable'))
+            stamp, end_step, line = read_nc_status(msg)
+        except BadMessage as err:
+            self.diagnostics.drop('bad_nc_status', err)
             return
         step = step_of(stamp, self.rate_hz)
         try:  # a stray status (another writer, a far-future stamp) must not move the end
@@ -433,10 +410,7 @@ class PlantSimulator(Node, WithHooks):
             return
         self.status_gate.accept(stamp)
         self.status_through = step
-        steps, lines = self.status_lines
-        if not steps or lines[-1] != int(values['line']):
-            steps.append(step)
-            lines.append(int(values['line']))
+        self.status_lines.add(step, line)
         if self.follows_program:
             self.total_steps = end_step
         if self.waiting_status and self.running and self._program_goes_on():
@@ -591,18 +565,8 @@ class PlantSimulator(Node, WithHooks):
         the current step; larger than ``machine.external_force_max_n``: dropped, counted.
         """
         try:
-            force = read_wrench(msg)
-            stamp = stamp_ns(msg.header.stamp)
-            current = step_stamp(self.plant.steps, self.rate_hz)
-            if stamp != 0 and abs(stamp - current) > self.stamp_window_s * 1e9:
-                raise BadMessage(f'disturbance/wrench stamped {stamp} ns, more than '
-                                 f'{self.stamp_window_s:g} s from the plant\'s {current} ns',
-                                 'out_of_window')
-            magnitude = math.sqrt(force[0] ** 2 + force[1] ** 2 + force[2] ** 2)
-            if magnitude > self.external_force_max_n:
-                raise BadMessage(f'disturbance/wrench of {magnitude:.6g} N exceeds '
-                                 f'machine.external_force_max_n = {self.external_force_max_n:g}'
-                                 ' N', 'too_large')
+            force = read_push(msg, step_stamp(self.plant.steps, self.rate_hz),
+                              self.stamp_window_s, self.external_force_max_n)
         except BadMessage as err:
             self.diagnostics.drop('bad_wrench', err)
             return

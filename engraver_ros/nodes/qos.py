@@ -18,6 +18,7 @@ __all__ = [
     'LIVE_TOPICS',
     'LOCKSTEP_QOS',
     'MODES',
+    'PUSH_QOS',
     'READER_DEPTH',
     'READER_QOS',
     'REALTIME_QOS',
@@ -87,6 +88,9 @@ def control_qos(mode: str) -> QoSProfile:
     """QoS of the control path's readers: every sample in lockstep, the latest in realtime."""
     return REALTIME_QOS if mode == 'realtime' else LOCKSTEP_QOS
 
+
+#: The plant's reader of pushes from outside (disturbance/wrench): rclpy's default.
+PUSH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 #: References are produced ahead of the plant: keep them for late joiners too.
 REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
