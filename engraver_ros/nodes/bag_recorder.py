@@ -125,7 +125,8 @@ class BagRecorder(Node, WithHooks):
     """
 
     def __init__(self, *, process_args: Sequence[str] | None = None, **kwargs: Any) -> None:
-        """Declare the parameters, open the bag and subscribe.
+        """Declare the parameters, open the bag and subscribe (long by design: the node's
+        set-up in the ros2/examples order, each parameter beside what reads it).
 
         Args:
             process_args: Command line the parameter files are read from for the bag's

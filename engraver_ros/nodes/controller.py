@@ -93,6 +93,12 @@ class Controller(Node, WithHooks):
     """
 
     def __init__(self, **kwargs: Any) -> None:
+        """Declare the law's parameters, its readers and writer, and its timers.
+
+        Longer than a function should be, by design: the node's whole set-up in the
+        ros2/examples order (parameters with their descriptors, publishers and
+        subscriptions, timers), each parameter declared beside what reads it.
+        """
         super().__init__('controller', **kwargs)
         self.rate_hz, self.mode = declare_rate_and_mode(self)
         self.machine: MachineParams = declare_machine(self)

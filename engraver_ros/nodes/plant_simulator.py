@@ -61,6 +61,8 @@ class PlantSimulator(Node, WithHooks):
     """
 
     def __init__(self, **kwargs: Any) -> None:
+        """The plant's set-up, long by design: parameters with their descriptors,
+        publishers and subscriptions, timers, in the ros2/examples order."""
         super().__init__('plant_simulator', **kwargs)
         self.rate_hz, self.mode = declare_rate_and_mode(self)
         machine = declare_machine(self)

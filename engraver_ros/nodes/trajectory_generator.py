@@ -105,6 +105,12 @@ class TrajectoryGenerator(Node, WithHooks):
     """
 
     def __init__(self, **kwargs: Any) -> None:
+        """Declare the trajectory or program, its writers, its /clock reader and timers.
+
+        Longer than a function should be, by design: the node's whole set-up in the
+        ros2/examples order (parameters with their descriptors, publishers and
+        subscriptions, timers), each parameter declared beside what reads it.
+        """
         super().__init__('trajectory_generator', **kwargs)
         self.rate_hz, self.mode = declare_rate_and_mode(self)
         machine = declare_machine(self)
