@@ -245,29 +245,32 @@ def analyze_bag(bag: str | Path, *, settle_s: float | None = None,
     target.write_text(json.dumps(metrics, indent=2) + '\n', encoding='utf-8')
     files = [target]
     if figures:
-        from . import figures as draw
-
-        title, spans = _title(run), _spans(metrics)
-        files.append(draw.plot_tip_error(run, out / 'tip_error.png', title=title,
-                                          spans=spans))
-        files.append(draw.plot_rod_forces(run, out / 'rod_forces.png', title=title,
-                                           spans=spans))
-        files.append(draw.plot_tip_path(run, out / 'tip_path.png', title=title))
-        if metrics.get('contour') is not None:
-            from .contour import contour_error
-
-            contour = contour_error(run)
-            assert contour is not None
-            files.append(draw.plot_contour_error(run, contour, out / 'contour_error.png',
-                                                  title=title))
-        raster = None if engraving is None else surface_raster(engraving.actual, engraving.intended)
-        if raster is not None:
-            files.append(draw.plot_engraving_surface(raster, out / 'engraving.png',
-                                                      title=title))
-            files.append(draw.plot_engraving_deviation(raster, out / 'engraving_deviation.png',
-                                                        title=title))
+        files += draw_figures(run, metrics, engraving, out)
     return AnalysisResult(metrics=metrics, out_dir=out, files=files, run=run)
 
+
+def draw_figures(run: RunData, metrics: dict[str, Any], engraving: Any, out: Path
+                 ) -> list[Path]:
+    """The figures of :func:`analyze_bag` into ``out``: the PNG files written."""
+    from . import figures as draw
+
+    title, spans = _title(run), _spans(metrics)
+    files = [draw.plot_tip_error(run, out / 'tip_error.png', title=title, spans=spans),
+             draw.plot_rod_forces(run, out / 'rod_forces.png', title=title, spans=spans),
+             draw.plot_tip_path(run, out / 'tip_path.png', title=title)]
+    if metrics.get('contour') is not None:
+        from .contour import contour_error
+
+        contour = contour_error(run)
+        assert contour is not None
+        files.append(draw.plot_contour_error(run, contour, out / 'contour_error.png',
+                                             title=title))
+    raster = None if engraving is None else surface_raster(engraving.actual, engraving.intended)
+    if raster is not None:
+        files.append(draw.plot_engraving_surface(raster, out / 'engraving.png', title=title))
+        files.append(draw.plot_engraving_deviation(raster, out / 'engraving_deviation.png',
+                                                   title=title))
+    return files
 
 
 def bench_analysis(bag: str | Path, *, repeat: int = 3, figures: bool = False) -> float:
