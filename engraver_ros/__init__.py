@@ -13,7 +13,8 @@ law live):
 - ``studies``: the studies of docs/results.md (``engraver study paper``).
 - ``viz``: the machine's geometry and its markers.
 - ``bench``: ``engraver bench``: the core's and the graph's cost, and the platform's floor.
-- ``contract``: the graph's joints, and the rule joint messages are read by (no rclpy).
+- ``contract``: the graph's contract, no rclpy: joints, tip joint, run modes, stamps, and
+  the rule joint messages are read by.
 - ``paths``: where the config files and programs are found.
 - ``cli``: the ``engraver`` command.
 - ``testing``: the pytest plugin (``ros_context``, ``engraver_run``).

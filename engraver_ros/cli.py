@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .bag import STORAGES
+from .contract import MODES
 from .core import (
     LAW_NAMES,
     ConfigError,
@@ -24,8 +26,8 @@ from .core import (
     WorkspaceError,
     simulate,
 )
-from .core.parameter_files import RunFiles, resolve_run_files
-from .launcher.options import DEFAULTS, MODES, REPLACEABLE, STORAGES
+from .core.parameter_files import REPLACEABLE, RunFiles, resolve_run_files
+from .launcher.options import DEFAULTS
 from .paths import config_file
 
 __all__ = ['main']
@@ -412,7 +414,7 @@ def _add_bringup(sub: Any) -> None:
                          'where permitted (default 0: normal scheduling)')
     up.add_argument('--seed', type=int, help="override the random disturbance's seed")
     up.add_argument('--output-dir', default=DEFAULTS.output_dir, help='folder of the bags')
-    up.add_argument('--storage', choices=STORAGES, default=DEFAULTS.storage)
+    up.add_argument('--storage', choices=tuple(STORAGES), default=DEFAULTS.storage)
     up.add_argument('--name', help='bag folder name (default <UTC time>_<law>_<scenario>)')
     up.add_argument('--timeout-s', type=float, help='wall-time bound of the run [s]')
     up.add_argument('--quiet', action='store_true', help='no progress bar')

@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['GANTRY_NAMES', 'JOINT_NAMES', 'NS_PER_S', 'ROD_NAMES', 'BadMessage',
-           'driven_joints', 'read_joint_values', 'stamp_ns', 'step_of', 'step_stamp']
+__all__ = ['GANTRY_NAMES', 'JOINT_NAMES', 'MODES', 'NS_PER_S', 'ROD_NAMES', 'TIP_JOINT',
+           'BadMessage', 'driven_joints', 'read_joint_values', 'stamp_ns', 'step_of',
+           'step_stamp']
 
 #: The machine's joints, in the order every value tuple of the package uses: the gantry
 #: axes [m, axis force N], then the rods [m, rod force N].
@@ -27,6 +28,10 @@ JOINT_NAMES = ('gantry_x', 'gantry_y', 'rod_1', 'rod_2', 'rod_3')
 #: The gantry's joints and the head's (the rods).
 GANTRY_NAMES = JOINT_NAMES[:2]
 ROD_NAMES = JOINT_NAMES[2:]
+#: The joint name of the tool tip in tip/reference.
+TIP_JOINT = 'tool_tip'
+#: Run modes: the plant owns sim time and waits for each command, or steps on a wall timer.
+MODES = ('lockstep', 'realtime')
 
 #: The joints each kinematic mode drives: a joint message must name every one of them.
 _DRIVEN = {'head_only': ROD_NAMES, 'tcp': JOINT_NAMES}

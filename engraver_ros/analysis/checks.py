@@ -29,20 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from ..contract import NS_PER_S, stamp_ns
+from ..contract import JOINT_NAMES, NS_PER_S, ROD_NAMES, TIP_JOINT, stamp_ns
 from ..core.machine_kinematics import tilts_of_quaternion
 
-__all__ = ['HEAD_JOINT_NAMES', 'JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected',
+__all__ = ['HEAD_JOINT_NAMES', 'REJECT_REASONS', 'STAMP_WINDOW_S', 'Rejected',
            'Rejections', 'Sample', 'decode', 'on_grid', 'screen_stamps']
 
 
-#: Names of the machine's joints, in order (as the nodes' ``JOINT_NAMES``).
-JOINT_NAMES = ('gantry_x', 'gantry_y', 'rod_1', 'rod_2', 'rod_3')
 #: The joints of a bag from before the 5-DOF machine (the head alone: the gantry did not
 #: exist, which is the clamped gantry at home, so its joints read 0).
-HEAD_JOINT_NAMES = JOINT_NAMES[2:]
-#: Joint name of the tool tip in tip/reference.
-TIP_JOINT = 'tool_tip'
+HEAD_JOINT_NAMES = ROD_NAMES
 #: Largest jump of sim time past the newest accepted stamp (the nodes' default
 #: ``stamp_window_s``) [s].
 STAMP_WINDOW_S = 1.0

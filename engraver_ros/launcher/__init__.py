@@ -15,9 +15,9 @@ from .bringup import BringupResult, bringup
 from .commands import BRINGUP_SETS, NODES, check_sensor_rate, node_commands, run_duration_s
 from .domains import AUTO_DOMAINS, DomainLock
 from .errors import BringupError, BringupInterrupted
-from .options import DEFAULTS, REPLACEABLE, BringupOptions
+from .options import DEFAULTS, BringupOptions
 from .processes import fifo_permitted
 
-__all__ = ['AUTO_DOMAINS', 'BRINGUP_SETS', 'DEFAULTS', 'NODES', 'REPLACEABLE', 'BringupError',
+__all__ = ['AUTO_DOMAINS', 'BRINGUP_SETS', 'DEFAULTS', 'NODES', 'BringupError',
            'BringupInterrupted', 'BringupOptions', 'BringupResult', 'DomainLock', 'bringup',
            'check_sensor_rate', 'fifo_permitted', 'node_commands', 'run_duration_s']

@@ -15,15 +15,7 @@ from typing import Any, TextIO
 
 from ..core.parameter_files import REPLACEABLE
 
-__all__ = ['DEFAULTS', 'DEFAULT_RT_PRIORITY', 'MODES', 'REPLACEABLE', 'STORAGES',
-           'BringupOptions']
-
-#: How the graph is stepped: lockstep (each step waits for its command: exact whatever the
-#: machine's speed) or realtime (the plant ticks on the wall clock).
-MODES = ('lockstep', 'realtime')
-
-#: Storage plugins of the bag (the recorder's ``storage``; ``bag.STORAGES``' keys).
-STORAGES = ('mcap', 'sqlite3')
+__all__ = ['DEFAULTS', 'DEFAULT_RT_PRIORITY', 'BringupOptions']
 
 #: Default SCHED_FIFO priority of the realtime loop: 0, normal scheduling. 50 (what
 #: ros2_control's controller manager asks for) helps while the machine can carry the loop,
@@ -54,13 +46,13 @@ class BringupOptions:
     machine: str | None = None
     #: loop rate [Hz]
     rate_hz: float = 1000.0
-    #: one of :data:`MODES`
+    #: one of :data:`engraver_ros.contract.MODES`
     mode: str = 'lockstep'
     #: override the random disturbance's seed
     seed: int | None = None
     #: folder of the bags (the nodes' logs go to ``<output_dir>/.logs/<name>``)
     output_dir: str | Path = 'bags'
-    #: one of :data:`STORAGES`
+    #: a key of :data:`engraver_ros.bag.STORAGES`
     storage: str = 'mcap'
     #: the bag's folder name (default ``<UTC time>_<law>_<scenario>``)
     name: str | None = None

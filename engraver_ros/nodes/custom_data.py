@@ -71,7 +71,7 @@ def _same(key: str, given: str, reported: str) -> bool:
 
 def plant_report(machine: Any, disturbance: Mapping[str, Any], scenario: str,
                  duration_s: float, rate_hz: float, mode: str,
-                 workpiece: Mapping[str, Any] | None) -> dict[str, str]:
+                 workpiece: Mapping[str, Any]) -> dict[str, str]:
     """What the plant runs, as built, for its /diagnostics (the values custom_data_of reads
     into the bag): the machine's parameters, the disturbance, the scenario, its length
     [s], the rate [Hz], the mode, the kinematics and the workpiece (``{}``: none)."""
@@ -79,4 +79,4 @@ def plant_report(machine: Any, disturbance: Mapping[str, Any], scenario: str,
             'disturbance_json': json.dumps(disturbance, default=list),
             'scenario': str(scenario), 'duration_s': repr(float(duration_s)),
             'rate_hz': repr(rate_hz), 'mode': mode, 'kinematics': machine.kinematics,
-            'workpiece_json': json.dumps(workpiece or {}, default=list)}
+            'workpiece_json': json.dumps(workpiece, default=list)}

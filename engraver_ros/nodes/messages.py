@@ -17,14 +17,13 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
-from ..contract import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns
+from ..contract import JOINT_NAMES, TIP_JOINT, BadMessage, read_joint_values, stamp_ns
 from ..core import TipSample
 from ..core.kernel import Vec
 from ..core.machine_kinematics import tilts_of_quaternion, tool_quaternion
 from .stamps import set_stamp
 
 __all__ = [
-    'TIP_JOINT',
     'WORLD_FRAME',
     'ToolPart',
     'ToolTilts',
@@ -44,8 +43,6 @@ __all__ = [
     'wrench_msg',
 ]
 
-#: Joint name of the tool tip in tip/reference.
-TIP_JOINT = 'tool_tip'
 #: Frames a disturbance wrench may be given in (axes of base_link, applied at the tip).
 WRENCH_FRAMES = ('', 'tool_tip', 'base_link')
 

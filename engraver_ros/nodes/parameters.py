@@ -17,6 +17,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.node import Node
 
+from ..contract import MODES
 from ..core import ConfigError, MachineParams
 from ..core.parameter_files import (
     GRAPH_PARAMETERS,
@@ -25,7 +26,6 @@ from ..core.parameter_files import (
     read_parameter_file,
 )
 from ..core.params import KINEMATICS_MODES, MACHINE_NAMESPACE, check_machine_complete
-from .qos import MODES
 
 __all__ = [
     'check_overrides',

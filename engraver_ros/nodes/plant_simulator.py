@@ -110,7 +110,7 @@ class PlantSimulator(Node, WithHooks):
         # what this plant runs, as built (the recorder writes it into the bag's metadata)
         self.diagnostics.values.update(plant_report(
             machine, disturbance_spec, scenario_name, self.duration_s, self.rate_hz,
-            self.mode, workpiece if piece is not None else None))
+            self.mode, workpiece if piece is not None else {}))
         subscribe_decoded(self, 'rod_forces/command', self.on_command, control_qos(self.mode),
                           self.diagnostics.drop, forward=self.pub_received)
         if self.follows_program or self.cut is not None:

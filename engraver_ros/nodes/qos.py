@@ -17,7 +17,6 @@ __all__ = [
     'LIVE_QOS',
     'LIVE_TOPICS',
     'LOCKSTEP_QOS',
-    'MODES',
     'PUSH_QOS',
     'READER_DEPTH',
     'READER_QOS',
@@ -26,9 +25,6 @@ __all__ = [
     'control_qos',
     'qos_events',
 ]
-
-#: Run modes: the plant owns sim time and waits for each command, or steps on a wall timer.
-MODES = ('lockstep', 'realtime')
 
 #: Data streams: reliable, deep enough that a reader may lag seconds at 1 kHz and lose
 #: nothing, and kept by the writer for readers that match late (a recorder whose discovery

@@ -48,7 +48,15 @@ from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from ..contract import GANTRY_NAMES, ROD_NAMES, BadMessage, read_joint_values, stamp_ns, step_of
+from ..contract import (
+    GANTRY_NAMES,
+    ROD_NAMES,
+    TIP_JOINT,
+    BadMessage,
+    read_joint_values,
+    stamp_ns,
+    step_of,
+)
 from ..core.kinematics import WorkspaceError
 from ..core.machine_kinematics import MachineKinematics
 from ..core.sensors import SensorChannel, decimation
@@ -80,7 +88,6 @@ DRAIN_LIMIT_S = 10.0
 #: Cap on references buffered ahead of the plant (the oldest go first beyond it).
 MAX_BUFFERED_REFERENCES = 100_000
 
-TIP_JOINT = 'tool_tip'
 BASE_FRAME = 'world'
 
 Point = tuple[float, float, float]
