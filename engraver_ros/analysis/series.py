@@ -192,9 +192,9 @@ _JOINT_STATE = JointStateCodec(JOINT_NAMES)
 
 
 def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
-    """One message: a JointState of the graph's layout unpacked directly (a third of the
-    analysis' time otherwise goes to rosbags' generic deserializer), any other by rosbags;
-    both give the checks the same fields and values."""
+    """One message: a JointState of the graph's layout unpacked directly by its codec (a
+    few times faster than rosbags' generic deserializer), any other by rosbags; both give
+    the checks the same fields and values."""
     if msgtype == 'sensor_msgs/msg/JointState':
         try:
             stamp, position, velocity, effort = _JOINT_STATE.decode(raw)
