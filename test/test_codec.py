@@ -104,35 +104,3 @@ def test_clock_bytes_are_rclpys() -> None:
     with pytest.raises(NotThisLayout):
         decode_clock(b'\x00\x00\x00\x00\x01\x00\x00\x00\x02\x00\x00\x00')
 
-
-def test_the_analysis_reads_a_joint_state_as_rosbags_does() -> None:
-    """The analysis' direct unpacking of the graph's JointStates gives the fields rosbags'
-    deserializer gives (NaN and signed zero kept); another layout goes to rosbags."""
-    from rosbags.typesys import Stores, get_typestore
-
-    from engraver_ros.analysis.series import _deserialize
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-
-    class Reader:  # the one AnyReader method _deserialize calls
-        @staticmethod
-        def deserialize(raw: bytes, msgtype: str) -> object:
-            return store.deserialize_cdr(raw, msgtype)
-
-    values = [1.5, -0.0, math.nan, 2e-308, -7.25]
-    for names in (JOINT_NAMES, GANTRY_NAMES):
-        n = len(names)
-        msg = joint_state(1_234_567_890_123, positions=values[:n],
-                          velocities=values[1:n + 1], efforts=values[::-1][:n])
-        msg.name = list(names)
-        raw = bytes(serialize_message(msg))
-        fast = _deserialize(Reader(), raw, 'sensor_msgs/msg/JointState')
-        ref = store.deserialize_cdr(raw, 'sensor_msgs/msg/JointState')
-        assert (fast.header.stamp.sec, fast.header.stamp.nanosec) == (ref.header.stamp.sec,
-                                                                      ref.header.stamp.nanosec)
-        assert list(fast.name) == list(ref.name)
-        for field in ('position', 'velocity', 'effort'):
-            assert np.array_equal(np.asarray(getattr(fast, field), float),
-                                  np.asarray(getattr(ref, field), float), equal_nan=True)
-            assert [math.copysign(1, v) for v in getattr(fast, field)] == \
-                [math.copysign(1, v) for v in getattr(ref, field)]

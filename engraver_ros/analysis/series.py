@@ -9,16 +9,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
 from ..bag import BagError, check_bag_dir, read_messages, read_metadata
-from ..contract import JOINT_NAMES, NS_PER_S, stamp_ns
-from ..nodes.codec import JointStateCodec, NotThisLayout
+from ..contract import NS_PER_S, stamp_ns
 from .checks import Rejected, Rejections, Sample, decode, screen_stamps
+from .columns import read_columns
 from .commands import CommandAccount, account_commands
 
 __all__ = ['AXES', 'NS_PER_S', 'OPTIONAL_TOPICS', 'RUN_TOPICS', 'RunData', 'last_status',
@@ -168,43 +168,23 @@ def _diagnostics(streams: _Streams, msg: Any) -> None:
         streams.diagnostics[status.hardware_id] = values
 
 
-class _Stamp(NamedTuple):
-    sec: int
-    nanosec: int
+def _columns(reader: AnyReader, entries: list[tuple[str, str, bytes]],
+             role: dict[str, str]) -> dict[str, dict[int, Sample]]:
+    """The data topics' messages that share their topic's layout, read as columns
+    (:mod:`.columns`): recorded topic -> message index -> sample."""
+    raws: dict[str, list[bytes]] = {}
+    types: dict[str, set[str]] = {}
+    for recorded, msgtype, raw in entries:
+        raws.setdefault(recorded, []).append(raw)
+        types.setdefault(recorded, set()).add(msgtype)
+    return {recorded: read_columns(role[recorded], raws[recorded], next(iter(types[recorded])),
+                                   reader.deserialize, reader.typestore.serialize_cdr)
+            for recorded in raws
+            if role[recorded] not in _NOT_DATA and len(types[recorded]) == 1}
 
 
-class _Header(NamedTuple):
-    stamp: _Stamp
-
-
-class _JointStateView(NamedTuple):
-    """The fields of a JointState the checks read, from its bytes (see _deserialize)."""
-
-    header: _Header
-    name: tuple[str, ...]
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    effort: tuple[float, ...]
-
-
-#: The graph's own JointState layout (the five joints, no frame): read by struct.
-_JOINT_STATE = JointStateCodec(JOINT_NAMES)
-
-
-def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
-    """One message: a JointState of the graph's layout unpacked directly by its codec (a
-    few times faster than rosbags' generic deserializer), any other by rosbags; both give
-    the checks the same fields and values."""
-    if msgtype == 'sensor_msgs/msg/JointState':
-        try:
-            stamp, position, velocity, effort = _JOINT_STATE.decode(raw)
-        except NotThisLayout:
-            pass
-        else:
-            sec, nanosec = divmod(stamp, NS_PER_S)
-            return _JointStateView(_Header(_Stamp(sec, nanosec)), _JOINT_STATE.names,
-                                   position, velocity, effort)
-    return reader.deserialize(raw, msgtype)
+#: Topics read for their text, not as samples.
+_NOT_DATA = ('/diagnostics', '/nc/status')
 
 
 def _read_streams(bag: Path) -> _Streams:
@@ -241,13 +221,19 @@ def _read_streams(bag: Path) -> _Streams:
                     raise BagError(f'bag {bag}: topic {c.topic} has type {c.msgtype}, '
                                    f'not {wanted[role[c.topic]]}')
                 streams.samples.setdefault(role[c.topic], [])
+            entries = [(c.topic, c.msgtype, raw)
+                       for c, _, raw in reader.messages(connections=connections)]
+            columns = _columns(reader, entries, role)
             index: dict[str, int] = {}
-            for connection, _, raw in reader.messages(connections=connections):
-                recorded = connection.topic
+            for recorded, msgtype, raw in entries:
                 topic = role[recorded]
                 n = index[recorded] = index.get(recorded, -1) + 1
+                sample = columns.get(recorded, {}).get(n)
+                if sample is not None:
+                    streams.samples[topic].append(sample)
+                    continue
                 try:
-                    msg = _deserialize(reader, raw, connection.msgtype)
+                    msg = reader.deserialize(raw, msgtype)
                 except Exception as err:  # rosbags raises assorted errors for bad bytes
                     streams.rejections.add(topic, 'undecodable', f'message {n}: {err}')
                     continue
