@@ -23,7 +23,7 @@ $(STAMP): $(SOURCES)
 TEST_WORKERS ?= 2
 test: install
 	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m alone $$(grep -l 'mark\.alone' test/test_*.py)
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m alone $$(grep -rl --include='test_*.py' 'mark\.alone' test)
 
 ## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six
 ## nodes, recorded to a bag under bags/

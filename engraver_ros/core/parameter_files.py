@@ -2,7 +2,7 @@
 
 This module is the one static description of every node's parameters (no rclpy: the
 `engraver` command checks files with it before any node starts, and the nodes check their
-overrides against it). ``test/test_strict_params.py`` instantiates every node and compares
+overrides against it). ``test/nodes/test_strict_params.py`` instantiates every node and compares
 its declared parameters with :data:`NODE_PARAMETERS`, so the table stays true.
 
 The rules (docs/graph.md, "Parameter files are strict"):
@@ -88,7 +88,7 @@ def _node(*names: Iterable[str] | str) -> frozenset[str]:
     return frozenset(out)
 
 
-#: Every parameter each node of the graph declares (test/test_strict_params.py checks it).
+#: Every parameter each node of the graph declares (test/nodes/test_strict_params.py checks it).
 NODE_PARAMETERS: dict[str, frozenset[str]] = {
     'controller': _node(MACHINE_PARAMETERS, 'controller.law', 'controller.force_limit_n',
                         'wait_for_readers',

@@ -11,7 +11,7 @@ encapsulation header ``00 01 00 00``, then the fields in order, each aligned to 
 (at most 8) counted from the end of that header; strings are a uint32 length (with the
 terminating NUL), the bytes and the NUL; sequences a uint32 count and the elements.
 
-test/test_codec.py checks every function byte for byte against rclpy's own
+test/nodes/test_codec.py checks every function byte for byte against rclpy's own
 serialize_message and deserialize_message on random values.
 """
 

@@ -3,7 +3,7 @@ with and without the paper's disturbance.
 
 Each run is the one-process lockstep loop with the workpiece's cut
 (:func:`~engraver_ros.core.simulate.simulate`), which the graph equals bit for bit
-(test/test_workpiece_graph.py), so its surface is the one a bringup of the same files
+(test/graph/test_workpiece_graph.py), so its surface is the one a bringup of the same files
 engraves and ``engraver analyze`` measures.
 """
 

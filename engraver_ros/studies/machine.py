@@ -1,7 +1,7 @@
 """The 5-axis runs of docs/results.md: the shipped tcp programs under the three laws.
 
 Each run is the one-process lockstep loop (:func:`~engraver_ros.core.machine_simulate.
-simulate_machine`), which the graph equals bit for bit in tcp (test/test_machine_graph.py
+simulate_machine`), which the graph equals bit for bit in tcp (test/graph/test_machine_graph.py
 checks a tilting program with a disturbance through the six nodes), so the figures are
 those a bringup of the same files gives, in a fraction of its wall time.
 """

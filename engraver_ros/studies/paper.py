@@ -420,7 +420,7 @@ def _model_error_section(results: dict[str, tuple[StudyRun, Any]]) -> list[str]:
         '![model error: tip error norm](figures/model_error/compare_error_norm.png)',
         '',
         'Computed torque with a heavier model over-compensates gravity (a static error '
-        '(M^ Kp)^-1 (G - G^), which test/test_control.py checks in closed form), but its '
+        '(M^ Kp)^-1 (G - G^), which test/core/test_control.py checks in closed form), but its '
         'effective stiffness M^ Kp is also 20 % higher, which rejects the push better. Under '
         f'this disturbance its settled error is {verdict} than with the exact model '
         f'({_mm(ct_heavy)} against {_mm(ct_exact)} mm RMS): computed torque is robust to this '

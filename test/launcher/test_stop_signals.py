@@ -23,7 +23,7 @@ from engraver_ros.contract import stamp_ns, step_of
 from engraver_ros.launcher import NODES
 from engraver_ros.paths import config_file
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 #: a run longer than the tests wait: they stop it mid-run
 SCENARIO = rosutil.circle_scenario('stop_test', 30.0)
 #: plant steps to wait for before the signal

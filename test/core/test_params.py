@@ -12,7 +12,7 @@ import pytest
 from engraver_ros.core import ConfigError, MachineParams, load_machine_params
 from engraver_ros.core.params import read_ros_parameters
 
-CONFIG = Path(__file__).resolve().parent.parent / 'config'
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
 
 
 def test_machine_yaml_matches_defaults() -> None:

@@ -46,8 +46,8 @@ from engraver_ros.nodes.qos import DATA_QOS, LOCKSTEP_QOS, REFERENCE_QOS
 from engraver_ros.nodes.sensor_node import SensorNode
 from engraver_ros.paths import config_file
 
-REPO = Path(__file__).resolve().parent.parent
-DATA = Path(__file__).resolve().parent / 'data'
+REPO = Path(__file__).resolve().parents[2]
+DATA = Path(__file__).resolve().parents[1] / 'data'
 RATE_HZ = 1000.0
 MACHINE = load_machine_params(config_file('machine.yaml'))
 TCP = dataclasses.replace(MACHINE, kinematics='tcp')

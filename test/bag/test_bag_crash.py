@@ -31,7 +31,7 @@ from engraver_ros.nodes.messages import joint_state
 from engraver_ros.nodes.qos import DATA_QOS
 from engraver_ros.nodes.stamps import to_time
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 NS_PER_MS = 1_000_000
 #: the recorder's flush period (flush_period_s) and the bound a kill may cost [ns]
 FLUSH_NS = 100 * NS_PER_MS

@@ -16,7 +16,7 @@ from engraver_ros.analysis import last_status
 from engraver_ros.bag import read_messages, read_summary
 from engraver_ros.nodes.topics import TOPIC_TYPES
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 1.5
 STEPS = round(DURATION_S * 1000)
 

@@ -33,7 +33,7 @@ from engraver_ros.nc.profile import PlanError
 from engraver_ros.nc.report import format_report, plan_report, sample_plan
 from engraver_ros.nc.run import load_program_run
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PROGRAMS = ROOT / 'config' / 'programs'
 MACHINE = MachineParams()
 KIN = Kinematics(MACHINE)

@@ -34,7 +34,7 @@ from engraver_ros.paths import config_file
 #: Every test here runs ROS 2 nodes (``-m "not graph"`` leaves them out).
 pytestmark = pytest.mark.graph
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 1000.0
 
 #: A short program: a rapid, a line, a dwell, a quarter arc and a line back (about 2 s).

@@ -23,7 +23,7 @@ from engraver_ros.core.workpiece import WorkpieceSpec
 from engraver_ros.nc.run import cut_run, load_program_run
 from engraver_ros.paths import config_file
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 RATE_HZ = 1000.0
 MM = 1e-3
 

@@ -46,7 +46,7 @@ from engraver_ros.nodes.runner import serve_deadline
 from engraver_ros.nodes.stamps import to_time
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 MACHINE = MachineParams()
 #: config/machine.yaml as overrides: a node needs every machine value from a file
 MACHINE_FILE = machine_overrides()

@@ -38,7 +38,7 @@ from engraver_ros.nodes.messages import joint_reference_msg, joint_state
 from engraver_ros.nodes.qos import DATA_QOS
 from engraver_ros.nodes.stamps import to_time
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N_STATES = 50
 N_WRENCHES = 5
 GAINS = json.dumps({'kp': 2000.0, 'kd': 6000.0})

@@ -39,7 +39,7 @@ from engraver_ros.nodes.sensor_node import SensorNode
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 from engraver_ros.paths import config_file
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
 NODES = {'controller': Controller, 'plant_simulator': PlantSimulator,
          'trajectory_generator': TrajectoryGenerator, 'inverse_kinematics': InverseKinematics,

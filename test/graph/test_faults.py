@@ -63,7 +63,7 @@ from engraver_ros.paths import config_file
 #: Every test here runs ROS 2 nodes (``-m "not graph"`` leaves them out).
 pytestmark = pytest.mark.graph
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 1.2
 STEPS = round(DURATION_S * 1000)
 FAR_S = 1000.0  # a far-future stamp [s]

@@ -20,7 +20,7 @@ from engraver_ros.nc.report import format_report, plan_report, plot_plan, sample
 from engraver_ros.nc.rods import rod_motion_of_tips
 from engraver_ros.nc.run import ProgramRun, load_program_run
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PROGRAMS = REPO / 'config' / 'programs'
 SHIPPED = ('paper_circle', 'rounded_rectangle', 'engraving_text')
 RATE_HZ = 1000.0
