@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -32,6 +33,7 @@ from engraver_ros.nodes.qos import DATA_QOS
 from engraver_ros.nodes.stamps import to_time
 
 REPO = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
 NS_PER_MS = 1_000_000
 #: the recorder's flush period (flush_period_s) and the bound a kill may cost [ns]
 FLUSH_NS = 100 * NS_PER_MS
@@ -129,7 +131,7 @@ def test_repair_of_a_truncated_mcap_keeps_every_complete_message(tmp_path: Path)
 
 WRITER_SCRIPT = textwrap.dedent('''
     import os, signal, sys
-    sys.path.insert(0, sys.argv[3])
+    sys.path[:0] = sys.argv[3].split(os.pathsep)  # this file's folder and the suite's helpers
     from test_bag_crash import CLOCK, FLUSH_NS, NS_PER_MS, clock_bytes
     from engraver_ros.bag import BagWriter
     writer = BagWriter(sys.argv[1], sys.argv[2], {'law': 'pd'}, flush_period_ns=FLUSH_NS)
@@ -145,9 +147,9 @@ def test_killed_writer_loses_less_than_its_flush_period(tmp_path: Path, storage:
     """BagWriter killed mid-stream: repaired in place, < flush_period of stamps lost."""
     bag = tmp_path / 'killed'
     steps = 1234
-    proc = subprocess.run([sys.executable, '-c', WRITER_SCRIPT, str(bag), storage,
-                           str(REPO / 'test'), str(steps)], cwd=REPO, timeout=60,
-                          capture_output=True, text=True)
+    paths = os.pathsep.join([str(HERE), str(HERE.parent)])
+    proc = subprocess.run([sys.executable, '-c', WRITER_SCRIPT, str(bag), storage, paths,
+                           str(steps)], cwd=REPO, timeout=60, capture_output=True, text=True)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     with pytest.raises(BagError, match='engraver bag repair'):
         read_summary(bag)
