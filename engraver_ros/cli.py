@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -21,10 +20,8 @@ from .core import (
     Disturbance,
     MachineParams,
     PlantDivergedError,
-    Scenario,
     Trajectory,
     WorkspaceError,
-    simulate,
 )
 from .core.parameter_files import REPLACEABLE, RunFiles, resolve_run_files
 from .launcher.options import DEFAULTS
@@ -54,33 +51,6 @@ def _simulate_run(args: argparse.Namespace) -> RunFiles:
     finally:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
-
-
-def _simulate_path(args: argparse.Namespace, machine: MachineParams, scenario: Scenario
-                   ) -> tuple[Trajectory, Any, Any, float]:
-    """The reference, the tool reference (a program's tilts, else None: a vertical tool),
-    the workpiece's cut (None without one) and the duration [s] of the run."""
-    duration_s = scenario.duration_s
-    tool: Any = None
-    cut: Any = None
-    spec = scenario.workpiece_spec
-    if scenario.is_program:
-        from .nc.run import cut_run, load_program_run
-
-        program = load_program_run(scenario.trajectory, machine, args.rate_hz,
-                                   mode=machine.kinematics)
-        trajectory: Trajectory = program.path
-        tool = program.path.tool_sample
-        duration_s = duration_s or program.end_s
-        if spec is not None:
-            try:
-                cut = cut_run(spec, program, machine, args.rate_hz)
-            except ValueError as err:
-                raise ConfigError(f'scenario.workpiece: {err}') from err
-    else:
-        kin_tip = (0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))
-        trajectory = scenario.make_trajectory(start_m=kin_tip)
-    return trajectory, tool, cut, duration_s
 
 
 def _print_simulate_header(args: argparse.Namespace, run: RunFiles, machine: MachineParams,
@@ -132,38 +102,30 @@ def _print_simulate_summary(args: argparse.Namespace, result: Any, cut: Any,
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    run = _simulate_run(args)
-    machine, config, scenario = run.machine, run.controller, run.scenario
-    if args.kinematics is not None:
-        machine = dataclasses.replace(machine, kinematics=args.kinematics)
-    law = config.make_law(machine, args.law)
-    trajectory, tool, cut, duration_s = _simulate_path(args, machine, scenario)
-    disturbance = scenario.make_disturbance(seed=args.seed)
-    _print_simulate_header(args, run, machine, law, trajectory, disturbance, duration_s)
-    t0 = time.perf_counter()
-    result: Any
     from .core.cutter import CutAlarm
+    from .simulation import run_loop
+
+    run = _simulate_run(args)
+    t0 = [0.0]
+
+    def banner(machine: MachineParams, law: ControlLaw, trajectory: Trajectory,
+               disturbance: Disturbance, duration_s: float) -> None:
+        _print_simulate_header(args, run, machine, law, trajectory, disturbance, duration_s)
+        t0[0] = time.perf_counter()
 
     try:
-        if machine.kinematics == 'head_only':
-            result = simulate(machine, law, trajectory, duration_s, rate_hz=args.rate_hz,
-                              disturbance=disturbance, substeps=args.substeps, cut=cut)
-        else:
-            from .core.machine_simulate import simulate_machine, tool_trajectory
-
-            result = simulate_machine(machine, config.make_machine_law(machine, args.law),
-                                      tool or tool_trajectory(trajectory), duration_s,
-                                      rate_hz=args.rate_hz, mode=machine.kinematics,
-                                      substeps=args.substeps, disturbance=disturbance,
-                                      cut=cut)
+        loop = run_loop(run, law=args.law, rate_hz=args.rate_hz, substeps=args.substeps,
+                        seed=args.seed, kinematics=args.kinematics, before=banner)
     except CutAlarm as err:
         print(f'engraver: error: the run stopped: {err}', file=sys.stderr)
         return 1
-    wall = time.perf_counter() - t0
-    summary, summary_all = _print_simulate_summary(args, result, cut, duration_s, wall)
+    wall = time.perf_counter() - t0[0]
+    summary, summary_all = _print_simulate_summary(args, loop.result, loop.cut,
+                                                   loop.duration_s, wall)
     if args.json:
-        print(json.dumps({'law': law.name, 'scenario': scenario.name, 'whole_run': summary_all,
-                          'after_settle': summary, 'settle_s': args.settle_s}, indent=2))
+        print(json.dumps({'law': loop.law, 'scenario': loop.scenario.name,
+                          'whole_run': summary_all, 'after_settle': summary,
+                          'settle_s': args.settle_s}, indent=2))
     return 0
 
 

@@ -1,0 +1,106 @@
+"""The metrics a sweep keeps: a name for each figure of the analysis (`engraver analyze`'s
+metrics.json), its unit in the name, where it is in the analysis' mapping.
+
+A figure the run does not have (a recovery time without a push, a contour without a part
+program) is kept as NaN in the table; the row's ``missing`` column names those metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ['METRICS', 'Metric', 'pick']
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One kept figure: where it is in the analysis' metrics, and what it is."""
+
+    path: tuple[str, ...]
+    """Keys into the analysis' mapping."""
+    text: str
+    """What it is, with its unit."""
+    combine: Callable[[Sequence[float]], float] | None = None
+    """For a figure made of several (the larger magnitude of a min and a max)."""
+    paths: tuple[tuple[str, ...], ...] = ()
+    """The figures ``combine`` takes."""
+
+
+def _peak(values: Sequence[float]) -> float:
+    return max(abs(v) for v in values)
+
+
+def _peak_of(*paths: tuple[str, ...]) -> dict[str, Any]:
+    return {'path': (), 'combine': _peak, 'paths': paths}
+
+
+#: Every metric a sweep may keep, by name.
+METRICS: dict[str, Metric] = {
+    'tip_error_rms_m': Metric(('tip_error', 'norm', 'rms_m'),
+                              "tip error norm's RMS over the run [m]"),
+    'tip_error_max_m': Metric(('tip_error', 'norm', 'max_m'),
+                              'largest tip error norm over the run [m]'),
+    'settled_tip_error_rms_m': Metric(('tip_error', 'norm', 'settled_rms_m'),
+                                      "tip error norm's RMS from settle_s on [m]"),
+    'settled_tip_error_max_m': Metric(('tip_error', 'norm', 'settled_max_m'),
+                                      'largest tip error norm from settle_s on [m]'),
+    'convergence_time_s': Metric(('convergence_time_s',),
+                                 'time after which the error norm stays within the band [s]'),
+    'rod_force_peak_n': Metric(text='largest commanded rod force magnitude [N]',
+                               **_peak_of(('rod_forces', 'all', 'min_n'),
+                                          ('rod_forces', 'all', 'max_n'))),
+    'rod_force_rate_peak_n_s': Metric(('rod_forces', 'all', 'peak_rate_n_s'),
+                                      'largest commanded rod force rate [N/s]'),
+    'gantry_force_peak_n': Metric(text='largest commanded gantry force magnitude [N]',
+                                  **_peak_of(('gantry_forces', 'gantry_x', 'min_n'),
+                                             ('gantry_forces', 'gantry_x', 'max_n'),
+                                             ('gantry_forces', 'gantry_y', 'min_n'),
+                                             ('gantry_forces', 'gantry_y', 'max_n'))),
+    'recovery_time_s': Metric(('disturbance', 'recovery_time_s'),
+                              "from the push's end until the error is back within the band "
+                              'of its level before the push [s]'),
+    'peak_deviation_m': Metric(('disturbance', 'peak_deviation_m'),
+                               'largest error norm from the first push on [m]'),
+    'peak_change_m': Metric(('disturbance', 'peak_change_m'),
+                            "largest change of the error from its level before the push [m]"),
+    'rod_force_change_peak_n': Metric(text='largest change of a rod force from before '
+                                           'the push [N]',
+                                      **_peak_of(('disturbance', 'rod_force_change', 'all',
+                                                  'min_n'),
+                                                 ('disturbance', 'rod_force_change', 'all',
+                                                  'max_n'))),
+    'tool_axis_max_rad': Metric(('tool_axis', 'max_rad'),
+                                'largest angle between the reference and true tool axes '
+                                '[rad] (tcp)'),
+}
+
+
+def _get(metrics: Mapping[str, Any], path: tuple[str, ...]) -> float | None:
+    value: Any = metrics
+    for key in path:
+        if not isinstance(value, Mapping) or value.get(key) is None:
+            return None
+        value = value[key]
+    return float(value)
+
+
+def pick(metrics: Mapping[str, Any], names: Sequence[str]) -> tuple[dict[str, float], list[str]]:
+    """The named figures of the analysis' ``metrics`` (NaN where the run has none), and
+    the names of those it has none of."""
+    out: dict[str, float] = {}
+    missing = []
+    for name in names:
+        metric = METRICS[name]
+        if metric.combine is None:
+            value = _get(metrics, metric.path)
+        else:
+            parts = [_get(metrics, p) for p in metric.paths]
+            value = None if any(p is None for p in parts) else \
+                metric.combine([p for p in parts if p is not None])
+        if value is None:
+            missing.append(name)
+        out[name] = math.nan if value is None else value
+    return out, missing

@@ -1,0 +1,142 @@
+"""A sweep's points: every combination its spec names, each with its seed and its files.
+
+The points are the product of the axes (each grid parameter, the zip lists, the random
+samples) in spec order, each repeated ``seeds`` times (the repeat innermost). One
+``numpy.random.SeedSequence`` of the sweep's entropy gives everything random: its first
+child draws the random samples, its second spawns one child per point, whose first
+32-bit word is the point's seed. So the points, their values and their seeds depend on
+the spec and the entropy alone, never on the workers or the order runs finish.
+
+Each point's values are written as a parameter file (``points/<index>.yaml`` in the
+sweep's folder: ``engraver simulate --params-file`` of it reruns the point by hand) and
+resolved with the base files by the strict rules, before any point runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..core.parameter_files import RunFiles, resolve_run_files
+from ..core.params import ConfigError
+from ..paths import config_file
+from .spec import SweepError, SweepSpec
+
+__all__ = ['Point', 'check_points', 'expand', 'point_file']
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of the sweep."""
+
+    index: int
+    values: dict[str, Any]
+    """Each varied parameter's value."""
+    seed: int | None
+    """The run's seed (None: the spec has no ``seeds``)."""
+
+
+def _sample(spec: SweepSpec, sequence: np.random.SeedSequence) -> list[tuple[Any, ...]]:
+    rng = np.random.default_rng(sequence)
+    rows = []
+    for _ in range(spec.samples):
+        row: list[Any] = []
+        for name, a, b in spec.random.values():
+            if name == 'uniform':
+                row.append(float(rng.uniform(a, b)))
+            elif name == 'loguniform':
+                row.append(float(np.exp(rng.uniform(np.log(a), np.log(b)))))
+            elif name == 'normal':
+                row.append(float(rng.normal(a, b)))
+            else:
+                row.append(int(rng.integers(int(a), int(b))))
+        rows.append(tuple(row))
+    return rows
+
+
+def expand(spec: SweepSpec, entropy: int) -> list[Point]:
+    """The sweep's points, in order (see the module's docstring)."""
+    sampler, runs = np.random.SeedSequence(entropy).spawn(2)
+    axes: list[tuple[tuple[str, ...], Sequence[tuple[Any, ...]]]] = [
+        (a.keys, a.values) for a in spec.axes]
+    if spec.random:
+        axes.append((tuple(spec.random), _sample(spec, sampler)))
+    combos = list(itertools.product(*(values for _, values in axes)))
+    repeats = max(spec.seeds, 1)
+    children = runs.spawn(len(combos) * repeats)
+    points = []
+    for i, combo in enumerate(combos):
+        values: dict[str, Any] = {}
+        for (keys, _), step in zip(axes, combo, strict=True):
+            values.update(zip(keys, step, strict=True))
+        for r in range(repeats):
+            index = i * repeats + r
+            seed = int(children[index].generate_state(1)[0]) if spec.seeds else None
+            points.append(Point(index, values, seed))
+    return points
+
+
+def _nested(values: Mapping[str, Any]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for key, value in values.items():
+        node = tree
+        *parents, leaf = key.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def point_file(folder: Path, point: Point) -> Path:
+    """Write the point's values as a parameter file in ``folder``; its path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f'{point.index:05d}.yaml'
+    text = yaml.safe_dump({'/**': {'ros__parameters': _nested(point.values)}},
+                          default_flow_style=None, sort_keys=False)
+    path.write_text(f'# sweep point {point.index}: the base files, then this one\n{text}')
+    return path
+
+
+def _blame(spec: SweepSpec, point: Point, err: Exception) -> str:
+    """The spec line of the parameter an error names (else of the first varied one)."""
+    text = str(err)
+    key = next((k for k in point.values if k in text), next(iter(point.values), None))
+    values = ', '.join(f'{k} = {v!r}' for k, v in point.values.items())
+    return f'{spec.where(key)}: point {point.index} ({values}): {err}'
+
+
+def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path) -> list[RunFiles]:
+    """Each point's run files, resolved and checked by the strict rules (the base files,
+    then the point's own file in ``folder``).
+
+    Raises:
+        SweepError: a base file or a point's value is refused (the spec's line of the
+            parameter, the point and the reason), or ``seeds`` is given for a run whose
+            disturbance takes no seed.
+    """
+    runs = []
+    base = list(spec.params_files)
+    for point in points:
+        path = point_file(folder, point)
+        try:
+            run = resolve_run_files([*base, str(path)], find=config_file, machine=spec.machine,
+                                    scenario=spec.scenario, law=spec.law, command='simulate',
+                                    set_by={'rate_hz': 'base: rate_hz'})
+        except ConfigError as err:
+            raise SweepError(_blame(spec, point, err)) from err
+        if run.scenario.is_program or run.scenario.workpiece_spec is not None:
+            raise SweepError(f'{spec.where()}: point {point.index}: a part program or a '
+                             'workpiece: a sweep runs scenarios of the one-process loop '
+                             'without either for now (docs/sweeps.md)')
+        kind = run.scenario.disturbance.get('type')
+        if spec.seeds and kind != 'uniform_random':
+            raise SweepError(f'{spec.where("seeds")}: seeds: point {point.index}\'s disturbance '
+                             f'({kind}) takes no seed: every seed would give the same run')
+        runs.append(run)
+    return runs

@@ -1,0 +1,74 @@
+"""One point of a sweep, on a worker: the one-process loop of its files, its metrics.
+
+:func:`run_point` is what a Dask worker runs. It takes everything it needs (the resolved
+run files, not their paths), so a worker on another machine needs the package installed
+and nothing else. A point that fails (the plant diverges, the tip leaves the workspace,
+a value the law refuses) is a row with status ``error`` and the reason, never an
+exception out of the worker.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from .. import __version__
+from ..core.parameter_files import RunFiles
+from .metrics import pick
+
+__all__ = ['PointTask', 'run_point']
+
+
+@dataclass(frozen=True)
+class PointTask:
+    """What a worker needs to run one point."""
+
+    index: int
+    values: dict[str, Any]
+    seed: int | None
+    run: RunFiles
+    law: str | None
+    rate_hz: float
+    """[Hz]"""
+    metrics: tuple[str, ...]
+    settle_s: float | None
+    """[s] (None: the analysis' default)."""
+    digest: str
+    """The spec's sha256."""
+
+
+def _analyze(task: PointTask) -> tuple[dict[str, float], list[str], Any]:
+    """Run the loop and analyze it: the kept metrics, those the run has none of, the loop."""
+    from ..analysis.metrics import analyze_run
+    from ..simulation import run_data, run_loop
+
+    loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.seed)
+    metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
+    kept, missing = pick(metrics, task.metrics)
+    return kept, missing, loop
+
+
+def run_point(task: PointTask) -> dict[str, Any]:
+    """The point's result row: its index, values and seed, every kept metric (NaN where
+    the run has none, or where it failed), ``status`` (ok or error), ``error`` (the reason,
+    '' when ok), ``missing`` (metrics the run has none of), ``wall_s`` (the run and its
+    analysis) [s], the package version and the spec's hash."""
+    from ..core import PlantDivergedError, WorkspaceError
+    from ..core.cutter import CutAlarm
+    from ..core.params import ConfigError
+
+    t0 = time.perf_counter()
+    status, error = 'ok', ''
+    missing: list[str] = []
+    try:
+        kept, missing, _ = _analyze(task)
+    except (PlantDivergedError, WorkspaceError, CutAlarm, ConfigError, ValueError) as err:
+        status, error = 'error', f'{type(err).__name__}: {err}'
+        kept = {name: math.nan for name in task.metrics}
+    return {'point': task.index, **{f'param.{k}': v for k, v in task.values.items()},
+            'seed': task.seed, **{f'metric.{k}': v for k, v in kept.items()},
+            'status': status, 'error': error, 'missing': ','.join(missing),
+            'wall_s': time.perf_counter() - t0, 'version': __version__,
+            'spec_sha256': task.digest}
