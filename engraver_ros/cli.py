@@ -26,6 +26,7 @@ from .core import (
 from .core.parameter_files import REPLACEABLE, RunFiles, resolve_run_files
 from .launcher.options import DEFAULTS
 from .paths import config_file
+from .sweeps.command import add_sweep
 
 __all__ = ['main']
 
@@ -521,6 +522,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_workpiece(sub)
     _add_animate(sub)
     _add_plan(sub)
+    add_sweep(sub)
     return parser
 
 

@@ -107,7 +107,7 @@ def simulate(params: MachineParams, law: ControlLaw, trajectory: Trajectory,
         if cut is not None:
             ext = ext + np.array(cut.force(k, plant.tip_position()))
         out['tip_ref'][k] = ref.position
-        out['tip'][k] = plant.tip_state()[0]
+        out['tip'][k] = plant.tip_position()  # as the plant node publishes it (tip/state)
         out['rod_ref'][k] = q_d
         out['rod'][k] = lengths
         out['rate'][k] = rates
