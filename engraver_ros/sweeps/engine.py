@@ -21,7 +21,7 @@ from typing import Any, TextIO
 
 from .points import Point, check_points, expand
 from .results import ResultTable, open_folder
-from .run import PointTask, run_point
+from .run import PointTask, point_row, run_point
 from .spec import SweepError, SweepSpec, load_spec
 
 __all__ = ['SweepResult', 'run_sweep']
@@ -78,15 +78,8 @@ def _task(spec: SweepSpec, point: Point, run: Any) -> PointTask:
 
 def _lost(task: PointTask, err: BaseException) -> dict[str, Any]:
     """The row of a point whose worker gave no row (it died, or the task failed)."""
-    import math
-
-    from .. import __version__
-
-    return {'point': task.index, **{f'param.{k}': v for k, v in task.values.items()},
-            'seed': task.seed, **{f'metric.{k}': math.nan for k in task.metrics},
-            'status': 'error', 'error': f'{type(err).__name__}: {err} (no row from the worker)',
-            'missing': '', 'wall_s': math.nan, 'version': __version__,
-            'spec_sha256': task.digest}
+    return point_row(task, {}, 'error', f'{type(err).__name__}: {err} (no row from the worker)',
+                     [], float('nan'))
 
 
 def _progress(total: int, done: int, stream: TextIO | None) -> Any:

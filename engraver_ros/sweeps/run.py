@@ -18,7 +18,7 @@ from .. import __version__
 from ..core.parameter_files import RunFiles
 from .metrics import pick
 
-__all__ = ['PointTask', 'run_point']
+__all__ = ['PointTask', 'point_row', 'run_point']
 
 
 @dataclass(frozen=True)
@@ -67,8 +67,13 @@ def run_point(task: PointTask) -> dict[str, Any]:
     except (PlantDivergedError, WorkspaceError, CutAlarm, ConfigError, ValueError) as err:
         status, error = 'error', f'{type(err).__name__}: {err}'
         kept = {name: math.nan for name in task.metrics}
+    return point_row(task, kept, status, error, missing, time.perf_counter() - t0)
+
+
+def point_row(task: PointTask, kept: dict[str, float], status: str, error: str,
+              missing: list[str], wall_s: float) -> dict[str, Any]:
+    """A result row (the columns :func:`run_point` lists)."""
     return {'point': task.index, **{f'param.{k}': v for k, v in task.values.items()},
-            'seed': task.seed, **{f'metric.{k}': v for k, v in kept.items()},
+            'seed': task.seed, **{f'metric.{k}': kept.get(k, math.nan) for k in task.metrics},
             'status': status, 'error': error, 'missing': ','.join(missing),
-            'wall_s': time.perf_counter() - t0, 'version': __version__,
-            'spec_sha256': task.digest}
+            'wall_s': wall_s, 'version': __version__, 'spec_sha256': task.digest}
