@@ -331,7 +331,10 @@ def load_spec(path: str | Path) -> SweepSpec:
 
 
 def describe(spec: SweepSpec) -> Mapping[str, Any]:
-    """What the spec varies, for the sweep's record (JSON-ready)."""
+    """What the spec varies, for the sweep's record (JSON-ready): ``parameters`` (grid and
+    zip: the report's combinations) and ``sampled`` (random: Monte Carlo draws, which the
+    report takes together with the seeds)."""
     return {'name': spec.name, 'spec': str(spec.path), 'spec_sha256': spec.digest,
-            'parameters': list(spec.parameters), 'seeds': spec.seeds,
+            'parameters': [k for a in spec.axes for k in a.keys],
+            'sampled': list(spec.random), 'seeds': spec.seeds,
             'samples': spec.samples, 'metrics': list(spec.metrics)}
