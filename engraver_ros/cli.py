@@ -210,6 +210,11 @@ def _bench(args: argparse.Namespace) -> int:
                 {'figures': figures, 'targets_met': graph_verdicts(figures)}, indent=2) + '\n',
                 encoding='utf-8')
             print(f'wrote {args.json}')
+    if args.sweep:
+        from .bench.sweep import print_sweep_benchmark, run_sweep_benchmark
+
+        print(f'engraver {__version__} sweep benchmark (Dask, local cluster)')
+        print_sweep_benchmark(run_sweep_benchmark())
     return 0
 
 
@@ -401,6 +406,9 @@ def _add_bench(sub: Any) -> None:
     bench.add_argument('--graph', action='store_true',
                        help='also run the node graph: lockstep and realtime, head_only and '
                             'tcp (about 3 min)')
+    bench.add_argument('--sweep', action='store_true',
+                       help='also time sweeps on Dask: points per second on one and two '
+                            'workers, the overhead per run (about 2 min)')
     bench.add_argument('--json', metavar='FILE',
                        help='with --graph: also write the graph figures and the targets met '
                             'as JSON (the printed names)')

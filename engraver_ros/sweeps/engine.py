@@ -21,10 +21,13 @@ from typing import Any, TextIO
 
 from .points import Point, check_points, expand
 from .results import ResultTable, open_folder
-from .run import PointTask, point_row, run_point
+from .run import PointTask, point_row, run_point, warm_up
 from .spec import SweepError, SweepSpec, load_spec
 
-__all__ = ['SweepResult', 'run_sweep']
+__all__ = ['WORKERS_TIMEOUT_S', 'SweepResult', 'run_sweep']
+
+#: How long a scheduler may have no worker before the sweep gives up [s].
+WORKERS_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -39,8 +42,11 @@ class SweepResult:
     errors: int
     """Rows with status error (this call's and earlier ones)."""
     wall_s: float
-    """[s]"""
+    """The whole call, the cluster's start and the checks included [s]."""
+    run_s: float
+    """From the first point's submission to the last row [s] (0: nothing ran)."""
     workers: int
+    """Workers that ran this call's points."""
     first_error: str = ''
 
 
@@ -78,8 +84,9 @@ def _task(spec: SweepSpec, point: Point, run: Any) -> PointTask:
 
 def _lost(task: PointTask, err: BaseException) -> dict[str, Any]:
     """The row of a point whose worker gave no row (it died, or the task failed)."""
-    return point_row(task, {}, 'error', f'{type(err).__name__}: {err} (no row from the worker)',
-                     [], float('nan'))
+    return {**point_row(task, {}, 'error',
+                        f'{type(err).__name__}: {err} (no row from the worker)', [],
+                        float('nan')), 'worker': ''}
 
 
 def _progress(total: int, done: int, stream: TextIO | None) -> Any:
@@ -138,13 +145,22 @@ def run_sweep(spec_path: str | Path, *, out: str | Path | None = None,
     table = ResultTable(folder)
     done = table.done
     tasks = [_task(spec, p, r) for p, r in zip(points, runs, strict=True) if p.index not in done]
-    n_workers = 0
+    n_workers, run_s = 0, 0.0
     if tasks:
         with _client(scheduler, workers) as client, \
                 _progress(len(points), len(points) - len(tasks), progress) as bar:
-            n_workers = len(client.scheduler_info().get('workers', {}))
+            try:
+                client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
+            except TimeoutError as err:
+                raise SweepError(f'the Dask scheduler has no worker after '
+                                 f'{WORKERS_TIMEOUT_S:g} s: start `dask worker` processes '
+                                 'for it (docs/sweeps.md)') from err
+            client.run(warm_up)
+            t_run = time.perf_counter()
             _run(client, tasks, table, bar)
+            run_s = time.perf_counter() - t_run
+            n_workers = len({r.get('worker') for r in table.rows[-len(tasks):]})
     errors = [r for r in table.rows if r['status'] != 'ok']
     return SweepResult(folder, len(points), len(tasks), len(errors),
-                       time.perf_counter() - t0, n_workers,
+                       time.perf_counter() - t0, run_s, n_workers,
                        errors[0]['error'] if errors else '')

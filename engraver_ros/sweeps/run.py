@@ -18,7 +18,7 @@ from .. import __version__
 from ..core.parameter_files import RunFiles
 from .metrics import pick
 
-__all__ = ['PointTask', 'point_row', 'run_point']
+__all__ = ['PointTask', 'point_row', 'run_point', 'warm_up']
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,13 @@ class PointTask:
     """The spec's sha256."""
 
 
+def warm_up() -> None:
+    """Import what a point runs (the loop, the analysis), once per worker process: the
+    cluster's start-up, not the first point's cost."""
+    from .. import simulation  # noqa: F401
+    from ..analysis import metrics  # noqa: F401
+
+
 def _analyze(task: PointTask) -> tuple[dict[str, float], list[str], Any]:
     """Run the loop and analyze it: the kept metrics, those the run has none of, the loop."""
     from ..analysis.metrics import analyze_run
@@ -54,7 +61,8 @@ def run_point(task: PointTask) -> dict[str, Any]:
     """The point's result row: its index, values and seed, every kept metric (NaN where
     the run has none, or where it failed), ``status`` (ok or error), ``error`` (the reason,
     '' when ok), ``missing`` (metrics the run has none of), ``wall_s`` (the run and its
-    analysis) [s], the package version and the spec's hash."""
+    analysis) [s], the package version, the spec's hash and ``worker`` (the Dask worker's
+    address)."""
     from ..core import PlantDivergedError, WorkspaceError
     from ..core.cutter import CutAlarm
     from ..core.params import ConfigError
@@ -67,7 +75,18 @@ def run_point(task: PointTask) -> dict[str, Any]:
     except (PlantDivergedError, WorkspaceError, CutAlarm, ConfigError, ValueError) as err:
         status, error = 'error', f'{type(err).__name__}: {err}'
         kept = {name: math.nan for name in task.metrics}
-    return point_row(task, kept, status, error, missing, time.perf_counter() - t0)
+    return {**point_row(task, kept, status, error, missing, time.perf_counter() - t0),
+            'worker': _worker()}
+
+
+def _worker() -> str:
+    """The Dask worker running this (its address), '' outside one."""
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return ''
 
 
 def point_row(task: PointTask, kept: dict[str, float], status: str, error: str,

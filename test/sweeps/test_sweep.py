@@ -39,8 +39,8 @@ zip:
 metrics: [settled_tip_error_max_m, rod_force_peak_n, peak_deviation_m, recovery_time_s]
 settle_s: 0.2
 """
-#: Columns that differ between two runs of one point (the time it took).
-TIMED = ('wall_s',)
+#: Columns that differ between two runs of one point (the time it took, where it ran).
+TIMED = ('wall_s', 'worker')
 
 
 def write(folder: Path, text: str, name: str = 'spec.yaml') -> Path:
@@ -140,19 +140,29 @@ def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
                                     '--nthreads', '1', '--no-dashboard', '--host', '127.0.0.1'],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                   for _ in range(2)]
-        out = subprocess.run([sys.executable, '-m', 'engraver_ros.cli', 'sweep',
-                              str(eight['spec']), '--scheduler', address, '--out',
-                              str(tmp_path / 'remote'), '--quiet'],
-                             capture_output=True, text=True, timeout=300, cwd=REPO)
+        # two of the eight points (the first push level), as the remote workers run them
+        two = write(tmp_path, EIGHT.replace('magnitude_n: [0.0, 1500.0]', 'magnitude_n: [0.0]')
+                    .replace('{linspace: [0.1, 0.2, 2]}', '[0.1]'))
+        out = subprocess.run([sys.executable, '-m', 'engraver_ros.cli', 'sweep', str(two),
+                              '--scheduler', address, '--out', str(tmp_path / 'remote'),
+                              '--quiet'], capture_output=True, text=True, timeout=300, cwd=REPO)
         assert out.returncode == 0, out.stderr
-        assert '8 points, 8 run now' in out.stdout
+        assert '2 points, 2 run now on 2 workers' in out.stdout
     finally:
         for p in procs:
             p.terminate()
         for p in procs:
             p.wait(timeout=30)
-    clean = rows(eight['result'].folder)
-    assert all(same(r, clean[i]) for i, r in rows(tmp_path / 'remote').items())
+    def values(row: dict[str, Any]) -> str:
+        return json.dumps({k: v for k, v in row.items() if k.startswith('param.')})
+
+    clean = {values(r): r for r in rows(eight['result'].folder).values()}
+    remote = rows(tmp_path / 'remote')
+    assert len(remote) == 2
+    for row in remote.values():
+        local = clean[values(row)]
+        assert same({k: v for k, v in row.items() if k not in ('point', 'spec_sha256')},
+                    {k: v for k, v in local.items() if k not in ('point', 'spec_sha256')})
 
 
 def test_a_point_that_fails_is_a_row_with_its_reason(tmp_path: Path) -> None:
