@@ -55,7 +55,8 @@
       tool_flute_lengths_m: [0.006, 0.006, 0.008] # [m] fluted length above the tip (deeper: the shank); choice
       # --- the gantry (5-DOF machine): X carriage on a ball screw, on the Y bridge on a rack ---
       kinematics: head_only        # [-] head_only (paper: gantry clamped at home) or tcp (5-axis TCP); choice
-      gantry_x_mass_kg: 40.0       # [kg] X carriage with the head's static platform (not its moving bodies); choice
+      static_platform_mass_kg: 150.0 # [kg] the head's static platform, carried by the X carriage; paper
+      gantry_x_mass_kg: 40.0       # [kg] X carriage itself (not the static platform or the head's moving bodies); choice
       gantry_y_mass_kg: 90.0       # [kg] Y bridge with the X rail, screw and motor (not the carriage); choice
       gantry_x_lead_m: 0.01        # [m] X ball-screw lead (10 mm per turn); choice
       gantry_x_motor_inertia_kg_m2: 0.00005 # [kg m^2] X servo 2e-5 + 16 mm screw 3e-5 (19.7 kg reflected); choice

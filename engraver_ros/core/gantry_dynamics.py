@@ -74,10 +74,11 @@ class GantryDynamics:
         """X motor inertia reflected through the ball screw [kg]."""
         self.y_reflected_mass_kg = p.gantry_y_motor_inertia_kg_m2 / p.gantry_y_pinion_radius_m ** 2
         """Y motor inertia reflected through the pinion [kg]."""
-        self.x_mass_kg = p.gantry_x_mass_kg + self.head_mass_kg + self.x_reflected_mass_kg
-        """m_X: everything X moves, reflected inertia included [kg]."""
-        self.y_mass_kg = (p.gantry_y_mass_kg + p.gantry_x_mass_kg + self.head_mass_kg
-                          + self.y_reflected_mass_kg)
+        carried = p.gantry_x_mass_kg + p.static_platform_mass_kg + self.head_mass_kg
+        self.x_mass_kg = carried + self.x_reflected_mass_kg
+        """m_X: everything X moves (the carriage, the static platform, the head's moving
+        bodies), reflected inertia included [kg]."""
+        self.y_mass_kg = p.gantry_y_mass_kg + carried + self.y_reflected_mass_kg
         """m_Y: everything Y moves, reflected inertia included [kg]."""
         self._rod_mass_kg = p.rod_mass_kg
         self._joint_base_moment = (p.rod_mass_kg * sum(b[0] for b in self.kernel.base),

@@ -198,9 +198,12 @@ class MachineParams:
     """Kinematic mode, one of head_only (the paper: the gantry clamped at home, the head's
     tilts move the tip) or tcp (5-axis tool-centre-point: the head takes Z and the tilts,
     the gantry X and Y) [-] (choice)."""
+    static_platform_mass_kg: float = 150.0
+    """The head's static platform (the Hooke joints' plate), which the X carriage carries
+    [kg] (paper: 150 kg; the head alone never moves it)."""
     gantry_x_mass_kg: float = 40.0
-    """Moving mass of the X carriage, the head's static platform included, the head's
-    moving bodies not [kg] (choice)."""
+    """Moving mass of the X carriage itself (plate, nut, bearings), the head's static
+    platform and moving bodies not [kg] (choice)."""
     gantry_y_mass_kg: float = 90.0
     """Moving mass of the Y bridge (X rail, screw and motor), the carriage not [kg] (choice)."""
     gantry_x_lead_m: float = 0.01
@@ -296,7 +299,8 @@ class MachineParams:
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)}')
-        non_negative = ('tool_length_m', 'platform_com_offset_m', 'cylinder_mass_kg',
+        non_negative = ('static_platform_mass_kg', 'tool_length_m', 'platform_com_offset_m',
+                        'cylinder_mass_kg',
                         'cylinder_com_m', 'cylinder_inertia_kg_m2', 'piston_mass_kg',
                         'piston_com_m', 'piston_inertia_kg_m2', 'chain_mass_kg', 'chain_com_m',
                         'payload_mass_kg', 'gravity_m_s2', 'end_stop_stiffness_n_m',

@@ -40,7 +40,8 @@ def kinetic_energy_world(p: MachineParams, s: np.ndarray, sd: np.ndarray,
                                else p.chain_inertia_kg_m2)
             energy += 0.5 * w @ (inertia * w)
     xd, yd = sd[0], sd[1]
-    energy += 0.5 * p.gantry_x_mass_kg * (xd * xd + yd * yd) + 0.5 * p.gantry_y_mass_kg * yd * yd
+    carriage = p.gantry_x_mass_kg + p.static_platform_mass_kg  # the static platform rides on X
+    energy += 0.5 * carriage * (xd * xd + yd * yd) + 0.5 * p.gantry_y_mass_kg * yd * yd
     energy += 0.5 * p.gantry_x_motor_inertia_kg_m2 * (2 * math.pi * xd / p.gantry_x_lead_m) ** 2
     energy += 0.5 * p.gantry_y_motor_inertia_kg_m2 * (yd / p.gantry_y_pinion_radius_m) ** 2
     return float(energy)
@@ -127,9 +128,9 @@ def test_gantry_masses_from_parameters(gd: GantryDynamics, states: States) -> No
     p = gd.params
     head = (p.platform_mass_kg + p.chain_mass_kg + p.payload_mass_kg
             + 3 * (p.cylinder_mass_kg + p.piston_mass_kg))
-    mx = p.gantry_x_mass_kg + head + p.gantry_x_motor_inertia_kg_m2 * (
-        2 * math.pi / p.gantry_x_lead_m) ** 2
-    my = (p.gantry_y_mass_kg + p.gantry_x_mass_kg + head
+    mx = p.gantry_x_mass_kg + p.static_platform_mass_kg + head \
+        + p.gantry_x_motor_inertia_kg_m2 * (2 * math.pi / p.gantry_x_lead_m) ** 2
+    my = (p.gantry_y_mass_kg + p.gantry_x_mass_kg + p.static_platform_mass_kg + head
           + p.gantry_y_motor_inertia_kg_m2 / p.gantry_y_pinion_radius_m ** 2)
     for q, _ in joint_states(gd, states):
         m = gd.mass_matrix(q)
