@@ -72,6 +72,9 @@ METRICS: dict[str, Metric] = {
                                                   'min_n'),
                                                  ('disturbance', 'rod_force_change', 'all',
                                                   'max_n'))),
+    'loop_radius': Metric(('loop_radius',),
+                          "the sampled error loop's spectral radius at home at the run's rate "
+                          '(stable below 1; the margin is 1 minus it) [-]'),
     'tool_axis_max_rad': Metric(('tool_axis', 'max_rad'),
                                 'largest angle between the reference and true tool axes '
                                 '[rad] (tcp)'),

@@ -53,8 +53,23 @@ def _analyze(task: PointTask) -> tuple[dict[str, float], list[str], Any]:
 
     loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.seed)
     metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
+    if 'loop_radius' in task.metrics:
+        metrics['loop_radius'] = _loop_radius(task, loop)
     kept, missing = pick(metrics, task.metrics)
     return kept, missing, loop
+
+
+def _loop_radius(task: PointTask, loop: Any) -> float:
+    """The sampled error loop's spectral radius at home (:func:`~engraver_ros.core.control.
+    discrete_loop_radius`: stable below 1) of the run's law and gains at its rate."""
+    import numpy as np
+
+    from ..core import Dynamics, Kinematics, discrete_loop_radius
+
+    kin, dyn = Kinematics(loop.machine), Dynamics(loop.machine)
+    mass = dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
+    kp, kd = task.run.controller.gains[loop.law]
+    return discrete_loop_radius(loop.law, kp, kd, 1.0 / task.rate_hz, mass)
 
 
 def run_point(task: PointTask) -> dict[str, Any]:
