@@ -47,9 +47,9 @@ def _bare_s(spec_path: Path, folder: Path) -> float:
 
     spec = load_spec(spec_path)
     points = expand(spec, 1)
-    runs = check_points(spec, points, folder / 'bare_points')
+    checked = check_points(spec, points, folder / 'bare_points')
     t0 = time.perf_counter()
-    for p, r in zip(points, runs, strict=True):
+    for p, r in checked:
         run_point(PointTask(p.index, p.values, p.seed, r, spec.law, spec.rate_hz,
                             spec.metrics, spec.settle_s, spec.digest))
     return time.perf_counter() - t0

@@ -49,6 +49,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _graph(args: argparse.Namespace, folder: Path) -> int:
+    from ..launcher import BringupError
     from .graph import check_in_graph, spread
     from .points import check_points, expand
     from .results import open_folder
@@ -56,10 +57,15 @@ def _graph(args: argparse.Namespace, folder: Path) -> int:
 
     spec = load_spec(args.spec)
     points = expand(spec, open_folder(folder, spec))
-    chosen = [points[i] for i in spread(args.graph, len(points))]
-    runs = check_points(spec, chosen, folder / 'points')
+    checked = check_points(spec, [points[i] for i in spread(args.graph, len(points))],
+                           folder / 'points')
     failed = 0
-    for check in check_in_graph(spec, chosen, runs, folder / 'graph'):
+    try:
+        checks = check_in_graph(spec, checked, folder / 'graph')
+    except BringupError as err:
+        print(f'engraver: error: a graph run of the sweep failed: {err}', file=sys.stderr)
+        return 1
+    for check in checks:
         verdict = 'equal bit for bit' if check.equal else 'DIFFERS'
         print(f'  graph point {check.point}: {verdict} to its one-process run ({check.bag})')
         for line in check.differences:

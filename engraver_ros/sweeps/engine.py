@@ -141,10 +141,10 @@ def run_sweep(spec_path: str | Path, *, out: str | Path | None = None,
     folder = Path(out) if out is not None else Path('bags') / f'sweep_{spec.name}'
     entropy = open_folder(folder, spec)
     points = expand(spec, entropy)
-    runs = check_points(spec, points, folder / 'points')
+    checked = check_points(spec, points, folder / 'points')
     table = ResultTable(folder)
     done = table.done
-    tasks = [_task(spec, p, r) for p, r in zip(points, runs, strict=True) if p.index not in done]
+    tasks = [_task(spec, p, r) for p, r in checked if p.index not in done]
     n_workers, run_s = 0, 0.0
     if tasks:
         with _client(scheduler, workers) as client, \

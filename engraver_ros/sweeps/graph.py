@@ -60,9 +60,10 @@ def _differences(graph: Any, loop: Any) -> list[str]:
     return out
 
 
-def check_in_graph(spec: SweepSpec, points: Sequence[Point], runs: Sequence[Any],
+def check_in_graph(spec: SweepSpec, checked: Sequence[tuple[Point, Any]],
                    folder: Path) -> list[GraphCheck]:
-    """Run each point through the graph (bags in ``folder``) and against its loop.
+    """Run each checked point (:func:`~.points.check_points`) through the graph (bags in
+    ``folder``) and against its loop.
 
     Raises:
         BringupError: a graph run failed (its report says why).
@@ -72,7 +73,7 @@ def check_in_graph(spec: SweepSpec, points: Sequence[Point], runs: Sequence[Any]
     from ..simulation import run_data, run_loop
 
     checks = []
-    for point, run in zip(points, runs, strict=True):
+    for point, run in checked:
         params = point_file(folder / 'points', point)
         result = bringup(BringupOptions(
             params_files=[*spec.params_files, str(params)], scenario=spec.scenario,

@@ -111,18 +111,58 @@ def _blame(spec: SweepSpec, point: Point, err: Exception) -> str:
     return f'{spec.where(key)}: point {point.index} ({values}): {err}'
 
 
-def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path) -> list[RunFiles]:
-    """Each point's run files, resolved and checked by the strict rules (the base files,
-    then the point's own file in ``folder``).
+def _whole(value: Any) -> bool:
+    flat = value if isinstance(value, list) else [value]
+    return bool(flat) and all(isinstance(v, int) and not isinstance(v, bool) for v in flat)
+
+
+def _decimal(value: Any) -> bool:
+    flat = value if isinstance(value, list) else [value]
+    return bool(flat) and all(isinstance(v, float) for v in flat)
+
+
+def _typed(spec: SweepSpec, key: str, value: Any, base: Any) -> Any:
+    """``value`` of the type the base files give ``key`` (a ROS parameter keeps its type:
+    1000 where the nodes declare a double is refused by them)."""
+    if not _whole(value):
+        return value
+    if base is None:
+        raise SweepError(f'{spec.where(key)}: {key}: the base files give it no value, so '
+                         f'whether it is a whole number or a decimal is not known: write '
+                         f'{value!r} as decimals (1000.0) or give it in a base file')
+    if _decimal(base):
+        return [float(v) for v in value] if isinstance(value, list) else float(value)
+    return value
+
+
+def _base_values(spec: SweepSpec) -> dict[str, Any]:
+    """Every value the base files give, over the nodes (the same key has one value)."""
+    try:
+        run = resolve_run_files(list(spec.params_files), find=config_file, machine=spec.machine,
+                                scenario=spec.scenario, law=spec.law, command='simulate',
+                                set_by={'rate_hz': 'base: rate_hz'})
+    except ConfigError as err:
+        raise SweepError(f'{spec.where("base")}: base: {err}') from err
+    return {k: v for node in run.values.values() for k, v in node.items()}
+
+
+def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path
+                 ) -> list[tuple[Point, RunFiles]]:
+    """Each point, its values of the types the base files give them, with its run files,
+    resolved and checked by the strict rules (the base files, then the point's own file in
+    ``folder``).
 
     Raises:
         SweepError: a base file or a point's value is refused (the spec's line of the
-            parameter, the point and the reason), or ``seeds`` is given for a run whose
-            disturbance takes no seed.
+            parameter, the point and the reason), a whole number is given for a key the
+            base files do not give, or ``seeds`` for a run whose disturbance takes no seed.
     """
-    runs = []
+    base_values = _base_values(spec)
+    out = []
     base = list(spec.params_files)
-    for point in points:
+    for given in points:
+        values = {k: _typed(spec, k, v, base_values.get(k)) for k, v in given.values.items()}
+        point = Point(given.index, values, given.seed)
         path = point_file(folder, point)
         try:
             run = resolve_run_files([*base, str(path)], find=config_file, machine=spec.machine,
@@ -136,7 +176,8 @@ def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path) -> list
                              'without either for now (docs/sweeps.md)')
         kind = run.scenario.disturbance.get('type')
         if spec.seeds and kind != 'uniform_random':
-            raise SweepError(f'{spec.where("seeds")}: seeds: point {point.index}\'s disturbance '
-                             f'({kind}) takes no seed: every seed would give the same run')
-        runs.append(run)
-    return runs
+            raise SweepError(f'{spec.where("seeds")}: seeds: point {point.index}\'s '
+                             f'disturbance ({kind}) takes no seed: every seed would give the '
+                             'same run')
+        out.append((point, run))
+    return out

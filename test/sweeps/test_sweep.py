@@ -73,11 +73,10 @@ def eight(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     result = run_sweep(spec_path, out=folder / 'sweep', workers=2, progress=None)
     spec = load_spec(spec_path)
     points = expand(spec, 20261223)
-    runs = check_points(spec, points, folder / 'points')
     alone = {p.index: run_point(PointTask(p.index, p.values, p.seed, r, spec.law,
                                           spec.rate_hz, spec.metrics, spec.settle_s,
                                           spec.digest))
-             for p, r in zip(points, runs, strict=True)}
+             for p, r in check_points(spec, points, folder / 'points')}
     return {'folder': folder, 'spec': spec_path, 'result': result, 'alone': alone}
 
 
@@ -253,3 +252,29 @@ metrics: [tip_error_max_m]
     scale = np.array([p.values['controller.model.mass_scale'] for p in points[::3]])
     assert push.min() >= 100 and push.max() < 900 and 0.5 <= scale.min() and scale.max() < 2
     assert np.array_equal(push[:50], push[50:]), 'the samples are one axis, crossed with grid'
+
+
+def test_whole_numbers_take_the_type_the_base_files_give_them(tmp_path: Path) -> None:
+    """The nodes refuse 1000 for a double parameter: a point's whole numbers are written
+    as the decimals the base files give the key, and one for a key the base files do not
+    give is refused with its line (its type is not known)."""
+    path = write(tmp_path, """base: {scenario: experiment_1kN.yaml, law: computed_torque}
+grid:
+  scenario.duration_s: [1]
+  controller.computed_torque.kp: [[1000, 1000, 1000]]
+metrics: [tip_error_max_m]
+""")
+    spec = load_spec(path)
+    ((point, _),) = check_points(spec, expand(spec, 1), tmp_path / 'points')
+    assert point.values == {'scenario.duration_s': 1.0,
+                            'controller.computed_torque.kp': [1000.0, 1000.0, 1000.0]}
+    assert isinstance(point.values['scenario.duration_s'], float)
+    assert all(isinstance(v, float) for v in point.values['controller.computed_torque.kp'])
+    assert 'duration_s: 1.0' in (tmp_path / 'points' / '00000.yaml').read_text()
+    unknown = write(tmp_path, 'base: {scenario: experiment_1kN.yaml}\ngrid:\n'
+                              '  scenario.disturbance.amplitude_n: [5]\n'
+                              'metrics: [tip_error_max_m]\n', 'unknown.yaml')
+    spec = load_spec(unknown)
+    with pytest.raises(SweepError, match=r'unknown.yaml:3: scenario.disturbance.amplitude_n: '
+                                         r'the base files give it no value'):
+        check_points(spec, expand(spec, 1), tmp_path / 'points')
