@@ -17,6 +17,6 @@ grid:
      [178.9, 178.9, 178.9], [253.0, 253.0, 253.0], [357.8, 357.8, 357.8]]
 seeds: 3
 seed: 20261223
-metrics: [settled_tip_error_max_m, settled_tip_error_rms_m, rod_force_peak_n,
-          rod_force_rate_peak_n_s, loop_radius]
+metrics: [settled_tip_error_max_m, settled_tip_error_rms_m, rod_force_peak_n, settled_rod_force_peak_n,
+          rod_force_rate_peak_n_s, settled_rod_force_rate_peak_n_s, loop_radius]
 settle_s: 3.0

@@ -291,11 +291,13 @@ def _tip_error(error: np.ndarray, norm: np.ndarray, late: np.ndarray
     return tip_error
 
 
-def _rod_forces(run: RunData) -> dict[str, dict[str, float | None]]:
+def _rod_forces(run: RunData, settle_s: float) -> dict[str, dict[str, float | None]]:
     """Per rod (``rod_1``..) and ``all``: the commanded ``min_n``, ``max_n``,
     ``peak_rate_n_s`` (largest |dF/dt| between consecutive commands, the difference over
     their stamps' interval, one sample period in lockstep [N/s]) and its time, over every
-    command in the bag (the states' rod forces when the bag has no commands)."""
+    command in the bag (the states' rod forces when the bag has no commands); for ``all``
+    also ``settled_min_n``, ``settled_max_n`` and ``settled_peak_rate_n_s`` over the
+    commands from ``settle_s`` on (None when none is), apart from the approach."""
     if run.commands is None or run.command_time_s is None:
         command_t, commands = run.time_s, run.rod_forces
     else:
@@ -314,8 +316,19 @@ def _rod_forces(run: RunData) -> dict[str, dict[str, float | None]]:
                key=lambda r: float(r['peak_rate_n_s'] or 0.0), default=None)
     rod_forces['all'] = {'min_n': float(np.min(commands)), 'max_n': float(np.max(commands)),
                          'peak_rate_n_s': None if peak is None else peak['peak_rate_n_s'],
-                         'peak_rate_time_s': None if peak is None else peak['peak_rate_time_s']}
+                         'peak_rate_time_s': None if peak is None else peak['peak_rate_time_s'],
+                         **_settled_forces(command_t, commands, rates, settle_s)}
     return rod_forces
+
+
+def _settled_forces(command_t: np.ndarray, commands: np.ndarray, rates: np.ndarray,
+                    settle_s: float) -> dict[str, float | None]:
+    """The commanded forces' range [N] and peak rate [N/s] from ``settle_s`` on."""
+    late = command_t >= settle_s
+    late_rates = rates[late[1:]] if rates.size else rates
+    return {'settled_min_n': float(np.min(commands[late])) if late.any() else None,
+            'settled_max_n': float(np.max(commands[late])) if late.any() else None,
+            'settled_peak_rate_n_s': float(np.max(late_rates)) if late_rates.size else None}
 
 
 def _gantry_forces(run: RunData) -> dict[str, dict[str, float]] | None:
@@ -402,7 +415,7 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
         'band_m': float(band_m),
         'tip_error': _tip_error(error, norm, late),
         'convergence_time_s': time_inside(t, norm, band_m),
-        'rod_forces': _rod_forces(run),
+        'rod_forces': _rod_forces(run, settle),
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
         'contour': contour_metrics(run, settle),

@@ -54,6 +54,13 @@ METRICS: dict[str, Metric] = {
                                           ('rod_forces', 'all', 'max_n'))),
     'rod_force_rate_peak_n_s': Metric(('rod_forces', 'all', 'peak_rate_n_s'),
                                       'largest commanded rod force rate [N/s]'),
+    'settled_rod_force_peak_n': Metric(text='largest commanded rod force magnitude from '
+                                            'settle_s on [N]',
+                                       **_peak_of(('rod_forces', 'all', 'settled_min_n'),
+                                                  ('rod_forces', 'all', 'settled_max_n'))),
+    'settled_rod_force_rate_peak_n_s': Metric(('rod_forces', 'all', 'settled_peak_rate_n_s'),
+                                              'largest commanded rod force rate from '
+                                              'settle_s on [N/s]'),
     'gantry_force_peak_n': Metric(text='largest commanded gantry force magnitude [N]',
                                   **_peak_of(('gantry_forces', 'gantry_x', 'min_n'),
                                              ('gantry_forces', 'gantry_x', 'max_n'),

@@ -257,9 +257,20 @@ def test_force_range_and_peak_rate(bags: dict[str, Path]) -> None:
     # the 10 N step at 2.5 s over one 5 ms period: 2000 N/s, the largest
     assert f['rod_3']['peak_rate_n_s'] == pytest.approx(10.0 / DT, rel=1e-9)
     assert f['rod_3']['peak_rate_time_s'] == pytest.approx(2.5)
+    assert m['settle_s'] < 2.5  # the default window (half this 4 s run) holds the step
     assert f['all'] == pytest.approx({'min_n': -200.0 - 1500.0 * t_end,
                                       'max_n': 100.0 + 500.0 * t_end,
-                                      'peak_rate_n_s': 2000.0, 'peak_rate_time_s': 2.5})
+                                      'peak_rate_n_s': 2000.0, 'peak_rate_time_s': 2.5,
+                                      'settled_min_n': -200.0 - 1500.0 * t_end,
+                                      'settled_max_n': 100.0 + 500.0 * t_end,
+                                      'settled_peak_rate_n_s': 2000.0})
+    # from 3 s on, after the step: the ramps' extremes at the end, rod 2's 1500 N/s
+    late = analyze_run(load_run(bags['sine']), settle_s=3.0)['rod_forces']['all']
+    assert (late['settled_min_n'], late['settled_max_n']) == (f['all']['min_n'],
+                                                              f['all']['max_n'])
+    assert late['settled_peak_rate_n_s'] == pytest.approx(1500.0, rel=1e-9)
+    never = analyze_run(load_run(bags['sine']), settle_s=10.0)['rod_forces']['all']
+    assert never['settled_min_n'] is None and never['settled_peak_rate_n_s'] is None
     legacy = run_metrics(bags['sine'])  # bringup's summary: the same figures
     assert legacy['rod_force_min_n'] == f['all']['min_n']
     assert legacy['tip_error_max_m'] == m['tip_error']['norm']['max_m']

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from distributed import Client
 
 from engraver_ros.sweeps.engine import run_sweep
 from engraver_ros.sweeps.points import check_points, expand
@@ -146,7 +147,9 @@ def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
                               '--scheduler', address, '--out', str(tmp_path / 'remote'),
                               '--quiet'], capture_output=True, text=True, timeout=300, cwd=REPO)
         assert out.returncode == 0, out.stderr
-        assert '2 points, 2 run now on 2 workers' in out.stdout
+        assert '2 points, 2 run now on ' in out.stdout  # one worker may take both
+        with Client(address) as client:
+            started = set(client.scheduler_info()['workers'])
     finally:
         for p in procs:
             p.terminate()
@@ -158,6 +161,9 @@ def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
     clean = {values(r): r for r in rows(eight['result'].folder).values()}
     remote = rows(tmp_path / 'remote')
     assert len(remote) == 2
+    ran_on = {r['worker'] for r in pq.read_table(tmp_path / 'remote' / 'results.parquet')
+              .to_pylist()}
+    assert ran_on and ran_on <= started, (ran_on, started)  # the workers started here
     for row in remote.values():
         local = clean[values(row)]
         assert same({k: v for k, v in row.items() if k not in ('point', 'spec_sha256')},
