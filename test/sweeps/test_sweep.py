@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -284,3 +285,40 @@ metrics: [tip_error_max_m]
     with pytest.raises(SweepError, match=r'unknown.yaml:3: scenario.disturbance.amplitude_n: '
                                          r'the base files give it no value'):
         check_points(spec, expand(spec, 1), tmp_path / 'points')
+
+
+def test_ctrl_c_keeps_the_finished_rows_and_the_rerun_goes_on(tmp_path: Path) -> None:
+    """SIGINT to a running `engraver sweep` once its first row is written: exit 130 with
+    the rows kept; the same command then runs the rest, each point once."""
+    spec = write(tmp_path, """name: stopped
+base: {scenario: experiment_1kN.yaml, law: computed_torque}
+seed: 5
+grid:
+  scenario.duration_s: [2.5]
+  scenario.disturbance.magnitude_n: [0.0, 500.0, 1000.0, 1500.0, 2000.0, 2500.0]
+metrics: [peak_deviation_m]
+""")
+    out = tmp_path / 'out'
+    command = [sys.executable, '-m', 'engraver_ros.cli', 'sweep', str(spec), '--out', str(out),
+               '--quiet']
+    proc = subprocess.Popen([*command, '--workers', '1'], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    csv_path = out / 'results.csv'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr  # five 2.5 s runs left: seconds, against a 50 ms poll
+    assert 'interrupted: the finished rows are kept' in stderr
+    kept = pq.read_table(out / 'results.parquet').to_pylist()
+    assert 1 <= len(kept) < 6
+    again = subprocess.run([*command, '--workers', '2'], cwd=REPO, capture_output=True,
+                           text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f'6 points, {6 - len(kept)} run now' in again.stdout
+    table = pq.read_table(out / 'results.parquet').to_pylist()
+    assert sorted(int(r['point']) for r in table) == list(range(6))
+    assert all(same(a, b) for a, b in zip(table, kept, strict=False)), \
+        'the rows before the stop, as they were'
