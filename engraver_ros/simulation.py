@@ -131,7 +131,7 @@ def run_data(loop: LoopRun) -> Any:
                          'computed from a bag (engraver bringup, then engraver analyze)')
     r = loop.result
     n = r.time_s.size
-    if loop.machine.kinematics == 'head_only' and not hasattr(r, 'efforts'):
+    if loop.machine.kinematics == 'head_only':  # the head's loop (run_loop): no gantry joints
         gantry, gantry_forces = np.zeros((n, 2)), np.zeros((n, 2))
         tilts, tilt_reference = None, np.zeros((n, 2))
         disturbance = r.tip_force

@@ -42,16 +42,16 @@ def _spec(folder: Path, points: int, duration_s: float) -> Path:
 def _bare_s(spec_path: Path, folder: Path) -> float:
     """The points run one after the other in this process, the loop and its metrics [s]."""
     from ..sweeps.points import check_points, expand
-    from ..sweeps.run import PointTask, run_point
+    from ..sweeps.run import PointTask, run_point, warm_up
     from ..sweeps.spec import load_spec
 
     spec = load_spec(spec_path)
     points = expand(spec, 1)
     checked = check_points(spec, points, folder / 'bare_points')
+    warm_up()  # the imports, as the workers have them before their first point
     t0 = time.perf_counter()
     for p, r in checked:
-        run_point(PointTask(p.index, p.values, p.seed, r, spec.law, spec.rate_hz,
-                            spec.metrics, spec.settle_s, spec.digest))
+        run_point(PointTask.of(spec, p, r))
     return time.perf_counter() - t0
 
 

@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from .points import Point, check_points, expand
+from .points import check_points, expand
 from .results import ResultTable, open_folder
 from .run import PointTask, point_row, run_point, warm_up
-from .spec import SweepError, SweepSpec, load_spec
+from .spec import SweepError, load_spec
 
 __all__ = ['WORKERS_TIMEOUT_S', 'SweepResult', 'run_sweep']
 
@@ -77,11 +77,6 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         cluster.close()
 
 
-def _task(spec: SweepSpec, point: Point, run: Any) -> PointTask:
-    return PointTask(point.index, point.values, point.seed, run, spec.law, spec.rate_hz,
-                     spec.metrics, spec.settle_s, spec.digest)
-
-
 def _lost(task: PointTask, err: BaseException) -> dict[str, Any]:
     """The row of a point whose worker gave no row (it died, or the task failed)."""
     return {**point_row(task, {}, 'error',
@@ -99,7 +94,7 @@ def _progress(total: int, done: int, stream: TextIO | None) -> Any:
 def _run(client: Any, tasks: list[PointTask], table: ResultTable, bar: Any) -> None:
     from distributed import as_completed
 
-    futures = {client.submit(run_point, task, key=f'point-{task.digest[:12]}-{task.index}',
+    futures = {client.submit(run_point, task, key=f'point-{task.digest[:12]}-{task.point.index}',
                              pure=False): task for task in tasks}
     try:
         for future in as_completed(futures):
@@ -144,7 +139,7 @@ def run_sweep(spec_path: str | Path, *, out: str | Path | None = None,
     checked = check_points(spec, points, folder / 'points')
     table = ResultTable(folder)
     done = table.done
-    tasks = [_task(spec, p, r) for p, r in checked if p.index not in done]
+    tasks = [PointTask.of(spec, p, r) for p, r in checked if p.index not in done]
     n_workers, run_s = 0, 0.0
     if tasks:
         with _client(scheduler, workers) as client, \

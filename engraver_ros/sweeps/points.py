@@ -135,12 +135,17 @@ def _typed(spec: SweepSpec, key: str, value: Any, base: Any) -> Any:
     return value
 
 
+def _resolve(spec: SweepSpec, *extra: Path) -> RunFiles:
+    """The run files of the spec's base, then ``extra``, as `engraver simulate` resolves them."""
+    return resolve_run_files([*spec.params_files, *map(str, extra)], find=config_file,
+                             machine=spec.machine, scenario=spec.scenario, law=spec.law,
+                             command='simulate', set_by={'rate_hz': 'base: rate_hz'})
+
+
 def _base_values(spec: SweepSpec) -> dict[str, Any]:
     """Every value the base files give, over the nodes (the same key has one value)."""
     try:
-        run = resolve_run_files(list(spec.params_files), find=config_file, machine=spec.machine,
-                                scenario=spec.scenario, law=spec.law, command='simulate',
-                                set_by={'rate_hz': 'base: rate_hz'})
+        run = _resolve(spec)
     except ConfigError as err:
         raise SweepError(f'{spec.where("base")}: base: {err}') from err
     return {k: v for node in run.values.values() for k, v in node.items()}
@@ -159,15 +164,11 @@ def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path
     """
     base_values = _base_values(spec)
     out = []
-    base = list(spec.params_files)
     for given in points:
         values = {k: _typed(spec, k, v, base_values.get(k)) for k, v in given.values.items()}
         point = Point(given.index, values, given.seed)
-        path = point_file(folder, point)
         try:
-            run = resolve_run_files([*base, str(path)], find=config_file, machine=spec.machine,
-                                    scenario=spec.scenario, law=spec.law, command='simulate',
-                                    set_by={'rate_hz': 'base: rate_hz'})
+            run = _resolve(spec, point_file(folder, point))
         except ConfigError as err:
             raise SweepError(_blame(spec, point, err)) from err
         if run.scenario.is_program or run.scenario.workpiece_spec is not None:

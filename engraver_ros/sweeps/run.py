@@ -10,6 +10,7 @@ exception out of the worker.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +18,8 @@ from typing import Any
 from .. import __version__
 from ..core.parameter_files import RunFiles
 from .metrics import pick
+from .points import Point
+from .spec import SweepSpec
 
 __all__ = ['PointTask', 'point_row', 'run_point', 'warm_up']
 
@@ -25,10 +28,9 @@ __all__ = ['PointTask', 'point_row', 'run_point', 'warm_up']
 class PointTask:
     """What a worker needs to run one point."""
 
-    index: int
-    values: dict[str, Any]
-    seed: int | None
+    point: Point
     run: RunFiles
+    """The point's run files, resolved (:func:`~.points.check_points`)."""
     law: str | None
     rate_hz: float
     """[Hz]"""
@@ -38,6 +40,12 @@ class PointTask:
     digest: str
     """The spec's sha256."""
 
+    @classmethod
+    def of(cls, spec: SweepSpec, point: Point, run: RunFiles) -> PointTask:
+        """The task of one checked point of ``spec``."""
+        return cls(point, run, spec.law, spec.rate_hz, spec.metrics, spec.settle_s,
+                   spec.digest)
+
 
 def warm_up() -> None:
     """Import what a point runs (the loop, the analysis), once per worker process: the
@@ -46,17 +54,16 @@ def warm_up() -> None:
     from ..analysis import metrics  # noqa: F401
 
 
-def _analyze(task: PointTask) -> tuple[dict[str, float], list[str], Any]:
-    """Run the loop and analyze it: the kept metrics, those the run has none of, the loop."""
+def _analyze(task: PointTask) -> tuple[dict[str, float], list[str]]:
+    """Run the loop and analyze it: the kept metrics, and those the run has none of."""
     from ..analysis.metrics import analyze_run
     from ..simulation import run_data, run_loop
 
-    loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.seed)
+    loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.point.seed)
     metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
     if 'loop_radius' in task.metrics:
         metrics['loop_radius'] = _loop_radius(task, loop)
-    kept, missing = pick(metrics, task.metrics)
-    return kept, missing, loop
+    return pick(metrics, task.metrics)
 
 
 def _loop_radius(task: PointTask, loop: Any) -> float:
@@ -84,30 +91,33 @@ def run_point(task: PointTask) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     status, error = 'ok', ''
+    kept: dict[str, float] = {}
     missing: list[str] = []
     try:
-        kept, missing, _ = _analyze(task)
+        kept, missing = _analyze(task)
     except (PlantDivergedError, WorkspaceError, CutAlarm, ConfigError, ValueError) as err:
         status, error = 'error', f'{type(err).__name__}: {err}'
-        kept = {name: math.nan for name in task.metrics}
     return {**point_row(task, kept, status, error, missing, time.perf_counter() - t0),
             'worker': _worker()}
 
 
 def _worker() -> str:
-    """The Dask worker running this (its address), '' outside one."""
+    """The Dask worker running this (its address), '' outside one (a process without
+    distributed loaded is none: not importing it saves a caller here its 0.5 s)."""
+    distributed = sys.modules.get('distributed')
+    if distributed is None:
+        return ''
     try:
-        from distributed import get_worker
-
-        return str(get_worker().address)
-    except (ImportError, ValueError):
+        return str(distributed.get_worker().address)
+    except ValueError:  # distributed loaded, but this is not a worker's task
         return ''
 
 
 def point_row(task: PointTask, kept: dict[str, float], status: str, error: str,
               missing: list[str], wall_s: float) -> dict[str, Any]:
-    """A result row (the columns :func:`run_point` lists)."""
-    return {'point': task.index, **{f'param.{k}': v for k, v in task.values.items()},
-            'seed': task.seed, **{f'metric.{k}': kept.get(k, math.nan) for k in task.metrics},
+    """A result row (the columns :func:`run_point` lists; a metric not in ``kept`` is NaN)."""
+    point = task.point
+    return {'point': point.index, **{f'param.{k}': v for k, v in point.values.items()},
+            'seed': point.seed, **{f'metric.{k}': kept.get(k, math.nan) for k in task.metrics},
             'status': status, 'error': error, 'missing': ','.join(missing),
             'wall_s': wall_s, 'version': __version__, 'spec_sha256': task.digest}

@@ -75,9 +75,7 @@ def eight(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     result = run_sweep(spec_path, out=folder / 'sweep', workers=2, progress=None)
     spec = load_spec(spec_path)
     points = expand(spec, 20261223)
-    alone = {p.index: run_point(PointTask(p.index, p.values, p.seed, r, spec.law,
-                                          spec.rate_hz, spec.metrics, spec.settle_s,
-                                          spec.digest))
+    alone = {p.index: run_point(PointTask.of(spec, p, r))
              for p, r in check_points(spec, points, folder / 'points')}
     return {'folder': folder, 'spec': spec_path, 'result': result, 'alone': alone}
 
