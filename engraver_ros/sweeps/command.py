@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .engine import SweepResult
 
 __all__ = ['add_sweep']
 
@@ -48,20 +51,16 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _graph(args: argparse.Namespace, folder: Path) -> int:
+def _graph(count: int, result: SweepResult) -> int:
+    """Run ``count`` of the sweep's points through the graph; 1 if any differs or fails."""
     from ..launcher import BringupError
     from .graph import check_in_graph, spread
-    from .points import check_points, expand
-    from .results import open_folder
-    from .spec import load_spec
 
-    spec = load_spec(args.spec)
-    points = expand(spec, open_folder(folder, spec))
-    checked = check_points(spec, [points[i] for i in spread(args.graph, len(points))],
-                           folder / 'points')
+    chosen = [result.checked[i] for i in spread(count, len(result.checked))]
     failed = 0
     try:
-        checks = check_in_graph(spec, checked, folder / 'graph')
+        checks = check_in_graph(result.spec, chosen, result.folder / 'points',
+                                result.folder / 'graph')
     except BringupError as err:
         print(f'engraver: error: a graph run of the sweep failed: {err}', file=sys.stderr)
         return 1
@@ -95,4 +94,4 @@ def _sweep(args: argparse.Namespace) -> int:
     if result.errors:
         print(f'  {result.errors} points failed (status error); the first: '
               f'{result.first_error}')
-    return _graph(args, result.folder) if args.graph else 0
+    return _graph(args.graph, result) if args.graph else 0

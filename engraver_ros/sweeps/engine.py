@@ -19,10 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from .points import check_points, expand
+from ..core.parameter_files import RunFiles
+from .points import Point, check_points, expand
 from .results import ResultTable, open_folder
 from .run import PointTask, point_row, run_point, warm_up
-from .spec import SweepError, load_spec
+from .spec import SweepError, SweepSpec, load_spec
 
 __all__ = ['WORKERS_TIMEOUT_S', 'SweepResult', 'run_sweep']
 
@@ -47,7 +48,12 @@ class SweepResult:
     """From the first point's submission to the last row [s] (0: nothing ran)."""
     workers: int
     """Workers that ran this call's points."""
-    first_error: str = ''
+    first_error: str
+    """The first failed row's reason ('' when none failed)."""
+    spec: SweepSpec
+    """The spec, as read."""
+    checked: tuple[tuple[Point, RunFiles], ...]
+    """Every point with its resolved run files (:func:`~.points.check_points`)."""
 
 
 @contextmanager
@@ -158,4 +164,4 @@ def run_sweep(spec_path: str | Path, *, out: str | Path | None = None,
     errors = [r for r in table.rows if r['status'] != 'ok']
     return SweepResult(folder, len(points), len(tasks), len(errors),
                        time.perf_counter() - t0, run_s, n_workers,
-                       errors[0]['error'] if errors else '')
+                       errors[0]['error'] if errors else '', spec, tuple(checked))

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .points import Point, point_file
+from .points import Point, point_path
 from .spec import SweepSpec
 
 __all__ = ['GraphCheck', 'check_in_graph', 'spread']
@@ -60,10 +60,10 @@ def _differences(graph: Any, loop: Any) -> list[str]:
     return out
 
 
-def check_in_graph(spec: SweepSpec, checked: Sequence[tuple[Point, Any]],
+def check_in_graph(spec: SweepSpec, checked: Sequence[tuple[Point, Any]], points: Path,
                    folder: Path) -> list[GraphCheck]:
-    """Run each checked point (:func:`~.points.check_points`) through the graph (bags in
-    ``folder``) and against its loop.
+    """Run each checked point (:func:`~.points.check_points`, its parameter file in
+    ``points``) through the graph (bags in ``folder``) and against its loop.
 
     Raises:
         BringupError: a graph run failed (its report says why).
@@ -74,7 +74,7 @@ def check_in_graph(spec: SweepSpec, checked: Sequence[tuple[Point, Any]],
 
     checks = []
     for point, run in checked:
-        params = point_file(folder / 'points', point)
+        params = point_path(points, point)
         result = bringup(BringupOptions(
             params_files=[*spec.params_files, str(params)], scenario=spec.scenario,
             law=spec.law, machine=spec.machine, rate_hz=spec.rate_hz, seed=point.seed,

@@ -28,7 +28,7 @@ from ..core.params import ConfigError
 from ..paths import config_file
 from .spec import SweepError, SweepSpec
 
-__all__ = ['Point', 'check_points', 'expand', 'point_file']
+__all__ = ['Point', 'check_points', 'expand', 'point_file', 'point_path']
 
 
 @dataclass(frozen=True)
@@ -93,10 +93,15 @@ def _nested(values: Mapping[str, Any]) -> dict[str, Any]:
     return tree
 
 
+def point_path(folder: Path, point: Point) -> Path:
+    """Where the point's parameter file is in ``folder`` (:func:`point_file` writes it)."""
+    return folder / f'{point.index:05d}.yaml'
+
+
 def point_file(folder: Path, point: Point) -> Path:
     """Write the point's values as a parameter file in ``folder``; its path."""
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f'{point.index:05d}.yaml'
+    path = point_path(folder, point)
     text = yaml.safe_dump({'/**': {'ros__parameters': _nested(point.values)}},
                           default_flow_style=None, sort_keys=False)
     path.write_text(f'# sweep point {point.index}: the base files, then this one\n{text}')
