@@ -301,14 +301,18 @@ class MachineKinematics:
     def _head_terms(self, pose: Vec, rate: Vec, ld: float
                     ) -> tuple[list[Vec], Vec, list[Vec], list[float]]:
         """Tip Jacobian rows and bias, rod Jacobian rows and bias at (pose, rate)."""
+        trows, tbias = self._tip_terms(pose, rate, ld)
+        _, lrows, _, lbias = self.head.kernel.rod_motion(*pose, *rate)
+        return trows, tbias, lrows, lbias
+
+    def _tip_terms(self, pose: Vec, rate: Vec, ld: float) -> tuple[list[Vec], Vec]:
+        """Tip Jacobian rows and bias at (pose, rate) (no rod terms: no dynamics kernel)."""
         a, b, z = pose
         extra = ld - self.params.tool_length_m
         # The kernel's tip uses r = z + Ld: z + extra gives r = zp + Ld + extra.
         _, cols, tbias = self.head.kernel.tip_motion(a, b, z + extra, rate[0], rate[1], rate[2])
         c0, c1, c2 = cols
-        trows = [(c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2])]
-        _, lrows, _, lbias = self.head.kernel.rod_motion(a, b, z, rate[0], rate[1], rate[2])
-        return trows, tbias, lrows, lbias
+        return [(c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2])], tbias
 
     def jacobian(self, q: Any, tool_length_extra_m: float = 0.0, seed: Any = None,
                  check: bool = True) -> FloatArray:
@@ -403,12 +407,12 @@ class MachineKinematics:
         da, db = (0.0, 0.0) if rates is None else rates
         dda, ddb = (0.0, 0.0) if taccs is None else taccs
         pose, x_g, y_g = self._tcp_pose(tip, a, b, ld, check)
-        trows, _, _, _ = self._head_terms(pose, (0.0, 0.0, 0.0), ld)
+        trows, _ = self._tip_terms(pose, (0.0, 0.0, 0.0), ld)
         # Tip z: vz = J_T[2] . (da, db, dz); J_T[2][2] = -n_z < 0 for |tilts| < pi/2.
         t2 = trows[2]
         dz = (vel[2] - t2[0] * da - t2[1] * db) / t2[2]
         rate = (da, db, dz)
-        trows, tbias, _, _ = self._head_terms(pose, rate, ld)
+        trows, tbias = self._tip_terms(pose, rate, ld)
         ddz = (acc[2] - tbias[2] - t2[0] * dda - t2[1] * ddb) / t2[2]
         pacc = (dda, ddb, ddz)
         head_v = [sum(trows[k][j] * rate[j] for j in range(3)) for k in range(2)]
@@ -426,12 +430,11 @@ class MachineKinematics:
                           ) -> JointMotion:
         pose = self._head_only_pose(tip, extra, check)
         self._check_tilt_match('', tilts, (pose[0], pose[1]))
-        trows, _, _, _ = self._head_terms(pose, (0.0, 0.0, 0.0), self.params.tool_length_m
-                                          + extra)
+        trows, _ = self._tip_terms(pose, (0.0, 0.0, 0.0), self.params.tool_length_m + extra)
         rate = solve3(trows, vel[0], vel[1], vel[2])
         if rate is None:
             raise WorkspaceError(f'head_only: tip Jacobian singular at pose {list(pose)}')
-        _, tbias, _, _ = self._head_terms(pose, rate, self.params.tool_length_m + extra)
+        _, tbias = self._tip_terms(pose, rate, self.params.tool_length_m + extra)
         pacc = solve3(trows, acc[0] - tbias[0], acc[1] - tbias[1], acc[2] - tbias[2])
         assert pacc is not None  # same matrix as for the rate
         if rates is not None:

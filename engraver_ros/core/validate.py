@@ -26,7 +26,7 @@ def finite_array(value: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
         raise ValueError(f'{name} must be numeric with shape {shape}, got {value!r}') from err
     if arr.shape != shape:
         raise ValueError(f'{name} must have shape {shape}, got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f'{name} must be finite, got {arr.tolist()}')
     return arr
 
