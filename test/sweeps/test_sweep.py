@@ -135,8 +135,10 @@ def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
             time.sleep(0.2)
         address = json.loads(info.read_text())['address']
         assert address.startswith('tcp://127.0.0.1:')
+        # no nanny: the worker process itself, not one more process that starts it
         procs += [subprocess.Popen([str(dask), 'worker', '--scheduler-file', str(info),
-                                    '--nthreads', '1', '--no-dashboard', '--host', '127.0.0.1'],
+                                    '--nthreads', '1', '--no-dashboard', '--no-nanny',
+                                    '--host', '127.0.0.1'],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                   for _ in range(2)]
         # two of the eight points (the first push level), as the remote workers run them
@@ -149,10 +151,9 @@ def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
         assert '2 points, 2 run now on ' in out.stdout  # one worker may take both
         with Client(address) as client:
             started = set(client.scheduler_info()['workers'])
-    finally:
-        for p in procs:
+    finally:  # the workers, then the scheduler (a worker stopped with it may hang)
+        for p in procs[::-1]:
             p.terminate()
-        for p in procs:
             p.wait(timeout=30)
     def values(row: dict[str, Any]) -> str:
         return json.dumps({k: v for k, v in row.items() if k.startswith('param.')})
