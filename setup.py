@@ -58,6 +58,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml') + glob('config/*.xml'))),
         (f'share/{PACKAGE}/config/programs', sorted(glob('config/programs/*.ngc'))),
+        (f'share/{PACKAGE}/config/sweeps', sorted(glob('config/sweeps/*.yaml'))),
         (f'lib/{PACKAGE}', launchers()),
     ],
     install_requires=['setuptools'],

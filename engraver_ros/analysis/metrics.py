@@ -331,6 +331,29 @@ def _settled_forces(command_t: np.ndarray, commands: np.ndarray, rates: np.ndarr
             'settled_peak_rate_n_s': float(np.max(late_rates)) if late_rates.size else None}
 
 
+def _rod_rates(run: RunData, settle_s: float) -> dict[str, dict[str, float | None]]:
+    """Per rod (``rod_1``..) and ``all``: ``peak_m_s``, the largest |L'| over a sample
+    interval (the rod length's change over the interval's time, one period in lockstep
+    [m/s]) and ``peak_time_s``, the end of that interval; ``settled_peak_m_s`` over the
+    intervals ending from ``settle_s`` on (None when none does)."""
+    t, lengths = run.time_s, run.rod_lengths
+    rates = (np.abs(np.diff(lengths, axis=0)) / np.diff(t)[:, None] if t.size > 1
+             else np.zeros((0, lengths.shape[1])))
+    late = t[1:] >= settle_s
+    out: dict[str, dict[str, float | None]] = {}
+    for i in range(lengths.shape[1]):
+        k = int(np.argmax(rates[:, i])) if rates.size else None
+        out[f'rod_{i + 1}'] = {
+            'peak_m_s': None if k is None else float(rates[k, i]),
+            'peak_time_s': None if k is None else float(t[k + 1]),
+            'settled_peak_m_s': float(np.max(rates[late, i])) if late.any() else None}
+    k = int(np.argmax(np.max(rates, axis=1))) if rates.size else None
+    out['all'] = {'peak_m_s': None if k is None else float(np.max(rates[k])),
+                  'peak_time_s': None if k is None else float(t[k + 1]),
+                  'settled_peak_m_s': float(np.max(rates[late])) if late.any() else None}
+    return out
+
+
 def _gantry_forces(run: RunData) -> dict[str, dict[str, float]] | None:
     """Per gantry axis the commanded ``min_n`` and ``max_n`` [N]; None without gantry forces."""
     if not run.gantry_forces.size:
@@ -416,6 +439,7 @@ def analyze_run(run: RunData, *, settle_s: float | None = None,
         'tip_error': _tip_error(error, norm, late),
         'convergence_time_s': time_inside(t, norm, band_m),
         'rod_forces': _rod_forces(run, settle),
+        'rod_rates': _rod_rates(run, settle),
         'disturbance': _disturbance_metrics(run, norm, band_m, period),
         'timing': _timing(run, rate_hz),
         'contour': contour_metrics(run, settle),

@@ -9,6 +9,7 @@ from .control import (
                       RodReference,
                       RodState,
                       discrete_loop_radius,
+                      gain_margin,
                       make_law,
 )
 from .disturbance import (
@@ -67,7 +68,7 @@ __all__ = [
                       'Trajectory',
                       'UniformRandom',
                       'WorkspaceError',
-                      'discrete_loop_radius',
+                      'discrete_loop_radius', 'gain_margin',
                       'load_controller_config',
                       'load_machine_params',
                       'load_scenario',

@@ -23,6 +23,7 @@ __all__ = [
     'RodReference',
     'RodState',
     'discrete_loop_radius',
+    'gain_margin',
     'make_law',
 ]
 
@@ -215,28 +216,34 @@ def make_law(name: str, kp: Any, kd: Any, model: Dynamics | None = None,
     return cls(kp, kd, model=model, force_limit_n=force_limit_n)
 
 
-def discrete_loop_radius(law: str, kp: Any, kd: Any, dt_s: float, mass: Any) -> float:
+def discrete_loop_radius(law: str, kp: Any, kd: Any, dt_s: float, mass: Any,
+                         delay_steps: int = 0) -> float:
     """Spectral radius of the sampled error loop at rest (stable while below 1).
 
     The plant is linearized at rest in rod space, q'' = M^-1 tau (gravity stiffness and
     velocity terms vanish there or are negligible against the gains), the force is held
-    over each period (zero-order hold, no extra delay, as in lockstep), and the law feeds
-    back e and e' sampled at the period's start. A continuous design is only realized
-    while this radius is well below 1.
+    over each period (zero-order hold; in lockstep with no extra delay), and the law feeds
+    back e and e' sampled ``delay_steps`` periods before the period's start. A continuous
+    design is only realized while this radius is well below 1.
 
     Args:
         law: one of :data:`LAW_NAMES` (pd and pd_gravity have the same loop).
         kp, kd: the law's gains (scalar or per rod) in the law's units.
         dt_s: the control period [s].
         mass: rod-space inertia M(q) at the operating point [kg], shape (3, 3).
+        delay_steps: whole periods between the sample and the force it sets (0:
+            lockstep; 1: each command one period late, as a realtime plant applies a
+            late controller's) [-].
 
     Raises:
-        ValueError: unknown law, bad gains, period or mass matrix.
+        ValueError: unknown law, bad gains, period, mass matrix or delay.
     """
     if law not in LAW_NAMES:
         raise ValueError(f'law must be one of {", ".join(LAW_NAMES)}, got {law!r}')
     dt = positive(dt_s, 'dt_s')
     m = finite_array(mass, 'mass', (3, 3))
+    if isinstance(delay_steps, bool) or not isinstance(delay_steps, int) or delay_steps < 0:
+        raise ValueError(f'delay_steps must be a whole number >= 0, got {delay_steps!r}')
     minv = np.linalg.inv(m)
     kp_m, kd_m = np.diag(_gains(kp, 'kp')), np.diag(_gains(kd, 'kd'))
     if law == 'computed_torque':
@@ -244,5 +251,50 @@ def discrete_loop_radius(law: str, kp: Any, kd: Any, dt_s: float, mass: Any) -> 
     eye, zero = np.eye(3), np.zeros((3, 3))
     ad = np.block([[eye, dt * eye], [zero, eye]])
     bd = np.vstack([0.5 * dt * dt * minv, dt * minv])
-    closed = ad - bd @ np.hstack([kp_m, kd_m])
+    gain = np.hstack([kp_m, kd_m])
+    if delay_steps == 0:
+        closed = ad - bd @ gain
+    else:  # the state (x_k, u_k-d .. u_k-1): the force applied now was set d periods ago
+        d, n = delay_steps, 6 + 3 * delay_steps
+        closed = np.zeros((n, n))
+        closed[:6, :6], closed[:6, 6:9] = ad, bd
+        for j in range(d - 1):  # the queue of forces moves on by one period
+            closed[6 + 3 * j:9 + 3 * j, 9 + 3 * j:12 + 3 * j] = eye
+        closed[n - 3:, :6] = -gain
     return float(np.max(np.abs(np.linalg.eigvals(closed))))
+
+
+def gain_margin(law: str, kp: Any, kd: Any, dt_s: float, mass: Any, delay_steps: int = 0,
+                limit: float = 1e3) -> float:
+    """The factor s >= 1 on both gains at which the sampled error loop at rest turns
+    unstable (:func:`discrete_loop_radius` with ``delay_steps`` reaches 1), to a relative
+    1e-9.
+
+    For computed torque s is also the factor on the model's masses (the law's M^ u with
+    M^ = s M acts as gains s Kp, s Kd), so with no delay and Kp dt / 2 < Kd the margin is
+    2 / (Kd dt).
+
+    Returns:
+        s, 0.0 when the loop is unstable as set, ``limit`` when it is stable up to it.
+
+    Raises:
+        ValueError: as :func:`discrete_loop_radius`, or a limit not above 1.
+    """
+    kp_v, kd_v = _gains(kp, 'kp'), _gains(kd, 'kd')
+    if not limit > 1.0:
+        raise ValueError(f'limit must be > 1, got {limit!r}')
+
+    def stable(s: float) -> bool:
+        return discrete_loop_radius(law, s * kp_v, s * kd_v, dt_s, mass, delay_steps) < 1.0
+
+    if not stable(1.0):
+        return 0.0
+    low, high = 1.0, 1.02
+    while stable(high):  # the first unstable factor on a 2 % grid
+        if high >= limit:
+            return float(limit)
+        low, high = high, min(high * 1.02, limit)
+    while high - low > 1e-9 * low:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if stable(mid) else (low, mid)
+    return low

@@ -194,7 +194,8 @@ class Controller(Node, WithHooks):
         self.started = False
         self.switched = True
         self.failed = False
-        for key in ('commands', 'unanswered_states', 'late_references', 'law_failures'):
+        for key in ('commands', 'force_limited_commands', 'unanswered_states',
+                    'late_references', 'law_failures'):
             self.diagnostics.count(key, 0)
         self.report_config()
         self.diagnostics.set('OK', 'waiting for joint_states '
@@ -384,6 +385,8 @@ class Controller(Node, WithHooks):
             forces = command(ref[0], ref[1], ref[2], state[0], state[1])
             if not all(math.isfinite(f) for f in forces):
                 raise ValueError(f'non-finite joint efforts {list(forces)}')
+            if law.unsaturated.tolist() != list(forces):  # clipped at the force limit
+                self.diagnostics.count('force_limited_commands')
         except (WorkspaceError, ValueError) as err:
             self.diagnostics.count('law_failures')
             if self.mode == 'lockstep':

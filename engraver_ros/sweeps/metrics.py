@@ -61,6 +61,11 @@ METRICS: dict[str, Metric] = {
     'settled_rod_force_rate_peak_n_s': Metric(('rod_forces', 'all', 'settled_peak_rate_n_s'),
                                               'largest commanded rod force rate from '
                                               'settle_s on [N/s]'),
+    'rod_rate_peak_m_s': Metric(('rod_rates', 'all', 'peak_m_s'),
+                                'largest rod rate |L\'| over a sample interval [m/s]'),
+    'settled_rod_rate_peak_m_s': Metric(('rod_rates', 'all', 'settled_peak_m_s'),
+                                        'largest rod rate |L\'| over a sample interval from '
+                                        'settle_s on [m/s]'),
     'gantry_force_peak_n': Metric(text='largest commanded gantry force magnitude [N]',
                                   **_peak_of(('gantry_forces', 'gantry_x', 'min_n'),
                                              ('gantry_forces', 'gantry_x', 'max_n'),
@@ -82,6 +87,12 @@ METRICS: dict[str, Metric] = {
     'loop_radius': Metric(('loop_radius',),
                           "the sampled error loop's spectral radius at home at the run's rate "
                           '(stable below 1; the margin is 1 minus it) [-]'),
+    'gain_margin': Metric(('gain_margin',),
+                          "the factor on the law's gains (for computed torque: on the model's "
+                          'masses) at which the sampled error loop at home turns unstable [-]'),
+    'delayed_gain_margin': Metric(('delayed_gain_margin',),
+                                  'gain_margin with every command one period late (a '
+                                  "realtime plant applying a late controller's) [-]"),
     'tool_axis_max_rad': Metric(('tool_axis', 'max_rad'),
                                 'largest angle between the reference and true tool axes '
                                 '[rad] (tcp)'),

@@ -61,22 +61,27 @@ def _analyze(task: PointTask) -> tuple[dict[str, float], list[str]]:
 
     loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.point.seed)
     metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
-    if 'loop_radius' in task.metrics:
-        metrics['loop_radius'] = _loop_radius(task, loop)
+    if {'loop_radius', 'gain_margin', 'delayed_gain_margin'} & set(task.metrics):
+        metrics.update(_loop_figures(task, loop))
     return pick(metrics, task.metrics)
 
 
-def _loop_radius(task: PointTask, loop: Any) -> float:
-    """The sampled error loop's spectral radius at home (:func:`~engraver_ros.core.control.
-    discrete_loop_radius`: stable below 1) of the run's law and gains at its rate."""
+def _loop_figures(task: PointTask, loop: Any) -> dict[str, float]:
+    """The sampled error loop at home of the run's law and gains at its rate: its spectral
+    radius (:func:`~engraver_ros.core.control.discrete_loop_radius`, stable below 1) and
+    its gain margin (:func:`~engraver_ros.core.control.gain_margin`) as set and with
+    every command one period late."""
     import numpy as np
 
-    from ..core import Dynamics, Kinematics, discrete_loop_radius
+    from ..core import Dynamics, Kinematics, discrete_loop_radius, gain_margin
 
     kin, dyn = Kinematics(loop.machine), Dynamics(loop.machine)
     mass = dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
     kp, kd = task.run.controller.gains[loop.law]
-    return discrete_loop_radius(loop.law, kp, kd, 1.0 / task.rate_hz, mass)
+    dt = 1.0 / task.rate_hz
+    return {'loop_radius': discrete_loop_radius(loop.law, kp, kd, dt, mass),
+            'gain_margin': gain_margin(loop.law, kp, kd, dt, mass),
+            'delayed_gain_margin': gain_margin(loop.law, kp, kd, dt, mass, delay_steps=1)}
 
 
 def run_point(task: PointTask) -> dict[str, Any]:

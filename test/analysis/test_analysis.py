@@ -313,6 +313,32 @@ def test_pulse_disturbance_deviation_ranges_forces_and_recovery(bags: dict[str, 
     assert d['recovery_time_s'] == pytest.approx(math.ceil((T1_S + s_back) / DT) * DT - T2_S)
 
 
+def test_rod_rates_are_the_lengths_change_over_each_interval() -> None:
+    """Rod 1 extends at 0.05 m/s, then at 0.2 m/s from 2 s; rod 2 retracts at 0.1 m/s;
+    rod 3 holds: the peaks, their times and the settled peaks are those rates."""
+    t = np.arange(400) * 0.01
+    lengths = np.column_stack([0.4 + 0.05 * t + np.where(t > 2.0, 0.15 * (t - 2.0), 0.0),
+                               0.5 - 0.1 * t, np.full_like(t, 0.45)])
+    run = RunData(time_s=t, tip_reference=np.zeros((400, 3)), tip=np.zeros((400, 3)),
+                  rod_forces=np.zeros((400, 3)), rod_lengths=lengths,
+                  custom_data={'rate_hz': '100'}, state_stamps_ns=np.arange(400) * 10_000_000)
+    r = analyze_run(run, settle_s=1.0)['rod_rates']
+    assert r['rod_1']['peak_m_s'] == pytest.approx(0.2, rel=1e-9)
+    assert r['rod_1']['peak_time_s'] > 2.0
+    assert r['rod_2'] == pytest.approx({'peak_m_s': 0.1, 'peak_time_s': r['rod_2']['peak_time_s'],
+                                        'settled_peak_m_s': 0.1}, rel=1e-9)
+    assert r['rod_3']['peak_m_s'] == 0.0
+    assert r['all']['peak_m_s'] == r['rod_1']['peak_m_s']
+    assert r['all']['peak_time_s'] == r['rod_1']['peak_time_s']
+    # rod 1 before its change only: 0.05 m/s, rod 2's 0.1 the larger
+    early = analyze_run(dataclasses.replace(run, time_s=t[:150], tip_reference=np.zeros(
+        (150, 3)), tip=np.zeros((150, 3)), rod_forces=np.zeros((150, 3)),
+        rod_lengths=lengths[:150]), settle_s=1.0)['rod_rates']
+    assert early['rod_1']['settled_peak_m_s'] == pytest.approx(0.05, rel=1e-9)
+    assert early['all']['settled_peak_m_s'] == pytest.approx(0.1, rel=1e-9)
+    assert analyze_run(run, settle_s=10.0)['rod_rates']['all']['settled_peak_m_s'] is None
+
+
 def test_two_pulses_recovery_counts_from_the_end_of_the_last() -> None:
     t = np.arange(400) * 0.01
     push = np.zeros((400, 3))

@@ -22,6 +22,7 @@ from engraver_ros.core import (
     RodReference,
     RodState,
     discrete_loop_radius,
+    gain_margin,
     make_law,
     simulate,
 )
@@ -192,6 +193,37 @@ def test_discrete_loop_radius_matches_closed_form() -> None:
         discrete_loop_radius('pid', 1.0, 1.0, dt, eye)
     with pytest.raises(ValueError, match='dt_s'):
         discrete_loop_radius('pd', 1.0, 1.0, 0.0, eye)
+
+
+def delayed_radius(kp: float, kd: float, dt: float) -> float:
+    """Closed form, one period of delay on a unit double integrator: the roots of
+    z (z - 1)^2 + Kp dt^2 (z + 1) / 2 + Kd dt (z - 1)."""
+    return float(np.abs(np.roots([1.0, -2.0, 1.0 + kp * dt * dt / 2 + kd * dt,
+                                  kp * dt * dt / 2 - kd * dt])).max())
+
+
+def test_gain_margin_matches_closed_forms() -> None:
+    dt, mass = 1e-3, np.diag([30.0, 40.0, 50.0])
+    for kp, kd in ((2000.0, 89.44), (16000.0, 253.0), (64000.0, 506.0)):
+        # no delay: Jury's Kd s dt < 2
+        assert gain_margin('computed_torque', kp, kd, dt, mass) == pytest.approx(
+            2.0 / (kd * dt), rel=1e-8)
+        # one period of delay: the cubic's largest root reaches 1 at the margin
+        s = gain_margin('computed_torque', kp, kd, dt, mass, delay_steps=1)
+        assert 1.0 < s < 2.0 / (kd * dt)
+        assert delayed_radius(0.999 * s * kp, 0.999 * s * kd, dt) < 1.0 \
+            < delayed_radius(1.001 * s * kp, 1.001 * s * kd, dt)
+        assert discrete_loop_radius('computed_torque', kp, kd, dt, mass, 1) == pytest.approx(
+            delayed_radius(kp, kd, dt), rel=1e-9)
+    # unstable as set (the paper's Kd at 1 kHz): no margin
+    assert gain_margin('computed_torque', 2000.0, 6000.0, dt, mass) == 0.0
+    # PD on mass m: the margin of computed torque with the gains divided by m
+    m = 25.0
+    assert gain_margin('pd', 2000.0, 6000.0, dt, m * np.eye(3), delay_steps=1) == \
+        pytest.approx(gain_margin('computed_torque', 80.0, 240.0, dt, mass, delay_steps=1),
+                      rel=1e-8)
+    with pytest.raises(ValueError, match='delay_steps'):
+        discrete_loop_radius('pd', 1.0, 1.0, dt, mass, -1)
 
 
 def test_hold_trajectory_through_simulate_matches_run_hold(params: MachineParams) -> None:

@@ -170,6 +170,15 @@ def test_controller_equals_core_law(law: str) -> None:
         expected = ControllerConfig(law=law).make_law(MACHINE).command(ref, state)
         np.testing.assert_array_equal(got[0].effort, five(expected))
         assert stamp_ns(got[0].header.stamp) == stamp
+        assert node.diagnostics.counters['force_limited_commands'] == 0
+        # extending at 5 m/s against the reference: clipped at the force limit, and counted
+        far = RodState.of(q, [5.0, 5.0, 5.0])
+        stamp = step_stamp(6, 1000.0)
+        ref_pub.publish(joint_reference_msg(stamp, ref5(ref)))
+        state_pub.publish(joint_state(stamp, five(far.positions), five(far.velocities)))
+        assert spin_until(ex, lambda: len(got) == 2)
+        assert max(abs(f) for f in got[1].effort) == MACHINE.rod_force_max_n
+        assert node.diagnostics.counters['force_limited_commands'] == 1
     finally:
         node.destroy_node()
         tap.destroy_node()
