@@ -179,14 +179,18 @@ def _bringup(args: argparse.Namespace) -> int:
 def _study(args: argparse.Namespace) -> int:
     from .launcher import BringupError
     from .studies import run_study, write_results
+    from .studies.gains import run_gain_sweep
+    from .sweeps.spec import SweepError
 
     print(f'engraver {__version__}: the paper\'s study through the node graph')
     try:
         done = run_study(args.output_dir)
-    except BringupError as err:
+        print("  computed torque's gain sweep (a resumed sweep runs only the rows it lacks)")
+        gains = run_gain_sweep(Path(args.output_dir).parent / 'sweep_ct_gains')
+    except (BringupError, SweepError) as err:
         print(f'engraver: error: {err}', file=sys.stderr)
         return 1
-    print(f'  results: {write_results(done, args.docs)}')
+    print(f'  results: {write_results(done, args.docs, gain_sweep=gains)}')
     return 0
 
 

@@ -4,8 +4,10 @@
   paper``): its runs, the stability and stiffness tables, the results document.
 - ``machine``: section 4, the 5-axis runs (``python -m engraver_ros.studies.machine``).
 - ``engraving``: section 5, the engraving runs (``python -m engraver_ros.studies.engraving``).
+- ``gains``: section 3c, computed torque's default gains chosen from the gain sweep
+  (``config/sweeps/ct_gains.yaml``): the rule, the table, the heat map.
 
-``machine`` and ``engraving`` are not imported here, so that ``-m`` runs them clean.
+``machine``, ``engraving`` and ``gains`` are not imported here, so that ``-m`` runs them clean.
 """
 
 from .paper import (

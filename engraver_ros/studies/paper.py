@@ -472,13 +472,16 @@ def _reproduce_section() -> list[str]:
 
 
 def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'docs/results.md',
-                  machine: MachineParams | None = None) -> Path:
+                  machine: MachineParams | None = None, gain_sweep: str | Path | None = None
+                  ) -> Path:
     """Analyze the study's bags and write the results document with its figures.
 
     Figures go to ``docs/figures/`` beside the document (committed); the bags stay in
-    their folder (ignored by git).
+    their folder (ignored by git). ``gain_sweep``: the finished gain sweep's folder
+    (:func:`~.gains.run_gain_sweep`) for section 3c (None: the section is left out).
     """
     from .engraving import engraving_section
+    from .gains import gain_section
     from .machine import machine_section
 
     machine = machine or MachineParams()
@@ -492,6 +495,7 @@ def write_results(done: list[tuple[StudyRun, Path]], docs_path: str | Path = 'do
         *_experiment_section(results, machine),
         *_model_error_section(results),
         *_stability_section(machine),
+        *([] if gain_sweep is None else gain_section(gain_sweep, machine, figures)),
         *_checks_section(results),
         *machine_section(),
         *engraving_section(figures=figures),
