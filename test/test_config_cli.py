@@ -29,7 +29,7 @@ def test_law_files_select_their_law() -> None:
         assert config.law == name
         assert config.make_law(MachineParams()).name == name
     ct = load_controller_config(REPO_CONFIG / 'computed_torque.yaml')
-    assert ct.gains['computed_torque'] == ([2000.0] * 3, [89.44] * 3)
+    assert ct.gains['computed_torque'] == ([8000.0] * 3, [89.4] * 3)  # the gain sweep's choice
 
 
 def test_later_files_win() -> None:

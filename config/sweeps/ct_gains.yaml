@@ -3,7 +3,7 @@
 # rad/s) x Kd (1/s, damping Kd / (2 wn)), 3 seeds each. The sampled loop is stable for
 # Kp dt / 2 < Kd < 2 / dt (docs/model.md): loop_radius says how far inside, gain_margin
 # and delayed_gain_margin by what factor the gains (or the model's masses) may grow, as
-# set and with every command one period late. 189 runs of 7 s; docs/results.md chooses
+# set and with every command 5 ms late. 189 runs of 7 s; docs/results.md chooses
 # the defaults from them.
 # engraver sweep config/sweeps/ct_gains.yaml, then engraver sweep report bags/sweep_ct_gains
 name: ct_gains

@@ -17,10 +17,10 @@ rod_force_max_n on every rod, :func:`machine_force_limits`); a NaN effort is ref
 ValueError (a NaN passes a clip), as the head's ``saturate`` does.
 
 Default gains (:data:`MACHINE_DEFAULT_GAINS`): the rods take the head's defaults (the
-paper's Kp = 2000 N/m, Kd = 6000 N s/m for pd and pd_gravity; Kp = 2000 1/s^2,
-Kd = 2 sqrt(2000) 1/s for computed torque, critically damped). The gantry axes (project
-choice; the paper has no gantry): computed torque the same 2000 1/s^2 and 2 sqrt(2000)
-1/s (the model makes the unit mass); pd and pd_gravity Kp = 2e5 N/m,
+paper's Kp = 2000 N/m, Kd = 6000 N s/m for pd and pd_gravity; for computed torque
+:data:`CT_ROD_GAINS`, the gain sweep's choice). The gantry axes (project choice; the paper
+has no gantry): computed torque 2000 1/s^2 and 2 sqrt(2000) 1/s, critically damped (the
+model makes the unit mass); pd and pd_gravity Kp = 2e5 N/m,
 Kd = 1.4e4 N s/m ~ 2 sqrt(Kp m) with m ~ 230-240 kg the axes' moving mass with the 110 kg
 head and reflected drive inertia (critically damped, about 29 rad/s; a 30 N Coulomb friction
 leaves 0.15 mm of static error, 1 m/s^2 of gantry acceleration about 1.2 mm of lag).
@@ -47,6 +47,8 @@ from .params import MachineParams
 from .validate import FloatArray, finite_array
 
 __all__ = [
+    'CT_GANTRY_GAINS',
+    'CT_ROD_GAINS',
     'GANTRY_PD_GAINS',
     'MACHINE_DEFAULT_GAINS',
     'MACHINE_LAW_NAMES',
@@ -69,7 +71,12 @@ MACHINE_LAW_NAMES = LAW_NAMES
 #: pd / pd_gravity gains of the gantry axes (Kp [N/m], Kd [N s/m]), project choice.
 GANTRY_PD_GAINS: tuple[float, float] = (2.0e5, 1.4e4)
 
-_CT_KP, _CT_KD = 2000.0, 2.0 * math.sqrt(2000.0)
+#: computed_torque's rod gains (Kp [1/s^2], Kd [1/s]): the gain sweep's choice
+#: (docs/results.md, section 3c).
+CT_ROD_GAINS: tuple[float, float] = (8000.0, 89.4)
+#: computed_torque's gantry gains (Kp [1/s^2], Kd [1/s]), project choice: critically damped
+#: at 44.7 rad/s (not part of the gain sweep).
+CT_GANTRY_GAINS: tuple[float, float] = (2000.0, 2.0 * math.sqrt(2000.0))
 
 #: Gains used when none are given: (kp, kd) per law, 5 values each, in that law's units.
 MACHINE_DEFAULT_GAINS: dict[str, tuple[Vec5, Vec5]] = {
@@ -77,7 +84,8 @@ MACHINE_DEFAULT_GAINS: dict[str, tuple[Vec5, Vec5]] = {
            (GANTRY_PD_GAINS[1],) * 2 + (6000.0,) * 3),
     'pd_gravity': ((GANTRY_PD_GAINS[0],) * 2 + (2000.0,) * 3,
                    (GANTRY_PD_GAINS[1],) * 2 + (6000.0,) * 3),
-    'computed_torque': ((_CT_KP,) * 5, (_CT_KD,) * 5),
+    'computed_torque': ((CT_GANTRY_GAINS[0],) * 2 + (CT_ROD_GAINS[0],) * 3,
+                        (CT_GANTRY_GAINS[1],) * 2 + (CT_ROD_GAINS[1],) * 3),
 }
 
 

@@ -13,7 +13,7 @@ from .control import LAW_NAMES, ControlLaw, make_law
 from .disturbance import Disturbance, make_disturbance
 from .dynamics import Dynamics
 from .gantry_dynamics import GantryDynamics
-from .machine_control import MACHINE_DEFAULT_GAINS, MachineLaw, make_machine_law
+from .machine_control import CT_ROD_GAINS, MACHINE_DEFAULT_GAINS, MachineLaw, make_machine_law
 from .params import ConfigError, MachineParams, read_ros_parameters
 from .trajectory import Trajectory, make_trajectory
 from .workpiece import WorkpieceSpec, workpiece_spec
@@ -30,13 +30,13 @@ __all__ = [
 ]
 
 #: Gains used when a file gives none: (kp, kd) per law, in that law's units.
-#: pd, pd_gravity: the paper's Kp = 2000 N/m, Kd = 6000 N s/m. computed_torque: the
-#: paper's Kp = 2000 read as 1/s^2, Kd = 2 sqrt(Kp) = 89.44 1/s (critically damped):
-#: the paper's Kd = 6000 1/s is unstable at a 1 kHz loop (docs/model.md, "Gains").
+#: pd, pd_gravity: the paper's Kp = 2000 N/m, Kd = 6000 N s/m. computed_torque: Kp =
+#: 8000 1/s^2, Kd = 89.4 1/s, the gain sweep's choice (docs/results.md, section 3c; the
+#: paper's Kd = 6000 1/s is unstable at a 1 kHz loop, docs/model.md, "Gains").
 DEFAULT_GAINS: dict[str, tuple[float, float]] = {
     'pd': (2000.0, 6000.0),
     'pd_gravity': (2000.0, 6000.0),
-    'computed_torque': (2000.0, 2.0 * math.sqrt(2000.0)),
+    'computed_torque': (CT_ROD_GAINS[0], CT_ROD_GAINS[1]),
 }
 
 

@@ -7,9 +7,9 @@ The rule (:func:`choose_gains`), on each (Kp, Kd)'s medians over its seeds:
 - every commanded rod force within ``rod_force_max_n`` and every rod rate within
   ``rod_velocity_max_m_s`` over the whole run, the approach included;
 - the sampled loop stable with a gain margin of at least :data:`DELAYED_MARGIN_MIN` with
-  every command one period late (a realtime plant applies a late controller's command one
-  period after its state): the gains, or for computed torque the model's masses, may be
-  off by that factor;
+  every command :data:`~engraver_ros.sweeps.metrics.LATE_COMMAND_S` late (a realtime
+  plant applies a late controller's command when it comes; lockstep has no such delay):
+  the gains, or for computed torque the model's masses, may be off by that factor;
 - of those, the smallest largest tip error after the approach (``settle_s`` on); a tie
   goes to the smaller Kd.
 """
@@ -26,13 +26,14 @@ from typing import Any
 
 from ..core import MachineParams
 from ..paths import config_file
+from ..sweeps.metrics import LATE_COMMAND_S
 
 __all__ = ['DELAYED_MARGIN_MIN', 'GAIN_SWEEP', 'GainPoint', 'choose_gains', 'gain_points',
            'gain_section', 'run_gain_sweep']
 
 #: The gain sweep's spec (a file of the config folder).
 GAIN_SWEEP = 'sweeps/ct_gains.yaml'
-#: Smallest gain margin with one period of delay a default may have [-] (6 dB, the
+#: Smallest gain margin with the commands late a default may have [-] (6 dB, the
 #: classical minimum).
 DELAYED_MARGIN_MIN = 2.0
 #: The sweep's parameters: the rods' Kp [1/s^2] and Kd [1/s].
@@ -83,8 +84,8 @@ def _refusals(figures: dict[str, float], machine: MachineParams) -> tuple[str, .
         out.append(f'rod rate {figures["rod_rate_peak_m_s"]:.3f} m/s over the '
                    f'{machine.rod_velocity_max_m_s:g} m/s limit')
     if not figures['delayed_gain_margin'] >= DELAYED_MARGIN_MIN:
-        out.append(f'gain margin {figures["delayed_gain_margin"]:.2f} with one period of '
-                   f'delay, below {DELAYED_MARGIN_MIN:g}')
+        out.append(f'gain margin {figures["delayed_gain_margin"]:.2f} with the commands '
+                   f'{LATE_COMMAND_S * 1e3:g} ms late, below {DELAYED_MARGIN_MIN:g}')
     return tuple(out)
 
 
@@ -174,16 +175,18 @@ def gain_section(folder: str | Path, machine: MachineParams, figures: Path) -> l
         f'{machine.rod_force_max_n:g} N and every rod rate within '
         f'{machine.rod_velocity_max_m_s:g} m/s over the whole run; the sampled loop at 1 kHz '
         f'stable with a gain margin of at least {DELAYED_MARGIN_MIN:g} (6 dB) with every '
-        'command one period late (the worst a realtime plant applies; for computed torque '
-        'the margin is also the factor the model\'s masses may be off by); of those, the '
-        'smallest largest tip error after 3 s (`engraver_ros/studies/gains.py`).',
+        f'command {LATE_COMMAND_S * 1e3:g} ms late ({LATE_COMMAND_S * 1e3:g} periods at 1 kHz: the '
+        'realtime graph\'s p99 latency from a state to its command on this 2-core host, '
+        'docs/graph.md; for computed torque the margin is also the factor the model\'s '
+        'masses may be off by); of those, the smallest largest tip error after 3 s '
+        '(`engraver_ros/studies/gains.py`).',
         '',
         'Each Kp\'s admissible Kd with the smallest error (or, when none is admissible, '
         'its smallest error with the first reason against it); the chosen pair in bold:',
         '',
         '| Kp [1/s²] | Kd [1/s] | damping | max error after 3 s [mm] | RMS after 3 s [mm] | '
         'rod force peak [N] | rod rate peak [m/s] | peak dF/dt [kN/s] | loop radius | '
-        'gain margin | gain margin, one period late | admissible |',
+        f'gain margin | gain margin, {LATE_COMMAND_S * 1e3:g} ms late | admissible |',
         '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |',
     ]
     for _, group in sorted(by_kp.items()):
@@ -198,7 +201,7 @@ def gain_section(folder: str | Path, machine: MachineParams, figures: Path) -> l
         f'{math.sqrt(chosen.kp):.1f} rad/s, damping {chosen.damping:.2f}): '
         f'{chosen.figures["settled_tip_error_max_m"] * 1e3:.2f} mm max after 3 s under the '
         'push, the default config/computed_torque.yaml ships. Stiffer pairs hold the '
-        'circle closer still but leave less than the margin once a command is late.',
+        'circle closer still but leave less than the margin once the commands are late.',
         '',
     ]
     return lines

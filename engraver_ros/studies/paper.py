@@ -143,7 +143,7 @@ def experiment_stiffness(machine: MachineParams, target_mm: float = 0.68,
     wn = math.sqrt(lo * hi)
     return {'wn_rad_s': wn, 'kp_1_s2': wn * wn, 'kd_1_s': 2.0 * wn,
             'deviation_mm': deviation(wn),
-            'kd_dt': 2.0 * wn / 1000.0, 'default_deviation_mm': deviation(math.sqrt(2000.0))}
+            'kd_dt': 2.0 * wn / 1000.0}
 
 
 def controller_gains(law_file: str) -> dict[str, Any]:
@@ -341,6 +341,7 @@ def _experiment_section(results: dict[str, tuple[StudyRun, Any]],
         f'{PAPER_ERROR_RANGE_MM[0]} .. {PAPER_ERROR_RANGE_MM[1]} | '
         f'{PAPER_FORCE_CHANGE_N[0]} .. {PAPER_FORCE_CHANGE_N[1]} | within {PAPER_RECOVERY_S} |',
     ]
+    ct = controller_gains('computed_torque.yaml')
     deviations = []
     for mag in PULSES_N:
         key = f'experiment_{mag / 1000:g}kN'
@@ -369,9 +370,9 @@ def _experiment_section(results: dict[str, tuple[StudyRun, Any]],
         '',
         f'- Peak deviation: the emulator gives {_mm(deviations[0])} mm at 1 kN against the '
         f'paper\'s 0.68 mm, {deviations[0] * 1e3 / PAPER_MAX_DEVIATION_MM:.0f} times more. '
-        'With the default '
-        'gains (Kp = 2000 1/s^2, Kd = 89.44 1/s, natural frequency 44.7 rad/s) the loop is '
-        'far softer than the real machine\'s, whose gains the paper does not give (its '
+        f'With the default gains (Kp = {ct["kp"][0]:g} 1/s^2, Kd = {ct["kd"][0]:g} 1/s, '
+        f'natural frequency {math.sqrt(ct["kp"][0]):.1f} rad/s, section 3c) the loop is '
+        'softer than the real machine\'s, whose gains the paper does not give (its '
         '2000/6000 cannot be run at any usual loop rate, section 3 below). Critically damped '
         f'gains that reproduce 0.68 mm: natural frequency {stiff["wn_rad_s"]:.0f} rad/s, '
         f'Kp = {stiff["kp_1_s2"]:.0f} 1/s^2, Kd = {stiff["kd_1_s"]:.0f} 1/s (deviation '

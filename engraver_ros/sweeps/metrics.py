@@ -12,7 +12,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ['METRICS', 'Metric', 'pick']
+__all__ = ['LATE_COMMAND_S', 'METRICS', 'Metric', 'pick']
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,11 @@ def _peak(values: Sequence[float]) -> float:
 def _peak_of(*paths: tuple[str, ...]) -> dict[str, Any]:
     return {'path': (), 'combine': _peak, 'paths': paths}
 
+
+#: The command delay ``delayed_gain_margin`` holds the loop to [s]: the realtime graph's
+#: p99 latency from a state to its command at 1 kHz on a 2-core host (docs/graph.md),
+#: rounded up to whole milliseconds.
+LATE_COMMAND_S = 0.005
 
 #: Every metric a sweep may keep, by name.
 METRICS: dict[str, Metric] = {
@@ -91,8 +96,9 @@ METRICS: dict[str, Metric] = {
                           "the factor on the law's gains (for computed torque: on the model's "
                           'masses) at which the sampled error loop at home turns unstable [-]'),
     'delayed_gain_margin': Metric(('delayed_gain_margin',),
-                                  'gain_margin with every command one period late (a '
-                                  "realtime plant applying a late controller's) [-]"),
+                                  'gain_margin with every command LATE_COMMAND_S late, in '
+                                  "whole periods (a realtime plant applies a late controller's "
+                                  'command when it comes) [-]'),
     'tool_axis_max_rad': Metric(('tool_axis', 'max_rad'),
                                 'largest angle between the reference and true tool axes '
                                 '[rad] (tcp)'),

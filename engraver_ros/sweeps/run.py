@@ -17,7 +17,7 @@ from typing import Any
 
 from .. import __version__
 from ..core.parameter_files import RunFiles
-from .metrics import pick
+from .metrics import LATE_COMMAND_S, pick
 from .points import Point
 from .spec import SweepSpec
 
@@ -70,7 +70,7 @@ def _loop_figures(task: PointTask, loop: Any) -> dict[str, float]:
     """The sampled error loop at home of the run's law and gains at its rate: its spectral
     radius (:func:`~engraver_ros.core.control.discrete_loop_radius`, stable below 1) and
     its gain margin (:func:`~engraver_ros.core.control.gain_margin`) as set and with
-    every command one period late."""
+    every command :data:`~.metrics.LATE_COMMAND_S` late (in whole periods)."""
     import numpy as np
 
     from ..core import Dynamics, Kinematics, discrete_loop_radius, gain_margin
@@ -81,7 +81,13 @@ def _loop_figures(task: PointTask, loop: Any) -> dict[str, float]:
     dt = 1.0 / task.rate_hz
     return {'loop_radius': discrete_loop_radius(loop.law, kp, kd, dt, mass),
             'gain_margin': gain_margin(loop.law, kp, kd, dt, mass),
-            'delayed_gain_margin': gain_margin(loop.law, kp, kd, dt, mass, delay_steps=1)}
+            'delayed_gain_margin': gain_margin(loop.law, kp, kd, dt, mass,
+                                               delay_steps=late_steps(task.rate_hz))}
+
+
+def late_steps(rate_hz: float) -> int:
+    """:data:`~.metrics.LATE_COMMAND_S` in whole periods at ``rate_hz`` (rounded up)."""
+    return math.ceil(LATE_COMMAND_S * rate_hz - 1e-9)
 
 
 def run_point(task: PointTask) -> dict[str, Any]:

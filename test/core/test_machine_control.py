@@ -22,7 +22,7 @@ from engraver_ros.core.machine_control import (
 from engraver_ros.core.machine_kinematics import MachineKinematics
 from engraver_ros.core.machine_simulate import simulate_machine, tool_trajectory
 from engraver_ros.core.params import MachineParams
-from engraver_ros.core.scenario import ControllerConfig
+from engraver_ros.core.scenario import DEFAULT_GAINS, ControllerConfig
 from engraver_ros.core.simulate import simulate
 from engraver_ros.core.trajectory import Circle, Line
 
@@ -38,8 +38,12 @@ def test_gains_broadcast_and_defaults() -> None:
     assert law.kp.tolist() == [3.0] * 5
     assert law.kd.tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
     ct = make_machine_law('computed_torque', PARAMS)
-    assert ct.kp.tolist() == [2000.0] * 5
-    np.testing.assert_allclose(ct.kd, 2.0 * math.sqrt(2000.0))
+    assert ct.kp.tolist() == [2000.0] * 2 + [8000.0] * 3  # the gantry's, the rods'
+    np.testing.assert_allclose(ct.kd[:2], 2.0 * math.sqrt(2000.0))
+    assert ct.kd[2:].tolist() == [89.4] * 3
+    # the rods' defaults are the head's
+    assert tuple(ct.kp[2:]) + tuple(ct.kd[2:]) == (DEFAULT_GAINS['computed_torque'][0],) * 3 \
+        + (DEFAULT_GAINS['computed_torque'][1],) * 3
     pd = make_machine_law('pd', PARAMS)
     assert pd.kp[2:].tolist() == [2000.0] * 3 and pd.kd[2:].tolist() == [6000.0] * 3
     assert pd.kp.tolist() == list(MACHINE_DEFAULT_GAINS['pd'][0])

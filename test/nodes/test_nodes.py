@@ -26,6 +26,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from engraver_ros.contract import stamp_ns, step_stamp
 from engraver_ros.core import (
+    DEFAULT_GAINS,
     Circle,
     ControllerConfig,
     Kinematics,
@@ -218,7 +219,9 @@ def test_controller_switches_law_at_run_time_and_refuses_bad_values() -> None:
         assert spin_until(ex, lambda: len(got) == 3)
         config = ControllerConfig(law='computed_torque',
                                   gains={**ControllerConfig().gains,
-                                         'computed_torque': ([100.0] * 3, [89.44271909999159] * 3)})
+                                         'computed_torque': (
+                                             [100.0] * 3,
+                                             [DEFAULT_GAINS['computed_torque'][1]] * 3)})
         np.testing.assert_allclose(got[-1].effort,
                                    five(config.make_law(MACHINE).command(ref, state)), rtol=1e-12)
     finally:

@@ -54,7 +54,7 @@ def test_the_rule_refuses_each_limit_and_takes_the_smallest_settled_error(
     assert by[(1000.0, 40.0)].refused == ()
     assert 'reaches the 10000 N limit' in by[(2000.0, 89.4)].refused[0]
     assert 'm/s limit' in by[(4000.0, 126.5)].refused[0]
-    assert 'one period of delay' in by[(8000.0, 178.9)].refused[0]
+    assert 'with the commands 5 ms late' in by[(8000.0, 178.9)].refused[0]
     assert by[(8000.0, 253.0)].refused == ()
     assert 'no settled tip error' in by[(16000.0, 253.0)].refused[0]
     assert by[(1000.0, 40.0)].damping == pytest.approx(40.0 / (2.0 * 1000.0 ** 0.5))
