@@ -19,6 +19,7 @@ EXECUTABLES = {
     'plant_simulator': 'engraver_ros.nodes.plant_simulator',
     'sensor_node': 'engraver_ros.nodes.sensor_node',
     'bag_recorder': 'engraver_ros.nodes.bag_recorder',
+    'foxglove_bridge': 'engraver_ros.nodes.foxglove_bridge',
     'engraver': 'engraver_ros.cli',
 }
 
@@ -58,6 +59,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml') + glob('config/*.xml'))),
         (f'share/{PACKAGE}/config/programs', sorted(glob('config/programs/*.ngc'))),
+        (f'share/{PACKAGE}/config/foxglove', sorted(glob('config/foxglove/*.json'))),
         (f'lib/{PACKAGE}', launchers()),
     ],
     install_requires=['setuptools'],

@@ -385,6 +385,14 @@ def _add_bringup(sub: Any) -> None:
     up.add_argument('--storage', choices=tuple(STORAGES), default=DEFAULTS.storage)
     up.add_argument('--name', help='bag folder name (default <UTC time>_<law>_<scenario>)')
     up.add_argument('--timeout-s', type=float, help='wall-time bound of the run [s]')
+    up.add_argument('--view', action='store_true',
+                    help='also start the Foxglove bridge: the run live in the Foxglove app '
+                         '(WebSocket, parameters, pushes; docs/visualization.md)')
+    up.add_argument('--view-host', default=DEFAULTS.view_host, metavar='ADDRESS',
+                    help='address the bridge listens on (default 127.0.0.1, this machine '
+                         'only; another is warned of: there is no authentication)')
+    up.add_argument('--view-port', type=int, default=DEFAULTS.view_port, metavar='PORT',
+                    help='the bridge\'s TCP port (default 8765)')
     up.add_argument('--quiet', action='store_true', help='no progress bar')
     up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
     up.set_defaults(func=_bringup)

@@ -125,6 +125,10 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
                           'run.scenario', 'run.seed', 'run.gains_json', 'run.replaced',
                           'flush_period_s',
                           'stamp_window_s'),
+    # the live view (bringup --view): reads the graph, needs none of its files
+    'foxglove_bridge': frozenset({*RCLPY_PARAMETERS, 'host', 'port', 'client_topics',
+                                  'message_backlog_size', 'request_timeout_s',
+                                  'discovery_period_s', 'publish_wait_s'}),
 }
 
 #: Every parameter of the graph: what a ``/**`` section may hold.
@@ -148,11 +152,14 @@ OWNED_NAMESPACES: dict[str, tuple[str, ...]] = {
     'inverse_kinematics': ('unreachable', 'wait_for_readers'),
     'sensor_node': ('sensors.', 'markers.', 'wait_for_readers'),
     'bag_recorder': ('run.', 'output_dir', 'storage', 'bag_name', 'topics', 'flush_period_s'),
+    'foxglove_bridge': ('host', 'port', 'client_topics', 'message_backlog_size',
+                        'request_timeout_s', 'discovery_period_s', 'publish_wait_s'),
 }
 for _name in NODE_PARAMETERS:
-    if _name != 'bag_recorder':
+    if _name not in ('bag_recorder', 'foxglove_bridge'):
         OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], f'{MACHINE_NAMESPACE}.')
-    OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], *SHARED_PARAMETERS)
+    if _name != 'foxglove_bridge':  # the live view runs at no rate of its own
+        OWNED_NAMESPACES[_name] = (*OWNED_NAMESPACES[_name], *SHARED_PARAMETERS)
 
 
 def write_parameter_file(content: Mapping[str, Any], prefix: str) -> Path:

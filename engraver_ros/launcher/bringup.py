@@ -21,6 +21,7 @@ from ..core.parameter_files import RunFiles, resolve_run_files, write_parameter_
 from ..paths import config_file
 from . import dds
 from .commands import (
+    BRIDGE,
     BRINGUP_SETS,
     SHALLOW_LEAD_STEPS,
     check_sensor_rate,
@@ -29,6 +30,7 @@ from .commands import (
     law_gains,
     node_commands,
     run_duration_s,
+    bridge_command,
     run_parameters,
 )
 from .domains import DomainLock
@@ -176,6 +178,9 @@ def _plan(options: BringupOptions) -> _Plan:
     for i, argv in enumerate(options.user_nodes):
         commands[f'user_{i}'] = list(argv)
     notices = options.progress or sys.stderr
+    if options.view:
+        commands[BRIDGE] = bridge_command(options.view_host, options.view_port)
+        _view_notice(options, notices)
     if replace:
         notices.write(
             f'  replaced: {", ".join(replace)}: the graph waits for your node(s) on '
@@ -187,6 +192,18 @@ def _plan(options: BringupOptions) -> _Plan:
                  steps=round(duration_s * options.rate_hz), bag_path=out / bag,
                  log_dir=log_dir, commands=commands, env=env, domain=domain,
                  fifo_priority=_fifo_priority(options), notices=notices, temp_files=temp)
+
+
+def _view_notice(options: BringupOptions, notices: TextIO) -> None:
+    """Where the Foxglove app connects (``--view``), and a warning for an address other
+    than this machine's own."""
+    from ..bridge import host_warning
+
+    warning = host_warning(options.view_host)
+    if warning is not None:
+        notices.write(f'WARNING: {warning}\n')
+    notices.write(f'  view: Foxglove on ws://{options.view_host}:{options.view_port} '
+                  '(layout: config/foxglove/engraver_layout.json)\n')
 
 
 def _fifo_priority(options: BringupOptions) -> int:
@@ -217,7 +234,9 @@ class _GraphRun:
         self.stops = StopSignals()
         self.commands = plan.commands
         if plan.options.composed:
-            self.commands = {'composed': composed_command(plan.commands, plan.log_dir)}
+            nodes = {n: c for n, c in plan.commands.items() if n != BRIDGE}
+            bridge = {n: c for n, c in plan.commands.items() if n == BRIDGE}
+            self.commands = {'composed': composed_command(nodes, plan.log_dir), **bridge}
 
     def run(self) -> None:
         """Start the graph, follow it to its end, drain the recorder; stop every process

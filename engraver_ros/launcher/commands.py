@@ -13,13 +13,16 @@ from ..core import ConfigError
 from ..core.parameter_files import RunFiles, write_parameter_file
 from ..core.sensors import decimation
 
-__all__ = ['BRINGUP_SETS', 'NODES', 'SHALLOW_LEAD_STEPS', 'check_sensor_rate',
-           'composed_command', 'kinematics_parameter_file', 'law_gains', 'node_commands',
+__all__ = ['BRINGUP_SETS', 'BRIDGE', 'NODES', 'SHALLOW_LEAD_STEPS', 'bridge_command',
+           'check_sensor_rate', 'composed_command', 'kinematics_parameter_file', 'law_gains', 'node_commands',
            'run_duration_s', 'run_parameters']
 
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',
          'trajectory_generator', 'plant_simulator')
+
+#: The Foxglove bridge's executable (``--view``): a process beside the nodes, off the loop.
+BRIDGE = 'foxglove_bridge'
 
 
 #: Parameters bringup sets on the command line of the nodes (after the files, so they
@@ -138,6 +141,13 @@ def node_commands(files: list[Path], run_file: Path, law: str | None, rate_hz: f
         cmd += list((extra or {}).get(name, []))
         commands[name] = cmd
     return commands
+
+
+def bridge_command(host: str, port: int, python: str = sys.executable) -> list[str]:
+    """The Foxglove bridge's command line (``--view``): no parameter file, it reads the
+    graph as it runs."""
+    return [python, '-m', f'engraver_ros.nodes.{BRIDGE}', '--ros-args',
+            '-p', f'host:={host}', '-p', f'port:={port}']
 
 
 def run_parameters(output_dir: Path, bag: str, storage: str, law: str, scenario: str,

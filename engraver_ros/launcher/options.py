@@ -90,6 +90,14 @@ class BringupOptions:
     #: the ROS domain of the run (None: ROS_DOMAIN_ID if set, else the first domain no
     #: other bringup of this machine holds)
     domain_id: int | None = None
+    #: also start the Foxglove bridge (:mod:`engraver_ros.nodes.foxglove_bridge`), a
+    #: process of its own beside the nodes: the run live in the Foxglove app
+    view: bool = False
+    #: the address the bridge listens on (another than 127.0.0.1 is warned of: anyone
+    #: who reaches it can watch, set parameters and push)
+    view_host: str = '127.0.0.1'
+    #: the bridge's TCP port (0: any free one, named in its log)
+    view_port: int = 8765
 
     def __post_init__(self) -> None:
         if not 0 <= self.rt_priority <= 99:
@@ -102,6 +110,10 @@ class BringupOptions:
         if self.composed and (replace or self.user_nodes):
             raise ValueError('composed runs the six nodes of the package in one process: '
                              'replace and user_nodes need the separate processes')
+        if not 0 <= self.view_port <= 65535:
+            raise ValueError(f'view_port must be 0..65535, got {self.view_port}')
+        if not self.view_host:
+            raise ValueError('view_host must name an address, got an empty string')
         for i, argv in enumerate(self.user_nodes):
             if not argv or not all(isinstance(a, str) for a in argv):
                 raise ValueError(f'user_nodes[{i}]: a command line is a non-empty list of '

@@ -10,7 +10,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .commands import NODES
+from .commands import BRIDGE, NODES
 from .errors import BringupError
 
 __all__ = ['BACKGROUND', 'BACKGROUND_NICE', 'REALTIME_LOOP', 'check_alive', 'cpu_s', 'death',
@@ -25,8 +25,8 @@ Processes = dict[str, subprocess.Popen[bytes]]
 #: realtime they must keep up with the wall clock, so only the recorder and the sensors
 #: are in the background there.
 BACKGROUND = {'lockstep': frozenset({'bag_recorder', 'sensor_node', 'inverse_kinematics',
-                                     'trajectory_generator'}),
-              'realtime': frozenset({'bag_recorder', 'sensor_node'})}
+                                     'trajectory_generator', BRIDGE}),
+              'realtime': frozenset({'bag_recorder', 'sensor_node', BRIDGE})}
 
 #: Niceness added to the background nodes.
 BACKGROUND_NICE = 15
@@ -123,15 +123,19 @@ def stop(procs: Processes, names: list[str], timeout_s: float, together: bool = 
 
 def stop_graph(procs: Processes, composed: bool) -> None:
     """Stop a run's processes in order: the plant first (sim time stops), then the user's
-    nodes and the package's upstream of the recorder together, the recorder last."""
+    nodes and the package's upstream of the recorder together, the Foxglove bridge (alone:
+    the writers stopping before it have their acknowledgements from its readers at once),
+    the recorder last."""
     if composed:
         stop(procs, ['composed'], 30.0)
+        stop(procs, [BRIDGE], 15.0)
         return
     users = [n for n in procs if n.startswith('user_')]
     stop(procs, ['plant_simulator'], 15.0)
     stop(procs, [*users, *[n for n in reversed(NODES)
                            if n not in ('plant_simulator', 'bag_recorder')]],
          15.0, together=True)
+    stop(procs, [BRIDGE], 15.0)
     stop(procs, ['bag_recorder'], 20.0)
 
 
