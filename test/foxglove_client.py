@@ -53,7 +53,7 @@ class FoxgloveClient:
                 self.ws: ClientConnection = connect(
                     f'ws://127.0.0.1:{port}', sock=sock, subprotocols=[PROTOCOL],
                     compression=None, max_queue=1 if not read else 100_000,
-                    open_timeout=10.0)
+                    open_timeout=10.0).__enter__()  # as a context manager, closed by close()
                 break
             except (OSError, TimeoutError):
                 if time.monotonic() > deadline:
@@ -61,7 +61,8 @@ class FoxgloveClient:
                 time.sleep(0.2)
         self.lock = threading.Lock()
         self.server_info: dict[str, Any] = {}
-        self.channels: dict[int, dict[str, Any]] = {}  # channel id -> advertisement
+        self.channels: dict[int, dict[str, Any]] = {}  # channel id -> advertisement now
+        self.advertised: dict[int, dict[str, Any]] = {}  # every advertisement seen
         self.subscriptions: dict[int, int] = {}  # subscription id -> channel id
         self.messages: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
         self.times: list[int] = []
@@ -89,7 +90,7 @@ class FoxgloveClient:
             if isinstance(frame, bytes):
                 if frame[0] == MESSAGE_DATA:
                     sub, log_time = struct.unpack_from('<IQ', frame, 1)
-                    topic = self.channels[self.subscriptions[sub]]['topic']
+                    topic = self.advertised[self.subscriptions[sub]]['topic']
                     self.messages[topic].append((log_time, frame[13:]))
                 elif frame[0] == TIME:
                     self.times.append(struct.unpack_from('<Q', frame, 1)[0])
@@ -100,7 +101,7 @@ class FoxgloveClient:
                 self.server_info = msg
             elif op == 'advertise':
                 for channel in msg['channels']:
-                    self.channels[channel['id']] = channel
+                    self.channels[channel['id']] = self.advertised[channel['id']] = channel
             elif op == 'unadvertise':
                 for cid in msg['channelIds']:
                     self.channels.pop(cid, None)
@@ -113,8 +114,10 @@ class FoxgloveClient:
         self.ws.send(json.dumps(msg))
 
     def channel(self, topic: str) -> dict[str, Any] | None:
+        """The advertisement of ``topic`` (the latest, also once withdrawn)."""
         with self.lock:
-            return next((c for c in self.channels.values() if c['topic'] == topic), None)
+            return next((c for c in reversed(self.advertised.values())
+                         if c['topic'] == topic), None)
 
     def subscribe(self, *topics: str) -> None:
         subs = []
@@ -148,4 +151,4 @@ class FoxgloveClient:
             return [s['message'] for s in self.statuses if s['level'] == 2]
 
     def close(self) -> None:
-        self.ws.close()
+        self.ws.__exit__(None, None, None)

@@ -127,3 +127,20 @@ def tap_plant(ctx: Any, ex: Any, plant: Node) -> tuple[Node, list[JointState], A
     ex.add_node(plant)
     ex.add_node(tap)
     return tap, states, cmd
+
+
+def node_pids(marker: str) -> dict[str, int]:
+    """The graph's node processes whose command line holds ``marker``, by node name."""
+    pids = {}
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            argv = Path(f'/proc/{entry}/cmdline').read_bytes().decode().split('\0')
+        except OSError:
+            continue
+        if marker in argv and '-m' in argv:
+            module = argv[argv.index('-m') + 1]
+            if module.startswith('engraver_ros.nodes.'):
+                pids[module.rsplit('.', 1)[1]] = int(entry)
+    return pids

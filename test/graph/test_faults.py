@@ -36,6 +36,7 @@ from rosgraph_msgs.msg import Clock
 from rosutil import (
     circle_scenario,
     isolated_env,
+    node_pids,
     ros_context,
     run_file_text,
     spin_until,
@@ -142,23 +143,6 @@ def finish(proc: subprocess.Popen[str]) -> dict[str, Any]:
 def command_stamps(bag: Path, topic: str = 'rod_forces/command') -> list[tuple[int, Any]]:
     """(stamp [ns], message) of every rod_forces/command in the bag (or of ``topic``)."""
     return [(stamp_ns(m.header.stamp), m) for _, m in read_messages(bag, topic)]
-
-
-def node_pids(marker: str) -> dict[str, int]:
-    """The graph's node processes whose command line holds ``marker``, by node name."""
-    pids = {}
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit():
-            continue
-        try:
-            argv = Path(f'/proc/{entry}/cmdline').read_bytes().decode().split('\0')
-        except OSError:
-            continue
-        if marker in argv and '-m' in argv:
-            module = argv[argv.index('-m') + 1]
-            if module.startswith('engraver_ros.nodes.'):
-                pids[module.rsplit('.', 1)[1]] = int(entry)
-    return pids
 
 
 class Watch:
