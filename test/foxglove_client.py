@@ -40,19 +40,20 @@ def wait_for(condition: Callable[[], bool], timeout_s: float = 60.0) -> bool:
 
 
 class FoxgloveClient:
-    """One connection; a thread reads every frame into the attributes below (unless
-    ``read=False``: a client that never reads, its socket's receive buffer small)."""
+    """One connection; a thread reads every frame into the attributes below until
+    :meth:`stop_reading` (``stuck=True``: its socket's receive buffer and its queue small,
+    so that a client that stops reading soon holds the server's frames back)."""
 
-    def __init__(self, port: int, read: bool = True, timeout_s: float = 90.0) -> None:
+    def __init__(self, port: int, stuck: bool = False, timeout_s: float = 90.0) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
                 sock = socket.create_connection(('127.0.0.1', port), timeout=5.0)
-                if not read:
+                if stuck:
                     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
                 self.ws: ClientConnection = connect(
                     f'ws://127.0.0.1:{port}', sock=sock, subprotocols=[PROTOCOL],
-                    compression=None, max_queue=1 if not read else 100_000,
+                    compression=None, max_queue=1 if stuck else 100_000,
                     open_timeout=10.0).__enter__()  # as a context manager, closed by close()
                 break
             except (OSError, TimeoutError):
@@ -70,20 +71,23 @@ class FoxgloveClient:
         self.parameters: dict[str | None, list[dict[str, Any]]] = defaultdict(list)
         self.closed = False
         self._next = 1
-        if read:
-            self.thread = threading.Thread(target=self._read, daemon=True)
-            self.thread.start()
-        else:  # the server's first two messages only, then never again
-            for _ in range(2):
-                self._handle(self.ws.recv(timeout=30.0))
+        self._stuck = threading.Event()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
 
     def _read(self) -> None:
         try:
             for frame in self.ws:
+                if self._stuck.is_set():
+                    return  # never reads again: the frames stay in the socket
                 self._handle(frame)
         except ConnectionClosed:
             pass
         self.closed = True
+
+    def stop_reading(self) -> None:
+        """Read nothing more (a viewer that hangs)."""
+        self._stuck.set()
 
     def _handle(self, frame: str | bytes) -> None:
         with self.lock:

@@ -14,6 +14,7 @@ import math
 import os
 import re
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -492,6 +493,40 @@ def test_two_concurrent_bringups_equal_the_solo_run(clean: dict[str, Any],
     assert composed['faults'] == {} and composed['warnings'] == []
     assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
             'inverse_kinematics', 'trajectory_generator'} <= set(composed['node_status'])
+
+
+def test_a_stuck_foxglove_client_changes_nothing(clean: dict[str, Any],
+                                                tmp_path: Path) -> None:
+    """bringup --view (the six nodes composed, the bridge beside them) with a Foxglove
+    client that subscribes to every topic and never reads, a second one reading beside
+    it: the same bag as the clean run's, and the second client gets every state to the
+    end. (That the bridge counts a stuck client's full send buffer is test_bridge's: a run
+    this short may fit in the socket buffers.)"""
+    from foxglove_client import FoxgloveClient, free_port, wait_for
+
+    port = free_port()
+    proc = start_bringup(tmp_path, 'viewed', isolated_env(unique_domain()), None,
+                         '--composed', '--view', '--view-port', str(port))
+    try:
+        stuck = FoxgloveClient(port, stuck=True)
+        reader = FoxgloveClient(port)
+        assert wait_for(lambda: stuck.channel('/joint_states') is not None
+                        and reader.channel('/joint_states') is not None, 90.0)
+        stuck.subscribe(*stuck.topics())
+        stuck.stop_reading()
+        reader.subscribe('/joint_states')
+        result = finish(proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert digests(result['bag']) == clean['digests']
+    stamps = [struct.unpack_from('<iI', raw, 4) for _, raw in reader.messages['/joint_states']]
+    assert stamps and stamps[-1] == divmod((STEPS - 1) * 1_000_000, 1_000_000_000)
+    bridge = last_status(result['bag'], 'foxglove_bridge')
+    assert int(bridge['clients_joined']) == 2 and int(bridge['forwarded']) > 0, bridge
+    reader.close()
+    stuck.close()
 
 
 UNREACHABLE = """/**:
