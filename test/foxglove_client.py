@@ -54,7 +54,8 @@ class FoxgloveClient:
                 self.ws: ClientConnection = connect(
                     f'ws://127.0.0.1:{port}', sock=sock, subprotocols=[PROTOCOL],
                     compression=None, max_queue=1 if stuck else 100_000,
-                    open_timeout=10.0).__enter__()  # as a context manager, closed by close()
+                    open_timeout=10.0, close_timeout=0.2 if stuck else 10.0,
+                ).__enter__()  # as a context manager, closed by close()
                 break
             except (OSError, TimeoutError):
                 if time.monotonic() > deadline:

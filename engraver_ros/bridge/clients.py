@@ -99,9 +99,9 @@ class SdkEvents(logging.Handler):
     """The Foxglove SDK's own log (Python logging, from its threads), counted and kept
     for the node to report: clients joining and leaving, send buffers running full.
 
-    The SDK drops a slow client's oldest data messages itself and says so once per
-    episode (``outbox for client ... full``); it does not tell how many: the count here
-    is of those episodes. Records are kept (at most ``keep``) until :meth:`take`.
+    The SDK drops a slow client's oldest data messages itself and says so now and then
+    (``outbox for client ... full``), not once per message and not how many: the count
+    here is of those reports. Records are kept (at most ``keep``) until :meth:`take`.
     """
 
     def __init__(self, keep: int = 1000) -> None:
@@ -160,3 +160,8 @@ class SdkEvents(logging.Handler):
         if not root.handlers:  # set_log_level would otherwise add one that prints all
             root.addHandler(logging.NullHandler())
         foxglove.set_log_level('INFO')
+
+    def uninstall(self) -> None:
+        """Stop receiving the SDK's log."""
+        for name in ('foxglove', 'foxglove_py'):
+            logging.getLogger(name).removeHandler(self)

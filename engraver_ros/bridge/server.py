@@ -188,6 +188,7 @@ class BridgeServer:
         for topic in list(self._channels):
             self.unadvertise(topic)
         self.server.stop()
+        self.events.uninstall()
 
     # -- the listener's side (the SDK's threads) ------------------------------------------
 
