@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.yaml config/*.xml config/programs/*.ngc) \
+SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.yaml config/*.xml config/programs/*.ngc config/foxglove/*.json) \
            $(shell find engraver_ros -name '*.py' 2>/dev/null)
 
 .PHONY: install test run bench paper lint clean

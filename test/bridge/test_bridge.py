@@ -268,3 +268,59 @@ def test_a_stuck_client_loses_frames_for_itself_and_is_counted(served: Any) -> N
                         30.0)
     finally:
         stuck.close()
+
+
+def layout_paths(config: Any) -> list[str]:
+    """Every message path of a layout's panels (plots' paths, a raw view's topic path)."""
+    out = []
+    for panel in config['configById'].values():
+        out += [p['value'] for p in panel.get('paths', [])]
+        if 'topicPath' in panel:
+            out.append(panel['topicPath'])
+    return out
+
+
+def field_type(msgtype: str, path: list[str]) -> Any:
+    """The type of the field ``path`` (names, ``[i]`` for an element) in ``msgtype``; raises
+    KeyError naming a field that is not there."""
+    store = typestore()
+    node: Any = (2, msgtype)
+    for part in path:
+        name, _, index = part.partition('[')
+        if int(node[0]) != 2:
+            raise KeyError(f'{part}: {node} has no fields')
+        fields = dict(store.fielddefs[node[1]][1])
+        node = fields[name]  # KeyError: no such field
+        if index:
+            assert int(node[0]) in (3, 4), f'{part}: not an array'
+            node = node[1][0]
+    return node
+
+
+def test_the_shipped_layout_shows_graph_topics_and_their_fields() -> None:
+    """config/foxglove/engraver_layout.json: its 3D panel on world with the machine and the
+    workpiece, and every plotted path a field of the topic's type (live and in a bag the
+    topics are the same names)."""
+    import json
+
+    from engraver_ros.paths import config_dir
+
+    config = json.loads((config_dir() / 'foxglove' / 'engraver_layout.json').read_text())
+    panels = config['configById']
+    three_d = panels['3D!machine']
+    assert three_d['followTf'] == 'world'
+    assert set(three_d['topics']) == {'/machine/markers', '/workpiece/markers'}
+    assert 'Parameters!nodes' in panels
+    paths = layout_paths(config)
+    assert len(paths) == 9
+    for path in paths:
+        topic, *fields = path.split('.')
+        name = topic.lstrip('/')
+        msgtype = TOPIC_TYPES[name]
+        kind = int(field_type(msgtype, fields)[0])
+        # a plotted value is a number; the program's line a whole status
+        assert kind == (2 if path == '/nc/status.status[0]' else 1), path
+    # the panels the layout arranges are those it configures
+    def leaves(node: Any) -> list[str]:
+        return [node] if isinstance(node, str) else leaves(node['first']) + leaves(node['second'])
+    assert sorted(leaves(config['layout'])) == sorted(panels)
