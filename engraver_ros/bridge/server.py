@@ -46,10 +46,10 @@ class Graph(Protocol):
     def unsubscribe(self, topic: str) -> None:
         """Stop reading ``topic`` (its last client left)."""
 
-    def get_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
+    def fetch_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
         """Answer ``done`` with the parameters ``names`` (all of every node if empty)."""
 
-    def set_parameters(self, params: list[foxglove.Parameter],
+    def apply_parameters(self, params: list[foxglove.Parameter],
                        done: Future[ParameterAnswer]) -> None:
         """Set ``params`` through their nodes; answer ``done`` with their values then."""
 
@@ -69,7 +69,7 @@ def clock_stamp_ns(raw: bytes) -> int:
     if len(raw) < 12:
         raise ValueError(f'/clock: {len(raw)} bytes, a Clock has 12')
     sec, nanosec = struct.unpack_from('<iI' if raw[1] == 1 else '>iI', raw, 4)
-    return sec * 1_000_000_000 + nanosec
+    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 class BridgeServer:
@@ -113,7 +113,8 @@ class BridgeServer:
     @property
     def port(self) -> int:
         """The port listened on."""
-        return int(self.server.port)
+        port: int = self.server.port
+        return port
 
     @property
     def url(self) -> str:
@@ -274,14 +275,14 @@ class _Listener(ServerListener):
     def on_get_parameters(self, client: Client, param_names: list[str],
                           request_id: str | None = None) -> list[foxglove.Parameter]:
         names = list(param_names)
-        return self.server._parameters(lambda graph, done: graph.get_parameters(names, done),
+        return self.server._parameters(lambda graph, done: graph.fetch_parameters(names, done),
                                        f'get parameters {", ".join(names) or "(all)"}')
 
     def on_set_parameters(self, client: Client, parameters: list[foxglove.Parameter],
                           request_id: str | None = None) -> list[foxglove.Parameter]:
         params = list(parameters)
         return self.server._parameters(
-            lambda graph, done: graph.set_parameters(params, done),
+            lambda graph, done: graph.apply_parameters(params, done),
             f'set parameters {", ".join(p.name for p in params)}')
 
     def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:

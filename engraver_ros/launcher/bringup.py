@@ -24,13 +24,13 @@ from .commands import (
     BRIDGE,
     BRINGUP_SETS,
     SHALLOW_LEAD_STEPS,
+    bridge_command,
     check_sensor_rate,
     composed_command,
     kinematics_parameter_file,
     law_gains,
     node_commands,
     run_duration_s,
-    bridge_command,
     run_parameters,
 )
 from .domains import DomainLock

@@ -13,9 +13,9 @@ from ..core import ConfigError
 from ..core.parameter_files import RunFiles, write_parameter_file
 from ..core.sensors import decimation
 
-__all__ = ['BRINGUP_SETS', 'BRIDGE', 'NODES', 'SHALLOW_LEAD_STEPS', 'bridge_command',
-           'check_sensor_rate', 'composed_command', 'kinematics_parameter_file', 'law_gains', 'node_commands',
-           'run_duration_s', 'run_parameters']
+__all__ = ['BRIDGE', 'BRINGUP_SETS', 'NODES', 'SHALLOW_LEAD_STEPS', 'bridge_command',
+           'check_sensor_rate', 'composed_command', 'kinematics_parameter_file', 'law_gains',
+           'node_commands', 'run_duration_s', 'run_parameters']
 
 #: The executables in start order (the plant last: it owns sim time).
 NODES = ('bag_recorder', 'sensor_node', 'controller', 'inverse_kinematics',

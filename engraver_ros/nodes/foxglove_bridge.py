@@ -27,7 +27,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
-from typing import Any
+from typing import Any, cast
 
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.clock import Clock, ClockType
@@ -184,7 +184,7 @@ class FoxgloveBridge(Node, WithHooks):
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                          else DurabilityPolicy.VOLATILE)
         self._reads[topic] = self.create_subscription(
-            kind, topic, lambda raw: self._forward(topic, raw), qos, raw=True)
+            kind, topic, lambda raw: self._forward(topic, cast(bytes, raw)), qos, raw=True)
 
     def unsubscribe(self, topic: str) -> None:
         """Stop reading ``topic`` (its last client left)."""
@@ -222,7 +222,7 @@ class FoxgloveBridge(Node, WithHooks):
         return sorted(f'{ns.rstrip("/")}/{name}'
                       for name, ns in self.get_node_names_and_namespaces())
 
-    def get_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
+    def fetch_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
         """Answer ``done`` with the values of ``names`` (every node's all if empty)."""
         errors: list[str] = []
         wanted = self._by_node(names, errors) if names else dict.fromkeys(self._nodes())
@@ -261,7 +261,7 @@ class FoxgloveBridge(Node, WithHooks):
                         for name, value in zip(params, values, strict=True)])
         client.get_parameters(params).add_done_callback(gather.guard(node, got))
 
-    def set_parameters(self, params: list[Any], done: Future[ParameterAnswer]) -> None:
+    def apply_parameters(self, params: list[Any], done: Future[ParameterAnswer]) -> None:
         """Set ``params`` through each one's node (its own checks), then answer ``done``
         with their values; a refusal is an error with the node's reason."""
         errors: list[str] = []

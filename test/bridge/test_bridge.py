@@ -137,12 +137,12 @@ class FakeGraph:
     def unsubscribe(self, topic: str) -> None:
         self.calls.append(('unsubscribe', topic))
 
-    def get_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
+    def fetch_parameters(self, names: list[str], done: Future[ParameterAnswer]) -> None:
         self.calls.append(('get', names))
         if self.answer:
             done.set_result(([foxglove.Parameter('/n.kp', value=2.5)], ['/n.x: no such']))
 
-    def set_parameters(self, params: list[Any], done: Future[ParameterAnswer]) -> None:
+    def apply_parameters(self, params: list[Any], done: Future[ParameterAnswer]) -> None:
         self.calls.append(('set', [(p.name, p.get_value()) for p in params]))
         done.set_result((params, []))
 
@@ -231,7 +231,7 @@ def test_server_client_publish_allowed_refused_and_malformed(served: Any) -> Non
 
 
 def test_server_parameters_answered_and_timed_out(served: Any) -> None:
-    server, graph, client = served
+    _, graph, client = served
     got = client.request_parameters('getParameters', 'g', parameterNames=['/n.kp', '/n.x'])
     assert got['parameters'] == [{'name': '/n.kp', 'type': 'float64', 'value': 2.5}]
     assert wait_for(lambda: '/n.x: no such' in client.error_statuses())
