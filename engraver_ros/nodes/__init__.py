@@ -8,6 +8,7 @@ Executables (``python -m engraver_ros.nodes.<name>``):
 - plant_simulator: the machine's dynamics and disturbance; the owner of sim time.
 - sensor_node: the test system's instruments, read from the plant's truth topics.
 - bag_recorder: records the graph's topics into a rosbag2 bag.
+- foxglove_bridge: the graph live in the Foxglove app (``bringup --view``; core: ``bridge``).
 - composed: the six nodes in one process, on one executor.
 
 Support modules:
