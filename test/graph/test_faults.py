@@ -474,39 +474,24 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
     assert faults['plant_simulator']['foreign_publishers'] >= 1
 
 
-def test_two_concurrent_bringups_equal_the_solo_run(clean: dict[str, Any],
-                                                    tmp_path: Path) -> None:
+def test_two_concurrent_bringups_one_viewed_by_a_stuck_client_equal_the_solo_run(
+        clean: dict[str, Any], tmp_path: Path) -> None:
     """Two bringups at once, neither given a domain: each picks its own. The second runs
-    the six nodes in one process (bringup --composed): its bag too is bit for bit the six
-    processes' solo run, with every node reporting as in a clean run."""
-    env = isolated_env(0)
-    del env['ROS_DOMAIN_ID']
-    procs = [start_bringup(tmp_path / name, name, env, None, *extra)
-             for name, extra in (('first', ()), ('second', ('--composed',)))
-             if (tmp_path / name).mkdir() is None]
-    results = [finish(p) for p in procs]
-    assert results[0]['domain_id'] != results[1]['domain_id']
-    for result in results:
-        assert digests(result['bag']) == clean['digests']
-        assert 'foreign_publishers' not in result['faults'].get('plant_simulator', {})
-    composed = results[1]
-    assert composed['faults'] == {} and composed['warnings'] == []
-    assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
-            'inverse_kinematics', 'trajectory_generator'} <= set(composed['node_status'])
-
-
-def test_a_stuck_foxglove_client_changes_nothing(clean: dict[str, Any],
-                                                tmp_path: Path) -> None:
-    """bringup --view (the six nodes composed, the bridge beside them) with a Foxglove
-    client that subscribes to every topic and never reads, a second one reading beside
-    it: the same bag as the clean run's, and the second client gets every state to the
-    end. (That the bridge counts a stuck client's full send buffer is test_bridge's: a run
-    this short may fit in the socket buffers.)"""
+    the six nodes in one process (bringup --composed) with the Foxglove bridge beside them
+    (--view), a client that subscribes to every topic and never reads, and a second one
+    reading: both bags are bit for bit the six processes' solo run, every node reporting
+    as in a clean run, and the reading client gets every state to the end. (That the
+    bridge counts a stuck client's full send buffer is test_bridge's: a run this short may
+    fit in the socket buffers.)"""
     from foxglove_client import FoxgloveClient, free_port, wait_for
 
+    env = isolated_env(0)
+    del env['ROS_DOMAIN_ID']
     port = free_port()
-    proc = start_bringup(tmp_path, 'viewed', isolated_env(unique_domain()), None,
-                         '--composed', '--view', '--view-port', str(port))
+    procs = [start_bringup(tmp_path / name, name, env, None, *extra)
+             for name, extra in (('first', ()),
+                                 ('second', ('--composed', '--view', '--view-port', str(port))))
+             if (tmp_path / name).mkdir() is None]
     try:
         stuck = FoxgloveClient(port, stuck=True)
         reader = FoxgloveClient(port)
@@ -515,15 +500,23 @@ def test_a_stuck_foxglove_client_changes_nothing(clean: dict[str, Any],
         stuck.subscribe(*stuck.topics())
         stuck.stop_reading()
         reader.subscribe('/joint_states')
-        result = finish(proc)
+        results = [finish(p) for p in procs]
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert digests(result['bag']) == clean['digests']
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert results[0]['domain_id'] != results[1]['domain_id']
+    for result in results:
+        assert digests(result['bag']) == clean['digests']
+        assert 'foreign_publishers' not in result['faults'].get('plant_simulator', {})
+    composed = results[1]
+    assert composed['faults'] == {} and composed['warnings'] == []
+    assert {'controller', 'plant_simulator', 'sensor_node', 'bag_recorder',
+            'inverse_kinematics', 'trajectory_generator'} <= set(composed['node_status'])
     stamps = [struct.unpack_from('<iI', raw, 4) for _, raw in reader.messages['/joint_states']]
     assert stamps and stamps[-1] == divmod((STEPS - 1) * 1_000_000, 1_000_000_000)
-    bridge = last_status(result['bag'], 'foxglove_bridge')
+    bridge = last_status(composed['bag'], 'foxglove_bridge')
     assert int(bridge['clients_joined']) == 2 and int(bridge['forwarded']) > 0, bridge
     reader.close()
     stuck.close()

@@ -108,15 +108,19 @@ messages = bag_messages
 @pytest.fixture(scope='module')
 def head_only(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     folder = tmp_path_factory.mktemp('head_only')
+    legacy_gains = folder / 'legacy_gains.yaml'  # computed torque's defaults of that day
+    legacy_gains.write_text('/**:\n  ros__parameters:\n    controller:\n      computed_torque:\n'
+                            '        kp: [2000.0, 2000.0, 2000.0]\n'
+                            '        kd: [89.44, 89.44, 89.44]\n')
     result = bringup(folder, 'again', '--scenario', str(DATA / 'legacy_head_only.yaml'),
-                     '--params-file', 'computed_torque.yaml')
+                     '--params-file', 'computed_torque.yaml', '--params-file', str(legacy_gains))
     return {'bag': Path(result['bag']), 'result': result}
 
 
 @pytest.mark.graph
 def test_head_only_run_reproduces_the_bag_of_the_head_alone(head_only: dict[str, Any]) -> None:
     """test/data/legacy_head_only_bag was recorded at a741f7a, before the 5-DOF machine
-    (joint_states of rod_1..3, tip/state a PointStamped): the same scenario now gives the
+    (joint_states of rod_1..3, tip/state a PointStamped): the same scenario and gains now give the
     same rod lengths (1e-12 m), forces (1e-9 N) and tips, the gantry clamped at 0."""
     legacy, now = load_run(DATA / 'legacy_head_only_bag'), load_run(head_only['bag'])
     assert legacy.tilts is None and now.tilts is not None  # PointStamped, PoseStamped
