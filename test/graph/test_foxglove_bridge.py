@@ -5,8 +5,7 @@ what they get with the schemas the bridge advertised; with the plant halted (SIG
 that the run waits at a step however fast it goes) one client sets the controller's gain,
 tries a gain the controller refuses, pushes the tool on disturbance/wrench and tries to
 publish on joint_states. The truths are the bag and the core loop. (A client that stops
-reading is test_faults' test_two_concurrent_bringups_one_viewed_by_a_stuck_client_...: against its clean
-run.)
+reading is in test_faults' concurrent bringups: against its clean run.)
 """
 
 from __future__ import annotations
