@@ -75,12 +75,35 @@ def scheduling(node: str, mode: str, fifo_priority: int) -> Callable[[], None] |
     return None
 
 
+#: prctl(2) option: the signal the kernel sends a process when its parent dies.
+PR_SET_PDEATHSIG = 1
+
+
+def _with_parent(parent: int, then: Callable[[], None] | None) -> Callable[[], None]:
+    """A child's set-up (``preexec_fn``): SIGINT, a node's orderly stop (the recorder
+    closes its bag), once ``parent`` dies, however it dies (a SIGKILLed bringup cannot
+    stop its nodes; in their own sessions they would run on, orphans); then ``then``."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def apply() -> None:
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGINT) != 0:
+            os._exit(126)  # the node would outlive bringup: it does not start
+        if os.getppid() != parent:  # bringup died before the prctl took effect
+            os._exit(1)
+        if then is not None:
+            then()
+    return apply
+
+
 def start_nodes(commands: Mapping[str, list[str]], procs: Processes, logs: dict[str, Any],
                 log_dir: Path, env: Mapping[str, str],
                 preexec: Callable[[str], Callable[[], None] | None]) -> None:
     """Start every command as a process of its own session, its output to
-    ``<log_dir>/<name>.log``; ``procs`` and ``logs`` get each as it starts (the caller
-    stops and closes them, also those started before a failure)."""
+    ``<log_dir>/<name>.log``, stopped (SIGINT) by the kernel if this process dies;
+    ``procs`` and ``logs`` get each as it starts (the caller stops and closes them, also
+    those started before a failure)."""
     for node in commands:
         logs[node] = open(log_dir / f'{node}.log', 'wb')
         procs[node] = subprocess.Popen(commands[node], stdout=logs[node],
@@ -88,7 +111,7 @@ def start_nodes(commands: Mapping[str, list[str]], procs: Processes, logs: dict[
                                        # a terminal's Ctrl-C goes to bringup only,
                                        # which stops the graph in order
                                        start_new_session=True,
-                                       preexec_fn=preexec(node))
+                                       preexec_fn=_with_parent(os.getpid(), preexec(node)))
 
 
 def stop(procs: Processes, names: list[str], timeout_s: float, together: bool = False) -> None:

@@ -147,6 +147,35 @@ def test_bringup_stops_the_graph_in_order(tmp_path: Path, how: str, mode: str) -
 
 
 @pytest.mark.graph
+def test_a_killed_bringup_takes_its_nodes_with_it(tmp_path: Path) -> None:
+    """bringup SIGKILLed mid-run (it can run no handler): the kernel stops each node
+    (SIGINT: parent death), none is left running, and the recorder closes a complete bag."""
+    domain = rosutil.unique_domain()
+    proc = bringup_process(tmp_path, domain, 'lockstep')
+    try:
+        wait_for_steps(domain, [proc], STEPS_BEFORE_STOP)
+        nodes = children(proc.pid)
+        assert len(nodes) == len(NODES), nodes
+        proc.kill()
+        proc.communicate(timeout=30)
+        deadline = time.monotonic() + 60.0
+        while [pid for pid in nodes if alive(pid)] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = [pid for pid in nodes if alive(pid)]
+    finally:
+        for pid in children(proc.pid) + nodes:
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert left == [], 'orphan node processes'
+    logs = tmp_path / '.logs' / 'bag'
+    for name in NODES:
+        text = (logs / f'{name}.log').read_text()
+        assert 'Traceback' not in text, (name, text)
+    assert 'closed,' in (logs / 'bag_recorder.log').read_text()
+    check_lockstep_bag(tmp_path / 'bag')
+
+
+@pytest.mark.graph
 @pytest.mark.parametrize(('signum', 'mode'), [(signal.SIGINT, 'lockstep'), pytest.param(
     signal.SIGTERM, 'realtime', marks=pytest.mark.realtime)])
 def test_every_node_exits_0_on_a_signal_to_all(tmp_path: Path, signum: int, mode: str) -> None:
