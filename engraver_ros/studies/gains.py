@@ -142,7 +142,7 @@ def run_gain_sweep(folder: str | Path) -> Path:
 
 def _row(p: GainPoint, mark: str = '') -> str:
     f = p.figures
-    return (f'| {p.kp:g}{mark} | {p.kd:g}{mark} | {p.damping:.2f} | '
+    return (f'| {mark}{p.kp:g}{mark} | {mark}{p.kd:g}{mark} | {p.damping:.2f} | '
             f'{f["settled_tip_error_max_m"] * 1e3:.2f} | {f["settled_tip_error_rms_m"] * 1e3:.2f} |'
             f' {f["rod_force_peak_n"]:.0f} | {f["rod_rate_peak_m_s"]:.3f} | '
             f'{f["rod_force_rate_peak_n_s"] * 1e-3:.0f} | {f["loop_radius"]:.4f} | '
