@@ -250,7 +250,7 @@ def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> No
 
 def test_sigstop_of_every_other_node_mid_run_changes_nothing(
         clean: dict[str, Any], tmp_path: Path) -> None:
-    """Each non-plant node stopped for 3 s of wall time in turn: the same bag."""
+    """Each non-plant node stopped for 2 s of wall time in turn: the same bag."""
     domain = unique_domain()
     scenario = write_scenario(tmp_path)
     proc = start_bringup(tmp_path, 'stopped', isolated_env(domain), scenario)
@@ -270,7 +270,7 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
             for name in group:
                 stopped_at[name] = watch.sim_time_s
                 os.kill(pids[name], signal.SIGSTOP)
-            wait(ex, 3.0)
+            wait(ex, 2.0)  # past the plant's late_after_s (1 s): each stop is seen
             for name in group:
                 os.kill(pids[name], signal.SIGCONT)
     result = finish(proc)
@@ -537,23 +537,28 @@ UNREACHABLE = """/**:
 """
 
 
-@pytest.mark.parametrize(('policy', 'code'), [('reject', 3), ('clamp', 0)])
-def test_unreachable_references_are_reported_and_reject_exits_3(
-        tmp_path: Path, policy: str, code: int) -> None:
-    """A 5 m circle: every reference is outside the workspace."""
+def test_unreachable_references_are_reported_and_reject_exits_3(tmp_path: Path) -> None:
+    """A 5 m circle: every reference is outside the workspace. The two policies' runs go
+    at once (each in its own domain): reject exits 3, clamp 0, each says why, and both
+    bags are complete."""
     scenario = tmp_path / 'unreachable.yaml'
     scenario.write_text(UNREACHABLE)
-    ik = tmp_path / 'ik.yaml'
-    ik.write_text(f'inverse_kinematics:\n  ros__parameters:\n    unreachable: {policy}\n')
-    out = subprocess.run(
-        [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
-         '--params-file', 'computed_torque.yaml', '--params-file', str(ik),
-         '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120'],
-        capture_output=True, text=True, timeout=180, env=isolated_env(unique_domain()),
-        cwd=REPO)
-    assert out.returncode == code, out.stdout + out.stderr
-    warnings = [line for line in out.stderr.splitlines() if 'WARNING' in line]
-    assert any(f'{policy}ed_unreachable' in line for line in warnings), out.stderr
-    if code:
-        assert 'unreachable and rejected' in out.stderr.splitlines()[-1]
-    assert (tmp_path / policy / 'metadata.yaml').is_file()  # the bag is complete either way
+    procs = {}
+    for policy in ('reject', 'clamp'):
+        ik = tmp_path / f'ik_{policy}.yaml'
+        ik.write_text(f'inverse_kinematics:\n  ros__parameters:\n    unreachable: {policy}\n')
+        procs[policy] = subprocess.Popen(
+            [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
+             '--params-file', 'computed_torque.yaml', '--params-file', str(ik),
+             '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120'],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=isolated_env(unique_domain()), cwd=REPO)
+    outs = {policy: proc.communicate(timeout=180) for policy, proc in procs.items()}
+    for policy, code in (('reject', 3), ('clamp', 0)):
+        stdout, stderr = outs[policy]
+        assert procs[policy].returncode == code, stdout + stderr
+        warnings = [line for line in stderr.splitlines() if 'WARNING' in line]
+        assert any(f'{policy}ed_unreachable' in line for line in warnings), stderr
+        if code:
+            assert 'unreachable and rejected' in stderr.splitlines()[-1]
+        assert (tmp_path / policy / 'metadata.yaml').is_file()  # the bag is complete either way
