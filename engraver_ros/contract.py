@@ -7,20 +7,25 @@ order (docs/graph.md, "Joints by name"). ``head_only`` drives the three rods: a 
 names them, and the gantry's joints may be absent (read as 0: clamped at home) or present.
 ``tcp`` drives all five, and a message names all five. Unknown or repeated names, a
 missing driven joint, or a field whose length differs from the names' is refused, with
-the reason.
+the reason. The messages are ROS 2 Jazzy's (:func:`typestore`: their definitions, as the
+nodes decode raw CDR and the bags embed them).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from functools import cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
 __all__ = ['GANTRY_NAMES', 'JOINT_NAMES', 'MODES', 'NS_PER_S', 'ROD_NAMES', 'TIP_JOINT',
            'BadMessage', 'driven_joints', 'read_joint_values', 'stamp_ns', 'step_of',
-           'step_stamp']
+           'step_stamp', 'typestore']
 
 #: The machine's joints, in the order every value tuple of the package uses: the gantry
 #: axes [m, axis force N], then the rods [m, rod force N].
@@ -133,3 +138,13 @@ def _by_name(names: list[str], vals: list[Any], what: str, mode: str) -> Vec5:
     g_x, g_y, r_1, r_2, r_3 = (float(vals[index[n]]) if n in index else 0.0
                                for n in JOINT_NAMES)
     return (g_x, g_y, r_1, r_2, r_3)
+
+
+@cache
+def typestore() -> Typestore:
+    """The graph's message definitions (ROS 2 Jazzy's) as rosbags' type store, one per
+    process: the nodes decode raw CDR with it, the bags embed it. Imported on first use
+    (a node that decodes need not import the bag package)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)

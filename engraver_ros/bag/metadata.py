@@ -6,16 +6,14 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from datetime import UTC, datetime
-from functools import cache
 from pathlib import Path
 from typing import Any, Literal
 
 from rosbags.rosbag2 import StoragePlugin
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from ..contract import typestore
 from .errors import BagError
 
 __all__ = ['BAG_VERSION', 'PROVISIONAL_KEY', 'STORAGES', 'bag_name', 'check_bag_dir',
@@ -36,10 +34,6 @@ PROVISIONAL_TEXT = 'metadata written at open; the writer did not close this bag'
 _UNSAFE = re.compile(r'[^A-Za-z0-9_.-]')
 
 
-@cache
-def typestore() -> Typestore:
-    """The ROS 2 Jazzy message definitions embedded in every bag written here (one store)."""
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _safe(text: str) -> str:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from functools import cache
 
+from ..contract import typestore
+
 __all__ = ['MESSAGE_ENCODING', 'SCHEMA_ENCODING', 'UnknownTypeError', 'decode', 'ros2msg_schema']
 
 #: How the messages travel: CDR as the graph's writers serialized them (with the 4-byte
@@ -25,8 +27,6 @@ def ros2msg_schema(msgtype: str) -> bytes:
     Raises:
         UnknownTypeError: the type store does not know ``msgtype``.
     """
-    from ..bag import typestore
-
     store = typestore()
     if msgtype not in store.fielddefs:
         raise UnknownTypeError(f'no definition of message type {msgtype} (the bridge knows the '
@@ -42,8 +42,6 @@ def decode(raw: bytes, msgtype: str) -> object:
         UnknownTypeError: the type is not known.
         ValueError: the bytes are not a ``msgtype`` message (the reason named).
     """
-    from ..bag import typestore
-
     ros2msg_schema(msgtype)  # an unknown type is named as such
     try:
         return typestore().deserialize_cdr(raw, msgtype)

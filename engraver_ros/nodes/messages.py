@@ -17,7 +17,14 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
-from ..contract import JOINT_NAMES, TIP_JOINT, BadMessage, read_joint_values, stamp_ns
+from ..contract import (
+    JOINT_NAMES,
+    TIP_JOINT,
+    BadMessage,
+    read_joint_values,
+    stamp_ns,
+    typestore,
+)
 from ..core import TipSample
 from ..core.kernel import Vec
 from ..core.machine_kinematics import tilts_of_quaternion, tool_quaternion
@@ -89,8 +96,6 @@ def nc_status_cdr(msg: DiagnosticArray) -> bytes:
     hold a former status's bytes and a run's bag would differ from a run's of the same
     statuses. rosbags' serializer writes zeros there.
     """
-    from ..bag import typestore
-
     store = typestore()
     types = store.types
     header = types['std_msgs/msg/Header'](
