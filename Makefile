@@ -12,14 +12,15 @@ SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.y
 ## install: create .venv and install the pinned dependencies and this package
 install: $(STAMP)
 
-# compileall: the bytecode of the checkout, whose package the nodes started from here
-# import (with PYTHONDONTWRITEBYTECODE set, every process would compile each module again)
+# compileall: the bytecode of the dependencies (on every core at once, where pip compiles one
+# file after another) and of the checkout, whose package the nodes started from here import
+# (with PYTHONDONTWRITEBYTECODE set, every process would compile each module again)
 $(STAMP): $(SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
 	rm -rf build/lib  # setuptools' copy of the package: a module moved or removed would stay installed
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation .
-	$(BIN)/python -m compileall -q engraver_ros
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile --no-deps --no-build-isolation .
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib engraver_ros
 	touch $(STAMP)
 
 ## test: the whole test suite (what CI runs): every test but those marked alone on
