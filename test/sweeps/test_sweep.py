@@ -288,13 +288,15 @@ metrics: [tip_error_max_m]
 
 def test_ctrl_c_keeps_the_finished_rows_and_the_rerun_goes_on(tmp_path: Path) -> None:
     """SIGINT to a running `engraver sweep` once its first row is written: exit 130 with
-    the rows kept; the same command then runs the rest, each point once."""
+    the rows kept; the same command then runs the rest, each point once. On one worker the
+    points run in order: two short ones, then one of 20 s (seconds of CPU), which the
+    signal finds running however loaded the machine is."""
     spec = write(tmp_path, """name: stopped
 base: {scenario: experiment_1kN.yaml, law: computed_torque}
 seed: 5
-grid:
-  scenario.duration_s: [2.5]
-  scenario.disturbance.magnitude_n: [0.0, 500.0, 1000.0, 1500.0, 2000.0, 2500.0]
+zip:
+  scenario.duration_s: [0.3, 0.3, 20.0]
+  scenario.disturbance.magnitude_n: [0.0, 500.0, 1000.0]
 metrics: [peak_deviation_m]
 """)
     out = tmp_path / 'out'
@@ -309,15 +311,15 @@ metrics: [peak_deviation_m]
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr  # five 2.5 s runs left: seconds, against a 50 ms poll
+    assert proc.returncode == 130, stderr
     assert 'interrupted: the finished rows are kept' in stderr
     kept = pq.read_table(out / 'results.parquet').to_pylist()
-    assert 1 <= len(kept) < 6
+    assert 1 <= len(kept) < 3 and 2 not in {int(r['point']) for r in kept}
     again = subprocess.run([*command, '--workers', '2'], cwd=REPO, capture_output=True,
                            text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert f'6 points, {6 - len(kept)} run now' in again.stdout
+    assert f'3 points, {3 - len(kept)} run now' in again.stdout
     table = pq.read_table(out / 'results.parquet').to_pylist()
-    assert sorted(int(r['point']) for r in table) == list(range(6))
+    assert sorted(int(r['point']) for r in table) == list(range(3))
     assert all(same(a, b) for a, b in zip(table, kept, strict=False)), \
         'the rows before the stop, as they were'
