@@ -27,25 +27,6 @@ def pytest_configure(config: pytest.Config) -> None:
                             'make test runs these after the others, one at a time')
 
 
-#: The files that take longest (docs/testing.md, "Time"), first: pytest-xdist's loadfile
-#: hands files out in collection order, and a long file handed out last leaves the other
-#: worker idle at the end.
-LONG_FILES = ('graph/test_faults.py', 'test_user_plugin.py', 'graph/test_nc_graph.py',
-              'launcher/test_stop_signals.py', 'graph/test_workpiece_graph.py',
-              'graph/test_graph.py', 'graph/test_machine_graph.py', 'sweeps/test_sweep.py')
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The long files first, in :data:`LONG_FILES`' order; the rest as collected."""
-    here = os.path.dirname(__file__)
-
-    def rank(item: pytest.Item) -> int:
-        path = os.path.relpath(str(item.path), here)
-        return LONG_FILES.index(path) if path in LONG_FILES else len(LONG_FILES)
-
-    items.sort(key=rank)  # stable: each file's own order kept
-
-
 @pytest.fixture(scope='session')
 def params() -> MachineParams:
     """The default machine (config/machine.yaml's values)."""

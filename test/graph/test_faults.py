@@ -250,7 +250,7 @@ def test_clean_run_equals_the_core_loop_bit_for_bit(clean: dict[str, Any]) -> No
 
 def test_sigstop_of_every_other_node_mid_run_changes_nothing(
         clean: dict[str, Any], tmp_path: Path) -> None:
-    """Each non-plant node stopped for 2 s of wall time in turn: the same bag."""
+    """Each non-plant node stopped for 3 s of wall time in turn: the same bag."""
     domain = unique_domain()
     scenario = write_scenario(tmp_path)
     proc = start_bringup(tmp_path, 'stopped', isolated_env(domain), scenario)
@@ -270,7 +270,7 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
             for name in group:
                 stopped_at[name] = watch.sim_time_s
                 os.kill(pids[name], signal.SIGSTOP)
-            wait(ex, 2.0)  # past the plant's late_after_s (1 s): each stop is seen
+            wait(ex, 3.0)
             for name in group:
                 os.kill(pids[name], signal.SIGCONT)
     result = finish(proc)
