@@ -302,8 +302,15 @@ metrics: [peak_deviation_m]
     out = tmp_path / 'out'
     command = [sys.executable, '-m', 'engraver_ros.cli', 'sweep', str(spec), '--out', str(out),
                '--quiet']
+    # what this process passes on to the sweep: a Ctrl-C that stops it (reported if not)
+    disposition = (signal.getsignal(signal.SIGINT), signal.pthread_sigmask(signal.SIG_BLOCK, []))
+
+    def default_sigint() -> None:  # as a terminal's shell starts a command
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
     proc = subprocess.Popen([*command, '--workers', '1'], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     csv_path = out / 'results.csv'
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not (
@@ -311,7 +318,7 @@ metrics: [peak_deviation_m]
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
+    assert proc.returncode == 130, (stderr, 'SIGINT here', disposition)
     assert 'interrupted: the finished rows are kept' in stderr
     kept = pq.read_table(out / 'results.parquet').to_pylist()
     assert 1 <= len(kept) < 3 and 2 not in {int(r['point']) for r in kept}
