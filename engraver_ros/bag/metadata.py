@@ -34,8 +34,6 @@ PROVISIONAL_TEXT = 'metadata written at open; the writer did not close this bag'
 _UNSAFE = re.compile(r'[^A-Za-z0-9_.-]')
 
 
-
-
 def _safe(text: str) -> str:
     """``text`` with every character outside [A-Za-z0-9_.-] replaced by '_'."""
     return _UNSAFE.sub('_', text)

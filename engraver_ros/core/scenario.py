@@ -36,7 +36,7 @@ __all__ = [
 DEFAULT_GAINS: dict[str, tuple[float, float]] = {
     'pd': (2000.0, 6000.0),
     'pd_gravity': (2000.0, 6000.0),
-    'computed_torque': (CT_ROD_GAINS[0], CT_ROD_GAINS[1]),
+    'computed_torque': CT_ROD_GAINS,
 }
 
 

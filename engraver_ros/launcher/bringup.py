@@ -234,8 +234,8 @@ class _GraphRun:
         self.stops = StopSignals()
         self.commands = plan.commands
         if plan.options.composed:
-            nodes = {n: c for n, c in plan.commands.items() if n != BRIDGE}
-            bridge = {n: c for n, c in plan.commands.items() if n == BRIDGE}
+            nodes = dict(plan.commands)
+            bridge = {BRIDGE: nodes.pop(BRIDGE)} if BRIDGE in nodes else {}
             self.commands = {'composed': composed_command(nodes, plan.log_dir), **bridge}
 
     def run(self) -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,16 +62,22 @@ def _analyze(task: PointTask) -> tuple[dict[str, float], list[str]]:
 
     loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.point.seed)
     metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
-    if {'loop_radius', 'gain_margin', 'delayed_gain_margin'} & set(task.metrics):
-        metrics.update(_loop_figures(task, loop))
+    wanted = LOOP_FIGURES & set(task.metrics)
+    if wanted:
+        metrics.update(_loop_figures(task, loop, wanted))
     return pick(metrics, task.metrics)
 
 
-def _loop_figures(task: PointTask, loop: Any) -> dict[str, float]:
-    """The sampled error loop at home of the run's law and gains at its rate: its spectral
-    radius (:func:`~engraver_ros.core.control.discrete_loop_radius`, stable below 1) and
-    its gain margin (:func:`~engraver_ros.core.control.gain_margin`) as set and with
-    every command :data:`~.metrics.LATE_COMMAND_S` late (in whole periods)."""
+#: The metrics of the sampled error loop, not of the run's samples (:func:`_loop_figures`).
+LOOP_FIGURES = frozenset({'loop_radius', 'gain_margin', 'delayed_gain_margin'})
+
+
+def _loop_figures(task: PointTask, loop: Any, wanted: AbstractSet[str]) -> dict[str, float]:
+    """The ``wanted`` figures of the sampled error loop at home of the run's law and gains
+    at its rate: its spectral radius (:func:`~engraver_ros.core.control.
+    discrete_loop_radius`, stable below 1) and its gain margin
+    (:func:`~engraver_ros.core.control.gain_margin`) as set and with every command
+    :data:`~.metrics.LATE_COMMAND_S` late (in whole periods)."""
     import numpy as np
 
     from ..core import Dynamics, Kinematics, discrete_loop_radius, gain_margin
@@ -79,10 +86,15 @@ def _loop_figures(task: PointTask, loop: Any) -> dict[str, float]:
     mass = dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
     kp, kd = task.run.controller.gains[loop.law]
     dt = 1.0 / task.rate_hz
-    return {'loop_radius': discrete_loop_radius(loop.law, kp, kd, dt, mass),
-            'gain_margin': gain_margin(loop.law, kp, kd, dt, mass),
-            'delayed_gain_margin': gain_margin(loop.law, kp, kd, dt, mass,
-                                               delay_steps=late_steps(task.rate_hz))}
+    out = {}
+    if 'loop_radius' in wanted:
+        out['loop_radius'] = discrete_loop_radius(loop.law, kp, kd, dt, mass)
+    if 'gain_margin' in wanted:
+        out['gain_margin'] = gain_margin(loop.law, kp, kd, dt, mass)
+    if 'delayed_gain_margin' in wanted:
+        out['delayed_gain_margin'] = gain_margin(loop.law, kp, kd, dt, mass,
+                                                 delay_steps=late_steps(task.rate_hz))
+    return out
 
 
 def late_steps(rate_hz: float) -> int:
