@@ -82,8 +82,11 @@ class BridgeServer:
     """
 
     def __init__(self, *, host: str, port: int, backlog: int, client_topics: ClientTopics,
-                 request_timeout_s: float, name: str = 'engraver_ros') -> None:
-        """Start listening on ``host``:``port`` (0: a free port).
+                 request_timeout_s: float, name: str = 'engraver_ros',
+                 wake: Callable[[], None] | None = None) -> None:
+        """Start listening on ``host``:``port`` (0: a free port). ``wake`` (thread-safe) is
+        called whenever a task is queued or a refusal kept, so that the node serves them
+        at once instead of polling.
 
         Raises:
             ValueError: the address cannot be listened on (the SDK's reason).
@@ -94,6 +97,7 @@ class BridgeServer:
         self.request_timeout_s = request_timeout_s
         self.refusals: deque[tuple[str, str]] = deque(maxlen=1000)
         self._tasks: queue.SimpleQueue[Callable[[Graph], None]] = queue.SimpleQueue()
+        self._wake = wake
         self._channels: dict[str, foxglove.Channel] = {}
         self._lock = threading.Lock()
         self._subscribers: dict[str, set[int]] = {}
@@ -183,6 +187,8 @@ class BridgeServer:
         node's count."""
         self.refusals.append((counter, text))
         self.server.publish_status(text, StatusLevel.Error)
+        if self._wake is not None:
+            self._wake()
 
     def stop(self) -> None:
         """Close every channel and stop listening."""
@@ -195,6 +201,8 @@ class BridgeServer:
 
     def _queue(self, task: Callable[[Graph], None]) -> None:
         self._tasks.put(task)
+        if self._wake is not None:
+            self._wake()
 
     def _on_subscribe(self, client: int, topic: str) -> None:
         with self._lock:

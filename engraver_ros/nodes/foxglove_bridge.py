@@ -65,8 +65,10 @@ __all__ = ['HISTORY_DEPTH', 'FoxgloveBridge', 'main']
 #: since the one before). Others are read from the subscription on (volatile).
 HISTORY_DEPTH = {'machine/markers': 1, 'workpiece/markers': 10000}
 
-#: Wall time between two runs of the queued requests of the clients [s].
-SERVE_PERIOD_S = 0.01
+#: Wall time between two looks at what waits without a request to wake the node (client
+#: messages whose readers have not matched yet, the SDK's log lines) [s]; the clients'
+#: requests wake it at once.
+SERVE_PERIOD_S = 0.1
 
 
 class FoxgloveBridge(Node, WithHooks):
@@ -108,8 +110,10 @@ class FoxgloveBridge(Node, WithHooks):
             self.get_logger().warning(warning)
         resolved = {t: self.resolve_topic_name(t) for t in TOPIC_TYPES}
         allowed = ClientTopics.of(topics, resolved, TOPIC_TYPES)
+        self._wake = self.create_guard_condition(self._serve)
         self.server = BridgeServer(host=host, port=port, backlog=backlog,
-                                   client_topics=allowed, request_timeout_s=timeout_s)
+                                   client_topics=allowed, request_timeout_s=timeout_s,
+                                   wake=self._wake.trigger)
         self._graph_names = {name: topic for topic, name in resolved.items()}
         self._reads: dict[str, Subscription] = {}
         self._writers: dict[str, Publisher] = {}
