@@ -12,12 +12,16 @@ SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.y
 ## install: create .venv and install the pinned dependencies and this package
 install: $(STAMP)
 
-# compileall: the bytecode of the dependencies (on every core at once, where pip compiles one
-# file after another) and of the checkout, whose package the nodes started from here import
+# uv installs the pinned wheels (the same pins pip would take, fetched and unpacked in
+# parallel); pip installs the checkout's package, which uv would take from its cache
+# unchanged while setup.py is unchanged.
+UV_VERSION := 0.13.8
+# compileall: the bytecode of the dependencies (on every core at once) and of the checkout, whose package the nodes started from here import
 # (with PYTHONDONTWRITEBYTECODE set, every process would compile each module again)
 $(STAMP): $(SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
+	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	rm -rf build/lib  # setuptools' copy of the package: a module moved or removed would stay installed
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile --no-deps --no-build-isolation .
 	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib engraver_ros
@@ -45,7 +49,7 @@ paper: install
 
 ## lint: ruff and mypy
 lint: install
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements-dev.txt
 	$(BIN)/ruff check engraver_ros test examples
 	$(BIN)/mypy engraver_ros
 

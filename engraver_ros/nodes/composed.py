@@ -83,7 +83,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if cls is BagRecorder:
             extra['process_args'] = [name]
         makers.append(partial(cls, **extra))
-    return run_nodes(makers, [argv[0]])
+    return run_nodes(makers, [argv[0]], exits=args is None)
 
 
 if __name__ == '__main__':

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import os
 import signal
 import sys
 import textwrap
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, cast
 
@@ -158,14 +160,18 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None,
     loop within STOP_POLL_S when idle; then the node's optional ``drain(spin)`` runs (the
     recorder reads until its subscriptions are quiet; ``spin(timeout_s)`` serves the
     executor), its optional ``close()``, and the node and rclpy are shut down: exit code 0,
-    no traceback, in both modes. Signals after the first are ignored.
+    no traceback, in both modes. Signals after the first are ignored. A teardown that
+    hangs ends the process (:data:`TEARDOWN_BOUND_S`).
     """
     return run_nodes([make_node], args, events_executor)
 
 
 def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None = None,
-              events_executor: bool = True) -> int:
+              events_executor: bool = True, exits: bool | None = None) -> int:
     """:func:`run_node` for several nodes in one process, on one executor (composition).
+
+    ``exits``: the process ends when this returns (None: when ``args`` is None, the
+    process' own command line), so the teardown's bound stays set over its exit.
 
     The nodes are built in order; after a stop signal each node's ``drain`` runs in order
     (so list a node after those it records: the recorder last), then every node's final
@@ -204,9 +210,37 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             closing = _hook(node, 'close')
             if closing is not None:
                 closing.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with _bounded_teardown(until_exit=args is None if exits is None else exits):
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
+
+
+#: How long the DDS teardown (the nodes destroyed, rclpy shut down) may take [s]: a
+#: fraction of a second normally; past it the process is ended (:func:`_bounded_teardown`).
+TEARDOWN_BOUND_S = 20
+
+
+@contextmanager
+def _bounded_teardown(until_exit: bool) -> Iterator[None]:
+    """Bound the DDS teardown: past :data:`TEARDOWN_BOUND_S` every thread's Python stack
+    goes to stderr (the node's log) and the kernel ends the process with SIGALRM, as
+    bringup kills a node past its stop deadline; a node whose bringup died (stopped by
+    the kernel's parent-death signal) has nobody else to end it. What the node wrote is
+    closed before (its drains and ``close()`` run first). ``until_exit`` (a node process
+    run from its command line): the bound stays set after the block, over the
+    interpreter's own exit (the DDS library's last threads and destructors)."""
+    faulthandler.dump_traceback_later(TEARDOWN_BOUND_S, exit=False)
+    previous = signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(TEARDOWN_BOUND_S + 1)
+    try:
+        yield
+    finally:
+        if not until_exit:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, previous)
+            faulthandler.cancel_dump_traceback_later()
 
 
 def _spin_until_stop(nodes: Sequence[Node], stop: StopRequest, events_executor: bool) -> Spin:

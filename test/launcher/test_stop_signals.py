@@ -76,6 +76,14 @@ def alive(pid: int) -> bool:
     return state != 'Z'
 
 
+def command_of(pid: int) -> str:
+    """The command line of process ``pid`` ('' once it is gone)."""
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
 def check_lockstep_bag(bag: Path) -> tuple[int, int]:
     """A complete bag: every state from step 0 with no gap, the command of each state the
     plant went on from, and as many as the plant's last status counts."""
@@ -161,13 +169,14 @@ def test_a_killed_bringup_takes_its_nodes_with_it(tmp_path: Path) -> None:
         deadline = time.monotonic() + 60.0
         while [pid for pid in nodes if alive(pid)] and time.monotonic() < deadline:
             time.sleep(0.1)
-        left = [pid for pid in nodes if alive(pid)]
+        left = [command_of(pid) for pid in nodes if alive(pid)]
     finally:
         for pid in children(proc.pid) + nodes:
             if alive(pid):
                 os.kill(pid, signal.SIGKILL)
-    assert left == [], 'orphan node processes'
     logs = tmp_path / '.logs' / 'bag'
+    assert left == [], ('orphan node processes', {
+        name: (logs / f'{name}.log').read_text()[-2000:] for name in NODES})
     for name in NODES:
         text = (logs / f'{name}.log').read_text()
         assert 'Traceback' not in text, (name, text)
