@@ -29,7 +29,9 @@ $(STAMP): $(SOURCES)
 
 ## test: the whole test suite (what CI runs): every test but those marked alone on
 ## TEST_WORKERS processes (a file per worker), then those alone (from the files that mark any)
-TEST_WORKERS ?= 2
+# One more worker than the two cores: a graph test waits (discovery, the stop's
+# acknowledgements, wall-clock runs) while another computes (docs/testing.md, "Time").
+TEST_WORKERS ?= 3
 test: install
 	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m alone $$(grep -rl --include='test_*.py' 'mark\.alone' test)

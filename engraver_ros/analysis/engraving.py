@@ -379,7 +379,8 @@ def _recorded_tool(bag: Path, tcp: bool) -> tuple[np.ndarray, list[Vec], list[Ve
 
 
 def run_engraving(run: RunData, per_line: bool = True) -> Engraving | None:
-    """The engraving of a run, rebuilt from the bag alone, or None when it had no workpiece
+    """The engraving of a run, rebuilt from the bag alone (or from the one-process loop's
+    samples, :func:`engraver_ros.simulation.run_data`), or None when it had no workpiece
     (custom_data ``workpiece``, the plant's report; see :mod:`.program` for the program);
     with ``per_line``, also each program line's own cuts (none otherwise).
 
@@ -406,8 +407,10 @@ def run_engraving(run: RunData, per_line: bool = True) -> Engraving | None:
     if run.path is not None:  # every tip state, with its orientation's axis in tcp
         tip_s, tips, axes = _recorded_tool(run.path, tcp)
         tip_lines = sample_lines(run.status, tip_s)
-    else:
-        tip_s, tips, axes, tip_lines = run.time_s, [tuple(p) for p in run.tip], None, lines
+    else:  # the one-process loop's samples (simulation.run_data): its tilts in tcp
+        tip_s, tips, tip_lines = run.time_s, [tuple(p) for p in run.tip], lines
+        axes = None if not tcp or run.tilts is None else \
+            [cut_axis(float(a), float(b)) for a, b in run.tilts]
     cut_along(actual, tools, SpindleTimeline(program), tips, tip_lines,
               actual_lines, axes)
     cuts = intended_cuts(program, spec.cell_m, tools, tilted=tcp)

@@ -112,6 +112,10 @@ class MachineSimulationResult:
     efforts: FloatArray
     """(N, 5) commanded efforts after the law's saturation [N] (head_only: 0 on the
     clamped gantry)."""
+    applied_force: FloatArray | None = None
+    """(N, 3) force applied at the tool tip, world: the disturbance's and the cut's [N]."""
+    cutting_force: FloatArray | None = None
+    """(N, 3) the cut's part of ``applied_force`` [N] (None: no workpiece)."""
 
     @property
     def tip_error(self) -> FloatArray:
@@ -221,7 +225,7 @@ def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajector
                                mode=mode)
     out = {k: np.zeros((steps, n)) for k, n in (
         ('tip_ref', 3), ('tilt_ref', 2), ('tip', 3), ('tilt', 2), ('q_ref', 5), ('q', 5),
-        ('qd', 5), ('tau', 5))}
+        ('qd', 5), ('tau', 5), ('ext', 3), ('chip', 3))}
     times = np.arange(steps) / rate
     command = law.command_clamped if clamped else law.command_values
     for k in range(steps):
@@ -249,10 +253,13 @@ def simulate_machine(params: MachineParams, law: MachineLaw, tool: ToolTrajector
             tuple(disturbance.force(t).tolist())
         if cut is not None:  # tcp: the tool's true axis; head_only: taken vertical
             chip = cut.force(k, tip, cut_axis(a, b) if mode == 'tcp' else None)
+            out['chip'][k] = chip
             force = (force[0] + chip[0], force[1] + chip[1], force[2] + chip[2])
+        out['ext'][k] = force
         plant.step(tau, force)
     return MachineSimulationResult(
         law=law.name, mode=mode, rate_hz=rate, time_s=times, tip_reference=out['tip_ref'],
         tilt_reference=out['tilt_ref'], tip=out['tip'], tilts=out['tilt'],
         joint_reference=out['q_ref'], joints=out['q'], joint_rates=out['qd'],
-        efforts=out['tau'])
+        efforts=out['tau'], applied_force=out['ext'],
+        cutting_force=None if cut is None else out['chip'])

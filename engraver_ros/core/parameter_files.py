@@ -331,6 +331,8 @@ def merged(files: Sequence[ParameterFile], prefix: str) -> dict[str, Any]:
 
 #: The namespaces `engraver simulate` reads (it runs the core loop, no node).
 RUN_NAMESPACES = ('machine', 'controller', 'scenario')
+#: The node parameters the core loop reads too, as their node takes them at the start.
+LOOP_NODE_PARAMETERS = ('feed_override',)
 
 
 @dataclass(frozen=True)
@@ -422,10 +424,12 @@ def resolve_run_files(params_files: Sequence[str], *, find: Callable[[str], Path
                 if set_by and name in set_by:
                     raise ConfigError(f'{where}: {name} is set by {set_by[name]}; remove it '
                                       'from the file')
-                if command == 'simulate' and ns not in RUN_NAMESPACES:
+                if (command == 'simulate' and ns not in RUN_NAMESPACES
+                        and name not in LOOP_NODE_PARAMETERS):
                     raise ConfigError(f'{where}: {name} is a node parameter that `engraver '
                                       'simulate` does not read (it runs the core loop only: '
-                                      f'{", ".join(f"{n}.*" for n in RUN_NAMESPACES)})')
+                                      f'{", ".join(f"{n}.*" for n in RUN_NAMESPACES)}, '
+                                      f'{", ".join(LOOP_NODE_PARAMETERS)})')
     defaults = []
     if not any('machine' in pf.namespaces() for pf in given):
         defaults.append(read('machine.yaml'))

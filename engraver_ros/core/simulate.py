@@ -40,7 +40,9 @@ class SimulationResult:
     rod_forces: FloatArray
     """(N, 3) commanded rod forces, after the controller's saturation [N]."""
     tip_force: FloatArray
-    """(N, 3) disturbance force at the tool tip [N]."""
+    """(N, 3) force applied at the tool tip: the disturbance's and the cut's [N]."""
+    cutting_force: FloatArray | None = None
+    """(N, 3) the cut's part of ``tip_force`` [N] (None: no workpiece)."""
 
     @property
     def tip_error(self) -> FloatArray:
@@ -96,6 +98,7 @@ def simulate(params: MachineParams, law: ControlLaw, trajectory: Trajectory,
     out = {k: np.zeros(shape) for k in ('tip_ref', 'tip', 'rod_ref', 'rod', 'rate', 'force',
                                         'ext')}
     times = np.arange(steps) / rate
+    chips = np.zeros(shape)  # the cut's force (kept with a cut only)
     for k in range(steps):
         t = float(times[k])
         ref = trajectory.sample(t)
@@ -105,7 +108,8 @@ def simulate(params: MachineParams, law: ControlLaw, trajectory: Trajectory,
         forces = law.command(RodReference(q_d, qd_d, qdd_d), RodState(lengths, rates))
         ext = dist.force(t)
         if cut is not None:
-            ext = ext + np.array(cut.force(k, plant.tip_position()))
+            chips[k] = cut.force(k, plant.tip_position())
+            ext = ext + chips[k]
         out['tip_ref'][k] = ref.position
         out['tip'][k] = plant.tip_position()  # as the plant node publishes it (tip/state)
         out['rod_ref'][k] = q_d
@@ -118,4 +122,5 @@ def simulate(params: MachineParams, law: ControlLaw, trajectory: Trajectory,
                             tip_reference=out['tip_ref'], tip=out['tip'],
                             rod_reference=out['rod_ref'], rod_lengths=out['rod'],
                             rod_rates=out['rate'], rod_forces=out['force'],
-                            tip_force=out['ext'])
+                            tip_force=out['ext'],
+                            cutting_force=None if cut is None else chips)

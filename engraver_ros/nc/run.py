@@ -17,7 +17,7 @@ from ..core.validate import positive, vec3
 from ..core.workpiece import WorkpieceSpec, ZMap
 from ..paths import program_file
 from .config import InterpreterConfig
-from .interpreter import load_program
+from .interpreter import load_program, parse_program
 from .lexer import ProgramError
 from .moves import Dwell, Program
 from .planner import PlannedPath, plan_program
@@ -123,7 +123,7 @@ def machine_interpreter_config(machine: MachineParams, work_offset_m: Any,
 
 
 def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: float,
-                     mode: str = 'head_only') -> ProgramRun:
+                     mode: str = 'head_only', text: str | None = None) -> ProgramRun:
     """Read, interpret and plan the program of a ``type: program`` trajectory.
 
     Args:
@@ -135,6 +135,8 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
         mode: the kinematics the program is read and planned for: 'head_only' (axes X Y
             Z, the gantry at home) or 'tcp' (axes X Y Z A B, the gantry and the head; A/B
             beyond the machine's tilt_max_rad are errors).
+        text: the program's text, as read from ``file`` (None: read it now); a sweep's
+            worker, maybe on another machine, gets it with its point.
 
     Raises:
         ValueError: an unknown key, mode or a bad value (named); ProgramError (the file,
@@ -152,14 +154,18 @@ def load_program_run(spec: Mapping[str, Any], machine: MachineParams, rate_hz: f
     offset = vec3(spec.get('work_offset_m', DEFAULT_WORK_OFFSET_M), 'trajectory.work_offset_m')
     settle = positive(spec.get('settle_s', DEFAULT_SETTLE_S), 'trajectory.settle_s',
                       allow_zero=True)
-    try:
-        path = program_file(name).resolve()
-    except FileNotFoundError as err:
-        raise ProgramError(name, 0, 0, '', str(err)) from err
-    program = load_program(path, machine_interpreter_config(machine, offset, mode))
+    config = machine_interpreter_config(machine, offset, mode)
+    if text is None:
+        try:
+            path = program_file(name).resolve()
+        except FileNotFoundError as err:
+            raise ProgramError(name, 0, 0, '', str(err)) from err
+        program = load_program(path, config)
+    else:
+        program = parse_program(text, config, name)
     planned = plan_program(program, machine, 1.0 / positive(rate_hz, 'rate_hz'), mode)
     if not math.isfinite(planned.duration_s):
-        raise PlanError(f'{path}: the planned motion has no end')
+        raise PlanError(f'{program.file}: the planned motion has no end')
     return ProgramRun(program, planned, settle)
 
 

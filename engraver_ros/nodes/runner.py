@@ -217,6 +217,8 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
     return 0
 
 
+#: The process' standard error (a node's log): sys.stderr may be no file (a test's capture).
+STDERR_FD = 2
 #: How long the DDS teardown (the nodes destroyed, rclpy shut down) may take [s]: a
 #: fraction of a second normally; past it the process is ended (:func:`_bounded_teardown`).
 TEARDOWN_BOUND_S = 20
@@ -231,7 +233,7 @@ def _bounded_teardown(until_exit: bool) -> Iterator[None]:
     closed before (its drains and ``close()`` run first). ``until_exit`` (a node process
     run from its command line): the bound stays set after the block, over the
     interpreter's own exit (the DDS library's last threads and destructors)."""
-    faulthandler.dump_traceback_later(TEARDOWN_BOUND_S, exit=False)
+    faulthandler.dump_traceback_later(TEARDOWN_BOUND_S, exit=False, file=STDERR_FD)
     previous = signal.signal(signal.SIGALRM, signal.SIG_DFL)
     signal.alarm(TEARDOWN_BOUND_S + 1)
     try:

@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 
 from .points import Point, point_path
+from .run import PointTask
 from .spec import SweepSpec
 
-__all__ = ['GraphCheck', 'check_in_graph', 'spread']
+__all__ = ['GraphCheck', 'check_in_graph', 'compare_with_loop', 'spread']
 
 #: The samples compared (RunData's arrays).
 SIGNALS = ('time_s', 'tip_reference', 'tip', 'rod_forces', 'rod_lengths', 'gantry',
-           'gantry_forces', 'disturbance_force')
+           'gantry_forces', 'disturbance_force', 'cutting_force')
 
 
 @dataclass(frozen=True)
@@ -68,18 +69,26 @@ def check_in_graph(spec: SweepSpec, checked: Sequence[tuple[Point, Any]], points
     Raises:
         BringupError: a graph run failed (its report says why).
     """
-    from ..analysis.series import load_run
     from ..launcher import BringupOptions, bringup
-    from ..simulation import run_data, run_loop
 
     checks = []
     for point, run in checked:
         params = point_path(points, point)
         result = bringup(BringupOptions(
             params_files=[*spec.params_files, str(params)], scenario=spec.scenario,
-            law=spec.law, machine=spec.machine, rate_hz=spec.rate_hz, seed=point.seed,
+            program=spec.program, law=spec.law, machine=spec.machine, rate_hz=spec.rate_hz,
+            seed=point.seed,
             output_dir=folder, name=f'point_{point.index:05d}', progress=None))
-        loop = run_data(run_loop(run, law=spec.law, rate_hz=spec.rate_hz, seed=point.seed))
-        diffs = _differences(load_run(result.bag_path), loop)
-        checks.append(GraphCheck(point.index, Path(result.bag_path), not diffs, tuple(diffs)))
+        checks.append(compare_with_loop(spec, point, run, Path(result.bag_path)))
     return checks
+
+
+def compare_with_loop(spec: SweepSpec, point: Point, run: Any, bag: Path) -> GraphCheck:
+    """The graph's ``bag`` of a checked point against the point's one-process loop."""
+    from ..analysis.series import load_run
+    from ..simulation import run_data, run_loop
+
+    loop = run_data(run_loop(run, law=spec.law, rate_hz=spec.rate_hz, seed=point.seed,
+                             program_text=PointTask.of(spec, point, run).program_text))
+    diffs = _differences(load_run(bag), loop)
+    return GraphCheck(point.index, bag, not diffs, tuple(diffs))

@@ -99,6 +99,30 @@ METRICS: dict[str, Metric] = {
                                   'gain_margin with every command LATE_COMMAND_S late, in '
                                   "whole periods (a realtime plant applies a late controller's "
                                   'command when it comes) [-]'),
+    'end_s': Metric(('end_s',), "the run's last sample [s] (a program's end moves with the "
+                    'feed override)'),
+    'contour_max_m': Metric(('contour', 'max_m'),
+                            "largest distance of the true tip from the program's path [m]"),
+    'contour_rms_m': Metric(('contour', 'rms_m'),
+                            "RMS distance of the true tip from the program's path [m]"),
+    'settled_contour_max_m': Metric(('contour', 'settled_max_m'),
+                                    "largest distance from the program's path from settle_s "
+                                    'on [m]'),
+    'settled_contour_rms_m': Metric(('contour', 'settled_rms_m'),
+                                    "RMS distance from the program's path from settle_s on [m]"),
+    'depth_rms_m': Metric(('engraving', 'depth_rms_m'),
+                          'RMS of the cut surface minus the intended one over the engraved '
+                          'area [m]'),
+    'gouge_max_m': Metric(('engraving', 'gouge_max_m'),
+                          'deepest cut below the intended surface [m]'),
+    'excess_max_m': Metric(('engraving', 'excess_max_m'),
+                           'most material left above the intended surface [m]'),
+    'width_error_rms_m': Metric(('engraving', 'width_error_rms_m'),
+                                "RMS of the grooves' width minus the intended at the stations "
+                                '[m]'),
+    'removed_m3': Metric(('engraving', 'removed_m3'), 'volume the cut removed [m^3]'),
+    'cutting_force_peak_n': Metric(('engraving', 'peak_force_n'),
+                                   "largest cutting force's magnitude [N]"),
     'tool_axis_max_rad': Metric(('tool_axis', 'max_rad'),
                                 'largest angle between the reference and true tool axes '
                                 '[rad] (tcp)'),

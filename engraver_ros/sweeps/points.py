@@ -26,6 +26,7 @@ import yaml
 from ..core.parameter_files import RunFiles, resolve_run_files
 from ..core.params import ConfigError
 from ..paths import config_file
+from ..simulation import feed_override_of
 from .spec import SweepError, SweepSpec
 
 __all__ = ['Point', 'check_points', 'expand', 'point_file', 'point_path']
@@ -141,17 +142,43 @@ def _typed(spec: SweepSpec, key: str, value: Any, base: Any) -> Any:
 
 
 def _resolve(spec: SweepSpec, *extra: Path) -> RunFiles:
-    """The run files of the spec's base, then ``extra``, as `engraver simulate` resolves them."""
-    return resolve_run_files([*spec.params_files, *map(str, extra)], find=config_file,
-                             machine=spec.machine, scenario=spec.scenario, law=spec.law,
-                             command='simulate', set_by={'rate_hz': 'base: rate_hz'})
+    """The run files of the spec's base, then ``extra``, as `engraver simulate` resolves them
+    (with ``base: program``, as ``--program``: its parameter file after the base's files,
+    and the program's scenario file unless the base names one).
+
+    Raises:
+        ConfigError: a file is refused; ProgramError: the program file does not exist.
+    """
+    from ..nc.run import PROGRAM_SCENARIO, program_parameter_file
+
+    program = None if spec.program is None else program_parameter_file(spec.program)
+    try:
+        return resolve_run_files(
+            [*spec.params_files, *([] if program is None else [str(program)]),
+             *map(str, extra)], find=config_file, machine=spec.machine,
+            scenario=spec.scenario or (None if program is None else PROGRAM_SCENARIO),
+            law=spec.law, command='simulate', set_by={'rate_hz': 'base: rate_hz'})
+    finally:
+        if program is not None:
+            program.unlink(missing_ok=True)
 
 
 def _base_values(spec: SweepSpec) -> dict[str, Any]:
     """Every value the base files give, over the nodes (the same key has one value)."""
+    from ..nc.lexer import ProgramError
+
     try:
         run = _resolve(spec)
-    except ConfigError as err:
+        if run.scenario.is_program:  # read and planned once: a bad program stops the sweep
+            from ..nc.profile import PlanError
+            from ..nc.run import load_program_run
+
+            try:
+                load_program_run(run.scenario.trajectory, run.machine, spec.rate_hz,
+                                 mode=run.machine.kinematics)
+            except PlanError as err:
+                raise ConfigError(str(err)) from err
+    except (ConfigError, ProgramError) as err:
         raise SweepError(f'{spec.where("base")}: base: {err}') from err
     return {k: v for node in run.values.values() for k, v in node.items()}
 
@@ -176,10 +203,10 @@ def check_points(spec: SweepSpec, points: Sequence[Point], folder: Path
             run = _resolve(spec, point_file(folder, point))
         except ConfigError as err:
             raise SweepError(_blame(spec, point, err)) from err
-        if run.scenario.is_program or run.scenario.workpiece_spec is not None:
-            raise SweepError(f'{spec.where()}: point {point.index}: a part program or a '
-                             'workpiece: a sweep runs scenarios of the one-process loop '
-                             'without either for now (docs/sweeps.md)')
+        try:
+            feed_override_of(run)
+        except ConfigError as err:
+            raise SweepError(_blame(spec, point, err)) from err
         kind = run.scenario.disturbance.get('type')
         if spec.seeds and kind != 'uniform_random':
             raise SweepError(f'{spec.where("seeds")}: seeds: point {point.index}\'s '

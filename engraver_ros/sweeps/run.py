@@ -9,6 +9,7 @@ exception out of the worker.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -40,12 +41,26 @@ class PointTask:
     """[s] (None: the analysis' default)."""
     digest: str
     """The spec's sha256."""
+    program_text: str | None = None
+    """The part program's text (None: no program): a worker on another machine has no
+    copy of the file."""
 
     @classmethod
     def of(cls, spec: SweepSpec, point: Point, run: RunFiles) -> PointTask:
         """The task of one checked point of ``spec``."""
+        text = None
+        if run.scenario.is_program:
+            text = _program_text(str(run.scenario.trajectory['file']))
         return cls(point, run, spec.law, spec.rate_hz, spec.metrics, spec.settle_s,
-                   spec.digest)
+                   spec.digest, text)
+
+
+@functools.cache
+def _program_text(file: str) -> str:
+    """The text of the program ``file`` (a path or a config name), read once."""
+    from ..paths import program_file
+
+    return program_file(file).read_text(encoding='utf-8')
 
 
 def warm_up() -> None:
@@ -60,8 +75,9 @@ def _analyze(task: PointTask) -> tuple[dict[str, float], list[str]]:
     from ..analysis.metrics import analyze_run
     from ..simulation import run_data, run_loop
 
-    loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.point.seed)
-    metrics = analyze_run(run_data(loop), settle_s=task.settle_s, engraving=None)
+    loop = run_loop(task.run, law=task.law, rate_hz=task.rate_hz, seed=task.point.seed,
+                    program_text=task.program_text)
+    metrics = analyze_run(run_data(loop), settle_s=task.settle_s)
     wanted = LOOP_FIGURES & set(task.metrics)
     if wanted:
         metrics.update(_loop_figures(task, loop, wanted))

@@ -5,6 +5,8 @@ The file (YAML; docs/sweeps.md has a full example)::
     name: ct_gains                   # optional: the sweep's name (default: the file's stem)
     base:                            # the run every point starts from, as bringup takes it
       scenario: experiment_1kN.yaml  # --scenario (a config name or a path)
+      program: engrave_text.ngc      # --program (optional: a part program instead of the
+                                     # scenario's trajectory; a path or a config name)
       law: computed_torque           # --law (optional)
       machine: machine.yaml          # --machine (optional)
       params_files: [computed_torque.yaml]  # --params-file, in order (optional)
@@ -25,7 +27,9 @@ The file (YAML; docs/sweeps.md has a full example)::
     settle_s: 3.0                    # [s] start of the settled window (optional)
 
 A parameter is any key the strict parameter files accept for a run of the one-process
-loop (``machine.*``, ``controller.*``, ``scenario.*``); each point's values are checked
+loop (``machine.*``, ``controller.*``, ``scenario.*`` and the trajectory generator's
+``feed_override``, which the loop takes at the start as the node does); each point's
+values are checked
 as its parameter file before any point runs (:func:`~.points.check_points`).
 """
 
@@ -48,7 +52,7 @@ __all__ = ['DISTRIBUTIONS', 'RANGES', 'SweepError', 'SweepSpec', 'load_spec']
 #: The keys of a spec's top level.
 TOP_KEYS = ('name', 'base', 'seed', 'grid', 'zip', 'random', 'seeds', 'metrics', 'settle_s')
 #: The keys of ``base``.
-BASE_KEYS = ('scenario', 'law', 'machine', 'params_files', 'rate_hz')
+BASE_KEYS = ('scenario', 'program', 'law', 'machine', 'params_files', 'rate_hz')
 #: A range written as a mapping: its numpy function, and its arguments (start, stop, num).
 RANGES: dict[str, Callable[[float, float, int], Any]] = {'linspace': np.linspace,
                                                         'geomspace': np.geomspace}
@@ -84,6 +88,8 @@ class SweepSpec:
     params_files: tuple[str, ...]
     rate_hz: float
     """[Hz]"""
+    program: str | None
+    """The part program (a path or a config name; None: the scenario's trajectory)."""
     axes: tuple[Axis, ...]
     random: dict[str, tuple[str, float, float]]
     """Parameter -> (distribution, its two arguments), sampled per point of ``random``."""
@@ -260,7 +266,7 @@ def _base(path: Path, node: yaml.Node) -> dict[str, Any]:
         else:
             value = _value(v)
             if not isinstance(value, str) or not value:
-                raise SweepError(f'{_at(path, v)}: base: {key} must be a file or law name')
+                raise SweepError(f'{_at(path, v)}: base: {key} must be a file, program or law name')
             base[key] = value
     return base
 
@@ -324,7 +330,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     return SweepSpec(path=path, name=name, scenario=base.get('scenario'),
                      law=base.get('law'), machine=base.get('machine'),
                      params_files=base['params_files'], rate_hz=base['rate_hz'],
-                     axes=tuple(axes), random=random, samples=samples,
+                     program=base.get('program'), axes=tuple(axes), random=random, samples=samples,
                      seeds=_count(path, root['seeds'][1], 'seeds', 1) if 'seeds' in root else 0,
                      seed=seed, metrics=_metrics(path, root['metrics'][1]),
                      settle_s=settle, lines=lines, digest=hashlib.sha256(data).hexdigest())

@@ -219,6 +219,11 @@ def test_a_tcp_run_through_the_graph_equals_the_core_loop_bit_for_bit(
     assert np.degrees(np.abs(core.tilt_reference[:, 0]).max()) == pytest.approx(6.0, abs=1e-9)
     assert np.degrees(core.tilt_reference[:, 1].min()) == pytest.approx(-5.0, abs=1e-9)
     assert tcp_run['result']['warnings'] == []
+    # the loop's record of the push is what the plant applied (/disturbance/applied)
+    applied = messages(bag, '/disturbance/applied')
+    assert core.applied_force is not None and np.abs(core.applied_force).max() > 100.0
+    np.testing.assert_array_equal([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
+                                   for m in applied], core.applied_force)
 
 
 @pytest.mark.graph

@@ -83,7 +83,7 @@ def groove_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     done = bringup(folder, GROOVE, 'groove')
     assert done.returncode == 0, done.stderr
     core, cut = core_loop(folder / 'groove.ngc')
-    return {'bag': folder / 'groove', 'core': core, 'cut': cut}
+    return {'bag': folder / 'groove', 'core': core, 'cut': cut, 'folder': folder}
 
 
 def wrenches(bag: Path, topic: str) -> np.ndarray:
@@ -102,6 +102,68 @@ def test_the_graph_cuts_as_the_core_loop_bit_for_bit(groove_run: dict[str, Any])
     np.testing.assert_array_equal(wrenches(bag, '/disturbance/applied'), core.tip_force)
     np.testing.assert_array_equal(wrenches(bag, '/cutting/force'), core.tip_force)
     assert np.abs(core.tip_force).max() > 0.0
+
+
+@pytest.mark.graph
+def test_the_loop_s_contour_and_engraving_figures_equal_the_bag_s(
+        groove_run: dict[str, Any]) -> None:
+    """The one-process loop of the same files, analysed from its own samples (what a
+    sweep's point does): its contour and engraving figures, per program line too, equal
+    those `engraver analyze` takes from the graph's bag."""
+    loop, bag = loop_and_bag_figures(groove_run['folder'], 'groove')
+    assert bag['contour']['max_m'] > 0.0 and bag['engraving']['removed_m3'] > 0.0
+    for key in ('contour', 'engraving', 'tip_error', 'rod_forces', 'end_s', 'samples'):
+        assert loop[key] == bag[key], key
+
+
+@pytest.mark.graph
+def test_a_sweep_point_of_the_groove_s_files_equals_its_graph_run(
+        groove_run: dict[str, Any]) -> None:
+    """A program sweep's point (base: the groove and the workpiece) against the graph's
+    bag of the same files, as ``engraver sweep --graph`` checks it: every signal, the
+    cutting force among them, bit for bit; a point that cuts 1 % deeper differs first
+    where the tool enters the stock."""
+    from engraver_ros.sweeps.graph import compare_with_loop
+    from engraver_ros.sweeps.points import check_points, expand
+    from engraver_ros.sweeps.spec import load_spec
+
+    folder = groove_run['folder']
+    spec_path = folder / 'groove_sweep.yaml'
+    spec_path.write_text(f"""base:
+  program: {folder / 'groove.ngc'}
+  params_files: [computed_torque.yaml, {folder / 'workpiece.yaml'}]
+grid:
+  scenario.workpiece.stock_top_m: [0.0, 0.00003]
+metrics: [contour_max_m, depth_rms_m, cutting_force_peak_n]
+""")
+    spec = load_spec(spec_path)
+    (same, same_run), (deeper, deeper_run) = check_points(spec, expand(spec, 1),
+                                                          folder / 'sweep_points')
+    check = compare_with_loop(spec, same, same_run, groove_run['bag'])
+    assert check.equal, check.differences
+    other = compare_with_loop(spec, deeper, deeper_run, groove_run['bag'])
+    assert not other.equal and other.differences[0].startswith('tip: first differs at')
+
+
+def loop_and_bag_figures(folder: Path, name: str, kinematics: str | None = None
+                         ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The analysis of the one-process loop of :func:`bringup`'s files for ``name``, from
+    the loop's samples, and `engraver analyze`'s of its bag."""
+    from engraver_ros.analysis.metrics import analyze_run
+    from engraver_ros.analysis.series import load_run
+    from engraver_ros.core.parameter_files import resolve_run_files
+    from engraver_ros.nc.run import PROGRAM_SCENARIO, program_parameter_file
+    from engraver_ros.simulation import run_data, run_loop
+
+    program = program_parameter_file(str(folder / f'{name}.ngc'))
+    try:
+        run = resolve_run_files([str(program), 'computed_torque.yaml',
+                                 str(folder / 'workpiece.yaml')], find=config_file,
+                                scenario=PROGRAM_SCENARIO, command='simulate')
+    finally:
+        program.unlink()
+    loop = run_data(run_loop(run, rate_hz=RATE_HZ, kinematics=kinematics))
+    return analyze_run(loop), analyze_run(load_run(folder / name))
 
 
 @pytest.mark.graph
@@ -303,6 +365,12 @@ def test_a_tilted_tool_cuts_through_the_graph_as_in_the_core_loop(tmp_path: Path
     e = json.loads(done.stdout[done.stdout.index('{'):])['engraving']  # bringup's summary
     assert e['gouge_max_m'] < 0.02 * MM and e['excess_max_m'] < 0.03 * MM
     assert e['removed_m3'] == pytest.approx(e['intended_removed_m3'], rel=0.02)
+    # the loop's own samples give the analysis the bag gives (the cut along its tilts)
+    loop, analysed = loop_and_bag_figures(tmp_path, 'tilted', kinematics='tcp')
+    for key in ('contour', 'engraving', 'gantry_forces', 'tip_error'):
+        assert loop[key] == analysed[key], key
+    # the bag's tilts are read back from tip/state's quaternion: equal to round-off
+    assert loop['tool_axis'] == pytest.approx(analysed['tool_axis'], rel=1e-9, abs=1e-15)
 
 
 def test_a_workpiece_section_is_strict(tmp_path: Path) -> None:

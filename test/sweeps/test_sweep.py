@@ -188,6 +188,58 @@ metrics: [tip_error_max_m]
     assert table[1]['error'].startswith('WorkspaceError: pose outside the workspace')
 
 
+#: A short program in the stock's top plane (mm, work origin on the head axis).
+PROGRAM = """%
+G17 G21 G90 G94 G64 P0.01
+G0 X10 Y0
+G1 X20 Y0 F3000
+G3 X20 Y10 I0 J5
+M2
+%
+"""
+
+
+def program_spec(folder: Path, grid: str, program: str = PROGRAM) -> Path:
+    """A sweep of ``program`` (as bringup --program runs it, without the workpiece)."""
+    write(folder, program, 'p.ngc')
+    return write(folder, f"""base:
+  program: {folder / 'p.ngc'}
+  params_files: [no_workpiece.yaml]
+grid:
+{grid}metrics: [end_s, contour_max_m, settled_contour_rms_m, depth_rms_m]
+""")
+
+
+def test_a_program_sweep_runs_each_feed_override_as_the_generator_would(
+        tmp_path: Path) -> None:
+    """A part program's points: the feed override moves the run's end, each row has the
+    program's contour figures, and no engraving without a workpiece (missing, named)."""
+    spec = load_spec(program_spec(tmp_path, '  feed_override: [0.5, 1.0]\n'))
+    checked = check_points(spec, expand(spec, 1), tmp_path / 'points')
+    slow, fast = (run_point(PointTask.of(spec, p, r)) for p, r in checked)
+    assert slow['status'] == fast['status'] == 'ok', (slow['error'], fast['error'])
+    assert slow['metric.end_s'] > fast['metric.end_s'] > 0.0
+    assert 0.0 < fast['metric.contour_max_m'] < 0.01
+    assert slow['missing'] == fast['missing'] == 'depth_rms_m'
+
+
+def test_a_program_sweep_is_refused_before_any_run(tmp_path: Path) -> None:
+    """A program the interpreter refuses, a whole-number feed override, and a feed override
+    without a program: each named with its spec line before any point runs."""
+    spec = load_spec(program_spec(tmp_path / 'bad', '  feed_override: [1.0]\n',
+                                  PROGRAM.replace('G3 X20', 'G5 X20')))
+    with pytest.raises(SweepError, match=r'spec.yaml:1: base: .*p.ngc:5:1: G5'):
+        check_points(spec, expand(spec, 1), tmp_path / 'points')
+    spec = load_spec(program_spec(tmp_path / 'whole', '  feed_override: [1, 2]\n'))
+    with pytest.raises(SweepError, match=r'spec.yaml:5: feed_override: .*decimals'):
+        check_points(spec, expand(spec, 1), tmp_path / 'points')
+    plain = write(tmp_path, 'base: {scenario: paper_simulation.yaml}\n'
+                            'grid:\n  feed_override: [0.5]\nmetrics: [end_s]\n', 'plain.yaml')
+    spec = load_spec(plain)
+    with pytest.raises(SweepError, match=r'plain.yaml:3: point 0 .*needs a program'):
+        check_points(spec, expand(spec, 1), tmp_path / 'points')
+
+
 BAD = [
     ('metrics: [tip_error_max_m]\nbase: {}\nfoo: 1\n', 3, "unknown key 'foo'"),
     ('base: {}\ngrid:\n  scenario.duration_s: [1.0]\nmetrics: [tip_error]\n', 4,
