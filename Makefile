@@ -16,7 +16,8 @@ install: $(STAMP)
 # parallel); pip installs the checkout's package, which uv would take from its cache
 # unchanged while setup.py is unchanged.
 UV_VERSION := 0.13.8
-# compileall: the bytecode of the dependencies (on every core at once) and of the checkout, whose package the nodes started from here import
+# compileall: the bytecode of the dependencies (on every core at once; not their own test
+# suites, nor pip and setuptools, which no process here imports) and of the checkout, whose package the nodes started from here import
 # (with PYTHONDONTWRITEBYTECODE set, every process would compile each module again)
 $(STAMP): $(SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,7 +25,7 @@ $(STAMP): $(SOURCES)
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	rm -rf build/lib  # setuptools' copy of the package: a module moved or removed would stay installed
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile --no-deps --no-build-isolation .
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib engraver_ros
+	$(BIN)/python -m compileall -q -j 0 -x '/(tests?|pip|setuptools)/' $(VENV)/lib engraver_ros
 	touch $(STAMP)
 
 ## test: the whole test suite (what CI runs): every test but those marked alone on
