@@ -144,3 +144,36 @@ def node_pids(marker: str) -> dict[str, int]:
             if module.startswith('engraver_ros.nodes.'):
                 pids[module.rsplit('.', 1)[1]] = int(entry)
     return pids
+
+
+def children(pid: int) -> list[int]:
+    """The pids of the processes whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError):
+                continue
+            if ppid == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid``, children first (Linux /proc)."""
+    out, frontier = [], [pid]
+    while frontier:
+        found = children(frontier.pop(0))
+        out += found
+        frontier += found
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (and is not a zombie)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != 'Z'

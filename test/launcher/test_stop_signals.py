@@ -16,6 +16,7 @@ import pytest
 import rosutil
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rosutil import alive, children
 
 from engraver_ros.analysis import last_status
 from engraver_ros.bag import read_messages, read_summary
@@ -51,29 +52,6 @@ def wait_for_steps(domain: int, procs: list[subprocess.Popen[bytes]], steps: int
         node.destroy_node()
     assert ok and seen['steps'] >= steps, f'the plant did not step ({seen})'
     return seen['steps']
-
-
-def children(pid: int) -> list[int]:
-    """The pids of the processes whose parent is ``pid`` (Linux /proc)."""
-    out = []
-    for entry in Path('/proc').iterdir():
-        if entry.name.isdigit():
-            try:
-                ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
-            except (OSError, IndexError):
-                continue
-            if ppid == pid:
-                out.append(int(entry.name))
-    return out
-
-
-def alive(pid: int) -> bool:
-    """Whether a process ``pid`` exists (and is not a zombie)."""
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != 'Z'
 
 
 def command_of(pid: int) -> str:

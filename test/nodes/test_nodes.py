@@ -558,6 +558,15 @@ def run_graph_in_process(duration_s: float, overrides: list[Parameter]) -> np.nd
     return positions[:, 2:]
 
 
+#: Computed-torque rod gains for the in-process realtime loops at 100-200 Hz: the defaults
+#: are chosen at 1 kHz, and at 100 Hz their sampled loop has no margin left once a command
+#: comes a period late, which a starved in-process loop on a loaded machine makes happen
+#: (the plant diverged in 0.3 s); these keep a gain margin of 3 with a period late at
+#: 100 Hz (core.gain_margin).
+SLOW_LOOP_GAINS = [Parameter('controller.computed_torque.kp', value=[400.0] * 3),
+                   Parameter('controller.computed_torque.kd', value=[30.0] * 3)]
+
+
 def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tuple:
     """The trajectory, IK, controller and plant in realtime mode at ``rate`` [Hz] for
     ``duration`` [s]; ``plant``: more plant parameters."""
@@ -566,7 +575,7 @@ def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tupl
     return (TrajectoryGenerator(context=ctx, parameter_overrides=[
                 *overrides, Parameter('lead_steps', value=20)]),
             InverseKinematics(context=ctx, parameter_overrides=overrides),
-            Controller(context=ctx, parameter_overrides=overrides),
+            Controller(context=ctx, parameter_overrides=[*overrides, *SLOW_LOOP_GAINS]),
             PlantSimulator(context=ctx, parameter_overrides=[
                 *overrides, Parameter('start_delay_s', value=0.0),
                 Parameter('wait_for_reference', value=True), *plant]))
@@ -755,7 +764,8 @@ def test_realtime_brake_holds_the_rods_and_a_new_controller_releases_it() -> Non
         assert plant.diagnostics.counters['braked_steps'] >= 40
         assert not plant.finished  # sim time runs on in realtime; the run goes on
         again = Controller(context=ctx, parameter_overrides=[
-            *MACHINE_FILE, Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate)])
+            *MACHINE_FILE, Parameter('mode', value='realtime'), Parameter('rate_hz', value=rate),
+            *SLOW_LOOP_GAINS])
         ex.add_node(again)
         started = time.monotonic()
         assert spin_until(ex, lambda: not plant.braking, timeout_s=15.0), (

@@ -18,6 +18,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from distributed import Client
+from rosutil import alive, descendants
 
 from engraver_ros.sweeps.engine import run_sweep
 from engraver_ros.sweeps.points import check_points, expand
@@ -374,11 +375,29 @@ metrics: [peak_deviation_m]
     assert 'interrupted: the finished rows are kept' in stderr
     kept = pq.read_table(out / 'results.parquet').to_pylist()
     assert 1 <= len(kept) < 3 and 2 not in {int(r['point']) for r in kept}
+    # killed (SIGKILL: no handler runs) while its 20 s point runs: its worker processes
+    # end with it, and the table holds the rows finished before
+    killed = subprocess.Popen([*command, '--workers', '1'], cwd=REPO,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and killed.poll() is None and (
+            len(pq.read_table(out / 'results.parquet')) < 2 or len(descendants(killed.pid)) < 2):
+        time.sleep(0.05)
+    workers = descendants(killed.pid)
+    killed.kill()
+    killed.wait(timeout=30)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and any(alive(pid) for pid in workers):
+        time.sleep(0.1)
+    assert workers and not any(alive(pid) for pid in workers), 'workers left running'
+    before = pq.read_table(out / 'results.parquet').to_pylist()
+    assert sorted(int(r['point']) for r in before) == [0, 1]
     again = subprocess.run([*command, '--workers', '2'], cwd=REPO, capture_output=True,
                            text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert f'3 points, {3 - len(kept)} run now' in again.stdout
+    assert '3 points, 1 run now' in again.stdout
     table = pq.read_table(out / 'results.parquet').to_pylist()
     assert sorted(int(r['point']) for r in table) == list(range(3))
     assert all(same(a, b) for a, b in zip(table, kept, strict=False)), \
         'the rows before the stop, as they were'
+
