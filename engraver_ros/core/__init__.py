@@ -10,6 +10,8 @@ from .control import (
                       RodState,
                       discrete_loop_radius,
                       gain_margin,
+                      home_rod_mass,
+                      late_gain_margins,
                       make_law,
 )
 from .disturbance import (
@@ -68,7 +70,8 @@ __all__ = [
                       'Trajectory',
                       'UniformRandom',
                       'WorkspaceError',
-                      'discrete_loop_radius', 'gain_margin',
+                      'discrete_loop_radius', 'gain_margin', 'home_rod_mass',
+                      'late_gain_margins',
                       'load_controller_config',
                       'load_machine_params',
                       'load_scenario',

@@ -24,6 +24,8 @@ __all__ = [
     'RodState',
     'discrete_loop_radius',
     'gain_margin',
+    'home_rod_mass',
+    'late_gain_margins',
     'make_law',
 ]
 
@@ -298,3 +300,21 @@ def gain_margin(law: str, kp: Any, kd: Any, dt_s: float, mass: Any, delay_steps:
         mid = 0.5 * (low + high)
         low, high = (mid, high) if stable(mid) else (low, mid)
     return low
+
+
+def home_rod_mass(params: Any) -> FloatArray:
+    """The rod-space mass matrix at the home pose, at rest [kg] (the sampled error loop's
+    plant in :func:`discrete_loop_radius` and :func:`gain_margin`)."""
+    from .kinematics import Kinematics
+
+    kin, dyn = Kinematics(params), Dynamics(params)
+    return dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
+
+
+def late_gain_margins(law: str, kp: Any, kd: Any, rate_hz: float, mass: Any
+                      ) -> tuple[float, float]:
+    """:func:`gain_margin` at ``rate_hz`` [Hz] as set and with every command one period
+    late (what a realtime plant does with a command that comes after its tick)."""
+    dt = 1.0 / positive(rate_hz, 'rate_hz')
+    return (gain_margin(law, kp, kd, dt, mass),
+            gain_margin(law, kp, kd, dt, mass, delay_steps=1))

@@ -27,6 +27,8 @@ from ..core import (
     ControllerConfig,
     MachineParams,
     WorkspaceError,
+    home_rod_mass,
+    late_gain_margins,
 )
 from ..core.machine_control import MachineLaw
 from ..core.scenario import GAIN_MAX, GANTRY_DEFAULT_GAINS
@@ -198,8 +200,25 @@ class Controller(Node, WithHooks):
                     'late_references', 'law_failures'):
             self.diagnostics.count(key, 0)
         self.report_config()
+        self.check_margins()
         self.diagnostics.set('OK', 'waiting for joint_states '
                              f'({self.laws[self.law_name].describe()})')
+
+    def check_margins(self) -> None:
+        """Realtime: warn when the law's rod gains leave the sampled loop unstable once a
+        command comes a period late (the plant then applies it a tick after; at a low rate
+        the 1 kHz defaults have no margin left for that)."""
+        if self.mode != 'realtime':
+            return
+        kp, kd = self.gains[self.law_name]
+        margin, late = late_gain_margins(self.law_name, kp, kd, self.rate_hz,
+                                         home_rod_mass(self.machine))
+        if late < 1.0:
+            self.get_logger().warning(
+                f'{self.law_name} at {self.rate_hz:g} Hz: the loop has a gain margin of '
+                f'{margin:.2f} as set but is unstable with a command one period late, which '
+                'a loaded machine makes happen in realtime: the plant may diverge; lower the '
+                'gains or raise rate_hz (docs/model.md, "Gains")')
 
     # -- parameters -------------------------------------------------------------------------
 
@@ -264,6 +283,7 @@ class Controller(Node, WithHooks):
             self.laws = self.build_laws()
             self.switched = True
         self.report_config()
+        self.check_margins()
 
     def report_config(self) -> None:
         """Put the law, every law's gains and the model in use into the /diagnostics values

@@ -94,12 +94,9 @@ def _loop_figures(task: PointTask, loop: Any, wanted: AbstractSet[str]) -> dict[
     discrete_loop_radius`, stable below 1) and its gain margin
     (:func:`~engraver_ros.core.control.gain_margin`) as set and with every command
     :data:`~.metrics.LATE_COMMAND_S` late (in whole periods)."""
-    import numpy as np
+    from ..core import discrete_loop_radius, gain_margin, home_rod_mass
 
-    from ..core import Dynamics, Kinematics, discrete_loop_radius, gain_margin
-
-    kin, dyn = Kinematics(loop.machine), Dynamics(loop.machine)
-    mass = dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
+    mass = home_rod_mass(loop.machine)
     kp, kd = task.run.controller.gains[loop.law]
     dt = 1.0 / task.rate_hz
     out = {}

@@ -567,6 +567,29 @@ SLOW_LOOP_GAINS = [Parameter('controller.computed_torque.kp', value=[400.0] * 3)
                    Parameter('controller.computed_torque.kd', value=[30.0] * 3)]
 
 
+@pytest.mark.graph
+def test_a_realtime_controller_warns_of_gains_a_late_command_makes_unstable(
+        capfd: pytest.CaptureFixture[str]) -> None:
+    """Realtime at 100 Hz with the 1 kHz defaults: the computed-torque loop keeps its
+    margin 2 / (Kd dt) as set but has none with a command a period late, and the
+    controller says so at its start; at 1 kHz, or with gains for 100 Hz, it does not."""
+    from engraver_ros.core import DEFAULT_GAINS, home_rod_mass, late_gain_margins
+
+    kp, kd = DEFAULT_GAINS['computed_torque']
+    margin, late = late_gain_margins('computed_torque', [kp] * 3, [kd] * 3, 100.0,
+                                     home_rod_mass(MACHINE))
+    assert margin == pytest.approx(2.0 / (kd * 0.01), rel=1e-8) and late == 0.0
+    with ros_context() as (ctx, _):
+        for rate, gains, warned in ((100.0, [], True), (1000.0, [], False),
+                                    (100.0, SLOW_LOOP_GAINS, False)):
+            node = Controller(context=ctx, parameter_overrides=[
+                *MACHINE_FILE, Parameter('mode', value='realtime'),
+                Parameter('rate_hz', value=rate), *gains])
+            node.destroy_node()
+            err = capfd.readouterr().err
+            assert ('unstable with a command one period late' in err) == warned, (rate, err)
+
+
 def realtime_nodes(ctx, rate: float, duration: float, *plant: Parameter) -> tuple:
     """The trajectory, IK, controller and plant in realtime mode at ``rate`` [Hz] for
     ``duration`` [s]; ``plant``: more plant parameters."""
