@@ -36,7 +36,7 @@ GAIN_SWEEP = 'sweeps/ct_gains.yaml'
 #: Smallest gain margin with the commands late a default may have [-] (6 dB, the
 #: classical minimum).
 DELAYED_MARGIN_MIN = 2.0
-#: The sweep's parameters: the rods' Kp [1/s^2] and Kd [1/s].
+#: The sweep's parameters: the rods' Kp [1/s^2] and Kd [1/s] (computed torque's).
 KP, KD = 'param.controller.computed_torque.kp', 'param.controller.computed_torque.kd'
 #: The metrics the rule and the table read (medians over the seeds).
 FIGURES = ('settled_tip_error_max_m', 'settled_tip_error_rms_m', 'tip_error_max_m',
@@ -89,20 +89,27 @@ def _refusals(figures: dict[str, float], machine: MachineParams) -> tuple[str, .
     return tuple(out)
 
 
-def gain_points(folder: str | Path, machine: MachineParams) -> list[GainPoint]:
-    """Each (Kp, Kd) of a finished gain sweep's table, with the rule's verdict.
+def gain_points(folder: str | Path, machine: MachineParams, law: str = 'computed_torque'
+                ) -> list[GainPoint]:
+    """Each (Kp, Kd) of ``law`` in a finished gain sweep's table, with the rule's verdict
+    (the gains' units are the law's: 1/s^2 and 1/s for computed torque, N/m and N s/m for
+    the PD laws).
 
     Raises:
         ValueError: the table lacks a figure, a point failed, or a gain differs per rod.
     """
     import pyarrow.parquet as pq
 
+    kp_key, kd_key = f'param.controller.{law}.kp', f'param.controller.{law}.kd'
     rows = pq.read_table(Path(folder) / 'results.parquet').to_pylist()
     groups: dict[tuple[float, float], list[dict[str, Any]]] = {}
     for row in rows:
         if row['status'] != 'ok':
             raise ValueError(f'point {row["point"]} failed: {row["error"]}')
-        key = (_same(row[KP], 'kp'), _same(row[KD], 'kd'))
+        try:
+            key = (_same(row[kp_key], 'kp'), _same(row[kd_key], 'kd'))
+        except KeyError as err:
+            raise ValueError(f'{folder}: the table varies no {err} gain') from err
         groups.setdefault(key, []).append(row)
     points = []
     for (kp, kd), group in sorted(groups.items()):

@@ -74,3 +74,20 @@ def test_a_failed_point_or_no_admissible_pair_is_an_error(tmp_path: Path) -> Non
                          MACHINE)
     with pytest.raises(ValueError, match='no .* meets the rule: 1000, 40: gain margin 1.50'):
         choose_gains(points)
+
+
+def test_another_law_s_sweep_is_read_by_its_own_gains(tmp_path: Path) -> None:
+    """A PD-with-gravity sweep: its rows by controller.pd_gravity's gains; read as the
+    computed-torque sweep, the table is refused for the gains it does not vary."""
+    def pd_row(point: int, kp: float, kd: float, **figures: float) -> dict[str, Any]:
+        out = row(point, kp, kd, **figures)
+        out['param.controller.pd_gravity.kp'] = out.pop('param.controller.computed_torque.kp')
+        out['param.controller.pd_gravity.kd'] = out.pop('param.controller.computed_torque.kd')
+        return out
+
+    folder = write(tmp_path / 'pd', [pd_row(0, 2000.0, 6000.0, delayed_gain_margin=1.15),
+                                     pd_row(1, 128000.0, 3000.0)])
+    chosen = choose_gains(gain_points(folder, MACHINE, law='pd_gravity'))
+    assert (chosen.kp, chosen.kd) == (128000.0, 3000.0)
+    with pytest.raises(ValueError, match='varies no .*computed_torque.kp'):
+        gain_points(folder, MACHINE)

@@ -241,6 +241,28 @@ def test_a_program_sweep_is_refused_before_any_run(tmp_path: Path) -> None:
         check_points(spec, expand(spec, 1), tmp_path / 'points')
 
 
+#: The shipped sweep specs (a spec names its metrics; a parameter file there does not).
+SHIPPED = sorted(p for p in (REPO / 'config' / 'sweeps').glob('*.yaml')
+                 if 'metrics:' in p.read_text())
+
+
+@pytest.mark.parametrize('path', SHIPPED, ids=lambda p: p.name)
+def test_every_shipped_sweep_is_a_spec_whose_points_all_check(path: Path,
+                                                              tmp_path: Path) -> None:
+    """config/sweeps' specs (not ramp_in.yaml, a parameter file they use): every value
+    they give a parameter passes the strict parameter files' rules (the points that
+    between them hold each value once: the rules check each key alone)."""
+    spec = load_spec(path)
+    points, seen = expand(spec, spec.seed or 1), set()
+    cover = []
+    for point in points:
+        values = {(k, repr(v)) for k, v in point.values.items()}
+        if values - seen:
+            cover.append(point)
+            seen |= values
+    assert len(points) >= 75 and len(check_points(spec, cover, tmp_path / 'points')) >= 5
+
+
 BAD = [
     ('metrics: [tip_error_max_m]\nbase: {}\nfoo: 1\n', 3, "unknown key 'foo'"),
     ('base: {}\ngrid:\n  scenario.duration_s: [1.0]\nmetrics: [tip_error]\n', 4,
