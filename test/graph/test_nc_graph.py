@@ -27,7 +27,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from engraver_ros.contract import stamp_ns
 from engraver_ros.core import load_controller_config, load_machine_params, simulate
 from engraver_ros.nc.run import load_program_run
-from engraver_ros.nodes.qos import LOCKSTEP_QOS, READER_QOS
+from engraver_ros.nodes.qos import LIVE_QOS, LOCKSTEP_QOS, READER_QOS
 from engraver_ros.nodes.trajectory_generator import TrajectoryGenerator
 from engraver_ros.paths import config_file
 
@@ -344,19 +344,30 @@ def set_remote(node: Any, ex: Any, target: str, name: str, value: Any) -> None:
 
 
 def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -> None:
-    """Through bringup: 50 % feed from about 0.3 s, a hold of about 1 s of wall time, then
-    a resume: the run goes on until the program's end, wherever that moved."""
+    """Through bringup: 50 % feed from about 0.3 s, a hold until the program reports the
+    tip held (then 0.2 s of sim time more), then a resume: the run goes on until the
+    program's end, wherever that moved."""
     program = tmp_path / 'p.ngc'
     program.write_text(PROGRAM)
     domain = unique_domain()
     proc = start_bringup(tmp_path, program, 'retimed', domain, '--composed')
     with ros_context(domain) as (ctx, ex):
         node, now = clock_watch(ctx, ex)
+        held = [0.0]  # sim time [s] of the first status that says held (0: none yet)
+
+        def on_status(msg: DiagnosticArray) -> None:
+            values = {kv.key: kv.value for kv in msg.status[0].values}
+            if values.get('state') == 'held' and not held[0]:
+                held[0] = stamp_ns(msg.header.stamp) / 1e9
+
+        node.create_subscription(DiagnosticArray, 'nc/status', on_status, LIVE_QOS)
         assert spin_until(ex, lambda: now[0] >= 0.3, timeout_s=120.0)
         set_remote(node, ex, 'trajectory_generator', 'feed_override', 0.5)
         assert spin_until(ex, lambda: now[0] >= 1.0, timeout_s=60.0)
         set_remote(node, ex, 'trajectory_generator', 'feed_hold', True)
-        spin_until(ex, lambda: False, timeout_s=1.0)
+        # held however slowly the machine steps: on the program's own report, not a wait
+        assert spin_until(ex, lambda: held[0] > 0.0 and now[0] >= held[0] + 0.2,
+                          timeout_s=120.0)
         set_remote(node, ex, 'trajectory_generator', 'feed_hold', False)
         node.destroy_node()
     out, err = proc.communicate(timeout=300)
