@@ -34,12 +34,10 @@ __all__ = ['main']
 def _program_files(args: argparse.Namespace) -> tuple[list[str], str | None, Path | None]:
     """The parameter files and scenario of a run, with ``--program``'s file (a temporary
     parameter file: the caller removes it)."""
-    if not getattr(args, 'program', None):
-        return list(args.params_files), args.scenario, None
-    from .nc.run import PROGRAM_SCENARIO, program_parameter_file
+    from .nc.run import program_run_files
 
-    tmp = program_parameter_file(args.program)
-    return [*args.params_files, str(tmp)], args.scenario or PROGRAM_SCENARIO, tmp
+    return program_run_files(getattr(args, 'program', None) or None, args.params_files,
+                             args.scenario)
 
 
 def _simulate_run(args: argparse.Namespace) -> RunFiles:

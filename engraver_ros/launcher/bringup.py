@@ -117,16 +117,14 @@ class _Plan:
 def _resolve(options: BringupOptions) -> tuple[RunFiles, float, list[Path]]:
     """The run's files (a program's and the kinematics' as temporary parameter files), and
     its duration [s]: a bad file or program fails here, and leaves no temporary file."""
-    files_given = [str(f) for f in options.params_files]
-    scenario = options.scenario
+    from ..nc.run import program_run_files
+
     temp: list[Path] = []
     try:
-        if options.program is not None:
-            from ..nc.run import PROGRAM_SCENARIO, program_parameter_file
-
-            temp.append(program_parameter_file(options.program))
-            files_given.append(str(temp[-1]))
-            scenario = scenario or PROGRAM_SCENARIO
+        files_given, scenario, program = program_run_files(
+            options.program, [str(f) for f in options.params_files], options.scenario)
+        if program is not None:
+            temp.append(program)
         resolved = resolve_run_files(files_given, find=config_file, machine=options.machine,
                                      scenario=scenario, law=options.law, command='bringup',
                                      set_by=BRINGUP_SETS)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +26,7 @@ from .spindle import SpindleTimeline
 
 __all__ = ['DEFAULT_SETTLE_S', 'DEFAULT_WORK_OFFSET_M', 'PROGRAM_KEYS', 'PROGRAM_SCENARIO',
            'NcStatus', 'ProgramRun', 'load_program_run', 'program_parameter_file',
-           'program_parameters']
+           'program_parameters', 'program_run_files']
 
 #: scenario.trajectory.* keys of ``type: program``.
 PROGRAM_KEYS = ('file', 'work_offset_m', 'settle_s')
@@ -182,6 +182,22 @@ def cut_run(spec: WorkpieceSpec, run: ProgramRun, machine: MachineParams, rate_h
     cutter = Cutter(ZMap(stock, spec.cell_m), spec.material, machine.tool_table)
     lines = line_of_step or (lambda k: run.status(k / rate_hz).line)
     return CutRun(cutter, lines, SpindleTimeline(run.program).at, rate_hz)
+
+
+def program_run_files(program: str | None, params_files: Sequence[str], scenario: str | None
+                      ) -> tuple[list[str], str | None, Path | None]:
+    """The parameter files and the scenario file of a run of ``program`` as ``--program``
+    gives them: the program's parameter file after ``params_files``, and the scenario file
+    PROGRAM_SCENARIO unless ``scenario`` names one; and that parameter file (temporary: the
+    caller removes it). Without a program: the files and the scenario as given, no file.
+
+    Raises:
+        ProgramError: the program file does not exist (line 0).
+    """
+    if program is None:
+        return list(params_files), scenario, None
+    tmp = program_parameter_file(program)
+    return [*params_files, str(tmp)], scenario or PROGRAM_SCENARIO, tmp
 
 
 def program_parameter_file(program: str) -> Path:

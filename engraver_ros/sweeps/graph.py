@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .points import Point, point_path
-from .run import PointTask
+from .run import program_text
 from .spec import SweepSpec
 
 __all__ = ['GraphCheck', 'check_in_graph', 'compare_with_loop', 'spread']
@@ -89,6 +89,6 @@ def compare_with_loop(spec: SweepSpec, point: Point, run: Any, bag: Path) -> Gra
     from ..simulation import run_data, run_loop
 
     loop = run_data(run_loop(run, law=spec.law, rate_hz=spec.rate_hz, seed=point.seed,
-                             program_text=PointTask.of(spec, point, run).program_text))
+                             program_text=program_text(run)))
     diffs = _differences(load_run(bag), loop)
     return GraphCheck(point.index, bag, not diffs, tuple(diffs))

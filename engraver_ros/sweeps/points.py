@@ -149,15 +149,14 @@ def _resolve(spec: SweepSpec, *extra: Path) -> RunFiles:
     Raises:
         ConfigError: a file is refused; ProgramError: the program file does not exist.
     """
-    from ..nc.run import PROGRAM_SCENARIO, program_parameter_file
+    from ..nc.run import program_run_files
 
-    program = None if spec.program is None else program_parameter_file(spec.program)
+    files, scenario, program = program_run_files(spec.program, spec.params_files,
+                                                 spec.scenario)
     try:
-        return resolve_run_files(
-            [*spec.params_files, *([] if program is None else [str(program)]),
-             *map(str, extra)], find=config_file, machine=spec.machine,
-            scenario=spec.scenario or (None if program is None else PROGRAM_SCENARIO),
-            law=spec.law, command='simulate', set_by={'rate_hz': 'base: rate_hz'})
+        return resolve_run_files([*files, *map(str, extra)], find=config_file,
+                                 machine=spec.machine, scenario=scenario, law=spec.law,
+                                 command='simulate', set_by={'rate_hz': 'base: rate_hz'})
     finally:
         if program is not None:
             program.unlink(missing_ok=True)
@@ -166,19 +165,15 @@ def _resolve(spec: SweepSpec, *extra: Path) -> RunFiles:
 def _base_values(spec: SweepSpec) -> dict[str, Any]:
     """Every value the base files give, over the nodes (the same key has one value)."""
     from ..nc.lexer import ProgramError
+    from ..nc.profile import PlanError
+    from ..nc.run import load_program_run
 
     try:
         run = _resolve(spec)
         if run.scenario.is_program:  # read and planned once: a bad program stops the sweep
-            from ..nc.profile import PlanError
-            from ..nc.run import load_program_run
-
-            try:
-                load_program_run(run.scenario.trajectory, run.machine, spec.rate_hz,
-                                 mode=run.machine.kinematics)
-            except PlanError as err:
-                raise ConfigError(str(err)) from err
-    except (ConfigError, ProgramError) as err:
+            load_program_run(run.scenario.trajectory, run.machine, spec.rate_hz,
+                             mode=run.machine.kinematics)
+    except (ConfigError, ProgramError, PlanError) as err:
         raise SweepError(f'{spec.where("base")}: base: {err}') from err
     return {k: v for node in run.values.values() for k, v in node.items()}
 

@@ -23,7 +23,7 @@ from .metrics import LATE_COMMAND_S, pick
 from .points import Point
 from .spec import SweepSpec
 
-__all__ = ['PointTask', 'point_row', 'run_point', 'warm_up']
+__all__ = ['PointTask', 'point_row', 'program_text', 'run_point', 'warm_up']
 
 
 @dataclass(frozen=True)
@@ -48,16 +48,20 @@ class PointTask:
     @classmethod
     def of(cls, spec: SweepSpec, point: Point, run: RunFiles) -> PointTask:
         """The task of one checked point of ``spec``."""
-        text = None
-        if run.scenario.is_program:
-            text = _program_text(str(run.scenario.trajectory['file']))
         return cls(point, run, spec.law, spec.rate_hz, spec.metrics, spec.settle_s,
-                   spec.digest, text)
+                   spec.digest, program_text(run))
+
+
+def program_text(run: RunFiles) -> str | None:
+    """The text of the run's part program (None: no program), each file read once."""
+    if not run.scenario.is_program:
+        return None
+    return _read_program(str(run.scenario.trajectory['file']))
 
 
 @functools.cache
-def _program_text(file: str) -> str:
-    """The text of the program ``file`` (a path or a config name), read once."""
+def _read_program(file: str) -> str:
+    """The text of the program ``file`` (a path or a config name)."""
     from ..paths import program_file
 
     return program_file(file).read_text(encoding='utf-8')
