@@ -33,9 +33,14 @@ $(STAMP): $(SOURCES)
 # One more worker than the two cores: a graph test waits (discovery, the stop's
 # acknowledgements, wall-clock runs) while another computes (docs/testing.md, "Time").
 TEST_WORKERS ?= 3
+# The plugins named, not found through their entry points: an entry point marks its whole
+# distribution for assertion rewriting (every engraver_ros and hypothesis module, rewritten
+# from source in each worker); named, only the plugin module itself is (docs/testing.md).
+PYTEST := $(BIN)/python -m pytest -q -p no:cacheprovider --disable-plugin-autoload \
+          -p xdist.plugin -p _hypothesis_pytestplugin -p engraver_ros.testing
 test: install
-	$(BIN)/python -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m alone $$(grep -rl --include='test_*.py' 'mark\.alone' test)
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
+	$(PYTEST) -m alone $$(grep -rl --include='test_*.py' 'mark\.alone' test)
 
 ## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six
 ## nodes, recorded to a bag under bags/

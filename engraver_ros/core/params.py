@@ -457,13 +457,15 @@ class MachineParams:
 
 
 def _field_docs() -> dict[str, str]:
-    """Field docstrings, read from this module's source (they are attribute docstrings)."""
+    """Field docstrings, read from this module's source (they are attribute docstrings).
+    The file is parsed whole: inspect.getsource would parse it and tokenize the class
+    again, three times the cost in every process that imports the machine."""
     import ast
-    import inspect
 
-    tree = ast.parse(inspect.getsource(MachineParams))
+    tree = ast.parse(Path(__file__).read_text(encoding='utf-8'))
+    body = next(node.body for node in tree.body
+                if isinstance(node, ast.ClassDef) and node.name == MachineParams.__name__)
     docs: dict[str, str] = {}
-    body = tree.body[0].body  # type: ignore[attr-defined]
     for node, nxt in itertools.pairwise(body):
         if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
                 and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):

@@ -283,19 +283,6 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
     assert 'zero_commands' not in result['faults'].get('controller', {})
 
 
-def test_a_cpu_hog_changes_nothing(clean: dict[str, Any], tmp_path: Path) -> None:
-    """A busy process per core (up to four) during the whole run: the same bag."""
-    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
-            for _ in range(min(len(os.sched_getaffinity(0)), 4))]
-    try:
-        result = finish(start_bringup(tmp_path, 'hogged', isolated_env(unique_domain())))
-    finally:
-        for hog in hogs:
-            hog.kill()
-            hog.wait()
-    assert digests(result['bag']) == clean['digests']
-
-
 def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path: Path) -> None:
     """The graph by hand (six processes, as six terminals); the controller is killed
     mid-run and started again: lockstep resumes and the bag is the clean one."""
@@ -476,13 +463,14 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
 
 def test_two_concurrent_bringups_one_viewed_by_a_stuck_client_equal_the_solo_run(
         clean: dict[str, Any], tmp_path: Path) -> None:
-    """Two bringups at once, neither given a domain: each picks its own. The second runs
-    the six nodes in one process (bringup --composed) with the Foxglove bridge beside them
-    (--view), a client that subscribes to every topic and never reads, and a second one
-    reading: both bags are bit for bit the six processes' solo run, every node reporting
-    as in a clean run, and the reading client gets every state to the end. (That the
-    bridge counts a stuck client's full send buffer is test_bridge's: a run this short may
-    fit in the socket buffers.)"""
+    """Two bringups at once, neither given a domain: each picks its own, and each is the
+    other's load (both graphs, the bridge and its clients on the two cores). The second
+    runs the six nodes in one process (bringup --composed) with the Foxglove bridge beside
+    them (--view), a client that subscribes to every topic and never reads, and a second
+    one reading: both bags are bit for bit the six processes' solo run, every node
+    reporting as in a clean run, and the reading client gets every state to the end.
+    (That the bridge counts a stuck client's full send buffer is test_bridge's: a run this
+    short may fit in the socket buffers.)"""
     from foxglove_client import FoxgloveClient, free_port, wait_for
 
     env = isolated_env(0)
@@ -539,8 +527,9 @@ UNREACHABLE = """/**:
 
 def test_unreachable_references_are_reported_and_reject_exits_3(tmp_path: Path) -> None:
     """A 5 m circle: every reference is outside the workspace. The two policies' runs go
-    at once (each in its own domain): reject exits 3, clamp 0, each says why, and both
-    bags are complete."""
+    at once (each in its own domain; clamp's six nodes in one process, --composed, at a
+    third of the CPU): reject exits 3, clamp 0, each says why, and both bags are
+    complete."""
     scenario = tmp_path / 'unreachable.yaml'
     scenario.write_text(UNREACHABLE)
     procs = {}
@@ -550,7 +539,8 @@ def test_unreachable_references_are_reported_and_reject_exits_3(tmp_path: Path) 
         procs[policy] = subprocess.Popen(
             [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
              '--params-file', 'computed_torque.yaml', '--params-file', str(ik),
-             '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120'],
+             '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120',
+             *(['--composed'] if policy == 'clamp' else [])],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             env=isolated_env(unique_domain()), cwd=REPO)
     outs = {policy: proc.communicate(timeout=180) for policy, proc in procs.items()}

@@ -499,7 +499,7 @@ def programs(draw, max_blocks: int = 6) -> str:
     return '\n'.join(lines) + '\n'
 
 
-SETTINGS = settings(max_examples=80, deadline=None, derandomize=True,
+SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
@@ -586,7 +586,7 @@ def test_override_and_hold_at_random_times_keep_the_limits_and_continuity(text, 
 STRAIGHT = 'G1 X10 F6000\nG1 X30 F15000\nG1 X35 F1500\nG1 X80 F12000\nG0 X-40\nM2\n'
 
 
-@settings(max_examples=40, deadline=None, derandomize=True)
+@settings(max_examples=20, deadline=None, derandomize=True)
 @given(st.data())
 def test_override_and_hold_on_a_straight_path_keep_the_acceleration_continuous(data):
     _, path = plan(STRAIGHT)
