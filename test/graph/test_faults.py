@@ -1,6 +1,7 @@
 """Faults injected into running lockstep graphs: the bag stays what a clean run records.
 
-Every run here is the real graph (six processes). A clean bringup run is the reference:
+Every faulted run here is the real graph (six processes). A clean bringup run is the
+reference (its six nodes in one process; the concurrent test's six-process run equals it):
 it equals the core loop (`simulate`) bit for bit, and each faulted run must give the same
 bytes on every data topic (per-topic sha256 of the raw payloads), apart from the messages
 the test injected itself.
@@ -217,9 +218,12 @@ def wait(ex: Any, seconds: float) -> None:
 
 @pytest.fixture(scope='module')
 def clean(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """A clean run: its bag, digests and metrics."""
+    """A clean run: its bag, digests and metrics. The six nodes in one process
+    (--composed, a third of the CPU): the concurrent test's six-process run equals it on
+    every data topic, so every faulted run here is compared with both at once."""
     folder = tmp_path_factory.mktemp('clean')
-    result = finish(start_bringup(folder, 'clean', isolated_env(unique_domain())))
+    result = finish(start_bringup(folder, 'clean', isolated_env(unique_domain()), None,
+                                  '--composed'))
     return {'bag': Path(result['bag']), 'digests': digests(result['bag']), 'result': result}
 
 

@@ -23,10 +23,10 @@ STEPS = round(DURATION_S * 1000)
 SCENARIO = circle_scenario('graph_test', DURATION_S)
 
 
-def start(tmp: Path, name: str, law_file: str, mode: str = 'lockstep', *extra: str
-          ) -> subprocess.Popen[str]:
+def start(tmp: Path, name: str, law_file: str, mode: str = 'lockstep', *extra: str,
+          scenario_text: str = SCENARIO) -> subprocess.Popen[str]:
     scenario = tmp / 'graph_test.yaml'
-    scenario.write_text(SCENARIO)
+    scenario.write_text(scenario_text)
     return subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', law_file, '--output-dir', str(tmp), '--name', name, '--quiet',
@@ -41,8 +41,6 @@ def result(proc: subprocess.Popen[str]) -> dict:
     return json.loads(out[out.index('{'):])
 
 
-def bringup(tmp: Path, name: str, law_file: str, mode: str = 'lockstep') -> dict:
-    return result(start(tmp, name, law_file, mode))
 
 
 @pytest.fixture(scope='module')
@@ -135,18 +133,21 @@ def test_analyze_and_compare_the_graphs_bags(runs: dict[str, dict]) -> None:
 @pytest.mark.graph
 @pytest.mark.realtime
 def test_realtime_run_records_every_state_and_its_loop_figures(tmp_path: Path) -> None:
-    """Realtime through the real executables: the plant's wall schedule and its figures."""
-    run = bringup(tmp_path, 'rt', 'computed_torque.yaml', mode='realtime')
+    """Realtime through the real executables: the plant's wall schedule and its figures
+    (0.5 s: a realtime run's CPU goes with its length)."""
+    steps = 500
+    run = result(start(tmp_path, 'rt', 'computed_torque.yaml', 'realtime',
+                       scenario_text=circle_scenario('graph_test', steps / 1000)))
     bag = Path(run['bag'])
     summary = read_summary(bag)
     assert summary.custom_data['mode'] == 'realtime'
-    assert summary.counts['/joint_states'] == STEPS
-    assert 0 < summary.counts['/rod_forces/command'] <= STEPS
+    assert summary.counts['/joint_states'] == steps
+    assert 0 < summary.counts['/rod_forces/command'] <= steps
     plant = last_status(bag, 'plant_simulator')
     assert plant['message'].startswith('finished')
     assert 0.0 < float(plant['real_time_factor']) <= 1.0  # never ahead of the wall clock
     assert float(plant['achieved_rate_hz']) > 0.0
-    assert float(plant['periods']) >= STEPS - 1
+    assert float(plant['periods']) >= steps - 1
     assert 0.0 <= float(plant['missed_fraction']) <= 1.0
     assert 0.0 < float(plant['latency_p50_ms']) <= float(plant['latency_p99_ms']) \
         <= float(plant['latency_max_ms'])
