@@ -22,9 +22,20 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line('markers', 'graph: runs ROS 2 nodes, in the test process or as '
                             'processes (-m "not graph": the unit tests alone)')
     config.addinivalue_line('markers', 'realtime: the nodes on the wall clock (mode realtime)')
+    config.addinivalue_line('markers', 'slow: seconds of wall time without ROS 2 (processes, '
+                            'a Dask cluster): its file is handed out with the graph files')
     config.addinivalue_line('markers', 'alone: needs the machine to itself (an in-process '
                             'realtime graph, whose one executor a loaded machine starves): '
                             'make test runs these after the others, one at a time')
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files that run graphs (or slow tests) first, each file's tests in their order:
+    pytest-xdist hands the files out in this order, and a long file handed out last would
+    keep one worker busy after the others have ended."""
+    long_files = {item.path for item in items
+                  if item.get_closest_marker('graph') or item.get_closest_marker('slow')}
+    items.sort(key=lambda item: item.path not in long_files)
 
 
 @pytest.fixture(scope='session')

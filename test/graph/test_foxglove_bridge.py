@@ -34,7 +34,7 @@ from engraver_ros.paths import config_file
 pytestmark = pytest.mark.graph
 
 REPO = Path(__file__).resolve().parents[2]
-DURATION_S = 1.5
+DURATION_S = 0.8
 STEPS = round(DURATION_S * 1000)
 #: The plant is halted once a client has a state at or after this stamp [ns].
 HALT_AT_NS = 100_000_000

@@ -81,6 +81,7 @@ def eight(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return {'folder': folder, 'spec': spec_path, 'result': result, 'alone': alone}
 
 
+@pytest.mark.slow
 def test_a_sweep_on_a_local_cluster_equals_its_points_run_one_by_one(
         eight: dict[str, Any]) -> None:
     result, alone = eight['result'], eight['alone']
@@ -102,6 +103,7 @@ def test_a_sweep_on_a_local_cluster_equals_its_points_run_one_by_one(
         eight['spec']).digest
 
 
+@pytest.mark.slow
 def test_a_rerun_goes_on_from_the_rows_a_killed_sweep_kept(
         eight: dict[str, Any], tmp_path: Path) -> None:
     """Killed between its two writes after three rows: the Parquet table has three, the
@@ -123,6 +125,7 @@ def test_a_rerun_goes_on_from_the_rows_a_killed_sweep_kept(
     assert len((folder / 'results.csv').read_text().splitlines()) == 9
 
 
+@pytest.mark.slow
 def test_a_sweep_on_a_dask_scheduler_and_two_workers_started_here(
         eight: dict[str, Any], tmp_path: Path) -> None:
     dask = Path(sys.executable).with_name('dask')
@@ -361,6 +364,7 @@ metrics: [tip_error_max_m]
         check_points(spec, expand(spec, 1), tmp_path / 'points')
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_finished_rows_and_the_rerun_goes_on(tmp_path: Path) -> None:
     """SIGINT to a running `engraver sweep` once its first row is written: exit 130 with
     the rows kept; the same command then runs the rest, each point once. On one worker the
