@@ -381,6 +381,28 @@ class RunFiles:
         return self.values.get(node, {}).get(name, default)
 
 
+def _check_keys(pf: ParameterFile, command: str, set_by: Mapping[str, str]) -> None:
+    """Raise ConfigError for a key of ``pf`` in the wrong section, set by the command
+    itself, or (``simulate``) read by no part of the core loop."""
+    for section, values in pf.sections.items():
+        node = section_node(section)
+        for name in values:
+            where = pf.where(section, name)
+            ns = namespace_of(name)
+            if node is not None and ns in ('machine', 'scenario'):
+                raise ConfigError(f'{where}: {name} must be under /** (the machine and the '
+                                  f'scenario are shared by every node), not {section!r}')
+            if name in set_by:
+                raise ConfigError(f'{where}: {name} is set by {set_by[name]}; remove it '
+                                  'from the file')
+            if (command == 'simulate' and ns not in RUN_NAMESPACES
+                    and name not in LOOP_NODE_PARAMETERS):
+                raise ConfigError(f'{where}: {name} is a node parameter that `engraver '
+                                  'simulate` does not read (it runs the core loop only: '
+                                  f'{", ".join(f"{n}.*" for n in RUN_NAMESPACES)}, '
+                                  f'{", ".join(LOOP_NODE_PARAMETERS)})')
+
+
 def resolve_run_files(params_files: Sequence[str], *, find: Callable[[str], Path],
                       machine: str | None = None, scenario: str | None = None,
                       law: str | None = None, command: str = 'bringup',
@@ -413,23 +435,7 @@ def resolve_run_files(params_files: Sequence[str], *, find: Callable[[str], Path
     given = [read(f) for f in ([machine] if machine else []) + ([scenario] if scenario else [])
              + list(params_files)]
     for pf in given:
-        for section, values in pf.sections.items():
-            node = section_node(section)
-            for name in values:
-                where = pf.where(section, name)
-                ns = namespace_of(name)
-                if node is not None and ns in ('machine', 'scenario'):
-                    raise ConfigError(f'{where}: {name} must be under /** (the machine and the '
-                                      f'scenario are shared by every node), not {section!r}')
-                if set_by and name in set_by:
-                    raise ConfigError(f'{where}: {name} is set by {set_by[name]}; remove it '
-                                      'from the file')
-                if (command == 'simulate' and ns not in RUN_NAMESPACES
-                        and name not in LOOP_NODE_PARAMETERS):
-                    raise ConfigError(f'{where}: {name} is a node parameter that `engraver '
-                                      'simulate` does not read (it runs the core loop only: '
-                                      f'{", ".join(f"{n}.*" for n in RUN_NAMESPACES)}, '
-                                      f'{", ".join(LOOP_NODE_PARAMETERS)})')
+        _check_keys(pf, command, set_by or {})
     defaults = []
     if not any('machine' in pf.namespaces() for pf in given):
         defaults.append(read('machine.yaml'))
