@@ -59,7 +59,8 @@ def _figure(rows: int = 1, *, plain: bool = False) -> tuple[Any, list[Any]]:
 def _save(fig: Any, path: str | Path) -> Path:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(target, dpi=DPI, format='png')
+    # zlib level 1: a third of the encoding time for files about 10 % larger
+    fig.savefig(target, dpi=DPI, format='png', pil_kwargs={'compress_level': 1})
     return target
 
 
