@@ -14,10 +14,9 @@ import yaml
 from ..core import (
     LAW_NAMES,
     ControllerConfig,
-    Dynamics,
-    Kinematics,
     MachineParams,
     discrete_loop_radius,
+    home_rod_mass,
     load_controller_config,
     load_scenario,
     make_disturbance,
@@ -89,9 +88,7 @@ def stability_table(machine: MachineParams, rate_hz: float = 1000.0) -> list[dic
 
     Rod-space inertia at home; for computed torque also the stable band of Kd.
     """
-    dyn = Dynamics(machine)
-    kin = Kinematics(machine)
-    mass = dyn.rod_space(kin.rod_lengths(kin.home_pose()), np.zeros(3)).mass
+    mass = home_rod_mass(machine)
     eig = np.linalg.eigvalsh(mass)
     dt = 1.0 / rate_hz
     config = ControllerConfig()

@@ -41,8 +41,6 @@ def result(proc: subprocess.Popen[str]) -> dict:
     return json.loads(out[out.index('{'):])
 
 
-
-
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     """The two laws' runs, at once (lockstep: neither depends on the other's load): six

@@ -426,4 +426,3 @@ metrics: [peak_deviation_m]
     assert sorted(int(r['point']) for r in table) == list(range(3))
     assert all(same(a, b) for a, b in zip(table, kept, strict=False)), \
         'the rows before the stop, as they were'
-
