@@ -16,7 +16,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
-from ..bag import bag_name, read_messages, read_summary
+from ..bag import bag_name, read_messages
 from ..core.parameter_files import RunFiles, resolve_run_files, write_parameter_file
 from ..paths import config_file
 from . import dds
@@ -337,8 +337,7 @@ def _checked_result(plan: _Plan, graph: _GraphRun) -> BringupResult:
     from ..analysis import run_metrics
 
     opts, bag_path = plan.options, plan.bag_path
-    read_summary(bag_path)
-    metrics = run_metrics(bag_path)
+    metrics = run_metrics(bag_path)  # a bag that cannot be read raises BagError here
     steps = plan.steps
     scen = plan.files.scenario
     if scen.is_program and scen.duration_s == 0.0:

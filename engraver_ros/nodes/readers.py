@@ -98,13 +98,36 @@ def _serves(offered: QoSProfile, requested: QoSProfile) -> bool:
 
 
 def has_publisher(node: Node, topics: Iterable[str]) -> bool:
-    """Whether any of ``topics`` has a publisher on the graph now (False once the
-    context is shut down, when graph queries fail): a draining node's test for writers
-    that may still send."""
+    """Whether any of ``topics`` has a publisher that may still send: a draining node's
+    test for writers (False once the context is shut down, when graph queries fail).
+
+    A publisher of a node spun by ``node``'s own executor (one process, ``bringup
+    --composed``) does not count once its readers have acknowledged every sample it
+    wrote: it has nothing left to resend, and what it may still publish comes from a
+    callback that the drain's own spin serves.
+    """
     try:
-        return any(node.count_publishers(topic) for topic in topics)
+        names = {node.resolve_topic_name(topic) for topic in topics}
+        settled = _settled_neighbours(node, names)
+        return any((info.node_namespace, info.node_name) not in settled
+                   for name in names for info in node.get_publishers_info_by_topic(name))
     except Exception:  # graph queries fail once the context is shut down
         return False
+
+
+def _settled_neighbours(node: Node, topics: set[str]) -> set[tuple[str, str]]:
+    """(namespace, name) of the other nodes on ``node``'s executor whose publishers on
+    ``topics`` have every sample acknowledged by their readers now."""
+    from rclpy.duration import Duration
+
+    executor = node.executor
+    settled = set()
+    for other in executor.get_nodes() if executor is not None else ():
+        if other is not node and all(publisher.wait_for_all_acked(Duration())
+                                     for publisher in other.publishers
+                                     if publisher.topic_name in topics):
+            settled.add((other.get_namespace(), other.get_name()))
+    return settled
 
 
 def wait_acknowledged(node: Node, timeout_s: float = ACK_WAIT_S,

@@ -5,11 +5,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 from rosutil import circle_scenario, isolated_env, unique_domain
 
 from engraver_ros.analysis import last_status
@@ -72,8 +74,12 @@ def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) ->
     # bringup's run.* parameters and the nodes' reports agree; both nodes reported
     assert summary.custom_data['seed'] == '4' and 'machine' in summary.custom_data
     assert not {'run_parameters_disagree', 'missing_reports'} & set(summary.custom_data)
-    for topic in summary.types:  # every message decodes
-        assert len(read_messages(bag, topic)) == summary.counts[topic]
+    decoded: Counter[str] = Counter()
+    with AnyReader([bag]) as reader:  # every message decodes, in one pass over the bag
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            decoded[connection.topic] += 1
+    assert decoded == summary.counts
 
 
 @pytest.mark.graph
