@@ -38,8 +38,10 @@ TEST_WORKERS ?= 3
 # from source in each worker); named, only the plugin module itself is (docs/testing.md).
 PYTEST := $(BIN)/python -m pytest -q -p no:cacheprovider --disable-plugin-autoload \
           -p xdist.plugin -p _hypothesis_pytestplugin -p engraver_ros.testing
+# --no-loadscope-reorder: the files go out in test/conftest.py's order (the long ones first),
+# not sorted by their number of tests, which left a long file to start last.
 test: install
-	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m 'not alone' test
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m 'not alone' test
 	$(PYTEST) -m alone $$(grep -rl --include='test_*.py' 'mark\.alone' test)
 
 ## run: the main job: the paper's circle, computed torque, 7 s, lockstep through the six

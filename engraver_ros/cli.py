@@ -372,8 +372,8 @@ def _add_bringup(sub: Any) -> None:
     _run_arguments(up)
     up.add_argument('--mode', choices=MODES, default=DEFAULTS.mode)
     up.add_argument('--composed', action='store_true',
-                    help='the six nodes in one process on one executor (ROS 2 composition): '
-                         'the same topics and bag, less CPU per step')
+                    help='the six nodes (those not replaced) in one process on one executor '
+                         '(ROS 2 composition): the same topics and bag, less CPU per step')
     up.add_argument('--replace', action='append', metavar='NODE',
                     choices=REPLACEABLE,
                     help="do not start NODE (repeatable): the graph waits for your own node "

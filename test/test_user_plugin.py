@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from rosutil import bag_messages, isolated_env, unique_domain
 
+from engraver_ros.bag import read_summary
 from engraver_ros.contract import read_joint_values
 
 #: Every test here runs ROS 2 nodes (``-m "not graph"`` leaves them out).
@@ -49,8 +50,9 @@ if __name__ == '__main__':
 """
 
 #: A user's test file beside the example's: the same controller as a process with the
-#: five joints, one with a gantry feed-forward (refused in head_only, and said why), and
-#: a realtime plant with the user's node in the plugin's ros_context.
+#: five joints (the package's other five nodes composed, in one process), one with a
+#: gantry feed-forward (refused in head_only, and said why), and a realtime plant with the
+#: user's node in the plugin's ros_context.
 VARIANTS = """import sys
 from pathlib import Path
 
@@ -69,7 +71,7 @@ HERE = Path(__file__).resolve().parent
 
 def test_five_joints_in_another_order_from_a_process(engraver_run):
     run = engraver_run(law='pd', replace=['controller'], duration_s=0.6, name='five',
-                       nodes=[[sys.executable, str(HERE / 'five_joints.py')]])
+                       nodes=[[sys.executable, str(HERE / 'five_joints.py')]], composed=True)
     assert run.metrics['samples'] == 600
 
 
@@ -224,8 +226,6 @@ def test_the_example_runs_a_users_controller_in_the_loop_bit_for_bit(
         user_suite: UserSuite) -> None:
     """The user's PD node (in-process, the rods by name, rclpy's default QoS): its bag
     equals the built-in pd controller's on every state, command and tip."""
-    from engraver_ros.bag import read_summary
-
     replaced = user_suite.bag('test_my_controller_tracks_', 'run_1')
     assert read_summary(replaced).custom_data['replaced'] == 'controller'
     assert read_summary(replaced).custom_data['law'] == 'replaced'
@@ -233,8 +233,12 @@ def test_the_example_runs_a_users_controller_in_the_loop_bit_for_bit(
 
 
 def test_five_joints_in_another_order_run_the_same_bit_for_bit(user_suite: UserSuite) -> None:
-    """The same law as a process commanding the five joints in another order."""
+    """The same law as a process commanding the five joints in another order, the
+    package's other nodes composed in one process beside it."""
     five = user_suite.bag('test_five_joints_in_another_', 'five')
+    assert read_summary(five).custom_data['replaced'] == 'controller'
+    logs = five.parent / '.logs' / 'five'
+    assert sorted(p.name for p in logs.glob('*.log')) == ['composed.log', 'user_0.log']
     assert [list(m.name) for m in bag_messages(five, '/rod_forces/received')[:1]] == [
         ['rod_2', 'gantry_y', 'rod_3', 'gantry_x', 'rod_1']]
     assert_same_run(five, user_suite.builtin)

@@ -23,6 +23,7 @@ from . import dds
 from .commands import (
     BRIDGE,
     BRINGUP_SETS,
+    NODES,
     SHALLOW_LEAD_STEPS,
     bridge_command,
     check_sensor_rate,
@@ -231,10 +232,10 @@ class _GraphRun:
         self.wall_s = 0.0
         self.stops = StopSignals()
         self.commands = plan.commands
-        if plan.options.composed:
-            nodes = dict(plan.commands)
-            bridge = {BRIDGE: nodes.pop(BRIDGE)} if BRIDGE in nodes else {}
-            self.commands = {'composed': composed_command(nodes, plan.log_dir), **bridge}
+        if plan.options.composed:  # the package's nodes in one; the bridge, the user's apart
+            ours = {n: c for n, c in plan.commands.items() if n in NODES}
+            others = {n: c for n, c in plan.commands.items() if n not in NODES}
+            self.commands = {'composed': composed_command(ours, plan.log_dir), **others}
 
     def run(self) -> None:
         """Start the graph, follow it to its end, drain the recorder; stop every process

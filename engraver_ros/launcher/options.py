@@ -29,8 +29,7 @@ class BringupOptions:
 
     Raises:
         ValueError: ``rt_priority`` is outside 0..99, ``replace`` names a node that cannot
-            be replaced, ``composed`` is asked with ``replace`` or ``user_nodes``, or a
-            user node's command line is not a non-empty list of strings.
+            be replaced, or a user node's command line is not a non-empty list of strings.
     """
 
     #: parameter files, classified by their keys' namespaces
@@ -74,8 +73,9 @@ class BringupOptions:
     program: str | None = None
     #: override the machine file's ``machine.kinematics`` (head_only or tcp) for every node
     kinematics: str | None = None
-    #: the six nodes in one process on one executor (:mod:`engraver_ros.nodes.composed`):
-    #: the same arguments per node, the same topics and bag (no niceness or SCHED_FIFO)
+    #: the package's nodes (those not replaced) in one process on one executor
+    #: (:mod:`engraver_ros.nodes.composed`): the same arguments per node, the same topics
+    #: and bag (no niceness or SCHED_FIFO); the user's nodes stay processes of their own
     composed: bool = False
     #: nodes of :data:`REPLACEABLE` not to start: the graph waits for a node of the user's
     #: on the same topics and domain instead (lockstep waits as for its own: never a
@@ -107,9 +107,6 @@ class BringupOptions:
         if unknown:
             raise ValueError(f'replace: {", ".join(unknown)} cannot be replaced (replaceable: '
                              f'{", ".join(REPLACEABLE)})')
-        if self.composed and (replace or self.user_nodes):
-            raise ValueError('composed runs the six nodes of the package in one process: '
-                             'replace and user_nodes need the separate processes')
         if not 0 <= self.view_port <= 65535:
             raise ValueError(f'view_port must be 0..65535, got {self.view_port}')
         if not self.view_host:

@@ -148,12 +148,13 @@ def stop_graph(procs: Processes, composed: bool) -> None:
     """Stop a run's processes in order: the plant first (sim time stops), then the user's
     nodes and the package's upstream of the recorder together, the Foxglove bridge (alone:
     the writers stopping before it have their acknowledgements from its readers at once),
-    the recorder last."""
-    if composed:
-        stop(procs, ['composed'], 30.0)
+    the recorder last. Composed: that process and the user's nodes together, then the
+    bridge."""
+    users = [n for n in procs if n.startswith('user_')]
+    if composed:  # the composed process stops its plant first, its recorder last
+        stop(procs, ['composed', *users], 30.0, together=True)
         stop(procs, [BRIDGE], 15.0)
         return
-    users = [n for n in procs if n.startswith('user_')]
     stop(procs, ['plant_simulator'], 15.0)
     stop(procs, [*users, *[n for n in reversed(NODES)
                            if n not in ('plant_simulator', 'bag_recorder')]],

@@ -1,4 +1,4 @@
-"""composed: the graph's six nodes in one process, on one executor (``bringup --composed``).
+"""composed: the graph's nodes in one process, on one executor (``bringup --composed``).
 
 ROS 2 composition in rclpy's terms: the same node classes, each with its own command-line
 arguments (``Node(cli_args=...)``: its parameter files and ``-p`` values, as its own
@@ -8,7 +8,8 @@ processes; what goes is the per-process cost: the DDS traffic between the nodes 
 inside the process (Fast DDS's intra-process delivery), and there is one executor to wake.
 
 Usage: ``python -m engraver_ros.nodes.composed NODE_ARGS.json``, the file mapping each node
-name to its ROS arguments (``["--ros-args", "--params-file", ...]``), as bringup writes it.
+name to its ROS arguments (``["--ros-args", "--params-file", ...]``), as bringup writes it:
+the six, or those a run does not replace (the user's own nodes run as processes beside).
 """
 
 from __future__ import annotations
@@ -46,25 +47,27 @@ COMPOSED_ORDER: tuple[tuple[str, Callable[..., Node]], ...] = (
 
 
 def load_node_args(path: str | Path) -> dict[str, list[str]]:
-    """Each node's ROS arguments from the JSON file bringup writes.
+    """Each node's ROS arguments from the JSON file bringup writes, in COMPOSED_ORDER: the
+    six, or those of them a run does not replace with the user's own.
 
     Raises:
-        ValueError: the file is missing, not JSON, or does not name every node with a list
-            of strings.
+        ValueError: the file is missing or not JSON, names a node not of COMPOSED_ORDER or
+            none, or gives one a value that is not a list of strings.
     """
     try:
         data: Any = json.loads(Path(path).read_text(encoding='utf-8'))
     except (OSError, ValueError) as err:
         raise ValueError(f'{path}: cannot read the node arguments: {err}') from err
     names = [name for name, _ in COMPOSED_ORDER]
-    if not isinstance(data, dict) or sorted(data) != sorted(names) or not all(
+    if not isinstance(data, dict) or not data or not set(data) <= set(names) or not all(
             isinstance(v, list) and all(isinstance(a, str) for a in v) for v in data.values()):
-        raise ValueError(f'{path}: expected a list of ROS arguments for each of {names}')
-    return {name: list(data[name]) for name in names}
+        raise ValueError(f'{path}: expected a list of ROS arguments for each of some of '
+                         f'{names}')
+    return {name: list(data[name]) for name in names if name in data}
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the six nodes in this process until a stop signal (exit 2 on bad input)."""
+    """Run the nodes in this process until a stop signal (exit 2 on bad input)."""
     argv = list(sys.argv if args is None else args)
     if len(argv) != 2:
         print('composed: error: usage: python -m engraver_ros.nodes.composed NODE_ARGS.json',
@@ -79,6 +82,8 @@ def main(args: Sequence[str] | None = None) -> int:
         return 2
     makers = []
     for name, cls in COMPOSED_ORDER:
+        if name not in node_args:  # replaced: the user's node runs apart
+            continue
         extra: dict[str, Any] = {'cli_args': node_args[name]}
         if cls is BagRecorder:
             extra['process_args'] = [name]
