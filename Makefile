@@ -16,16 +16,22 @@ install: $(STAMP)
 # parallel); pip installs the checkout's package, which uv would take from its cache
 # unchanged while setup.py is unchanged.
 UV_VERSION := 0.13.8
-# compileall: the bytecode of the dependencies (on every core at once; not their own test
-# suites, nor pip and setuptools, which no process here imports) and of the checkout, whose package the nodes started from here import
-# (with PYTHONDONTWRITEBYTECODE set, every process would compile each module again)
+# compileall: the bytecode of the dependencies and of the checkout, whose package the
+# nodes started from here import (with PYTHONDONTWRITEBYTECODE set, every process would
+# compile each module again). The dependencies' on every core at once, while pip installs
+# the package; not what no process here imports (NO_BYTECODE: their test suites, pip,
+# setuptools, the parts of them that neither the package nor pytest reach; a module
+# imported all the same is compiled as it is imported; docs/testing.md, "Time").
+NO_BYTECODE := /(tests?|pip|setuptools|engraver_ros|tzdata)/|/fontTools/(?!misc/)\w+/|/mpl_toolkits/(axisartist|axes_grid1)/|/pygments/lexers/(?!(__init__|_mapping|diff|python)\.py$$)|/dask/(dataframe|array)/|/numba/cuda/|/numpy/(distutils|f2py)/|/fsspec/implementations/|/hypothesis/extra/|/matplotlib/testing/|/distributed/dashboard/
 $(STAMP): $(SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	rm -rf build/lib  # setuptools' copy of the package: a module moved or removed would stay installed
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile --no-deps --no-build-isolation .
-	$(BIN)/python -m compileall -q -j 0 -x '/(tests?|pip|setuptools)/' $(VENV)/lib engraver_ros
+	$(BIN)/python -m compileall -q -j 0 -x '$(NO_BYTECODE)' $(VENV)/lib & deps=$$!; \
+	  $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile --no-deps \
+	    --no-build-isolation . && wait $$deps
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib/python*/site-packages/engraver_ros engraver_ros
 	touch $(STAMP)
 
 ## test: the whole test suite (what CI runs): every test but those marked alone on
