@@ -75,7 +75,12 @@ def check_bag_dir(path: Path) -> None:
         if any(path.glob('*.mcap')) or any(path.glob('*.db3')):
             raise BagError(unfinished)
         raise BagError(f'{path} is not a bag: it has no metadata.yaml')
-    if PROVISIONAL_KEY in (read_metadata(path).get('custom_data') or {}):
+    try:  # parsed only if it names the marker at all: a whole parse costs tens of ms
+        text = (path / 'metadata.yaml').read_text(encoding='utf-8', errors='replace')
+    except OSError as err:
+        raise BagError(f'{path} is not a bag: unreadable metadata.yaml ({err})') from err
+    if PROVISIONAL_KEY in text and PROVISIONAL_KEY in (
+            read_metadata(path).get('custom_data') or {}):
         raise BagError(unfinished)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import re
@@ -426,7 +427,7 @@ class MachineParams:
     @classmethod
     def field_doc(cls, name: str) -> str:
         """One-line description (with unit and source) of field ``name``."""
-        return _FIELD_DOCS.get(name, name)
+        return _field_docs().get(name, name)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = '<mapping>',
@@ -456,10 +457,12 @@ class MachineParams:
             raise ConfigError(f'{source}: {MACHINE_NAMESPACE}.{err}') from err
 
 
+@functools.cache
 def _field_docs() -> dict[str, str]:
-    """Field docstrings, read from this module's source (they are attribute docstrings).
+    """Field docstrings, read from this module's source (they are attribute docstrings),
+    once per process and only in one that asks (the nodes declaring their parameters).
     The file is parsed whole: inspect.getsource would parse it and tokenize the class
-    again, three times the cost in every process that imports the machine."""
+    again, three times the cost."""
     import ast
 
     tree = ast.parse(Path(__file__).read_text(encoding='utf-8'))
@@ -471,9 +474,6 @@ def _field_docs() -> dict[str, str]:
                 and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
             docs[node.target.id] = str(nxt.value.value)
     return docs
-
-
-_FIELD_DOCS = _field_docs()
 
 
 class RosYamlLoader(yaml.SafeLoader):  # type: ignore[misc]
