@@ -19,9 +19,11 @@ from pd_feedforward_controller import PdFeedforwardController
 
 
 def test_my_controller_tracks_the_paper_circle(engraver_run) -> None:  # type: ignore[no-untyped-def]
-    """The user's PD controller (in-process) drives the machine for 0.6 s in lockstep."""
+    """The user's PD controller (in-process) drives the machine for 0.6 s in lockstep; the
+    package's other five nodes run in one process (composed: a third of their CPU; without
+    it, five processes, as from five terminals: the same values)."""
     run = engraver_run(law='pd', replace=['controller'], nodes=[PdFeedforwardController],
-                       duration_s=0.6)
+                       duration_s=0.6, composed=True)
     assert run.returncode == 0
     assert run.metrics['samples'] == 600  # one state and one command per step
     commands = run.metrics['commands']  # the last one's effect comes after the run
