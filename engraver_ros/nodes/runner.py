@@ -190,6 +190,7 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
     stop = StopRequest()  # before rclpy.init: a signal during start-up stops as well
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Node] = []
+    executor: Any = None
     try:
         try:
             for make_node in makers:
@@ -201,7 +202,8 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             print(f'{argv[0].rsplit("/", 1)[-1]}: error: {_describe(err)}{where}',
                   file=sys.stderr)
             return 2
-        spin = _spin_until_stop(nodes, stop, events_executor)
+        executor = _executor(events_executor)
+        spin = _spin_until_stop(nodes, stop, executor)
         _finish(nodes, stop, spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -211,6 +213,13 @@ def run_nodes(makers: Sequence[Callable[[], Node]], args: Sequence[str] | None =
             if closing is not None:
                 closing.close()
         with _bounded_teardown(until_exit=args is None if exits is None else exits):
+            # the executor lets go of the nodes' entities while they and the context are
+            # alive; left to the garbage collector after rclpy's shutdown, its release of a
+            # destroyed subscription's event handler once hung the teardown
+            if executor is not None:
+                for node in nodes:
+                    executor.remove_node(node)
+                executor.shutdown()
             for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()
@@ -245,16 +254,20 @@ def _bounded_teardown(until_exit: bool) -> Iterator[None]:
             faulthandler.cancel_dump_traceback_later()
 
 
-def _spin_until_stop(nodes: Sequence[Node], stop: StopRequest, events_executor: bool) -> Spin:
-    """Spin ``nodes`` on one executor until a stop is requested; return the spin function."""
+def _executor(events_executor: bool) -> Any:
+    """The executor of the process' nodes: rclpy's EventsExecutor, or if not
+    ``events_executor`` its SingleThreadedExecutor."""
     if events_executor:
         # Several times SingleThreadedExecutor's message throughput (docs/graph.md). Its
         # spin() runs no timers in rclpy 7.1.x; spin_until_future_complete() with a
         # timeout does, and it stays in C++ between callbacks (unlike spin_once()).
         from rclpy.experimental.events_executor import EventsExecutor
-        executor: Any = EventsExecutor()
-    else:
-        executor = rclpy.executors.SingleThreadedExecutor()
+        return EventsExecutor()
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def _spin_until_stop(nodes: Sequence[Node], stop: StopRequest, executor: Any) -> Spin:
+    """Spin ``nodes`` on ``executor`` until a stop is requested; return the spin function."""
     hooked = [h for h in (_hook(node, 'on_stop_signal') for node in nodes) if h is not None]
     for node in nodes:
         executor.add_node(node)
