@@ -173,6 +173,8 @@ def served() -> Any:
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     client = FoxgloveClient(server.port)
+    # the reader thread takes serverInfo, the server's first message, as it comes
+    assert wait_for(lambda: bool(client.server_info), 30.0), 'no serverInfo'
     yield server, graph, client
     running.clear()
     thread.join()
