@@ -7,7 +7,7 @@ SOURCES := setup.py setup.cfg package.xml requirements.txt $(wildcard config/*.y
              config/foxglove/*.json) \
            $(shell find engraver_ros -name '*.py' 2>/dev/null)
 
-.PHONY: install test run bench paper lint clean
+.PHONY: install test run bench paper lint msgtypes clean
 
 ## install: create .venv and install the pinned dependencies and this package
 install: $(STAMP)
@@ -68,6 +68,15 @@ lint: install
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements-dev.txt
 	$(BIN)/ruff check engraver_ros test examples
 	$(BIN)/mypy engraver_ros
+
+## msgtypes: write engraver_ros/msgtypes.py again, the graph's message types as rosbags'
+## code generator writes them from its Jazzy store (after a change of the graph's topics
+## or of rosbags)
+msgtypes: install
+	$(BIN)/python -c 'from engraver_ros.contract import msgtypes_source; \
+	  from engraver_ros.nodes.topics import TOPIC_TYPES; \
+	  print(msgtypes_source(TOPIC_TYPES.values()), end="")' > engraver_ros/msgtypes.py.new
+	mv engraver_ros/msgtypes.py.new engraver_ros/msgtypes.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -9,8 +9,9 @@ from typing import Any
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import Writer, WriterError
 
+from ..contract import typestore_of
 from .errors import BagError
-from .metadata import BAG_VERSION, STORAGES, typestore, write_provisional_metadata
+from .metadata import BAG_VERSION, STORAGES, write_provisional_metadata
 
 __all__ = ['BagWriter']
 
@@ -135,7 +136,7 @@ class BagWriter:
         try:
             if connection is None:
                 connection = self._writer.add_connection(
-                    topic, msgtype, typestore=typestore(),
+                    topic, msgtype, typestore=typestore_of(msgtype),
                     offered_qos_profiles=list(offered_qos))
                 self._connections[topic] = connection
                 self._counts[topic] = 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from functools import cache
 
-from ..contract import typestore
+from ..contract import typestore_of
 
 __all__ = ['MESSAGE_ENCODING', 'SCHEMA_ENCODING', 'UnknownTypeError', 'decode', 'ros2msg_schema']
 
@@ -27,7 +27,7 @@ def ros2msg_schema(msgtype: str) -> bytes:
     Raises:
         UnknownTypeError: the type store does not know ``msgtype``.
     """
-    store = typestore()
+    store = typestore_of(msgtype)
     if msgtype not in store.fielddefs:
         raise UnknownTypeError(f'no definition of message type {msgtype} (the bridge knows the '
                                'ROS 2 Jazzy standard messages)')
@@ -44,6 +44,6 @@ def decode(raw: bytes, msgtype: str) -> object:
     """
     ros2msg_schema(msgtype)  # an unknown type is named as such
     try:
-        return typestore().deserialize_cdr(raw, msgtype)
+        return typestore_of(msgtype).deserialize_cdr(raw, msgtype)
     except Exception as err:  # rosbags raises assorted errors for bytes that do not fit
         raise ValueError(f'not a CDR {msgtype}: {type(err).__name__}: {err}') from err

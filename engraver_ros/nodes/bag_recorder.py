@@ -30,7 +30,7 @@ from rosbags.interfaces import (
 import engraver_ros
 
 from .. import bag as bagfile
-from ..contract import NS_PER_S, BadMessage
+from ..contract import NS_PER_S, BadMessage, graph_typestore
 from ..core.parameter_files import REPLACEABLE
 from .custom_data import REPORTING_NODES, custom_data_of
 from .diagnostics import Diagnostics
@@ -362,7 +362,7 @@ class BagRecorder(Node, WithHooks):
     def _on_diagnostics(self, raw: bytes) -> None:
         """Keep the first report of the plant and the controller of what they run."""
         try:
-            msg: Any = bagfile.typestore().deserialize_cdr(
+            msg: Any = graph_typestore().deserialize_cdr(
                 raw, 'diagnostic_msgs/msg/DiagnosticArray')
         except Exception as err:  # rosbags raises several types on bad bytes
             self.diagnostics.receiving = ('/diagnostics', None)  # a refusal names the topic

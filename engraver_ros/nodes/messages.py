@@ -21,9 +21,9 @@ from ..contract import (
     JOINT_NAMES,
     TIP_JOINT,
     BadMessage,
+    graph_typestore,
     read_joint_values,
     stamp_ns,
-    typestore,
 )
 from ..core import TipSample
 from ..core.kernel import Vec
@@ -96,7 +96,7 @@ def nc_status_cdr(msg: DiagnosticArray) -> bytes:
     hold a former status's bytes and a run's bag would differ from a run's of the same
     statuses. rosbags' serializer writes zeros there.
     """
-    store = typestore()
+    store = graph_typestore()
     types = store.types
     header = types['std_msgs/msg/Header'](
         stamp=types['builtin_interfaces/msg/Time'](sec=msg.header.stamp.sec,

@@ -10,7 +10,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 
-from ..contract import BadMessage, typestore
+from ..contract import BadMessage, graph_typestore
 from .diagnostics import Diagnostics
 from .qos import qos_events
 
@@ -56,7 +56,7 @@ def subscribe_decoded(node: Node, topic: str, callback: Callable[[Any], None], q
     callback).
     """
     msgtype = TOPIC_TYPES[topic]
-    deserialize = typestore().deserialize_cdr
+    deserialize = graph_typestore().deserialize_cdr
     found = getattr(node, 'diagnostics', None)
     diagnostics: Diagnostics | None = found if isinstance(found, Diagnostics) else None
 
