@@ -531,9 +531,9 @@ UNREACHABLE = """/**:
 
 def test_unreachable_references_are_reported_and_reject_exits_3(tmp_path: Path) -> None:
     """A 5 m circle: every reference is outside the workspace. The two policies' runs go
-    at once (each in its own domain; clamp's six nodes in one process, --composed, at a
-    third of the CPU): reject exits 3, clamp 0, each says why, and both bags are
-    complete."""
+    at once, each in its own domain, each with the six nodes in one process (--composed,
+    a third of the CPU; the policy is the inverse kinematics' alone): reject exits 3,
+    clamp 0, each says why, and both bags are complete."""
     scenario = tmp_path / 'unreachable.yaml'
     scenario.write_text(UNREACHABLE)
     procs = {}
@@ -544,7 +544,7 @@ def test_unreachable_references_are_reported_and_reject_exits_3(tmp_path: Path) 
             [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
              '--params-file', 'computed_torque.yaml', '--params-file', str(ik),
              '--output-dir', str(tmp_path), '--name', policy, '--quiet', '--timeout-s', '120',
-             *(['--composed'] if policy == 'clamp' else [])],
+             '--composed'],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             env=isolated_env(unique_domain()), cwd=REPO)
     outs = {policy: proc.communicate(timeout=180) for policy, proc in procs.items()}
