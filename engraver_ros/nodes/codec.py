@@ -20,7 +20,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
-__all__ = ['JointStateCodec', 'NotThisLayout', 'decode_clock', 'encode_clock']
+__all__ = ['JointStateCodec', 'NotThisLayout', 'StampedCodec', 'decode_clock', 'encode_clock']
 
 #: The encapsulation header of little-endian plain CDR.
 CDR_LE = b'\x00\x01\x00\x00'
@@ -184,6 +184,37 @@ class JointStateCodec:
         return sec * 1_000_000_000 + nsec, out[0], out[1], out[2]
 
 
+class StampedCodec:
+    """A message of a header with a fixed frame followed by float64 fields only:
+    geometry_msgs WrenchStamped (force, then torque: 6 values), Vector3Stamped (3),
+    PoseStamped (position, then orientation x, y, z, w: 7).
+
+    Args:
+        frame_id: the header's frame.
+        count: the number of float64 values after the header.
+    """
+
+    def __init__(self, frame_id: str, count: int) -> None:
+        frame = _string(frame_id, 8)
+        self._frame_end = 8 + len(frame)  # data offset after the frame string
+        self._middle = frame + b'\x00' * _pad(self._frame_end, 8)
+        self._values = struct.Struct(f'<{count}d')
+
+    def padding(self) -> list[int]:
+        """Byte offsets (in the whole message) of the alignment padding: zero here."""
+        return list(range(4 + self._frame_end, 4 + 8 + len(self._middle)))
+
+    def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        """The message's CDR bytes, stamped ``stamp_ns`` [ns].
+
+        Raises:
+            struct.error: not ``count`` values.
+        """
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return CDR_LE + _STAMP.pack(sec, nsec) + self._middle + self._values.pack(*values)
+
+
+_STAMP = struct.Struct('<iI')
 _CLOCK = struct.Struct('<4siI')
 
 

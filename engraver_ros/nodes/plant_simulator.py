@@ -21,17 +21,18 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from ..contract import BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
+from ..contract import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns, step_of, step_stamp
 from ..core import Kinematics, PlantDivergedError, make_disturbance
 from ..core.cutter import CutAlarm, CutRun
 from ..core.kernel import Vec
-from ..core.machine_kinematics import cut_axis
+from ..core.machine_kinematics import cut_axis, tool_quaternion
 from ..core.machine_plant import Vec5, make_machine_plant
 from ..core.stats import LoopStats
 from ..viz.surface import surface_markers
+from .codec import JointStateCodec, StampedCodec, encode_clock
 from .custom_data import plant_report
 from .diagnostics import Diagnostics
-from .messages import joint_state, pose_msg, read_push, wrench_msg
+from .messages import WORLD_FRAME, read_push
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .plant_scenario import declare_disturbance_spec, declare_workpiece, program_cut
 from .program_status import ProgramLines, read_nc_status
@@ -119,10 +120,9 @@ class PlantSimulator(Node, WithHooks):
         subscribe_decoded(self, 'disturbance/wrench', self.on_wrench, PUSH_QOS,
                           self.diagnostics.drop)
         self.stats = LoopStats()
-        # messages filled in place each step (no construction on the critical path)
-        self._msgs: tuple[Any, Any, Any, Any] = (
-            joint_state(0), Clock(), pose_msg(0, (0.0, 0.0, 0.0), 0.0, 0.0),
-            wrench_msg(0, (0.0, 0.0, 0.0), 'tool_tip'))
+        # a step's messages packed as CDR bytes (rclpy's conversion is off the critical path)
+        self._state_cdr, self._tip_cdr = JointStateCodec(JOINT_NAMES), StampedCodec(WORLD_FRAME, 7)
+        self._wrench_cdr = StampedCodec('tool_tip', 6)  # force, no torque
         self.published_wall: dict[int, float] = {}
         self.external: Vec = (0.0, 0.0, 0.0)
         self.external_until = -1
@@ -327,19 +327,17 @@ class PlantSimulator(Node, WithHooks):
                 return
             force = [force[0] + chip[0], force[1] + chip[1], force[2] + chip[2]]
             assert self.pub_cut is not None
-            self.pub_cut.publish(wrench_msg(stamp, chip, 'tool_tip'))
+            self.pub_cut.publish(self._wrench_cdr.encode(stamp, (*chip, 0.0, 0.0, 0.0)))
             if k % self.surface_every == 0:
                 self.publish_surface(stamp)
         self.step_force = force
         # joint_states first: it is the controller's trigger, the rest is off the critical path
-        self.pub_state.publish(joint_state(stamp, positions, rates, self.plant.applied_efforts,
-                                           msg=self._msgs[0]))
-        clock = self._msgs[1]
-        clock.clock.sec, clock.clock.nanosec = stamp // 1_000_000_000, stamp % 1_000_000_000
-        self.pub_clock.publish(clock)
+        self.pub_state.publish(self._state_cdr.encode(stamp, positions, rates,
+                                                      self.plant.applied_efforts))
+        self.pub_clock.publish(encode_clock(stamp))
         tip, alpha, beta = pose or self.plant.tool_pose_values()
-        self.pub_tip.publish(pose_msg(stamp, tip, alpha, beta, msg=self._msgs[2]))
-        self.pub_dist.publish(wrench_msg(stamp, force, 'tool_tip', msg=self._msgs[3]))
+        self.pub_tip.publish(self._tip_cdr.encode(stamp, (*tip, *tool_quaternion(alpha, beta))))
+        self.pub_dist.publish(self._wrench_cdr.encode(stamp, (*force, 0.0, 0.0, 0.0)))
         self.published_wall[stamp] = sampled_wall
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
         self.waiting_since = time.monotonic()

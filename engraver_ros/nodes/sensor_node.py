@@ -62,12 +62,13 @@ from ..core.machine_kinematics import MachineKinematics
 from ..core.sensors import SensorChannel, decimation
 from ..viz.geometry import machine_geometry
 from ..viz.markers import PathTrail, machine_markers
+from .codec import JointStateCodec, StampedCodec
 from .diagnostics import Diagnostics
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import DATA_QOS, READER_QOS
 from .readers import ReadersGate, has_publisher
 from .runner import WithHooks, run_node
-from .stamps import StampGate, to_time
+from .stamps import StampGate
 from .topics import subscribe_decoded
 
 __all__ = ['FORCE_STREAMS', 'MAX_BUFFERED_REFERENCES', 'SensorNode', 'main']
@@ -118,20 +119,14 @@ class SensorNode(Node, WithHooks):
             self.destroy_node()
             raise
 
-        self._wrench_msgs: list[WrenchStamped] = []
-        self._wrench_pubs: list[Publisher] = []
-        for name in ROD_NAMES:
-            msg = WrenchStamped()
-            msg.header.frame_id = name
-            self._wrench_msgs.append(msg)
-            self._wrench_pubs.append(self.create_publisher(
-                WrenchStamped, f'sensors/{name}/wrench', DATA_QOS))
-        self._disp_msg = Vector3Stamped()
-        self._disp_msg.header.frame_id = BASE_FRAME
+        # the readings packed as CDR bytes (no rclpy message conversion a step)
+        self._wrench_cdrs = [StampedCodec(name, 6) for name in ROD_NAMES]  # force, torque
+        self._wrench_pubs: list[Publisher] = [self.create_publisher(
+            WrenchStamped, f'sensors/{name}/wrench', DATA_QOS) for name in ROD_NAMES]
+        self._disp_cdr = StampedCodec(BASE_FRAME, 3)
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
                                                DATA_QOS)
-        self._encoder_msg = JointState()
-        self._encoder_msg.name = list(GANTRY_NAMES)
+        self._encoder_cdr = JointStateCodec(GANTRY_NAMES)
         self._encoder_pub = self.create_publisher(JointState, 'sensors/gantry_encoders',
                                                   DATA_QOS)
         self._marker_pub = self.create_publisher(MarkerArray, 'machine/markers',
@@ -251,18 +246,13 @@ class SensorNode(Node, WithHooks):
         self.diagnostics.stamp = stamp
         if not self._output_step(stamp):
             return
-        time = to_time(stamp)
-        for value, channel, out, pub in zip(efforts[2:], self.force_channels,
-                                            self._wrench_msgs, self._wrench_pubs, strict=True):
-            out.header.stamp = time
-            out.wrench.force.z = channel.read(value)
-            pub.publish(out)
+        for value, channel, codec, pub in zip(efforts[2:], self.force_channels,
+                                              self._wrench_cdrs, self._wrench_pubs, strict=True):
+            pub.publish(codec.encode(stamp, (0.0, 0.0, channel.read(value), 0.0, 0.0, 0.0)))
         self.diagnostics.count('published_wrenches', len(self._wrench_pubs))
-        encoders = self._encoder_msg
-        encoders.header.stamp = time
-        encoders.position = [channel.read(value) for value, channel
-                             in zip(positions[:2], self.encoder_channels, strict=True)]
-        self._encoder_pub.publish(encoders)
+        self._encoder_pub.publish(self._encoder_cdr.encode(stamp, [
+            channel.read(value)
+            for value, channel in zip(positions[:2], self.encoder_channels, strict=True)]))
         self.diagnostics.count('published_encoders')
         if self._marker_step(stamp):
             self._publish_markers(stamp, positions)
@@ -404,13 +394,10 @@ class SensorNode(Node, WithHooks):
                          'displacement output for them)')
 
     def _publish_displacement(self, stamp: int, point: Point, reference: Point) -> None:
-        out = self._disp_msg
-        out.header.stamp = to_time(stamp)
         cx, cy, cz = self.displacement_channels
         dx, dy, dz = point[0] - reference[0], point[1] - reference[1], point[2] - reference[2]
-        v = out.vector
-        v.x, v.y, v.z = cx.read(dx), cy.read(dy), cz.read(dz)
-        self._disp_pub.publish(out)
+        self._disp_pub.publish(self._disp_cdr.encode(stamp, (cx.read(dx), cy.read(dy),
+                                                             cz.read(dz))))
         self.diagnostics.count('published_displacements')
         if not self._started:
             self._started = True

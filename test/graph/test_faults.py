@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -387,7 +387,7 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
     scenario = write_scenario(tmp_path)
     proc = start_bringup(tmp_path, 'injected', isolated_env(domain), scenario)
     far = round(FAR_S * 1e9)
-    with watching(domain) as (ctx, ex, watch):
+    with watching(domain) as (ctx, ex, _):
         inj = Node('injector', context=ctx)
         ex.add_node(inj)
         pubs = {t: inj.create_publisher(m, t, q) for t, m, q in (
@@ -397,10 +397,16 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
             ('rod_forces/command', JointState, DATA_QOS),
             ('/clock', Clock, DATA_QOS),
             ('disturbance/wrench', WrenchStamped, 10))}
-        assert spin_until(ex, lambda: watch.sim_time_s >= 0.1, timeout_s=90.0)
+        # matched while the graph starts, and the injection at once after 0.1 s of the
+        # run (the tips, a step each, not the 2 Hz status): the NaN reference's step must
+        # still be ahead of the trajectory generator's
         assert spin_until(ex, lambda: all(p.get_subscription_count() > 0
-                                          for p in pubs.values()))
+                                          for p in pubs.values()), timeout_s=90.0)
+        tip = [-1]
+        inj.create_subscription(PoseStamped, 'tip/state', lambda m: tip.__setitem__(
+            0, stamp_ns(m.header.stamp)), 10)
         seen = watch_steps(inj, far)
+        assert spin_until(ex, lambda: tip[0] >= 100_000_000, timeout_s=90.0)
         plant = node_pids(str(scenario))['plant_simulator']
         home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
         sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))

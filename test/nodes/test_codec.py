@@ -7,12 +7,19 @@ import struct
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from engraver_ros.contract import GANTRY_NAMES, JOINT_NAMES
-from engraver_ros.nodes.codec import JointStateCodec, NotThisLayout, decode_clock, encode_clock
+from engraver_ros.nodes.codec import (
+    JointStateCodec,
+    NotThisLayout,
+    StampedCodec,
+    decode_clock,
+    encode_clock,
+)
 from engraver_ros.nodes.messages import joint_state
 
 RNG = np.random.default_rng(11)
@@ -104,3 +111,45 @@ def test_clock_bytes_are_rclpys() -> None:
     with pytest.raises(NotThisLayout):
         decode_clock(b'\x00\x00\x00\x00\x01\x00\x00\x00\x02\x00\x00\x00')
 
+
+
+@pytest.mark.parametrize('frame', ['', 'world', 'rod_1', 'tool_tip', 'base_link'])
+def test_stamped_bytes_are_rclpys(frame: str) -> None:
+    """WrenchStamped, Vector3Stamped and PoseStamped: the header, then their doubles."""
+    for count, make in ((6, wrench_of), (3, vector_of), (7, pose_of)):
+        codec = StampedCodec(frame, count)
+        for _ in range(20):
+            stamp = random_stamp()
+            values = RNG.normal(0.0, 1e3, count).tolist()
+            values[:1] = [-0.0]
+            msg = make(values)
+            msg.header.frame_id = frame
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+            ours = codec.encode(stamp, values)
+            same_bytes(ours, rclpy_bytes(msg), codec.padding())
+            back = deserialize_message(ours, type(msg))
+            assert back.header.frame_id == frame
+            assert (back.header.stamp.sec, back.header.stamp.nanosec) == divmod(stamp, 10**9)
+            same_bytes(ours, rclpy_bytes(back), codec.padding())  # bit for bit (-0.0 too)
+    with pytest.raises(struct.error):
+        StampedCodec('world', 3).encode(0, [1.0, 2.0])
+
+
+def wrench_of(v: list[float]) -> WrenchStamped:
+    msg = WrenchStamped()
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = v
+    return msg
+
+
+def vector_of(v: list[float]) -> Vector3Stamped:
+    msg = Vector3Stamped()
+    msg.vector.x, msg.vector.y, msg.vector.z = v
+    return msg
+
+
+def pose_of(v: list[float]) -> PoseStamped:
+    msg = PoseStamped()
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = v
+    return msg
