@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
+from typing import Any
 
-__all__ = ['JointStateCodec', 'NotThisLayout', 'StampedCodec', 'decode_clock', 'encode_clock']
+__all__ = ['FixedCodec', 'JointStateCodec', 'NotThisLayout', 'decode_clock', 'encode_clock',
+           'joint_trajectory_codec', 'stamped_codec', 'tip_reference_codec']
 
 #: The encapsulation header of little-endian plain CDR.
 CDR_LE = b'\x00\x01\x00\x00'
@@ -184,34 +186,103 @@ class JointStateCodec:
         return sec * 1_000_000_000 + nsec, out[0], out[1], out[2]
 
 
-class StampedCodec:
-    """A message of a header with a fixed frame followed by float64 fields only:
-    geometry_msgs WrenchStamped (force, then torque: 6 values), Vector3Stamped (3),
-    PoseStamped (position, then orientation x, y, z, w: 7).
+class FixedCodec:
+    """A message whose bytes are fixed but for its header stamp and runs of float64 values:
+    the parts after the stamp in field order, each ``('string', text)``,
+    ``('count', n)`` (a sequence's uint32 length), ``('int32', v)``, ``('uint32', v)`` or
+    ``('doubles', n)`` (n values, given at each encode).
 
     Args:
-        frame_id: the header's frame.
-        count: the number of float64 values after the header.
+        parts: the layout after the header stamp.
     """
 
-    def __init__(self, frame_id: str, count: int) -> None:
-        frame = _string(frame_id, 8)
-        self._frame_end = 8 + len(frame)  # data offset after the frame string
-        self._middle = frame + b'\x00' * _pad(self._frame_end, 8)
-        self._values = struct.Struct(f'<{count}d')
+    def __init__(self, *parts: tuple[str, Any]) -> None:
+        fmt, chunk, offset = '<iI', b'', 8
+        self._consts: list[bytes] = []
+        self._runs: list[int] = []
+        self._padding: list[int] = []
+
+        def pad(align: int) -> bytes:
+            nonlocal offset
+            n = _pad(offset, align)
+            self._padding.extend(range(4 + offset, 4 + offset + n))
+            offset += n
+            return b'\x00' * n
+
+        for kind, arg in parts:
+            if kind == 'doubles':
+                chunk += pad(8)
+                fmt += f'{len(chunk)}s{arg}d'
+                self._consts.append(chunk)
+                self._runs.append(int(arg))
+                chunk, offset = b'', offset + 8 * int(arg)
+                continue
+            chunk += pad(4)
+            if kind == 'string':
+                raw = str(arg).encode() + b'\x00'
+                body = struct.pack('<I', len(raw)) + raw
+            elif kind in ('count', 'uint32'):
+                body = struct.pack('<I', int(arg))
+            elif kind == 'int32':
+                body = struct.pack('<i', int(arg))
+            else:
+                raise ValueError(f'FixedCodec: unknown part {kind!r}')
+            chunk += body
+            offset += len(body)
+        if chunk:
+            fmt += f'{len(chunk)}s'
+        self._tail = chunk
+        self._struct = struct.Struct(fmt)
+        self.count = sum(self._runs)
 
     def padding(self) -> list[int]:
         """Byte offsets (in the whole message) of the alignment padding: zero here."""
-        return list(range(4 + self._frame_end, 4 + 8 + len(self._middle)))
+        return list(self._padding)
 
     def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
-        """The message's CDR bytes, stamped ``stamp_ns`` [ns].
+        """The message's CDR bytes, stamped ``stamp_ns`` [ns], with ``values`` (every run's,
+        in order).
 
         Raises:
-            struct.error: not ``count`` values.
+            ValueError: not ``count`` values.
         """
+        if len(values) != self.count:
+            raise ValueError(f'{self.count} values needed, got {len(values)}')
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        return CDR_LE + _STAMP.pack(sec, nsec) + self._middle + self._values.pack(*values)
+        args: list[Any] = [sec, nsec]
+        at = 0
+        for const, n in zip(self._consts, self._runs, strict=True):
+            args.append(const)
+            args.extend(values[at:at + n])
+            at += n
+        if self._tail:
+            args.append(self._tail)
+        return CDR_LE + self._struct.pack(*args)
+
+
+def stamped_codec(frame_id: str, count: int) -> FixedCodec:
+    """A header with ``frame_id`` followed by ``count`` float64 fields: geometry_msgs
+    WrenchStamped (force, then torque: 6), Vector3Stamped (3), PoseStamped (position,
+    then orientation x, y, z, w: 7)."""
+    return FixedCodec(('string', frame_id), ('doubles', count))
+
+
+def joint_trajectory_codec(names: Sequence[str]) -> FixedCodec:
+    """trajectory_msgs/JointTrajectory of one point with ``names`` (frame ''): positions,
+    velocities and accelerations, one value per name each; no effort; time_from_start 0."""
+    n = len(names)
+    return FixedCodec(('string', ''), ('count', n), *(('string', name) for name in names),
+                      ('count', 1), ('count', n), ('doubles', n), ('count', n), ('doubles', n),
+                      ('count', n), ('doubles', n), ('count', 0), ('int32', 0), ('uint32', 0))
+
+
+def tip_reference_codec(frame_id: str, joint: str) -> FixedCodec:
+    """trajectory_msgs/MultiDOFJointTrajectory of one point of ``joint`` in ``frame_id``:
+    its transform (translation, rotation x, y, z, w), velocity and acceleration twists
+    (linear, angular): 19 values; time_from_start 0."""
+    return FixedCodec(('string', frame_id), ('count', 1), ('string', joint), ('count', 1),
+                      ('count', 1), ('doubles', 7), ('count', 1), ('doubles', 6),
+                      ('count', 1), ('doubles', 6), ('int32', 0), ('uint32', 0))
 
 
 _STAMP = struct.Struct('<iI')

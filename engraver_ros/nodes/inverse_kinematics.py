@@ -9,12 +9,13 @@ import numpy as np
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from ..contract import BadMessage
+from ..contract import JOINT_NAMES, BadMessage
 from ..core import Kinematics, WorkspaceError
 from ..core.kernel import Vec
 from ..core.machine_kinematics import MachineKinematics
+from .codec import joint_trajectory_codec
 from .diagnostics import Diagnostics
-from .messages import ToolTilts, joint_reference_msg, read_tool_reference, tool_tilts
+from .messages import ToolTilts, read_tool_reference, tool_tilts
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import READER_QOS, REFERENCE_QOS
 from .readers import ReadersGate
@@ -73,7 +74,7 @@ class InverseKinematics(Node, WithHooks):
         home_tip: Vec = tuple(kin.pose_to_tip(kin.home_pose()).tolist())
         self.last: Held = (home_tip, None if self.kinematics_mode == 'head_only'
                            else (0.0, 0.0))
-        self._msg = joint_reference_msg(0, (_ZERO5, _ZERO5, _ZERO5))  # filled in place
+        self._codec = joint_trajectory_codec(JOINT_NAMES)  # packed as CDR bytes a step
         self.gate = StampGate('tip/reference', self.rate_hz, declare_stamp_window(self))
         #: references converted before the readers matched: (stamp, motion), in order
         self.held: list[tuple[int, tuple[Any, Any, Any]]] | None = []
@@ -90,7 +91,7 @@ class InverseKinematics(Node, WithHooks):
         """Publish what was kept (once the readers have matched)."""
         held, self.held = self.held or [], None
         for stamp, motion in held:
-            self.publisher.publish(joint_reference_msg(stamp, motion, msg=self._msg))
+            self.publisher.publish(self._codec.encode(stamp, [*motion[0], *motion[1], *motion[2]]))
         self.diagnostics.set('OK', f'converting tip/reference (unreachable: {self.policy}, '
                              f'kinematics {self.kinematics_mode}); '
                              f'{self.publisher.get_subscription_count()} reader(s)')
@@ -98,7 +99,7 @@ class InverseKinematics(Node, WithHooks):
     def send(self, stamp: int, motion: tuple[Any, Any, Any]) -> None:
         """Publish a joint reference, or keep it until the readers are there."""
         if self.held is None:
-            self.publisher.publish(joint_reference_msg(stamp, motion, msg=self._msg))
+            self.publisher.publish(self._codec.encode(stamp, [*motion[0], *motion[1], *motion[2]]))
         else:
             pos, vel, acc = (tuple(float(v) for v in m) for m in motion)
             self.held.append((stamp, (pos, vel, acc)))

@@ -46,6 +46,7 @@ __all__ = [
     'read_tool_reference',
     'read_wrench',
     'tip_reference_msg',
+    'tip_reference_values',
     'tool_tilts',
     'wrench_msg',
 ]
@@ -138,26 +139,31 @@ def tip_reference_msg(stamp: int, sample: TipSample,
         msg.header.frame_id = WORLD_FRAME
         msg.joint_names = [TIP_JOINT]
         point = MultiDOFJointTrajectoryPoint()
-        tf = Transform()
-        tf.rotation.w = 1.0
-        point.transforms, point.velocities, point.accelerations = [tf], [Twist()], [Twist()]
+        point.transforms, point.velocities, point.accelerations = [Transform()], [Twist()], \
+            [Twist()]
         msg.points = [point]
     set_stamp(msg.header, stamp)
     point = msg.points[0]
     tf, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
-    t, v, a = tf.translation, vel.linear, acc.linear
-    t.x, t.y, t.z = (float(x) for x in sample.position)
-    v.x, v.y, v.z = (float(x) for x in sample.velocity)
-    a.x, a.y, a.z = (float(x) for x in sample.acceleration)
-    r = tf.rotation
-    if tilts is None:
-        r.x, r.y, r.z, r.w = 0.0, 0.0, 0.0, 1.0
-        vel.angular.x = vel.angular.y = acc.angular.x = acc.angular.y = 0.0
-    else:
-        r.x, r.y, r.z, r.w = tool_quaternion(float(tilts[0]), float(tilts[1]))
-        vel.angular.x, vel.angular.y = float(tilts[2]), float(tilts[3])
-        acc.angular.x, acc.angular.y = float(tilts[4]), float(tilts[5])
+    (tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x, tf.rotation.y,
+     tf.rotation.z, tf.rotation.w, vel.linear.x, vel.linear.y, vel.linear.z, vel.angular.x,
+     vel.angular.y, vel.angular.z, acc.linear.x, acc.linear.y, acc.linear.z, acc.angular.x,
+     acc.angular.y, acc.angular.z) = tip_reference_values(sample, tilts)
     return msg
+
+
+def tip_reference_values(sample: TipSample, tilts: ToolTilts | None = None) -> list[float]:
+    """tip/reference's 19 values in field order (as :func:`tip_reference_msg` fills them
+    and ``codec.tip_reference_codec`` packs them): the transform (the tip [m], the rotation
+    x, y, z, w), the velocity twist (the tip's [m/s]; alpha', beta', 0 [rad/s]), the
+    acceleration twist (likewise, [m/s^2], [rad/s^2])."""
+    p, v, a = (tuple(float(x) for x in vec)
+               for vec in (sample.position, sample.velocity, sample.acceleration))
+    if tilts is None:
+        return [*p, 0.0, 0.0, 0.0, 1.0, *v, 0.0, 0.0, 0.0, *a, 0.0, 0.0, 0.0]
+    q = tool_quaternion(float(tilts[0]), float(tilts[1]))
+    return [*p, *q, *v, float(tilts[2]), float(tilts[3]), 0.0,
+            *a, float(tilts[4]), float(tilts[5]), 0.0]
 
 
 #: The orientation part of a tip/reference: quaternion (x, y, z, w), tilt rates and

@@ -29,7 +29,7 @@ from ..core.machine_kinematics import cut_axis, tool_quaternion
 from ..core.machine_plant import Vec5, make_machine_plant
 from ..core.stats import LoopStats
 from ..viz.surface import surface_markers
-from .codec import JointStateCodec, StampedCodec, encode_clock
+from .codec import JointStateCodec, encode_clock, stamped_codec
 from .custom_data import plant_report
 from .diagnostics import Diagnostics
 from .messages import WORLD_FRAME, read_push
@@ -121,8 +121,8 @@ class PlantSimulator(Node, WithHooks):
                           self.diagnostics.drop)
         self.stats = LoopStats()
         # a step's messages packed as CDR bytes (rclpy's conversion is off the critical path)
-        self._state_cdr, self._tip_cdr = JointStateCodec(JOINT_NAMES), StampedCodec(WORLD_FRAME, 7)
-        self._wrench_cdr = StampedCodec('tool_tip', 6)  # force, no torque
+        self._state_cdr, self._tip_cdr = JointStateCodec(JOINT_NAMES), stamped_codec(WORLD_FRAME, 7)
+        self._wrench_cdr = stamped_codec('tool_tip', 6)  # force, no torque
         self.published_wall: dict[int, float] = {}
         self.external: Vec = (0.0, 0.0, 0.0)
         self.external_until = -1

@@ -62,7 +62,7 @@ from ..core.machine_kinematics import MachineKinematics
 from ..core.sensors import SensorChannel, decimation
 from ..viz.geometry import machine_geometry
 from ..viz.markers import PathTrail, machine_markers
-from .codec import JointStateCodec, StampedCodec
+from .codec import JointStateCodec, stamped_codec
 from .diagnostics import Diagnostics
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import DATA_QOS, READER_QOS
@@ -120,10 +120,10 @@ class SensorNode(Node, WithHooks):
             raise
 
         # the readings packed as CDR bytes (no rclpy message conversion a step)
-        self._wrench_cdrs = [StampedCodec(name, 6) for name in ROD_NAMES]  # force, torque
+        self._wrench_cdrs = [stamped_codec(name, 6) for name in ROD_NAMES]  # force, torque
         self._wrench_pubs: list[Publisher] = [self.create_publisher(
             WrenchStamped, f'sensors/{name}/wrench', DATA_QOS) for name in ROD_NAMES]
-        self._disp_cdr = StampedCodec(BASE_FRAME, 3)
+        self._disp_cdr = stamped_codec(BASE_FRAME, 3)
         self._disp_pub = self.create_publisher(Vector3Stamped, 'sensors/tip_displacement',
                                                DATA_QOS)
         self._encoder_cdr = JointStateCodec(GANTRY_NAMES)

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from ..contract import BadMessage, stamp_ns, step_of, step_stamp
+from ..contract import TIP_JOINT, BadMessage, stamp_ns, step_of, step_stamp
 from ..core import Kinematics, MachineParams, TipSample, Trajectory, make_trajectory
 from ..nc.planner import FEED_SCALE_RANGE
 from ..nc.run import (
@@ -24,8 +24,9 @@ from ..nc.run import (
     ProgramRun,
     load_program_run,
 )
+from .codec import tip_reference_codec
 from .diagnostics import Diagnostics
-from .messages import nc_status_cdr, nc_status_msg, tip_reference_msg
+from .messages import WORLD_FRAME, nc_status_cdr, nc_status_msg, tip_reference_values
 from .parameters import (
     declare,
     declare_machine,
@@ -180,7 +181,7 @@ class TrajectoryGenerator(Node, WithHooks):
                              f'x rate_hz ({window_s:g} s x {self.rate_hz:g} Hz) with a program: '
                              'nc/status comes once per batch of references')
         self.wall_origin: tuple[float, int] | None = None  # (wall time [s], sim step) pair
-        self._msg: MultiDOFJointTrajectory | None = None  # made once, then filled in place
+        self._codec = tip_reference_codec(WORLD_FRAME, TIP_JOINT)  # packed as CDR bytes
         self.next_step = 0
         # run-time parameters (feed_override, feed_hold): once every parameter is declared
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -229,14 +230,13 @@ class TrajectoryGenerator(Node, WithHooks):
                 tool = self.program.path.tool_sample(t)
                 assert tool.alpha is not None and tool.beta is not None
                 rates, accs = tool.tilt_rates, tool.tilt_accelerations
-                self._msg = tip_reference_msg(
-                    stamp, TipSample(t, tool.tip, tool.tip_velocity, tool.tip_acceleration),
-                    msg=self._msg, tilts=(tool.alpha, tool.beta, float(rates[0]),
-                                          float(rates[1]), float(accs[0]), float(accs[1])))
+                values = tip_reference_values(
+                    TipSample(t, tool.tip, tool.tip_velocity, tool.tip_acceleration),
+                    tilts=(tool.alpha, tool.beta, float(rates[0]), float(rates[1]),
+                           float(accs[0]), float(accs[1])))
             else:
-                sample = self.trajectory.sample(t)
-                self._msg = tip_reference_msg(stamp, sample, msg=self._msg)
-            self.publisher.publish(self._msg)
+                values = tip_reference_values(self.trajectory.sample(t))
+            self.publisher.publish(self._codec.encode(stamp, values))
             self.next_step += 1
             published = True
         if published and self.program is not None:

@@ -11,16 +11,26 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from engraver_ros.contract import GANTRY_NAMES, JOINT_NAMES
+from engraver_ros.contract import GANTRY_NAMES, JOINT_NAMES, TIP_JOINT
+from engraver_ros.core import TipSample
 from engraver_ros.nodes.codec import (
+    FixedCodec,
     JointStateCodec,
     NotThisLayout,
-    StampedCodec,
     decode_clock,
     encode_clock,
+    joint_trajectory_codec,
+    stamped_codec,
+    tip_reference_codec,
 )
-from engraver_ros.nodes.messages import joint_state
+from engraver_ros.nodes.messages import (
+    WORLD_FRAME,
+    joint_reference_msg,
+    joint_state,
+    tip_reference_msg,
+)
 
 RNG = np.random.default_rng(11)
 
@@ -117,7 +127,7 @@ def test_clock_bytes_are_rclpys() -> None:
 def test_stamped_bytes_are_rclpys(frame: str) -> None:
     """WrenchStamped, Vector3Stamped and PoseStamped: the header, then their doubles."""
     for count, make in ((6, wrench_of), (3, vector_of), (7, pose_of)):
-        codec = StampedCodec(frame, count)
+        codec = stamped_codec(frame, count)
         for _ in range(20):
             stamp = random_stamp()
             values = RNG.normal(0.0, 1e3, count).tolist()
@@ -131,8 +141,50 @@ def test_stamped_bytes_are_rclpys(frame: str) -> None:
             assert back.header.frame_id == frame
             assert (back.header.stamp.sec, back.header.stamp.nanosec) == divmod(stamp, 10**9)
             same_bytes(ours, rclpy_bytes(back), codec.padding())  # bit for bit (-0.0 too)
-    with pytest.raises(struct.error):
-        StampedCodec('world', 3).encode(0, [1.0, 2.0])
+    with pytest.raises(ValueError, match='3 values needed, got 2'):
+        stamped_codec('world', 3).encode(0, [1.0, 2.0])
+    with pytest.raises(ValueError, match="unknown part 'float32'"):
+        FixedCodec(('float32', 1))
+
+
+@pytest.mark.parametrize('names', [JOINT_NAMES, GANTRY_NAMES, ('rod_1',)])
+def test_joint_trajectory_bytes_are_rclpys(names: tuple[str, ...]) -> None:
+    """joint_reference: one point, positions, velocities, accelerations by name."""
+    codec = joint_trajectory_codec(names)
+    n = len(names)
+    for _ in range(20):
+        stamp = random_stamp()
+        ref = [RNG.normal(0.0, 1.0, n).tolist() for _ in range(3)]
+        msg = joint_reference_msg(stamp, (ref[0], ref[1], ref[2]))
+        msg.joint_names = list(names)
+        ours = codec.encode(stamp, [*ref[0], *ref[1], *ref[2]])
+        same_bytes(ours, rclpy_bytes(msg), codec.padding())
+        back = deserialize_message(ours, JointTrajectory)
+        assert list(back.joint_names) == list(names) and len(back.points) == 1
+        assert [list(back.points[0].positions), list(back.points[0].velocities),
+                list(back.points[0].accelerations)] == ref
+
+
+@pytest.mark.parametrize('tilted', [False, True])
+def test_tip_reference_bytes_are_rclpys(tilted: bool) -> None:
+    """tip/reference: the transform, then the velocity and acceleration twists."""
+    codec = tip_reference_codec(WORLD_FRAME, TIP_JOINT)
+    for _ in range(20):
+        stamp = random_stamp()
+        p, v, a = (RNG.normal(0.0, 1.0, 3) for _ in range(3))
+        tilts = tuple(RNG.normal(0.0, 0.2, 6).tolist()) if tilted else None
+        msg = tip_reference_msg(stamp, TipSample(0.0, p, v, a), tilts=tilts)
+        point = msg.points[0]
+        tf, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
+        values = [tf.translation.x, tf.translation.y, tf.translation.z, tf.rotation.x,
+                  tf.rotation.y, tf.rotation.z, tf.rotation.w, vel.linear.x, vel.linear.y,
+                  vel.linear.z, vel.angular.x, vel.angular.y, vel.angular.z, acc.linear.x,
+                  acc.linear.y, acc.linear.z, acc.angular.x, acc.angular.y, acc.angular.z]
+        ours = codec.encode(stamp, values)
+        same_bytes(ours, rclpy_bytes(msg), codec.padding())
+        back = deserialize_message(ours, MultiDOFJointTrajectory)
+        assert back.header.frame_id == WORLD_FRAME and list(back.joint_names) == [TIP_JOINT]
+        assert back.points[0].transforms[0].translation.x == p[0]
 
 
 def wrench_of(v: list[float]) -> WrenchStamped:
