@@ -260,7 +260,11 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
     proc = start_bringup(tmp_path, 'stopped', isolated_env(domain), scenario)
     stopped_at: dict[str, float] = {}
     with watching(domain) as (_, ex, watch):
-        assert spin_until(ex, lambda: watch.sim_time_s >= 0.05, timeout_s=90.0)
+        # /clock, not the 2 Hz status, which may show 0.05 s when the run is far on
+        clock = [0.0]
+        watch.node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
+            0, m.clock.sec + m.clock.nanosec * 1e-9), 10)
+        assert spin_until(ex, lambda: clock[0] >= 0.05, timeout_s=90.0)
         pids = node_pids(str(scenario))
         assert len(pids) == 6, pids
         # the controller, then the inverse kinematics (each halts the plant, at once or
@@ -272,7 +276,7 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
                       ('trajectory_generator', 'sensor_node', 'bag_recorder')):
             assert not watch.finished
             for name in group:
-                stopped_at[name] = watch.sim_time_s
+                stopped_at[name] = clock[0]
                 os.kill(pids[name], signal.SIGSTOP)
             wait(ex, 3.0)
             for name in group:

@@ -74,8 +74,9 @@ def clock_watch(ctx: Any, ex: Any) -> tuple[Any, list[float]]:
     node = Node('test_watch', context=ctx)
     ex.add_node(node)
     now = [0.0]
+    # the newest only: a loaded test process that took every tick fell seconds behind
     node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(
-        0, m.clock.sec + m.clock.nanosec * 1e-9), READER_QOS)
+        0, m.clock.sec + m.clock.nanosec * 1e-9), 1)
     return node, now
 
 
@@ -329,18 +330,24 @@ def test_the_paper_circle_program_runs_the_built_in_circle(tmp_path: Path) -> No
     assert 7.0 < (end - start) * 1e-9 < 7.2
 
 
-def set_remote(node: Any, ex: Any, target: str, name: str, value: Any) -> None:
-    """Set a parameter of another process's node through its set_parameters service."""
+def parameter_client(node: Any, ex: Any, target: str) -> Any:
+    """A client of another process's node's set_parameters service, once it is there."""
     from rcl_interfaces.srv import SetParameters
 
     client = node.create_client(SetParameters, f'/{target}/set_parameters')
-    assert spin_until(ex, client.service_is_ready, timeout_s=30.0)
+    assert spin_until(ex, client.service_is_ready, timeout_s=60.0)
+    return client
+
+
+def set_remote(client: Any, ex: Any, name: str, value: Any) -> None:
+    """Set a parameter through a :func:`parameter_client`, and wait for the answer."""
+    from rcl_interfaces.srv import SetParameters
+
     future = client.call_async(SetParameters.Request(
         parameters=[Parameter(name, value=value).to_parameter_msg()]))
     assert spin_until(ex, future.done, timeout_s=30.0)
     result = future.result()
     assert result is not None and result.results[0].successful, result
-    node.destroy_client(client)
 
 
 def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -> None:
@@ -354,21 +361,28 @@ def test_a_feed_override_and_a_hold_mid_run_move_the_run_s_end(tmp_path: Path) -
     with ros_context(domain) as (ctx, ex):
         node, now = clock_watch(ctx, ex)
         held = [0.0]  # sim time [s] of the first status that says held (0: none yet)
+        slowed = [False]  # a status at the overridden feed has come
 
         def on_status(msg: DiagnosticArray) -> None:
             values = {kv.key: kv.value for kv in msg.status[0].values}
+            slowed[0] = slowed[0] or values.get('feed_scale') == '0.5'
             if values.get('state') == 'held' and not held[0]:
                 held[0] = stamp_ns(msg.header.stamp) / 1e9
 
         node.create_subscription(DiagnosticArray, 'nc/status', on_status, LIVE_QOS)
+        # found while the graph starts: a discovery mid-run took longer, on a loaded
+        # machine, than the rest of a fast run
+        generator = parameter_client(node, ex, 'trajectory_generator')
         assert spin_until(ex, lambda: now[0] >= 0.3, timeout_s=120.0)
-        set_remote(node, ex, 'trajectory_generator', 'feed_override', 0.5)
-        assert spin_until(ex, lambda: now[0] >= 1.0, timeout_s=60.0)
-        set_remote(node, ex, 'trajectory_generator', 'feed_hold', True)
+        set_remote(generator, ex, 'feed_override', 0.5)
+        # the hold once the slower feed is on the path, not after a sim-time wait: a
+        # loaded test process answers late, and the program must still be running
+        assert spin_until(ex, lambda: slowed[0], timeout_s=60.0)
+        set_remote(generator, ex, 'feed_hold', True)
         # held however slowly the machine steps: on the program's own report, not a wait
         assert spin_until(ex, lambda: held[0] > 0.0 and now[0] >= held[0] + 0.2,
                           timeout_s=120.0)
-        set_remote(node, ex, 'trajectory_generator', 'feed_hold', False)
+        set_remote(generator, ex, 'feed_hold', False)
         node.destroy_node()
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
