@@ -83,6 +83,14 @@ DATA_TOPICS = ('/clock', '/joint_states', '/rod_forces/command', '/tip/state',
 PER_STEP = ('/joint_states', '/rod_forces/command', '/tip/state', '/disturbance/applied',
             '/sensors/rod_1/wrench', '/sensors/tip_displacement')
 
+#: The nodes whose drops of each injected topic the injection test counts.
+COUNTING_READERS = {'joint_states': ('controller', 'sensor_node'),
+                    'joint_reference': ('controller',),
+                    'tip/reference': ('inverse_kinematics',),
+                    'rod_forces/command': ('plant_simulator',),
+                    '/clock': ('trajectory_generator', 'bag_recorder'),
+                    'disturbance/wrench': ('plant_simulator',)}
+
 #: A flood's joint positions [m]: distinct from any state of the run.
 FLOOD_POSITIONS = [0.0, 0.0, 0.3, 0.3, 0.3]
 
@@ -401,11 +409,15 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
             ('rod_forces/command', JointState, DATA_QOS),
             ('/clock', Clock, DATA_QOS),
             ('disturbance/wrench', WrenchStamped, 10))}
-        # matched while the graph starts, and the injection at once after 0.1 s of the
-        # run (the tips, a step each, not the 2 Hz status): the NaN reference's step must
-        # still be ahead of the trajectory generator's
-        assert spin_until(ex, lambda: all(p.get_subscription_count() > 0
-                                          for p in pubs.values()), timeout_s=90.0)
+        # matched while the graph starts, each topic's counting readers known (their
+        # control-path readers are volatile: a sample written before they match never
+        # reaches them), and the injection at once after 0.1 s of the run (the tips, a
+        # step each, not the 2 Hz status): the NaN reference's step must still be ahead
+        # of the trajectory generator's
+        assert spin_until(ex, lambda: all(
+            set(names) <= {i.node_name for i in inj.get_subscriptions_info_by_topic(t)}
+            and pubs[t].get_subscription_count() >= len(names)
+            for t, names in COUNTING_READERS.items()), timeout_s=90.0)
         tip = [-1]
         inj.create_subscription(PoseStamped, 'tip/state', lambda m: tip.__setitem__(
             0, stamp_ns(m.header.stamp)), 10)
