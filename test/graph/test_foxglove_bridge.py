@@ -164,7 +164,11 @@ def test_clients_decode_with_the_advertised_schemas_what_the_bag_holds(
             store, msgtype = schema_store(channel), channel['schemaName']
             recorded = bag_raw(bag, topic)
             got = client.messages[topic]
-            assert len(got) >= 10, (topic, len(got))
+            # every message from the client's first on, none lost, none doubled (how many
+            # depends on when the bridge's niced reader joined the run, not on a count)
+            stamps = [msg_stamp(store.deserialize_cdr(raw, msgtype)) for _, raw in got]
+            assert stamps and stamps == [s for s in sorted(recorded) if s >= stamps[0]], \
+                (topic, len(stamps))
             for _, raw in got:
                 msg = store.deserialize_cdr(raw, msgtype)
                 stamp = msg_stamp(msg)
