@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -399,7 +399,7 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
     scenario = write_scenario(tmp_path)
     proc = start_bringup(tmp_path, 'injected', isolated_env(domain), scenario)
     far = round(FAR_S * 1e9)
-    with watching(domain) as (ctx, ex, _):
+    with watching(domain) as (ctx, ex, watch):
         inj = Node('injector', context=ctx)
         ex.add_node(inj)
         pubs = {t: inj.create_publisher(m, t, q) for t, m, q in (
@@ -409,20 +409,24 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
             ('rod_forces/command', JointState, DATA_QOS),
             ('/clock', Clock, DATA_QOS),
             ('disturbance/wrench', WrenchStamped, 10))}
-        # matched while the graph starts, each topic's counting readers known (their
-        # control-path readers are volatile: a sample written before they match never
-        # reaches them), and the injection at once after 0.1 s of the run (the tips, a
-        # step each, not the 2 Hz status): the NaN reference's step must still be ahead
-        # of the trajectory generator's
+        # the plant's status showing 0.1 s: the niced readers have taken genuine stamps by
+        # then (one that has accepted none would take a far-future stamp as its first)
+        assert spin_until(ex, lambda: watch.sim_time_s >= 0.1, timeout_s=90.0)
+        # each topic's counting readers matched: a volatile control-path reader never
+        # gets a sample written before it matched
         assert spin_until(ex, lambda: all(
             set(names) <= {i.node_name for i in inj.get_subscriptions_info_by_topic(t)}
             and pubs[t].get_subscription_count() >= len(names)
-            for t, names in COUNTING_READERS.items()), timeout_s=90.0)
-        tip = [-1]
-        inj.create_subscription(PoseStamped, 'tip/state', lambda m: tip.__setitem__(
-            0, stamp_ns(m.header.stamp)), 10)
+            for t, names in COUNTING_READERS.items()), timeout_s=30.0)
+        # the NaN reference ahead of the generator's newest (its lead, refilled by half)
+        newest = [-1]
+        inj.create_subscription(MultiDOFJointTrajectory, 'tip/reference', lambda m: (
+            newest.__setitem__(0, max(newest[0], stamp_ns(m.header.stamp)))),
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         seen = watch_steps(inj, far)
-        assert spin_until(ex, lambda: tip[0] >= 100_000_000, timeout_s=90.0)
+        assert spin_until(ex, lambda: newest[0] >= 0, timeout_s=30.0)
+        nan_step = step_of(newest[0], 1000.0) + 300
+        assert nan_step < STEPS, f'the run was near its end (NaN step {nan_step})'
         plant = node_pids(str(scenario))['plant_simulator']
         home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
         sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))
@@ -430,8 +434,7 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
         pubs['joint_states'].publish(joint_state(far, home, [0.0] * 5, [0.0] * 5))
         pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 5, [0.0] * 5)))
         pubs['tip/reference'].publish(tip_reference_msg(far, sample))
-        # far enough ahead that the IK has not had the genuine reference of that step
-        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(STEPS - 100, 1000.0),
+        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(nan_step, 1000.0),
                                                         nan_sample))
         pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 5))
         pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
