@@ -285,7 +285,6 @@ def tip_reference_codec(frame_id: str, joint: str) -> FixedCodec:
                       ('count', 1), ('doubles', 6), ('int32', 0), ('uint32', 0))
 
 
-_STAMP = struct.Struct('<iI')
 _CLOCK = struct.Struct('<4siI')
 
 

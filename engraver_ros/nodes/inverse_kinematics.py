@@ -91,15 +91,19 @@ class InverseKinematics(Node, WithHooks):
         """Publish what was kept (once the readers have matched)."""
         held, self.held = self.held or [], None
         for stamp, motion in held:
-            self.publisher.publish(self._codec.encode(stamp, [*motion[0], *motion[1], *motion[2]]))
+            self._publish(stamp, motion)
         self.diagnostics.set('OK', f'converting tip/reference (unreachable: {self.policy}, '
                              f'kinematics {self.kinematics_mode}); '
                              f'{self.publisher.get_subscription_count()} reader(s)')
 
+    def _publish(self, stamp: int, motion: tuple[Any, Any, Any]) -> None:
+        pos, vel, acc = motion
+        self.publisher.publish(self._codec.encode(stamp, [*pos, *vel, *acc]))
+
     def send(self, stamp: int, motion: tuple[Any, Any, Any]) -> None:
         """Publish a joint reference, or keep it until the readers are there."""
         if self.held is None:
-            self.publisher.publish(self._codec.encode(stamp, [*motion[0], *motion[1], *motion[2]]))
+            self._publish(stamp, motion)
         else:
             pos, vel, acc = (tuple(float(v) for v in m) for m in motion)
             self.held.append((stamp, (pos, vel, acc)))

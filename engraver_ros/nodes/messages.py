@@ -40,6 +40,7 @@ __all__ = [
     'nc_status_msg',
     'point_msg',
     'pose_msg',
+    'pose_values',
     'read_joint_reference',
     'read_push',
     'read_tip_reference',
@@ -49,6 +50,7 @@ __all__ = [
     'tip_reference_values',
     'tool_tilts',
     'wrench_msg',
+    'wrench_values',
 ]
 
 #: Frames a disturbance wrench may be given in (axes of base_link, applied at the tip).
@@ -270,9 +272,15 @@ def pose_msg(stamp: int, position: Iterable[float], alpha: float, beta: float,
         msg.header.frame_id = frame
     set_stamp(msg.header, stamp)
     p, o = msg.pose.position, msg.pose.orientation
-    p.x, p.y, p.z = (float(v) for v in position)
-    o.x, o.y, o.z, o.w = tool_quaternion(alpha, beta)
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = pose_values(position, alpha, beta)
     return msg
+
+
+def pose_values(position: Iterable[float], alpha: float, beta: float) -> list[float]:
+    """tip/state's 7 values in field order (as :func:`pose_msg` fills them and
+    ``codec.stamped_codec(frame, 7)`` packs them): the tip [m], then the orientation
+    Rx(alpha) Ry(beta) [rad] as the quaternion x, y, z, w."""
+    return [*(float(v) for v in position), *tool_quaternion(alpha, beta)]
 
 
 def joint_reference_msg(stamp: int, ref: tuple[Iterable[float], ...],
@@ -337,8 +345,15 @@ def wrench_msg(stamp: int, force: Iterable[float], frame: str,
         msg = WrenchStamped()
         msg.header.frame_id = frame
     set_stamp(msg.header, stamp)
-    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(v) for v in force)
+    f, t = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z, t.x, t.y, t.z = wrench_values(force)
     return msg
+
+
+def wrench_values(force: Iterable[float]) -> list[float]:
+    """A force-only wrench's 6 values in field order (as :func:`wrench_msg` fills them and
+    ``codec.stamped_codec(frame, 6)`` packs them): the force [N], then a zero torque."""
+    return [*(float(v) for v in force), 0.0, 0.0, 0.0]
 
 
 def read_wrench(msg: Any) -> Vec:

@@ -25,14 +25,14 @@ from ..contract import JOINT_NAMES, BadMessage, read_joint_values, stamp_ns, ste
 from ..core import Kinematics, PlantDivergedError, make_disturbance
 from ..core.cutter import CutAlarm, CutRun
 from ..core.kernel import Vec
-from ..core.machine_kinematics import cut_axis, tool_quaternion
+from ..core.machine_kinematics import cut_axis
 from ..core.machine_plant import Vec5, make_machine_plant
 from ..core.stats import LoopStats
 from ..viz.surface import surface_markers
 from .codec import JointStateCodec, encode_clock, stamped_codec
 from .custom_data import plant_report
 from .diagnostics import Diagnostics
-from .messages import WORLD_FRAME, read_push
+from .messages import WORLD_FRAME, pose_values, read_push, wrench_values
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .plant_scenario import declare_disturbance_spec, declare_workpiece, program_cut
 from .program_status import ProgramLines, read_nc_status
@@ -122,7 +122,7 @@ class PlantSimulator(Node, WithHooks):
         self.stats = LoopStats()
         # a step's messages packed as CDR bytes (rclpy's conversion is off the critical path)
         self._state_cdr, self._tip_cdr = JointStateCodec(JOINT_NAMES), stamped_codec(WORLD_FRAME, 7)
-        self._wrench_cdr = stamped_codec('tool_tip', 6)  # force, no torque
+        self._wrench_cdr = stamped_codec('tool_tip', 6)
         self.published_wall: dict[int, float] = {}
         self.external: Vec = (0.0, 0.0, 0.0)
         self.external_until = -1
@@ -327,7 +327,7 @@ class PlantSimulator(Node, WithHooks):
                 return
             force = [force[0] + chip[0], force[1] + chip[1], force[2] + chip[2]]
             assert self.pub_cut is not None
-            self.pub_cut.publish(self._wrench_cdr.encode(stamp, (*chip, 0.0, 0.0, 0.0)))
+            self.pub_cut.publish(self._wrench_cdr.encode(stamp, wrench_values(chip)))
             if k % self.surface_every == 0:
                 self.publish_surface(stamp)
         self.step_force = force
@@ -336,8 +336,8 @@ class PlantSimulator(Node, WithHooks):
                                                       self.plant.applied_efforts))
         self.pub_clock.publish(encode_clock(stamp))
         tip, alpha, beta = pose or self.plant.tool_pose_values()
-        self.pub_tip.publish(self._tip_cdr.encode(stamp, (*tip, *tool_quaternion(alpha, beta))))
-        self.pub_dist.publish(self._wrench_cdr.encode(stamp, (*force, 0.0, 0.0, 0.0)))
+        self.pub_tip.publish(self._tip_cdr.encode(stamp, pose_values(tip, alpha, beta)))
+        self.pub_dist.publish(self._wrench_cdr.encode(stamp, wrench_values(force)))
         self.published_wall[stamp] = sampled_wall
         self.published_wall.pop(step_stamp(k - 100, self.rate_hz), None)
         self.waiting_since = time.monotonic()

@@ -64,6 +64,7 @@ from ..viz.geometry import machine_geometry
 from ..viz.markers import PathTrail, machine_markers
 from .codec import JointStateCodec, stamped_codec
 from .diagnostics import Diagnostics
+from .messages import wrench_values
 from .parameters import declare, declare_machine, declare_rate_and_mode, declare_stamp_window
 from .qos import DATA_QOS, READER_QOS
 from .readers import ReadersGate, has_publisher
@@ -120,7 +121,7 @@ class SensorNode(Node, WithHooks):
             raise
 
         # the readings packed as CDR bytes (no rclpy message conversion a step)
-        self._wrench_cdrs = [stamped_codec(name, 6) for name in ROD_NAMES]  # force, torque
+        self._wrench_cdrs = [stamped_codec(name, 6) for name in ROD_NAMES]
         self._wrench_pubs: list[Publisher] = [self.create_publisher(
             WrenchStamped, f'sensors/{name}/wrench', DATA_QOS) for name in ROD_NAMES]
         self._disp_cdr = stamped_codec(BASE_FRAME, 3)
@@ -248,7 +249,7 @@ class SensorNode(Node, WithHooks):
             return
         for value, channel, codec, pub in zip(efforts[2:], self.force_channels,
                                               self._wrench_cdrs, self._wrench_pubs, strict=True):
-            pub.publish(codec.encode(stamp, (0.0, 0.0, channel.read(value), 0.0, 0.0, 0.0)))
+            pub.publish(codec.encode(stamp, wrench_values((0.0, 0.0, channel.read(value)))))
         self.diagnostics.count('published_wrenches', len(self._wrench_pubs))
         self._encoder_pub.publish(self._encoder_cdr.encode(stamp, [
             channel.read(value)

@@ -29,7 +29,11 @@ from engraver_ros.nodes.messages import (
     WORLD_FRAME,
     joint_reference_msg,
     joint_state,
+    pose_msg,
+    pose_values,
     tip_reference_msg,
+    wrench_msg,
+    wrench_values,
 )
 
 RNG = np.random.default_rng(11)
@@ -205,3 +209,18 @@ def pose_of(v: list[float]) -> PoseStamped:
     p, o = msg.pose.position, msg.pose.orientation
     p.x, p.y, p.z, o.x, o.y, o.z, o.w = v
     return msg
+
+
+def test_the_plants_packed_tip_and_wrench_are_pose_msg_and_wrench_msg() -> None:
+    """tip/state and a force-only wrench as the plant packs them (pose_values and
+    wrench_values through stamped_codec) are the message builders' bytes."""
+    for _ in range(20):
+        stamp = random_stamp()
+        tip, force = RNG.normal(0.0, 0.3, 3).tolist(), RNG.normal(0.0, 1e3, 3).tolist()
+        alpha, beta = RNG.normal(0.0, 0.3, 2).tolist()
+        codec = stamped_codec(WORLD_FRAME, 7)
+        same_bytes(codec.encode(stamp, pose_values(tip, alpha, beta)),
+                   rclpy_bytes(pose_msg(stamp, tip, alpha, beta)), codec.padding())
+        codec = stamped_codec('tool_tip', 6)
+        same_bytes(codec.encode(stamp, wrench_values(force)),
+                   rclpy_bytes(wrench_msg(stamp, force, 'tool_tip')), codec.padding())
