@@ -395,6 +395,9 @@ def _add_bringup(sub: Any) -> None:
                          'only; another is warned of: there is no authentication)')
     up.add_argument('--view-port', type=int, default=DEFAULTS.view_port, metavar='PORT',
                     help='the bridge\'s TCP port (default 8765)')
+    up.add_argument('--view-wait', action='store_true',
+                    help='with --view: start the run only once a Foxglove client reads a '
+                         'topic (the app sees it from its first step)')
     up.add_argument('--quiet', action='store_true', help='no progress bar')
     up.add_argument('--json', action='store_true', help='also print the metrics as JSON')
     up.set_defaults(func=_bringup)

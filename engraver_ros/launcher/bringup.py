@@ -36,7 +36,7 @@ from .commands import (
 )
 from .domains import DomainLock
 from .errors import BringupError
-from .monitor import RunMonitor, progress_bar, wait_for_references
+from .monitor import RunMonitor, progress_bar, wait_for_references, wait_for_viewer
 from .options import BringupOptions
 from .processes import check_alive, cpu_s, fifo_permitted, scheduling, start_nodes, stop_graph
 from .signals import Interrupted, StopSignals
@@ -231,10 +231,18 @@ class _GraphRun:
         self.first_step = 0
         self.wall_s = 0.0
         self.stops = StopSignals()
-        self.commands = plan.commands
+        self.commands = dict(plan.commands)
+        # the plant takes no step until released: once the references are out (processes)
+        # and, with view_wait, a Foxglove client reads (composed too)
+        self.references_first = 'trajectory_generator' in plan.commands  # a user's: no report
+        self.hold_plant = 'plant_simulator' in plan.commands and (
+            plan.options.view_wait or (self.references_first and not plan.options.composed))
+        if self.hold_plant:
+            self.commands['plant_simulator'] = [*self.commands['plant_simulator'],
+                                                '-p', 'hold_start:=true']
         if plan.options.composed:  # the package's nodes in one; the bridge, the user's apart
-            ours = {n: c for n, c in plan.commands.items() if n in NODES}
-            others = {n: c for n, c in plan.commands.items() if n not in NODES}
+            ours = {n: c for n, c in self.commands.items() if n in NODES}
+            others = {n: c for n, c in self.commands.items() if n not in NODES}
             self.commands = {'composed': composed_command(ours, plan.log_dir), **others}
 
     def run(self) -> None:
@@ -265,18 +273,21 @@ class _GraphRun:
         generator's first references are out: they wait for its readers to match (late
         joiners), and a plant stepping before them would count the wait as a late
         reference. It starts with the others (its start-up overlaps theirs) and is
-        released then."""
+        released then (with view_wait, once a Foxglove client reads a topic too)."""
         plan, opts = self.plan, self.plan.options
-        commands = self.commands
-        hold_plant = 'plant_simulator' in commands and 'trajectory_generator' in commands
-        if hold_plant:
-            commands['plant_simulator'] = [*commands['plant_simulator'],
-                                           '-p', 'hold_start:=true']
-        start_nodes(commands, self.procs, self.logs, plan.log_dir, plan.env,
+        start_nodes(self.commands, self.procs, self.logs, plan.log_dir, plan.env,
                     lambda node: None if opts.composed
                     else scheduling(node, opts.mode, plan.fifo_priority))
-        if hold_plant:
-            wait_for_references(self.monitor, self.check, plan.log_dir, plan.limit_s)
+        if self.hold_plant:
+            if self.references_first:
+                wait_for_references(self.monitor, self.check, plan.log_dir, plan.limit_s)
+            if opts.view_wait:
+                plan.notices.write('  view: the run starts once a Foxglove client reads a '
+                                   'topic (--view-wait)\n')
+                plan.notices.flush()
+                waited = time.monotonic()
+                wait_for_viewer(self.monitor, self.check)
+                self.t0 += time.monotonic() - waited  # not the run's time, nor in its bound
             self.monitor.release_plant(self.check, plan.limit_s)
 
     def _follow(self) -> None:

@@ -1,5 +1,6 @@
 """Following a run from bringup's process: the nodes' statuses on /diagnostics, the
-plant's release, the trajectory generator's start, and the progress bar."""
+plant's release, the trajectory generator's start, a Foxglove client's, and the progress
+bar."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from .commands import NODES
+from .commands import BRIDGE, NODES
 from .errors import BringupError
 
-__all__ = ['RunMonitor', 'progress_bar', 'wait_for_references']
+__all__ = ['RunMonitor', 'progress_bar', 'wait_for_references', 'wait_for_viewer']
 
 
 class RunMonitor:
@@ -44,6 +45,8 @@ class RunMonitor:
         self.failure = ''
         #: every node's last status: name -> (level, message)
         self.statuses: dict[str, tuple[str, str]] = {}
+        #: every node's last status values: name -> key -> value
+        self.values: dict[str, dict[str, str]] = {}
         #: wall time [s, time.monotonic()] of each node's last status
         self.heard: dict[str, float] = {}
         self.notices = notices
@@ -60,7 +63,8 @@ class RunMonitor:
                                          else int(status.level), 'UNKNOWN')
             self.statuses[node] = (level, status.message)
             self.heard[node] = time.monotonic()
-            self._note_refusals(node, {kv.key: kv.value for kv in status.values})
+            self.values[node] = {kv.key: kv.value for kv in status.values}
+            self._note_refusals(node, self.values[node])
             if status.message.startswith('failed:') and not self.failure:
                 # a node that cannot go on without substituting a value ends the run
                 self.finished, self.failure = True, f'{node}: {status.message}'
@@ -185,6 +189,21 @@ def wait_for_references(monitor: RunMonitor, check: Callable[[], None], log_dir:
         if time.monotonic() - start > limit_s:
             raise BringupError(f'the trajectory generator did not start within {limit_s:.0f} s '
                                f'({status[1] if status else "never heard"}); logs in {log_dir}')
+        monitor.spin(0.05)
+
+
+def wait_for_viewer(monitor: RunMonitor, check: Callable[[], None]) -> None:
+    """Wait, without a bound, until the Foxglove bridge reads a topic for a client and
+    every topic it reads has matched its publishers (its status on /diagnostics).
+
+    Args:
+        check: Called while waiting (raises if a node died or a signal came).
+    """
+    while True:
+        values = monitor.values.get(BRIDGE, {})
+        if values.get('read_topics') and not values.get('read_topics_unmatched', 'unknown'):
+            return
+        check()
         monitor.spin(0.05)
 
 

@@ -98,6 +98,10 @@ class BringupOptions:
     view_host: str = '127.0.0.1'
     #: the bridge's TCP port (0: any free one, named in its log)
     view_port: int = 8765
+    #: with ``view``: the plant takes its first step only once a Foxglove client reads a
+    #: topic of the graph through the bridge (the app sees the run from its start); the
+    #: wait is not bounded by ``timeout_s``
+    view_wait: bool = False
 
     def __post_init__(self) -> None:
         if not 0 <= self.rt_priority <= 99:
@@ -111,6 +115,9 @@ class BringupOptions:
             raise ValueError(f'view_port must be 0..65535, got {self.view_port}')
         if not self.view_host:
             raise ValueError('view_host must name an address, got an empty string')
+        if self.view_wait and not self.view:
+            raise ValueError('view_wait needs view: it waits for a Foxglove client of the '
+                             'bridge that view starts')
         for i, argv in enumerate(self.user_nodes):
             if not argv or not all(isinstance(a, str) for a in argv):
                 raise ValueError(f'user_nodes[{i}]: a command line is a non-empty list of '

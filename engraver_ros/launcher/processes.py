@@ -23,9 +23,11 @@ Processes = dict[str, subprocess.Popen[bytes]]
 #: lower CPU priority, so that on a small machine the loop is not kept waiting for a core.
 #: In lockstep the references run ahead (and the loop waits for them if they are late); in
 #: realtime they must keep up with the wall clock, so only the recorder and the sensors
-#: are in the background there.
+#: are in the background there. The Foxglove bridge serves a person: in lockstep the loop
+#: takes every free cycle, and a niced bridge starves (no answer, nothing shown); a
+#: realtime loop leaves idle time, and the bridge yields to it.
 BACKGROUND = {'lockstep': frozenset({'bag_recorder', 'sensor_node', 'inverse_kinematics',
-                                     'trajectory_generator', BRIDGE}),
+                                     'trajectory_generator'}),
               'realtime': frozenset({'bag_recorder', 'sensor_node', BRIDGE})}
 
 #: Niceness added to the background nodes.

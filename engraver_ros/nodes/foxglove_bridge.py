@@ -405,6 +405,13 @@ class FoxgloveBridge(Node, WithHooks):
         values['clients'] = str(len(self.server.events.clients))
         values['channels'] = str(len(self.server.topics))
         values['read_topics'] = ', '.join(sorted(self._reads))
+        values['read_topics_unmatched'] = ', '.join(sorted(
+            topic for topic, reader in self._reads.items()
+            if reader.get_publisher_count() < max(1, self._publishers_of(topic))))
+
+    def _publishers_of(self, topic: str) -> int:
+        """How many publishers of ``topic`` the graph has, the bridge's own aside."""
+        return self.count_publishers(topic) - len(self._own_writers(topic))
 
     def close(self) -> None:
         """Stop the server (run_node's hook, before destroy_node)."""

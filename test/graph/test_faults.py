@@ -59,6 +59,7 @@ from engraver_ros.core import (
     simulate,
 )
 from engraver_ros.launcher import NODES, node_commands
+from engraver_ros.launcher.processes import tail
 from engraver_ros.nodes.messages import joint_reference_msg, joint_state, tip_reference_msg
 from engraver_ros.nodes.qos import DATA_QOS, REFERENCE_QOS
 from engraver_ros.paths import config_file
@@ -328,7 +329,8 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
             procs['controller'] = subprocess.Popen(
                 commands['controller'], stdout=logs['controller'], stderr=subprocess.STDOUT,
                 env=env, cwd=REPO)
-            assert spin_until(ex, lambda: watch.finished, timeout_s=120.0)
+            assert spin_until(ex, lambda: watch.finished, timeout_s=120.0), '\n'.join(
+                f'{name}.log:\n{tail(tmp_path / f"{name}.log", 12)}' for name in NODES)
             wait(ex, 2.0)  # the recorder catches up
         assert stop_in_order(procs) == dict.fromkeys(NODES, 0)
     finally:
@@ -356,10 +358,17 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
     # answer an older state of the plant's history first (the plant drops it as stale,
     # counted), and the killed one's last command may have reached the recorder but not
     # the plant.
-    waited = re.search(r'waiting for rod_forces/command stamped t = ([0-9.]+) s',
-                       (tmp_path / 'plant_simulator.log').read_text())
-    assert waited, 'the plant did not report the wait for the restarted controller'
-    resume = round(float(waited.group(1)) * 1000)
+    # The wait that matters is the restarted controller's: not one at the start (a loaded
+    # start can make the plant wait at t = 0), nor a command of the killed controller's
+    # that came late. It is the first at or after the restarted controller's first
+    # command (its law_since_step; an older state of the burst answered first is before).
+    first = int(last_status(tmp_path / 'restarted', 'controller')['law_since_step'])
+    waits = [round(float(t) * 1000) for t in re.findall(
+        r'waiting for rod_forces/command stamped t = ([0-9.]+) s',
+        (tmp_path / 'plant_simulator.log').read_text())]
+    resumes = [k for k in waits if k >= first]
+    assert resumes, f'the plant reported no wait for the restarted controller: {waits}'
+    resume = resumes[0]
     stamps = [stamp for stamp, _ in command_stamps(tmp_path / 'restarted')]
     missing = sorted(set(range(STEPS)) - {step_of(s, 1000.0) for s in stamps})
     assert all(k < resume for k in missing), missing[-5:]
@@ -495,9 +504,10 @@ def test_two_concurrent_bringups_one_viewed_by_a_stuck_client_equal_the_solo_run
     """Two bringups at once, neither given a domain: each picks its own, and each is the
     other's load (both graphs, the bridge and its clients on the two cores). The second
     runs the six nodes in one process (bringup --composed) with the Foxglove bridge beside
-    them (--view), a client that subscribes to every topic and never reads, and a second
-    one reading: both bags are bit for bit the six processes' solo run, every node
-    reporting as in a clean run, and the reading client gets every state to the end.
+    them (--view, and --view-wait: the run starts once a client reads), a client reading
+    and a second one that subscribes to every topic and never reads: both bags are bit for
+    bit the six processes' solo run, every node reporting as in a clean run, and the
+    reading client gets the states to the end.
     (That the bridge counts a stuck client's full send buffer is test_bridge's: a run this
     short may fit in the socket buffers.)"""
     from foxglove_client import FoxgloveClient, free_port, wait_for
@@ -507,16 +517,17 @@ def test_two_concurrent_bringups_one_viewed_by_a_stuck_client_equal_the_solo_run
     port = free_port()
     procs = [start_bringup(tmp_path / name, name, env, None, *extra)
              for name, extra in (('first', ()),
-                                 ('second', ('--composed', '--view', '--view-port', str(port))))
+                                 ('second', ('--composed', '--view', '--view-wait',
+                                             '--view-port', str(port))))
              if (tmp_path / name).mkdir() is None]
     try:
         stuck = FoxgloveClient(port, stuck=True)
         reader = FoxgloveClient(port)
         assert wait_for(lambda: stuck.channel('/joint_states') is not None
                         and reader.channel('/joint_states') is not None, 90.0)
+        reader.subscribe('/joint_states')  # first: the run waits for it
         stuck.subscribe(*stuck.topics())
         stuck.stop_reading()
-        reader.subscribe('/joint_states')
         results = [finish(p) for p in procs]
     finally:
         for proc in procs:

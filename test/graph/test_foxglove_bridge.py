@@ -1,7 +1,8 @@
 """The Foxglove bridge in a lockstep run (bringup --view), through a real WebSocket client.
 
-One run serves every check here: two clients connect while it runs, subscribe and decode
-what they get with the schemas the bridge advertised; with the plant halted (SIGSTOP, so
+One run serves every check here (--view-wait: it starts once the first client reads): two
+clients connect, subscribe and decode what they get with the schemas the bridge
+advertised; with the plant halted (SIGSTOP, so
 that the run waits at a step however fast it goes) one client sets the controller's gain,
 tries a gain the controller refuses, pushes the tool on disturbance/wrench and tries to
 publish on joint_states. The truths are the bag and the core loop. (A client that stops
@@ -81,7 +82,8 @@ def view_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     proc = subprocess.Popen(
         [sys.executable, '-m', 'engraver_ros.cli', 'bringup', '--scenario', str(scenario),
          '--params-file', 'computed_torque.yaml', '--output-dir', str(tmp), '--name', 'view',
-         '--quiet', '--json', '--timeout-s', '150', '--view', '--view-port', str(port)],
+         '--quiet', '--json', '--timeout-s', '150', '--view', '--view-wait', '--view-port',
+         str(port)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=isolated_env(unique_domain()), cwd=REPO)
     clients: list[FoxgloveClient] = []
@@ -164,11 +166,14 @@ def test_clients_decode_with_the_advertised_schemas_what_the_bag_holds(
             store, msgtype = schema_store(channel), channel['schemaName']
             recorded = bag_raw(bag, topic)
             got = client.messages[topic]
-            # every message from the client's first on, none lost, none doubled (how many
-            # depends on when the bridge's niced reader joined the run, not on a count)
+            # every message from the client's first on, none lost, none doubled; the first
+            # client's from the run's first (--view-wait waited for it), the second's from
+            # when it subscribed
             stamps = [msg_stamp(store.deserialize_cdr(raw, msgtype)) for _, raw in got]
             assert stamps and stamps == [s for s in sorted(recorded) if s >= stamps[0]], \
                 (topic, len(stamps))
+            if client is first:
+                assert stamps[0] == min(recorded) == 0, topic
             for _, raw in got:
                 msg = store.deserialize_cdr(raw, msgtype)
                 stamp = msg_stamp(msg)
