@@ -164,6 +164,8 @@ class Watch:
         ex.add_node(self.node)
         self.sim_time_s = 0.0
         self.finished = False
+        #: the plant's status message when it ends the run as failed ('' until then)
+        self.failure = ''
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 100)
 
     def on_diag(self, msg: Any) -> None:
@@ -174,6 +176,8 @@ class Watch:
                 if kv.key == 'sim_time_s':
                     self.sim_time_s = float(kv.value)
             self.finished = self.finished or status.message.startswith('finished')
+            if status.message.startswith('failed') and not self.failure:
+                self.failure = status.message
 
 
 @contextmanager
@@ -329,8 +333,11 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
             procs['controller'] = subprocess.Popen(
                 commands['controller'], stdout=logs['controller'], stderr=subprocess.STDOUT,
                 env=env, cwd=REPO)
-            assert spin_until(ex, lambda: watch.finished, timeout_s=120.0), '\n'.join(
-                f'{name}.log:\n{tail(tmp_path / f"{name}.log", 12)}' for name in NODES)
+            ended = spin_until(ex, lambda: watch.finished or bool(watch.failure),
+                               timeout_s=120.0)
+            assert ended and not watch.failure, (watch.failure or 'not finished') + '\n' + \
+                '\n'.join(f'{name}.log:\n{tail(tmp_path / f"{name}.log", 12)}'
+                          for name in NODES)
             wait(ex, 2.0)  # the recorder catches up
         assert stop_in_order(procs) == dict.fromkeys(NODES, 0)
     finally:
