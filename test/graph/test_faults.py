@@ -304,6 +304,45 @@ def test_sigstop_of_every_other_node_mid_run_changes_nothing(
     assert 'zero_commands' not in result['faults'].get('controller', {})
 
 
+def check_the_restarted_commands(folder: Path) -> None:
+    """The commands of the restart test's run in ``folder``, on the wire and applied.
+
+    From the step the plant waited at for the restarted controller on, every command is in
+    the bag. Before it, the killed controller's commands that the recorder had not received
+    yet went with its process (a SIGKILLed writer cannot resend); the plant's copy
+    (rod_forces/received) has them all, and the account is taken from it: every step's
+    command applied. Extra commands, never applied: the joining controller may answer an
+    older state of the plant's history first (the plant drops it as stale, counted), and
+    the killed one's last command may have reached the recorder but not the plant.
+    """
+    # The wait that matters is the restarted controller's: not one at the start (a loaded
+    # start can make the plant wait at t = 0), nor a command of the killed controller's
+    # that came late. It is the first at or after the restarted controller's first
+    # command (its law_since_step; an older state of the burst answered first is before).
+    first = int(last_status(folder / 'restarted', 'controller')['law_since_step'])
+    waits = [round(float(t) * 1000) for t in re.findall(
+        r'waiting for rod_forces/command stamped t = ([0-9.]+) s',
+        (folder / 'plant_simulator.log').read_text())]
+    resumes = [k for k in waits if k >= first]
+    assert resumes, f'the plant reported no wait for the restarted controller: {waits}'
+    resume = resumes[0]
+    stamps = [stamp for stamp, _ in command_stamps(folder / 'restarted')]
+    missing = sorted(set(range(STEPS)) - {step_of(s, 1000.0) for s in stamps})
+    assert all(k < resume for k in missing), missing[-5:]
+    received = [stamp for stamp, _ in command_stamps(folder / 'restarted',
+                                                     'rod_forces/received')]
+    assert {step_of(s, 1000.0) for s in received} == set(range(STEPS))
+    metrics = run_metrics(folder / 'restarted')
+    account = metrics['commands']
+    assert account['applied'] + account['unverified'] == STEPS
+    assert account['received'] == len(received)
+    extra = len(received) - STEPS
+    assert extra == account['not_applied']
+    assert metrics['faults']['plant_simulator'].get('dropped_stale_command', 0) == extra
+    print(f'{len(missing)} commands of the killed controller never reached the recorder, '
+          f'all in the plant\'s copy; {extra} extra commands never applied')
+
+
 def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path: Path) -> None:
     """The graph by hand (six processes, as six terminals); the controller is killed
     mid-run and started again: lockstep resumes and the bag is the clean one."""
@@ -357,40 +396,7 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
             assert got[topic].split(':')[1] == clean['digests'][topic].split(':')[1], topic
     for topic in ('/clock', '/tip/reference', '/joint_reference'):
         assert got[topic] == clean['digests'][topic], topic
-    # The commands on the wire: from the step the plant waited at (the kill) on, every one
-    # is in the bag. Before it, the killed controller's commands that the recorder had not
-    # received yet went with its process (a SIGKILLed writer cannot resend); the plant's
-    # copy (rod_forces/received) has them all, and the account is taken from it: every
-    # step's command applied. Extra commands, never applied: the joining controller may
-    # answer an older state of the plant's history first (the plant drops it as stale,
-    # counted), and the killed one's last command may have reached the recorder but not
-    # the plant.
-    # The wait that matters is the restarted controller's: not one at the start (a loaded
-    # start can make the plant wait at t = 0), nor a command of the killed controller's
-    # that came late. It is the first at or after the restarted controller's first
-    # command (its law_since_step; an older state of the burst answered first is before).
-    first = int(last_status(tmp_path / 'restarted', 'controller')['law_since_step'])
-    waits = [round(float(t) * 1000) for t in re.findall(
-        r'waiting for rod_forces/command stamped t = ([0-9.]+) s',
-        (tmp_path / 'plant_simulator.log').read_text())]
-    resumes = [k for k in waits if k >= first]
-    assert resumes, f'the plant reported no wait for the restarted controller: {waits}'
-    resume = resumes[0]
-    stamps = [stamp for stamp, _ in command_stamps(tmp_path / 'restarted')]
-    missing = sorted(set(range(STEPS)) - {step_of(s, 1000.0) for s in stamps})
-    assert all(k < resume for k in missing), missing[-5:]
-    received = [stamp for stamp, _ in command_stamps(tmp_path / 'restarted',
-                                                     'rod_forces/received')]
-    assert {step_of(s, 1000.0) for s in received} == set(range(STEPS))
-    metrics = run_metrics(tmp_path / 'restarted')
-    account = metrics['commands']
-    assert account['applied'] + account['unverified'] == STEPS
-    assert account['received'] == len(received)
-    extra = len(received) - STEPS
-    assert extra == account['not_applied']
-    assert metrics['faults']['plant_simulator'].get('dropped_stale_command', 0) == extra
-    print(f'{len(missing)} commands of the killed controller never reached the recorder, '
-          f'all in the plant\'s copy; {extra} extra commands never applied')
+    check_the_restarted_commands(tmp_path)
     # The new controller warm-starts its model's forward kinematics (Newton, residual
     # < 1e-13 m in rod length) from home instead of from the last pose: its commands may
     # differ from the uninterrupted run's by that residual times the law's stiffness,
