@@ -44,7 +44,7 @@ from .parameters import (
     declare_stamp_window,
 )
 from .qos import JOIN_QOS, LIVE_DATA_QOS, READER_QOS, control_qos
-from .readers import ReadersGate
+from .readers import HistoryRenewal, ReadersGate
 from .runner import WithHooks, run_node
 from .stamps import StampGate
 from .topics import subscribe_decoded
@@ -63,13 +63,11 @@ State = tuple[Vec5, Vec5]
 #: (counted), and the newest is answered when it comes.
 JOIN_SETTLE_S = 0.25
 
-#: Wall time a joining controller's history reader may go without a sample while
-#: joint_states has a publisher before it is made anew [s]. Fast DDS does not always
-#: deliver a transient-local writer's history to a reader that matches late
-#: (eProsima/Fast-DDS#3822): a restarted controller once never got the state the plant
-#: waited at, and the run failed at the liveness deadline. A new reader is a new match,
-#: and gets the history again (counted ``join_reader_renewals``). A plant that has not
-#: stepped yet has no history, and the renewals then change nothing.
+#: Wall time a joining controller waits for a writer's history before it makes the reader
+#: anew [s] (readers.HistoryRenewal): the state reader's while it has no state
+#: (``join_reader_renewals``), the reference reader's while a state waits and no
+#: reference has come (``reference_reader_renewals``). A plant that has not stepped yet
+#: has no history, and the renewals then change nothing.
 JOIN_RENEW_S = 2.0
 
 #: Endings of the gain parameters (controller.<law>.<gain>).
@@ -168,17 +166,21 @@ class Controller(Node, WithHooks):
         #: that a controller started (or restarted) while the plant waits answers that
         #: state. The history arrives as a burst: the newest of it is answered once the
         #: burst is over (JOIN_SETTLE_S); the reader goes once the live one delivers.
-        self.join_sub: Any = None
+        self.join: HistoryRenewal | None = None
         self.join_candidate: Any = None
         self.join_due = 0.0
-        #: wall time since when the join reader has had a publisher and no sample [s]
-        self.join_quiet_since: float | None = None
         self.live = False
         if self.mode == 'lockstep':
-            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_join_state,
-                                              JOIN_QOS, self.diagnostics.drop)
-        subscribe_decoded(self, 'joint_reference', self.on_reference, READER_QOS,
-                          self.diagnostics.drop)
+            self.join = HistoryRenewal(
+                self, 'joint_states', lambda: subscribe_decoded(
+                    self, 'joint_states', self.on_join_state, JOIN_QOS, self.diagnostics.drop),
+                'join_reader_renewals', self.diagnostics.count, JOIN_RENEW_S)
+        #: whether any reference has come (a joiner's reference history, or the live ones)
+        self.references_heard = False
+        self.reference_reader = HistoryRenewal(
+            self, 'joint_reference', lambda: subscribe_decoded(
+                self, 'joint_reference', self.on_reference, READER_QOS, self.diagnostics.drop),
+            'reference_reader_renewals', self.diagnostics.count, JOIN_RENEW_S)
         self.stats = LoopStats()
         self._codec = JointStateCodec(JOINT_NAMES)  # every command's bytes
         self.create_timer(0.02, self.watchdog)
@@ -312,6 +314,7 @@ class Controller(Node, WithHooks):
         ``stamp_window_s`` of it (of the newest state before any reference); others are
         dropped and counted, and change nothing.
         """
+        self.references_heard = True
         try:
             stamp, ref = read_joint_reference(msg, self.machine.kinematics)
             gate = self.reference_gate
@@ -340,7 +343,6 @@ class Controller(Node, WithHooks):
         if not self.live:
             self.join_candidate = msg
             self.join_due = time.monotonic() + JOIN_SETTLE_S
-            self.join_quiet_since = None
 
     def on_state(self, msg: Any) -> None:
         """Answer each state with a command stamped like it.
@@ -462,36 +464,20 @@ class Controller(Node, WithHooks):
         for key, value in self.stats.summary().items():
             self.diagnostics.values[f'compute_{key}'] = f'{value:.4f}'
 
-    def renew_join_reader(self, now: float) -> None:
-        """Make the history reader anew after JOIN_RENEW_S with a publisher and no sample
-        (before any state came: a late joiner the plant's history did not reach)."""
-        if self.join_sub is None or self.live or self.started \
-                or self.join_candidate is not None:
-            self.join_quiet_since = None
-            return
-        if self.count_publishers('joint_states') < 1:
-            self.join_quiet_since = None
-            return
-        if self.join_quiet_since is None:
-            self.join_quiet_since = now
-        elif now - self.join_quiet_since >= JOIN_RENEW_S:
-            self.destroy_subscription(self.join_sub)
-            self.join_sub = subscribe_decoded(self, 'joint_states', self.on_join_state,
-                                              JOIN_QOS, self.diagnostics.drop)
-            self.diagnostics.count('join_reader_renewals')
-            self.join_quiet_since = now
-
     def watchdog(self) -> None:
         """Wall-clock checks: report (never replace) a reference that is late; no states."""
         now = time.monotonic()
-        if self.join_sub is not None and self.live:
-            self.destroy_subscription(self.join_sub)  # not from within its own callback
-            self.join_sub = None
+        if self.join is not None and self.live:
+            self.join.close()  # not from within its own callback
+            self.join = None
         if self.join_candidate is not None and now >= self.join_due:
             msg, self.join_candidate = self.join_candidate, None
             self.diagnostics.receiving = ('joint_states', msg)  # a refusal names this one
             self.on_state(msg)
-        self.renew_join_reader(now)
+        # a joiner's history readers, made anew while their history does not come
+        if self.join is not None:
+            self.join.poll(now, not self.started and self.join_candidate is None)
+        self.reference_reader.poll(now, self.pending is not None and not self.references_heard)
         pending = self.pending
         if pending is not None and now - pending[2] > self.reference_timeout_s:
             if not pending[3]:

@@ -12,6 +12,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = [
     'ACK_WAIT_S',
+    'HistoryRenewal',
     'ReadersGate',
     'has_publisher',
     'readers_matched',
@@ -76,6 +77,48 @@ class ReadersGate:
         self.open = True
         self._timer.cancel()
         self.then()
+
+
+class HistoryRenewal:
+    """A transient-local reader that a node joining a running graph needs the history of,
+    made anew while the node waits for that history in vain.
+
+    Fast DDS does not always deliver a writer's history to a reader that matches late
+    (eProsima/Fast-DDS#3822); a new reader is a new match, and gets the history again.
+    :meth:`poll` is called from a wall-clock timer: after ``renew_s`` of waiting with a
+    publisher on the topic, the reader is destroyed and made again (counted ``counter``).
+
+    Attributes:
+        reader: the subscription in use (None once :meth:`close` has run).
+    """
+
+    def __init__(self, node: Node, topic: str, make: Callable[[], Any], counter: str,
+                 count: Callable[[str], None], renew_s: float) -> None:
+        """``make()`` subscribes to ``topic``; ``count(counter)`` counts a renewal."""
+        self.node, self.topic, self.make, self.counter = node, topic, make, counter
+        self.count, self.renew_s = count, renew_s
+        self.reader: Any = make()
+        #: wall time since when the node has waited with a publisher on the topic [s]
+        self.waiting_since: float | None = None
+
+    def poll(self, now: float, waiting: bool) -> None:
+        """Renew the reader if the node has been ``waiting`` (for its history, with
+        nothing received) for ``renew_s`` of wall time ``now`` [s] with a publisher."""
+        if self.reader is None or not waiting or self.node.count_publishers(self.topic) < 1:
+            self.waiting_since = None
+        elif self.waiting_since is None:
+            self.waiting_since = now
+        elif now - self.waiting_since >= self.renew_s:
+            self.node.destroy_subscription(self.reader)
+            self.reader = self.make()
+            self.count(self.counter)
+            self.waiting_since = now
+
+    def close(self) -> None:
+        """Destroy the reader (not from within its own callback)."""
+        if self.reader is not None:
+            self.node.destroy_subscription(self.reader)
+            self.reader = None
 
 
 def subscriber_nodes(node: Node, topic: str) -> int:

@@ -440,6 +440,46 @@ def test_a_joining_controller_renews_its_history_reader_until_a_state_comes(
 
 
 @pytest.mark.graph
+def test_a_controller_waiting_for_a_reference_renews_its_reference_reader_until_one_comes(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A state waits for its reference, and no reference has come while joint_reference
+    has a publisher (a joiner the inverse kinematics' history did not reach): the reader is
+    made anew every JOIN_RENEW_S, counted, never without a publisher; the reference then
+    is answered as ever, and once one has come it renews no more."""
+    from engraver_ros.nodes import controller as controller_module
+
+    monkeypatch.setattr(controller_module, 'JOIN_RENEW_S', 0.3)
+    with ros_context() as (ctx, ex):
+        ctrl = Controller(context=ctx, parameter_overrides=[*MACHINE_FILE])
+        tap = Node('tap', context=ctx)
+        state_pub = tap.create_publisher(JointState, 'joint_states', DATA_QOS)
+        got: list[JointState] = []
+        tap.create_subscription(JointState, 'rod_forces/command', got.append, LOCKSTEP_QOS)
+        ex.add_node(ctrl)
+        ex.add_node(tap)
+        counters = ctrl.diagnostics.counters
+        q = KIN.rod_lengths([0.0, 0.0, 0.37])
+        stamp = step_stamp(5, 1000.0)
+        state_pub.publish(joint_state(stamp, five(q), [0.0] * 5))
+        assert spin_until(ex, lambda: ctrl.pending is not None, timeout_s=10.0)
+        spin_until(ex, lambda: False, timeout_s=1.0)  # three JOIN_RENEW_S
+        assert counters.get('reference_reader_renewals', 0) == 0  # no publisher
+        ref_pub = tap.create_publisher(JointTrajectory, 'joint_reference', REFERENCE_QOS)
+        assert spin_until(ex, lambda: counters.get('reference_reader_renewals', 0) >= 2,
+                          timeout_s=10.0)
+        assert not got
+        ref = RodReference.of(q, [0.0] * 3, [0.0] * 3)
+        ref_pub.publish(joint_reference_msg(stamp, ref5(ref)))
+        assert spin_until(ex, lambda: len(got) == 1, timeout_s=10.0)
+        assert stamp_ns(got[0].header.stamp) == stamp
+        renewals = counters['reference_reader_renewals']
+        spin_until(ex, lambda: False, timeout_s=1.0)
+        assert counters['reference_reader_renewals'] == renewals
+        ctrl.destroy_node()
+        tap.destroy_node()
+
+
+@pytest.mark.graph
 def test_a_late_command_is_counted_when_it_comes_though_the_watchdog_never_ran() -> None:
     """Lockstep: a command that comes more than late_after_s after its state is counted
     late when it is taken, also when the watchdog timer did not run meanwhile (a starved
