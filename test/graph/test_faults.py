@@ -71,6 +71,7 @@ REPO = Path(__file__).resolve().parents[2]
 DURATION_S = 1.2
 STEPS = round(DURATION_S * 1000)
 FAR_S = 1000.0  # a far-future stamp [s]
+FAR_NS = round(FAR_S * 1e9)
 
 SCENARIO = circle_scenario('fault_test', DURATION_S)
 
@@ -410,6 +411,62 @@ def test_a_restarted_controller_resumes_lockstep(clean: dict[str, Any], tmp_path
                                uninterrupted['/joint_states.velocity'], rtol=0, atol=1e-12)
 
 
+def inject(pubs: dict[str, Any], nan_step: int) -> None:
+    """A far-future stamp on every input, a NaN tip reference at ``nan_step`` and a 1e12 N
+    push, each delivered (the plant reads some of them)."""
+    far = FAR_NS
+    home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
+    sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))
+    nan_sample = TipSample(0.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3))
+    pubs['joint_states'].publish(joint_state(far, home, [0.0] * 5, [0.0] * 5))
+    pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 5, [0.0] * 5)))
+    pubs['tip/reference'].publish(tip_reference_msg(far, sample))
+    pubs['tip/reference'].publish(tip_reference_msg(step_stamp(nan_step, 1000.0), nan_sample))
+    pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 5))
+    pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
+    push = WrenchStamped()
+    push.header.frame_id = 'tool_tip'
+    push.wrench.force.x = 1e12
+    pubs['disturbance/wrench'].publish(push)
+    for pub in pubs.values():
+        assert pub.wait_for_all_acked(Duration(seconds=30))
+
+
+def flood_held(ex: Any, plant: int, seen: dict[str, int], pub: Any) -> float:
+    """10,000 stale states on ``pub`` with the plant held; the flood's wall time [s].
+
+    The plant is held (SIGSTOP) while the flood goes out (its readers are the controller,
+    the sensors and the recorder), a few seconds: far below a DDS participant's lease.
+    Held only once its last state is answered: a state still on its way (one the flood's
+    traffic made the plant's writer resend) once never reached the controller, and the
+    run failed at the liveness deadline.
+    """
+    flood = serialize_message(joint_state(0, FLOOD_POSITIONS, [0.0] * 5, [0.0] * 5))
+    os.kill(plant, signal.SIGSTOP)
+    try:
+        hold_answered(ex, plant, seen)
+        t0 = time.monotonic()
+        for _ in range(10_000):
+            pub.publish(flood)
+        flood_s = time.monotonic() - t0
+        assert pub.wait_for_all_acked(Duration(seconds=30))
+    finally:  # the flood is in every reader ahead of the next state
+        os.kill(plant, signal.SIGCONT)
+    return flood_s
+
+
+def genuine(topic: str, msg: Any) -> bool:
+    """Whether a recorded message is the run's own, not one the injection test wrote."""
+    stamp = stamp_ns(msg.clock if topic == '/clock' else msg.header.stamp)
+    if stamp >= FAR_NS:
+        return False
+    if topic == '/joint_states':
+        return list(msg.position) != FLOOD_POSITIONS
+    if topic == '/tip/reference':
+        return not math.isnan(msg.points[0].transforms[0].translation.y)
+    return True
+
+
 def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
         clean: dict[str, Any], tmp_path: Path) -> None:
     """Far-future stamps on every input, a NaN reference, a 1e12 N push and a flood of
@@ -420,7 +477,6 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
     domain = unique_domain()
     scenario = write_scenario(tmp_path)
     proc = start_bringup(tmp_path, 'injected', isolated_env(domain), scenario)
-    far = round(FAR_S * 1e9)
     with watching(domain) as (ctx, ex, watch):
         inj = Node('injector', context=ctx)
         ex.add_node(inj)
@@ -445,57 +501,16 @@ def test_injected_stamps_nan_and_a_flood_are_dropped_and_counted(
         inj.create_subscription(MultiDOFJointTrajectory, 'tip/reference', lambda m: (
             newest.__setitem__(0, max(newest[0], stamp_ns(m.header.stamp)))),
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        seen = watch_steps(inj, far)
+        seen = watch_steps(inj, FAR_NS)
         assert spin_until(ex, lambda: newest[0] >= 0, timeout_s=30.0)
         nan_step = step_of(newest[0], 1000.0) + 300
         assert nan_step < STEPS, f'the run was near its end (NaN step {nan_step})'
-        plant = node_pids(str(scenario))['plant_simulator']
-        home = [0.0, 0.0, 0.3751, 0.3751, 0.3751]
-        sample = TipSample(0.0, np.array([0.0, 0.1, -0.5]), np.zeros(3), np.zeros(3))
-        nan_sample = TipSample(0.0, np.array([0.0, math.nan, -0.5]), np.zeros(3), np.zeros(3))
-        pubs['joint_states'].publish(joint_state(far, home, [0.0] * 5, [0.0] * 5))
-        pubs['joint_reference'].publish(joint_reference_msg(far, (home, [0.0] * 5, [0.0] * 5)))
-        pubs['tip/reference'].publish(tip_reference_msg(far, sample))
-        pubs['tip/reference'].publish(tip_reference_msg(step_stamp(nan_step, 1000.0),
-                                                        nan_sample))
-        pubs['rod_forces/command'].publish(joint_state(far, efforts=[0.0] * 5))
-        pubs['/clock'].publish(Clock(clock=joint_state(far).header.stamp))
-        push = WrenchStamped()
-        push.header.frame_id = 'tool_tip'
-        push.wrench.force.x = 1e12
-        pubs['disturbance/wrench'].publish(push)
-        for pub in pubs.values():  # delivered (the plant reads some of them)
-            assert pub.wait_for_all_acked(Duration(seconds=30))
-        flood = serialize_message(joint_state(0, FLOOD_POSITIONS, [0.0] * 5, [0.0] * 5))
-        # the plant held while the flood goes out (its readers are the controller, the
-        # sensors and the recorder), a few seconds: far below a DDS participant's lease.
-        # Held only once its last state is answered: a state still on its way (one the
-        # flood's traffic made the plant's writer resend) once never reached the
-        # controller, and the run failed at the liveness deadline.
-        os.kill(plant, signal.SIGSTOP)
-        try:
-            hold_answered(ex, plant, seen)
-            t0 = time.monotonic()
-            for _ in range(10_000):
-                pubs['joint_states'].publish(flood)
-            flood_s = time.monotonic() - t0
-            assert pubs['joint_states'].wait_for_all_acked(Duration(seconds=30))
-        finally:  # the flood is in every reader ahead of the next state
-            os.kill(plant, signal.SIGCONT)
+        inject(pubs, nan_step)
+        flood_s = flood_held(ex, node_pids(str(scenario))['plant_simulator'], seen,
+                             pubs['joint_states'])
         inj.destroy_node()
     result = finish(proc)
     print(f'flood: 10,000 joint_states in {flood_s:.2f} s')
-
-    def genuine(topic: str, msg: Any) -> bool:
-        stamp = stamp_ns(msg.clock if topic == '/clock' else msg.header.stamp)
-        if stamp >= far:
-            return False
-        if topic == '/joint_states':
-            return list(msg.position) != FLOOD_POSITIONS
-        if topic == '/tip/reference':
-            return not math.isnan(msg.points[0].transforms[0].translation.y)
-        return True
-
     assert digests(result['bag'], genuine) == clean['digests']
     faults = result['faults']
     assert faults['controller']['dropped_bad_state_old_stamp'] == 10_000
