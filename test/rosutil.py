@@ -112,6 +112,7 @@ def bag_messages(bag: Path, topic: str, by_stamp: bool = True) -> list[Any]:
 
     with AnyReader([Path(bag)]) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
+        assert connections, f'{topic} is not in {bag}'  # rosbags would read every topic
         out = [reader.deserialize(raw, c.msgtype)
                for c, _, raw in reader.messages(connections=connections)]
     return sorted(out, key=lambda m: stamp_ns(m.header.stamp)) if by_stamp else out

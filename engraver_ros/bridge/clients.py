@@ -85,7 +85,8 @@ class ClientTopics:
 #: Topics only the graph's nodes write: never on a client allow-list.
 _GRAPH_WRITTEN = frozenset({
     '/clock', 'tip/reference', 'joint_reference', 'joint_states', 'rod_forces/command',
-    'rod_forces/received', 'tip/state', 'disturbance/applied', 'cutting/force', 'nc/status',
+    'rod_forces/received', 'tip/state', 'disturbance/applied', 'disturbance/received',
+    'cutting/force', 'nc/status',
     '/diagnostics', '/parameter_events', '/rosout'})
 
 #: The SDK's log line when a client's send buffer is full (its oldest data message goes).

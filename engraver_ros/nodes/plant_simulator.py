@@ -118,7 +118,7 @@ class PlantSimulator(Node, WithHooks):
             subscribe_decoded(self, 'nc/status', self.on_nc_status, LOCKSTEP_QOS,
                               self.diagnostics.drop)
         subscribe_decoded(self, 'disturbance/wrench', self.on_wrench, PUSH_QOS,
-                          self.diagnostics.drop)
+                          self.diagnostics.drop, forward=self.pub_pushes)
         self.stats = LoopStats()
         # a step's messages packed as CDR bytes (rclpy's conversion is off the critical path)
         self._state_cdr, self._tip_cdr = JointStateCodec(JOINT_NAMES), stamped_codec(WORLD_FRAME, 7)
@@ -167,7 +167,8 @@ class PlantSimulator(Node, WithHooks):
             'controller has references from the first state on)', read_only=True)
         self.wait_for_data_readers = int(declare(
             self, 'wait_for_data_readers', 0, 'readers each of /clock, joint_states, '
-            'tip/state, disturbance/applied and rod_forces/received has matched before the '
+            'tip/state, disturbance/applied, rod_forces/received and disturbance/received '
+            'has matched before the '
             'first step (bringup: 1, the recorder); every reader the graph knows of must '
             'have matched as well',
             read_only=True, low=0, high=100))
@@ -216,6 +217,10 @@ class PlantSimulator(Node, WithHooks):
         # lose samples for a lagging recorder, never for the plant, which reads them all
         self.pub_received = self.create_publisher(JointState, 'rod_forces/received',
                                                   LIVE_DATA_QOS)
+        # every push as it came, likewise: a writer made mid-run (a terminal, the Foxglove
+        # bridge) may send before a niced recorder has matched it, and that sample is lost
+        self.pub_pushes = self.create_publisher(WrenchStamped, 'disturbance/received',
+                                                LIVE_DATA_QOS)
         self.pub_cut = None if self.cut is None else self.create_publisher(
             WrenchStamped, 'cutting/force', DATA_QOS)
         self.pub_surface = None if self.cut is None else self.create_publisher(
@@ -255,6 +260,7 @@ class PlantSimulator(Node, WithHooks):
                          or self.count_publishers('joint_reference') < 1)) \
                 or not readers_matched(self, (self.pub_state, self.pub_clock, self.pub_tip,
                                               self.pub_dist, self.pub_received,
+                                              self.pub_pushes,
                                               *([self.pub_cut, self.pub_surface]
                                                 if self.pub_cut else [])),
                                        self.wait_for_data_readers):

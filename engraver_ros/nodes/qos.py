@@ -41,7 +41,8 @@ LIVE_DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 #: The topics the graph writes with LIVE_DATA_QOS (their readers ask volatile).
-LIVE_TOPICS = ('nc/status', 'rod_forces/command', 'rod_forces/received')
+LIVE_TOPICS = ('nc/status', 'rod_forces/command', 'rod_forces/received',
+               'disturbance/received')
 
 #: History depth of every reader: deep enough that a flood from another writer (10,000
 #: samples in a second) cannot push the graph's own samples out of a reader that lags.

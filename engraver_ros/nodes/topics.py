@@ -27,6 +27,7 @@ TOPIC_TYPES: dict[str, str] = {
     'tip/state': 'geometry_msgs/msg/PoseStamped',
     'disturbance/wrench': 'geometry_msgs/msg/WrenchStamped',
     'disturbance/applied': 'geometry_msgs/msg/WrenchStamped',
+    'disturbance/received': 'geometry_msgs/msg/WrenchStamped',
     'cutting/force': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_1/wrench': 'geometry_msgs/msg/WrenchStamped',
     'sensors/rod_2/wrench': 'geometry_msgs/msg/WrenchStamped',

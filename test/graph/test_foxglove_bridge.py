@@ -143,6 +143,7 @@ def bag_raw(bag: Path, topic: str) -> dict[int, bytes]:
     out = {}
     with AnyReader([bag]) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
+        assert connections, f'{topic} is not in the bag'  # rosbags would read every topic
         for connection, _, raw in reader.messages(connections=connections):
             out[msg_stamp(reader.deserialize(raw, connection.msgtype))] = bytes(raw)
     return out
@@ -249,8 +250,12 @@ def test_a_refused_set_returns_the_nodes_reason(view_run: dict[str, Any]) -> Non
 def test_a_client_push_reaches_the_plant_and_a_topic_not_allowed_is_refused(
         view_run: dict[str, Any]) -> None:
     bag = view_run['bag']
-    pushes = _by_stamp(bag, '/disturbance/wrench', stamped=False)
-    assert [(p.header.frame_id, p.wrench.force.y) for p in pushes] == [('tool_tip', PUSH_Y_N)]
+    # the plant's copy of every push it received: the client's bytes, as the bridge sent
+    # them; the recorder's own reader of disturbance/wrench may have matched the bridge's
+    # writer too late for it (niced, on a loaded machine), but not other bytes
+    received = bag_raw_list(bag, '/disturbance/received')
+    assert received == [wrench_cdr(PUSH_Y_N)]
+    assert set(bag_raw_list(bag, '/disturbance/wrench', present=False)) <= set(received)
     applied = np.array([m.wrench.force.y for m in _by_stamp(bag, '/disturbance/applied')])
     pushed = np.flatnonzero(applied == PUSH_Y_N)
     assert len(pushed) == 200  # external_wrench_hold_s: 0.2 s at 1 kHz, in a row
@@ -274,9 +279,21 @@ def _statuses(bag: Path, node: str) -> list[dict[str, str]]:
             for s in m.status if s.hardware_id == node]
 
 
+def bag_raw_list(bag: Path, topic: str, present: bool = True) -> list[bytes]:
+    """The raw bytes of every message of ``topic`` in bag order (``present``: the bag must
+    have the topic)."""
+    with AnyReader([bag]) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        assert connections or not present, f'{topic} is not in the bag'
+        # rosbags reads every topic for an empty list of connections
+        return [bytes(raw) for _, _, raw in reader.messages(connections=connections)] \
+            if connections else []
+
+
 def _by_stamp(bag: Path, topic: str, stamped: bool = True) -> list[Any]:
     with AnyReader([bag]) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
+        assert connections, f'{topic} is not in the bag'  # rosbags would read every topic
         msgs = [reader.deserialize(raw, c.msgtype)
                 for c, _, raw in reader.messages(connections=connections)]
     return sorted(msgs, key=lambda m: stamp_ns(m.header.stamp)) if stamped else msgs
