@@ -59,8 +59,9 @@ def test_bag_holds_every_topic_with_its_type_and_count(runs: dict[str, dict]) ->
     expected = {n if n.startswith('/') else f'/{n}': t for n, t in TOPIC_TYPES.items()}
     # only when someone pushes, or changes a parameter after the start; only with a
     # program; only with a workpiece
-    always = set(expected) - {'/disturbance/wrench', '/parameter_events', '/nc/status',
-                              '/cutting/force', '/workpiece/markers'}
+    always = set(expected) - {'/disturbance/wrench', '/disturbance/received',
+                              '/parameter_events', '/nc/status', '/cutting/force',
+                              '/workpiece/markers'}
     assert always <= set(summary.types), sorted(always - set(summary.types))
     for topic in summary.types:
         assert summary.types[topic] == expected[topic], topic
