@@ -166,11 +166,10 @@ class PlantSimulator(Node, WithHooks):
             'joint_reference publisher before the first step (so that in realtime the '
             'controller has references from the first state on)', read_only=True)
         self.wait_for_data_readers = int(declare(
-            self, 'wait_for_data_readers', 0, 'readers each of /clock, joint_states, '
-            'tip/state, disturbance/applied, rod_forces/received and disturbance/received '
-            'has matched before the '
-            'first step (bringup: 1, the recorder); every reader the graph knows of must '
-            'have matched as well',
+            self, 'wait_for_data_readers', 0, 'readers each data writer (/clock, joint_states, '
+            'tip/state, disturbance/applied, rod_forces/received, disturbance/received, the '
+            "cut's) has matched before the first step (bringup: 1, the recorder); every "
+            'reader the graph knows of must have matched as well',
             read_only=True, low=0, high=100))
         self.start_delay_s = declare(self, 'start_delay_s', 0.5, 'wall time between the '
                                      'graph being ready and the first step (lets every '
@@ -217,14 +216,17 @@ class PlantSimulator(Node, WithHooks):
         # lose samples for a lagging recorder, never for the plant, which reads them all
         self.pub_received = self.create_publisher(JointState, 'rod_forces/received',
                                                   LIVE_DATA_QOS)
-        # every push as it came, likewise: a writer made mid-run (a terminal, the Foxglove
-        # bridge) may send before a niced recorder has matched it, and that sample is lost
+        # every push likewise: a writer made mid-run may send before a niced recorder matched
         self.pub_pushes = self.create_publisher(WrenchStamped, 'disturbance/received',
                                                 LIVE_DATA_QOS)
         self.pub_cut = None if self.cut is None else self.create_publisher(
             WrenchStamped, 'cutting/force', DATA_QOS)
         self.pub_surface = None if self.cut is None else self.create_publisher(
             MarkerArray, 'workpiece/markers', DATA_QOS)
+        #: the writers whose readers the first step waits for (wait_for_data_readers)
+        self.data_writers = (self.pub_state, self.pub_clock, self.pub_tip, self.pub_dist,
+                             self.pub_received, self.pub_pushes,
+                             *((self.pub_cut, self.pub_surface) if self.pub_cut else ()))
         #: steps between two surface markers (SURFACE_RATE_HZ of sim time); the stock sent
         self.surface_every = max(1, round(self.rate_hz / SURFACE_RATE_HZ))
         #: head_only cuts with the axis vertical, tcp with the tool's true axis
@@ -258,12 +260,7 @@ class PlantSimulator(Node, WithHooks):
                 or (self.wait_for_reference
                     and (self.count_publishers('tip/reference') < 1
                          or self.count_publishers('joint_reference') < 1)) \
-                or not readers_matched(self, (self.pub_state, self.pub_clock, self.pub_tip,
-                                              self.pub_dist, self.pub_received,
-                                              self.pub_pushes,
-                                              *([self.pub_cut, self.pub_surface]
-                                                if self.pub_cut else [])),
-                                       self.wait_for_data_readers):
+                or not readers_matched(self, self.data_writers, self.wait_for_data_readers):
             self.ready_since = None
             return
         if self.ready_since is None:
