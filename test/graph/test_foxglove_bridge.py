@@ -24,7 +24,7 @@ import pytest
 from foxglove_client import FoxgloveClient, free_port, wait_for
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosutil import circle_scenario, isolated_env, node_pids, unique_domain
+from rosutil import bag_messages, circle_scenario, isolated_env, node_pids, unique_domain
 
 from engraver_ros.analysis import last_status
 from engraver_ros.bag import typestore
@@ -226,11 +226,11 @@ def test_a_gain_set_through_the_bridge_applies_at_a_recorded_step(
     core = simulate(machine, law, scenario.make_trajectory(
         start_m=(0.0, 0.0, -(machine.home_zp_m + machine.tool_length_m))), DURATION_S,
         disturbance=scenario.make_disturbance())
-    commands = np.array([m.effort for m in _by_stamp(bag, '/rod_forces/command')])
+    commands = np.array([m.effort for m in bag_messages(bag, '/rod_forces/command')])
     assert commands.shape == (STEPS, 5)
     np.testing.assert_array_equal(commands[:step, 2:], core.rod_forces[:step])
     assert not np.array_equal(commands[step, 2:], core.rod_forces[step])
-    events = [p for m in _by_stamp(bag, '/parameter_events', stamped=False)
+    events = [p for m in bag_messages(bag, '/parameter_events', by_stamp=False)
               for p in m.changed_parameters if p.name == 'controller.computed_torque.kp']
     assert [list(p.value.double_array_value) for p in events] == [NEW_KP]
 
@@ -256,7 +256,7 @@ def test_a_client_push_reaches_the_plant_and_a_topic_not_allowed_is_refused(
     received = bag_raw_list(bag, '/disturbance/received')
     assert received == [wrench_cdr(PUSH_Y_N)]
     assert set(bag_raw_list(bag, '/disturbance/wrench', present=False)) <= set(received)
-    applied = np.array([m.wrench.force.y for m in _by_stamp(bag, '/disturbance/applied')])
+    applied = np.array([m.wrench.force.y for m in bag_messages(bag, '/disturbance/applied')])
     pushed = np.flatnonzero(applied == PUSH_Y_N)
     assert len(pushed) == 200  # external_wrench_hold_s: 0.2 s at 1 kHz, in a row
     assert np.all(np.diff(pushed) == 1)
@@ -275,7 +275,7 @@ def test_a_client_push_reaches_the_plant_and_a_topic_not_allowed_is_refused(
 
 
 def _statuses(bag: Path, node: str) -> list[dict[str, str]]:
-    return [{kv.key: kv.value for kv in s.values} for m in _by_stamp(bag, '/diagnostics', False)
+    return [{kv.key: kv.value for kv in s.values} for m in bag_messages(bag, '/diagnostics', False)
             for s in m.status if s.hardware_id == node]
 
 
@@ -288,12 +288,3 @@ def bag_raw_list(bag: Path, topic: str, present: bool = True) -> list[bytes]:
         # rosbags reads every topic for an empty list of connections
         return [bytes(raw) for _, _, raw in reader.messages(connections=connections)] \
             if connections else []
-
-
-def _by_stamp(bag: Path, topic: str, stamped: bool = True) -> list[Any]:
-    with AnyReader([bag]) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        assert connections, f'{topic} is not in the bag'  # rosbags would read every topic
-        msgs = [reader.deserialize(raw, c.msgtype)
-                for c, _, raw in reader.messages(connections=connections)]
-    return sorted(msgs, key=lambda m: stamp_ns(m.header.stamp)) if stamped else msgs
